@@ -1,0 +1,56 @@
+//! Errors the library reports; each message says what to fix.
+
+use std::path::PathBuf;
+
+/// A grid file that cannot be used, with the key at fault.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum GridError {
+    #[error("TOML syntax error at line {line}, column {column}: {message}")]
+    Syntax {
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    #[error("`{key}`: {message}")]
+    Key { key: String, message: String },
+}
+
+impl GridError {
+    pub fn key(key: impl Into<String>, message: impl Into<String>) -> Self {
+        GridError::Key {
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Every failure of a gyroscan command, split by who has to act.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The grid file is wrong: exit code 2.
+    #[error("grid file {path}: {source}")]
+    Grid { path: String, source: GridError },
+    /// A command-line choice is wrong: exit code 2.
+    #[error("{0}")]
+    Usage(String),
+    /// Reading or writing a file failed: exit code 1.
+    #[error("{what} {path}: {source}")]
+    Io {
+        what: &'static str,
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The requested backend cannot run here: exit code 1.
+    #[error("{0}")]
+    Backend(String),
+}
+
+impl Error {
+    /// Process exit code: 2 for bad input, 1 for a runtime failure.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Error::Grid { .. } | Error::Usage(_) => 2,
+            Error::Io { .. } | Error::Backend(_) => 1,
+        }
+    }
+}

@@ -1,0 +1,183 @@
+//! The scan grid: a base model, axes to sweep, the integration plan; expanded into parameter
+//! points in grid order (the first axis varies slowest, the last fastest).
+
+pub mod param;
+mod parse;
+
+pub use param::Param;
+pub use parse::{MAX_AXIS_STEPS, MAX_N};
+
+use crate::error::GridError;
+use crate::integration::{InitialState, Integration};
+use crate::model::Physical;
+
+/// The grid of `examples/adlambda.toml`, run by `gyroscan scan` without `--grid`.
+pub const DEFAULT_GRID: &str = include_str!("../../examples/adlambda.toml");
+
+/// Largest number of points in one grid.
+pub const MAX_POINTS: usize = 100_000_000;
+
+/// How an axis's values are spaced.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Scale {
+    Linear,
+    Log,
+    /// Values listed one by one.
+    List(Vec<f64>),
+}
+
+/// One swept parameter.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Axis {
+    pub param: Param,
+    pub from: f64,
+    pub to: f64,
+    pub steps: usize,
+    pub scale: Scale,
+}
+
+impl Axis {
+    /// Value number `i` of `steps`; the ends are exactly `from` and `to`.
+    pub fn value(&self, i: usize) -> f64 {
+        if self.steps == 1 {
+            return self.from;
+        }
+        if i == self.steps - 1 {
+            return self.to;
+        }
+        let t = i as f64 / (self.steps - 1) as f64;
+        match &self.scale {
+            Scale::Linear => self.from + (self.to - self.from) * t,
+            Scale::Log => self.from * (self.to / self.from).powf(t),
+            Scale::List(v) => v[i],
+        }
+    }
+
+    pub fn values(&self) -> Vec<f64> {
+        (0..self.steps).map(|i| self.value(i)).collect()
+    }
+}
+
+/// A parsed, validated grid.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grid {
+    /// Model with every fixed parameter set; swept ones hold their [model] default.
+    pub base: Physical,
+    pub axes: Vec<Axis>,
+    pub integration: Integration,
+    pub initial: Option<InitialState>,
+}
+
+/// One parameter point: its axis values (in axis order) and the model there.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Point {
+    pub coords: Vec<f64>,
+    pub model: Physical,
+}
+
+impl Grid {
+    /// Parse and validate the text of a grid file.
+    pub fn from_toml(text: &str) -> Result<Grid, GridError> {
+        let grid = parse::parse(text)?;
+        let mut total: usize = 1;
+        for axis in &grid.axes {
+            total = total.saturating_mul(axis.steps);
+        }
+        if total > MAX_POINTS {
+            return Err(GridError::key(
+                "axes",
+                format!("the grid has {total} points; at most {MAX_POINTS} are allowed per scan"),
+            ));
+        }
+        Ok(grid)
+    }
+
+    /// Number of parameter points.
+    pub fn len(&self) -> usize {
+        self.axes.iter().map(|a| a.steps).product()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Point number `i` in grid order (row-major: the last axis varies fastest).
+    pub fn point(&self, mut i: usize) -> Point {
+        let mut coords = vec![0.0; self.axes.len()];
+        for (k, axis) in self.axes.iter().enumerate().rev() {
+            coords[k] = axis.value(i % axis.steps);
+            i /= axis.steps;
+        }
+        let mut model = self.base.clone();
+        for (axis, &v) in self.axes.iter().zip(&coords) {
+            axis.param.set(&mut model, v);
+        }
+        Point { coords, model }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(text: &str) -> Grid {
+        Grid::from_toml(text).unwrap()
+    }
+
+    fn err(text: &str) -> String {
+        Grid::from_toml(text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn expands_in_row_major_order_with_exact_ends() {
+        let g = grid("[axes]\nA_d = { from = 1.0, to = 2.0, steps = 3 }\nlambda = [-1.0, 0.5]\n");
+        assert_eq!(g.len(), 6);
+        let pts: Vec<Vec<f64>> = (0..6).map(|i| g.point(i).coords).collect();
+        assert_eq!(pts[0], vec![1.0, -1.0]);
+        assert_eq!(pts[1], vec![1.0, 0.5]);
+        assert_eq!(pts[2], vec![1.5, -1.0]);
+        assert_eq!(pts[5], vec![2.0, 0.5]);
+        assert_eq!(g.point(3).model.a_d, 1.5);
+        assert_eq!(g.point(3).model.lambda, 0.5);
+    }
+
+    #[test]
+    fn log_axis_is_geometric() {
+        let g = grid("[axes]\nA_d = { from = 1e-4, to = 1e-2, steps = 3, scale = \"log\" }\n");
+        let v = g.axes[0].values();
+        assert_eq!(v[0], 1e-4);
+        assert!((v[1] - 1e-3).abs() < 1e-15);
+        assert_eq!(v[2], 1e-2);
+    }
+
+    #[test]
+    fn model_defaults_are_table_one() {
+        let g = grid("");
+        assert_eq!(g.base, Physical::default());
+        assert_eq!(g.len(), 1);
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        assert!(
+            err("[axes]\nlambda = { from = 0, to = 1, steps = 0 }").contains("`axes.lambda.steps`")
+        );
+        assert!(err("[model]\nlamda = 1").contains("did you mean `lambda`?"));
+        assert!(err("[model]\nomega_z = 1").contains("did you mean `Omega_z`?"));
+        assert!(err("[model]\nmass = -1e-9").contains("`model.mass`: must be a finite number > 0"));
+        assert!(err("[model]\nn = 3\nmasses = [1e-9, 1e-9]").contains("`model.masses`"));
+        assert!(
+            err("[axes]\nA_d = { from = 0, to = 1, steps = 2, scale = \"log\" }")
+                .contains("`axes.A_d.from`")
+        );
+        assert!(err("[model]\nn = 1").contains("`model.n`"));
+        assert!(err("[model]\nlambda = 1\n[axes]\nlambda = [1]").contains("is also set in [model]"));
+        assert!(err("[model]\nn = \"3\"").contains("must be an integer"));
+        assert!(
+            err("[integration]\nsteps_per_period = 2.5").contains("`integration.steps_per_period`")
+        );
+        assert!(err("[axes]\nn = [2, 3]").contains("cannot be swept"));
+        assert!(err("[model]\nA_d = nan").contains("finite"));
+        assert!(err("[model\n").starts_with("TOML syntax error at line 1"));
+    }
+}

@@ -1,0 +1,122 @@
+//! The scalar model parameters a grid may fix in `[model]` or sweep in `[axes]`.
+
+use crate::model::Physical;
+
+/// A real-valued model parameter, named as in the grid file and the CSV header.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Param {
+    Mass,
+    Damping,
+    Stiffness,
+    Cubic,
+    DriveFrequency,
+    AD,
+    Lambda,
+    OmegaZ,
+}
+
+/// Which values a parameter may take.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Domain {
+    Positive,
+    NonNegative,
+    Any,
+}
+
+impl Param {
+    pub const ALL: [Param; 8] = [
+        Param::Mass,
+        Param::Damping,
+        Param::Stiffness,
+        Param::Cubic,
+        Param::DriveFrequency,
+        Param::AD,
+        Param::Lambda,
+        Param::OmegaZ,
+    ];
+
+    /// Key in the grid file and column name in the CSV.
+    pub fn key(self) -> &'static str {
+        match self {
+            Param::Mass => "mass",
+            Param::Damping => "damping",
+            Param::Stiffness => "stiffness",
+            Param::Cubic => "cubic",
+            Param::DriveFrequency => "drive_frequency",
+            Param::AD => "A_d",
+            Param::Lambda => "lambda",
+            Param::OmegaZ => "Omega_z",
+        }
+    }
+
+    /// SI unit, for messages and README.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Param::Mass => "kg",
+            Param::Damping => "N s/m",
+            Param::Stiffness => "N/m",
+            Param::Cubic => "N/m^3",
+            Param::DriveFrequency => "rad/s",
+            Param::AD => "N",
+            Param::Lambda => "N/m",
+            Param::OmegaZ => "rad/s",
+        }
+    }
+
+    pub fn from_key(key: &str) -> Option<Param> {
+        Param::ALL.into_iter().find(|p| p.key() == key)
+    }
+
+    pub fn domain(self) -> Domain {
+        match self {
+            Param::Mass | Param::Stiffness | Param::DriveFrequency => Domain::Positive,
+            Param::Damping => Domain::NonNegative,
+            Param::Cubic | Param::AD | Param::Lambda | Param::OmegaZ => Domain::Any,
+        }
+    }
+
+    /// `None` when `v` is allowed, else what is allowed.
+    pub fn check(self, v: f64) -> Option<String> {
+        let ok = v.is_finite()
+            && match self.domain() {
+                Domain::Positive => v > 0.0,
+                Domain::NonNegative => v >= 0.0,
+                Domain::Any => true,
+            };
+        if ok {
+            return None;
+        }
+        let allowed = match self.domain() {
+            Domain::Positive => "a finite number > 0",
+            Domain::NonNegative => "a finite number >= 0",
+            Domain::Any => "a finite number",
+        };
+        Some(format!("must be {allowed} (in {}), got {v}", self.unit()))
+    }
+
+    pub fn get(self, p: &Physical) -> f64 {
+        match self {
+            Param::Mass => p.mass,
+            Param::Damping => p.damping,
+            Param::Stiffness => p.stiffness,
+            Param::Cubic => p.cubic,
+            Param::DriveFrequency => p.drive_frequency,
+            Param::AD => p.a_d,
+            Param::Lambda => p.lambda,
+            Param::OmegaZ => p.omega_z,
+        }
+    }
+
+    pub fn set(self, p: &mut Physical, v: f64) {
+        match self {
+            Param::Mass => p.mass = v,
+            Param::Damping => p.damping = v,
+            Param::Stiffness => p.stiffness = v,
+            Param::Cubic => p.cubic = v,
+            Param::DriveFrequency => p.drive_frequency = v,
+            Param::AD => p.a_d = v,
+            Param::Lambda => p.lambda = v,
+            Param::OmegaZ => p.omega_z = v,
+        }
+    }
+}

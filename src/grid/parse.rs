@@ -1,0 +1,443 @@
+//! Grid file (TOML) → [`Grid`], with an error naming the key for everything that is off.
+
+use toml::{Table, Value};
+
+use super::param::Param;
+use super::{Axis, Grid, Scale};
+use crate::error::GridError;
+use crate::integration::{InitialState, Integration};
+use crate::model::{Coupling, Physical};
+
+/// Largest ring the grid accepts.
+pub const MAX_N: usize = 1024;
+/// Largest number of values of one axis.
+pub const MAX_AXIS_STEPS: u64 = 1_000_000;
+
+const SECTIONS: [&str; 4] = ["model", "axes", "integration", "initial"];
+const MODEL_KEYS: [&str; 11] = [
+    "n",
+    "coupling",
+    "mass",
+    "masses",
+    "damping",
+    "stiffness",
+    "cubic",
+    "drive_frequency",
+    "A_d",
+    "lambda",
+    "Omega_z",
+];
+const INTEGRATION_KEYS: [&str; 5] = [
+    "steps_per_period",
+    "transient_periods",
+    "measure_periods",
+    "seed",
+    "perturbation",
+];
+const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
+const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
+
+type Result<T> = std::result::Result<T, GridError>;
+
+/// Parse and validate a grid file.
+pub fn parse(text: &str) -> Result<Grid> {
+    let root: Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| syntax_error(text, &e))?;
+    for key in root.keys() {
+        if !SECTIONS.contains(&key.as_str()) {
+            return Err(unknown_key("", key, &SECTIONS));
+        }
+    }
+    let empty = Table::new();
+    let section = |name: &str| -> Result<&Table> {
+        match root.get(name) {
+            None => Ok(&empty),
+            Some(Value::Table(t)) => Ok(t),
+            Some(v) => Err(GridError::key(
+                name,
+                format!("must be a table ([{name}]), got {}", type_name(v)),
+            )),
+        }
+    };
+    let model = section("model")?;
+    let axes_table = section("axes")?;
+    let integration_table = section("integration")?;
+
+    let base = parse_model(model)?;
+    let axes = parse_axes(axes_table, model, &base)?;
+    let integration = parse_integration(integration_table)?;
+    let initial = match root.get("initial") {
+        None => None,
+        Some(_) => {
+            if integration_table.contains_key("perturbation") {
+                return Err(GridError::key(
+                    "integration.perturbation",
+                    "has no effect when [initial] gives the initial state: remove one of them",
+                ));
+            }
+            Some(parse_initial(section("initial")?, base.n)?)
+        }
+    };
+    Ok(Grid {
+        base,
+        axes,
+        integration,
+        initial,
+    })
+}
+
+fn syntax_error(text: &str, e: &toml::de::Error) -> GridError {
+    let offset = e.span().map(|s| s.start).unwrap_or(0).min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    GridError::Syntax {
+        line,
+        column,
+        message: e.message().trim().replace('\n', " "),
+    }
+}
+
+fn type_name(v: &Value) -> &'static str {
+    match v {
+        Value::String(_) => "a string",
+        Value::Integer(_) => "an integer",
+        Value::Float(_) => "a float",
+        Value::Boolean(_) => "a boolean",
+        Value::Datetime(_) => "a datetime",
+        Value::Array(_) => "an array",
+        Value::Table(_) => "a table",
+    }
+}
+
+fn path(section: &str, key: &str) -> String {
+    if section.is_empty() {
+        key.to_string()
+    } else {
+        format!("{section}.{key}")
+    }
+}
+
+/// Edit distance, for "did you mean".
+fn distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let cur = row[j + 1];
+            row[j + 1] = (prev + usize::from(ca != cb)).min(row[j] + 1).min(cur + 1);
+            prev = cur;
+        }
+    }
+    row[b.len()]
+}
+
+fn unknown_key(section: &str, key: &str, allowed: &[&str]) -> GridError {
+    let best = allowed
+        .iter()
+        .map(|a| (distance(&key.to_lowercase(), &a.to_lowercase()), a))
+        .min()
+        .filter(|(d, _)| *d <= 2);
+    let hint = match best {
+        Some((_, a)) => format!(" (did you mean `{a}`?)"),
+        None => String::new(),
+    };
+    let what = if section.is_empty() { "section" } else { "key" };
+    GridError::key(
+        path(section, key),
+        format!("unknown {what}{hint}; allowed: {}", allowed.join(", ")),
+    )
+}
+
+fn number(key: &str, v: &Value) -> Result<f64> {
+    let x = match v {
+        Value::Float(f) => *f,
+        Value::Integer(i) => *i as f64,
+        other => {
+            return Err(GridError::key(
+                key,
+                format!("must be a number, got {}", type_name(other)),
+            ))
+        }
+    };
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err(GridError::key(
+            key,
+            format!("must be a finite number, got {x}"),
+        ))
+    }
+}
+
+fn integer(key: &str, v: &Value, min: u64, max: u64) -> Result<u64> {
+    let i = match v {
+        Value::Integer(i) => *i,
+        other => {
+            return Err(GridError::key(
+                key,
+                format!(
+                    "must be an integer from {min} to {max}, got {}",
+                    type_name(other)
+                ),
+            ))
+        }
+    };
+    if i < min as i64 || (i as u64) > max {
+        return Err(GridError::key(
+            key,
+            format!("must be an integer from {min} to {max}, got {i}"),
+        ));
+    }
+    Ok(i as u64)
+}
+
+fn numbers(key: &str, v: &Value) -> Result<Vec<f64>> {
+    match v {
+        Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .map(|(i, item)| number(&format!("{key}[{i}]"), item))
+            .collect(),
+        other => Err(GridError::key(
+            key,
+            format!("must be an array of numbers, got {}", type_name(other)),
+        )),
+    }
+}
+
+fn checked(param: Param, key: &str, v: f64) -> Result<f64> {
+    match param.check(v) {
+        None => Ok(v),
+        Some(msg) => Err(GridError::key(key, msg)),
+    }
+}
+
+fn parse_model(t: &Table) -> Result<Physical> {
+    for key in t.keys() {
+        if !MODEL_KEYS.contains(&key.as_str()) {
+            return Err(unknown_key("model", key, &MODEL_KEYS));
+        }
+    }
+    let mut p = Physical::default();
+    if let Some(v) = t.get("n") {
+        p.n = integer("model.n", v, 2, MAX_N as u64)? as usize;
+    }
+    if let Some(v) = t.get("coupling") {
+        p.coupling = match v.as_str() {
+            Some("bidirectional") => Coupling::Bidirectional,
+            Some("unidirectional") => Coupling::Unidirectional,
+            _ => {
+                return Err(GridError::key(
+                    "model.coupling",
+                    format!("must be \"bidirectional\" or \"unidirectional\", got {v}"),
+                ))
+            }
+        };
+    }
+    for param in Param::ALL {
+        if let Some(v) = t.get(param.key()) {
+            let key = path("model", param.key());
+            param.set(&mut p, checked(param, &key, number(&key, v)?)?);
+        }
+    }
+    if let Some(v) = t.get("masses") {
+        if t.contains_key("mass") {
+            return Err(GridError::key(
+                "model.masses",
+                "sets every gyroscope's mass: remove `mass` or `masses`",
+            ));
+        }
+        let masses = numbers("model.masses", v)?;
+        if masses.len() != p.n {
+            return Err(GridError::key(
+                "model.masses",
+                format!(
+                    "must list one mass per gyroscope (n = {}), got {}",
+                    p.n,
+                    masses.len()
+                ),
+            ));
+        }
+        for (i, &m) in masses.iter().enumerate() {
+            checked(Param::Mass, &format!("model.masses[{i}]"), m)?;
+        }
+        p.masses = Some(masses);
+    }
+    Ok(p)
+}
+
+fn parse_axes(t: &Table, model: &Table, base: &Physical) -> Result<Vec<Axis>> {
+    let keys: Vec<&str> = Param::ALL.iter().map(|p| p.key()).collect();
+    let mut axes = Vec::new();
+    for (key, v) in t {
+        let param = match Param::from_key(key) {
+            Some(p) => p,
+            None if MODEL_KEYS.contains(&key.as_str()) => {
+                return Err(GridError::key(
+                    path("axes", key),
+                    format!(
+                        "cannot be swept; set it in [model]. Axes allowed: {}",
+                        keys.join(", ")
+                    ),
+                ))
+            }
+            None => return Err(unknown_key("axes", key, &keys)),
+        };
+        let name = path("axes", key);
+        if model.contains_key(key) {
+            return Err(GridError::key(
+                &name,
+                format!("is also set in [model]; a swept parameter must not be fixed: remove `{key}` from [model]"),
+            ));
+        }
+        if param == Param::Mass && base.masses.is_some() {
+            return Err(GridError::key(
+                &name,
+                "cannot be swept while [model] sets `masses`",
+            ));
+        }
+        axes.push(parse_axis(param, &name, v)?);
+    }
+    Ok(axes)
+}
+
+fn parse_axis(param: Param, name: &str, v: &Value) -> Result<Axis> {
+    match v {
+        Value::Array(_) => {
+            let values = numbers(name, v)?;
+            if values.is_empty() {
+                return Err(GridError::key(name, "must list at least one value"));
+            }
+            if values.len() as u64 > MAX_AXIS_STEPS {
+                return Err(GridError::key(name, format!("lists more than {MAX_AXIS_STEPS} values")));
+            }
+            for (i, &x) in values.iter().enumerate() {
+                checked(param, &format!("{name}[{i}]"), x)?;
+            }
+            Ok(Axis { param, from: values[0], to: values[values.len() - 1], steps: values.len(), scale: Scale::List(values) })
+        }
+        Value::Table(t) => {
+            for key in t.keys() {
+                if !AXIS_KEYS.contains(&key.as_str()) {
+                    return Err(unknown_key(name, key, &AXIS_KEYS));
+                }
+            }
+            let need = |key: &str| -> Result<&Value> {
+                t.get(key).ok_or_else(|| {
+                    GridError::key(path(name, key), "is missing; a range axis needs from, to and steps")
+                })
+            };
+            let from = number(&path(name, "from"), need("from")?)?;
+            let to = number(&path(name, "to"), need("to")?)?;
+            let steps = integer(&path(name, "steps"), need("steps")?, 1, MAX_AXIS_STEPS)? as usize;
+            let scale = match t.get("scale") {
+                None => Scale::Linear,
+                Some(s) => match s.as_str() {
+                    Some("linear") => Scale::Linear,
+                    Some("log") => Scale::Log,
+                    _ => {
+                        return Err(GridError::key(
+                            path(name, "scale"),
+                            format!("must be \"linear\" or \"log\", got {s}"),
+                        ))
+                    }
+                },
+            };
+            if scale == Scale::Log {
+                for (key, x) in [("from", from), ("to", to)] {
+                    if x <= 0.0 {
+                        return Err(GridError::key(
+                            path(name, key),
+                            format!("a log axis needs both ends > 0, got {x}"),
+                        ));
+                    }
+                }
+            }
+            checked(param, &path(name, "from"), from)?;
+            checked(param, &path(name, "to"), to)?;
+            Ok(Axis { param, from, to, steps, scale })
+        }
+        other => Err(GridError::key(
+            name,
+            format!(
+                "must be {{ from, to, steps }} (optionally scale = \"log\") or a list of values, got {}",
+                type_name(other)
+            ),
+        )),
+    }
+}
+
+fn parse_integration(t: &Table) -> Result<Integration> {
+    for key in t.keys() {
+        if !INTEGRATION_KEYS.contains(&key.as_str()) {
+            return Err(unknown_key("integration", key, &INTEGRATION_KEYS));
+        }
+    }
+    let mut plan = Integration::default();
+    let int = |key: &str, min: u64, max: u64| -> Result<Option<u64>> {
+        t.get(key)
+            .map(|v| integer(&path("integration", key), v, min, max))
+            .transpose()
+    };
+    if let Some(v) = int("steps_per_period", 4, 100_000)? {
+        plan.steps_per_period = v as u32;
+    }
+    if let Some(v) = int("transient_periods", 0, 1_000_000_000)? {
+        plan.transient_periods = v;
+    }
+    if let Some(v) = int("measure_periods", 2, 1_000_000_000)? {
+        plan.measure_periods = v;
+    }
+    if let Some(v) = int("seed", 0, i64::MAX as u64)? {
+        plan.seed = v;
+    }
+    if let Some(v) = t.get("perturbation") {
+        let key = "integration.perturbation";
+        let x = number(key, v)?;
+        if x < 0.0 {
+            return Err(GridError::key(
+                key,
+                format!("must be >= 0 (a fraction of the length scale), got {x}"),
+            ));
+        }
+        plan.perturbation = x;
+    }
+    Ok(plan)
+}
+
+fn parse_initial(t: &Table, n: usize) -> Result<InitialState> {
+    for key in t.keys() {
+        if !INITIAL_KEYS.contains(&key.as_str()) {
+            return Err(unknown_key("initial", key, &INITIAL_KEYS));
+        }
+    }
+    let get = |key: &str| -> Result<Vec<f64>> {
+        let name = path("initial", key);
+        match t.get(key) {
+            None => Ok(vec![0.0; n]),
+            Some(v) => {
+                let xs = numbers(&name, v)?;
+                if xs.len() != n {
+                    return Err(GridError::key(
+                        name,
+                        format!(
+                            "must list one value per gyroscope (n = {n}), got {}",
+                            xs.len()
+                        ),
+                    ));
+                }
+                Ok(xs)
+            }
+        }
+    };
+    Ok(InitialState {
+        x: get("x")?,
+        vx: get("vx")?,
+        y: get("y")?,
+        vy: get("vy")?,
+    })
+}

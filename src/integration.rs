@@ -1,0 +1,144 @@
+//! Integrating one ring: the run plan (steps per period, transient, measurement window), the
+//! seeded initial state, and the loop that feeds the observable sums.
+
+use crate::model::{DriveTable, Physical, Real, RingParams, Rk4};
+use crate::observables::{self, Observables, Sums};
+
+/// How long and how finely each ring is integrated, and how it starts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Integration {
+    /// RK4 steps per drive period (the step is 2π / (w_d · steps_per_period)).
+    pub steps_per_period: u32,
+    /// Drive periods integrated and discarded before measuring.
+    pub transient_periods: u64,
+    /// Drive periods over which the observables are measured (two halves for `settle`).
+    pub measure_periods: u64,
+    /// Seed of the initial perturbation.
+    pub seed: u64,
+    /// Size of the seeded random initial displacement, as a fraction of the length scale
+    /// L = |A_d| / (c w0) (see README).
+    pub perturbation: f64,
+}
+
+impl Default for Integration {
+    fn default() -> Self {
+        Integration {
+            steps_per_period: 64,
+            transient_periods: 1000,
+            measure_periods: 100,
+            seed: 1,
+            perturbation: 1e-4,
+        }
+    }
+}
+
+/// Explicit initial state in SI units: displacement (m) and velocity (m/s) of each axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InitialState {
+    pub x: Vec<f64>,
+    pub vx: Vec<f64>,
+    pub y: Vec<f64>,
+    pub vy: Vec<f64>,
+}
+
+/// |X| or |Y| (dimensionless, in units of L) beyond which a ring counts as diverged.
+pub const DIVERGENCE_BOUND: f64 = 1e6;
+
+/// SplitMix64: the finalizer of a 64-bit counter, used as a counter-based generator.
+fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Uniform number in [−1, 1) for (seed, counter), the same on every machine.
+pub fn uniform(seed: u64, counter: u64) -> f64 {
+    let r = splitmix64(splitmix64(seed) ^ counter);
+    (r >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+/// Dimensionless initial state `[X, X', Y, Y']` of a ring: the explicit state when given,
+/// otherwise rest plus a seeded random displacement of every X_j and Y_j (no symmetry left).
+pub fn initial_state(
+    phys: &Physical,
+    plan: &Integration,
+    explicit: Option<&InitialState>,
+) -> Vec<f64> {
+    let n = phys.n;
+    let sc = phys.scales();
+    let mut s = vec![0.0; 4 * n];
+    match explicit {
+        Some(init) => {
+            for j in 0..n {
+                s[j] = init.x[j] / sc.length;
+                s[n + j] = init.vx[j] / (sc.length * sc.w0);
+                s[2 * n + j] = init.y[j] / sc.length;
+                s[3 * n + j] = init.vy[j] / (sc.length * sc.w0);
+            }
+        }
+        None => {
+            for j in 0..n {
+                s[j] = plan.perturbation * uniform(plan.seed, 2 * j as u64);
+                s[2 * n + j] = plan.perturbation * uniform(plan.seed, 2 * j as u64 + 1);
+            }
+        }
+    }
+    s
+}
+
+fn out_of_bounds<T: Real>(s: &[T]) -> bool {
+    let bound = T::from_f64(DIVERGENCE_BOUND);
+    s.iter().any(|v| !v.is_finite() || v.abs() > bound)
+}
+
+/// Integrate one ring in scalar type `T` from `state` (dimensionless) through the transient and
+/// the measurement window; observables accumulate in f64 as the GPU host does.
+pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) -> Observables {
+    let ring: RingParams<T> = phys.ring();
+    let n = phys.n;
+    let p = plan.steps_per_period as u64;
+    let h = T::from_f64(2.0 * std::f64::consts::PI / (ring.drive_frequency * p as f64));
+    let drive = DriveTable::<T>::new(p as usize);
+    let lock_in: Vec<(f64, f64)> = (0..p)
+        .map(|k| {
+            let th = 2.0 * std::f64::consts::PI * k as f64 / p as f64;
+            (th.sin(), th.cos())
+        })
+        .collect();
+
+    let mut s: Vec<T> = state.iter().map(|&v| T::from_f64(v)).collect();
+    let mut rk4 = Rk4::new(4 * n);
+    let mut step: u64 = 0;
+
+    for _ in 0..plan.transient_periods {
+        for _ in 0..p {
+            rk4.step(&ring, &mut s, h, drive.at_step(step));
+            step += 1;
+        }
+        if out_of_bounds(&s) {
+            return observables::diverged(n);
+        }
+    }
+
+    let first_half = plan.measure_periods / 2;
+    let mut halves = [Sums::new(n), Sums::new(n)];
+    let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
+    for period in 0..plan.measure_periods {
+        let sums = &mut halves[usize::from(period >= first_half)];
+        for k in 0..p {
+            for j in 0..n {
+                x[j] = s[j].to_f64();
+                y[j] = s[2 * n + j].to_f64();
+            }
+            let (sin, cos) = lock_in[k as usize];
+            sums.add(&x, &y, sin, cos);
+            rk4.step(&ring, &mut s, h, drive.at_step(step));
+            step += 1;
+        }
+        if out_of_bounds(&s) {
+            return observables::diverged(n);
+        }
+    }
+    observables::finish(&halves[0], &halves[1], &phys.scales())
+}

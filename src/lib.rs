@@ -1,0 +1,13 @@
+//! gyroscan: maps where a ring of coupled vibratory gyroscopes synchronizes.
+//!
+//! Data flow: grid spec (TOML) → parameter points → backend integrates → observables per point
+//! → writers (CSV).
+
+pub mod backend;
+pub mod cli;
+pub mod error;
+pub mod grid;
+pub mod integration;
+pub mod model;
+pub mod observables;
+pub mod output;

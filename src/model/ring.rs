@@ -1,0 +1,41 @@
+//! Right-hand side of the dimensionless ring (see [`RingParams`]).
+//!
+//! The state of a ring of N gyroscopes is one slice of length 4N laid out as
+//! `[X_1..X_N, X'_1..X'_N, Y_1..Y_N, Y'_1..Y'_N]`.
+
+use super::params::{Coupling, RingParams};
+use super::real::Real;
+
+/// Offsets of the four blocks of a ring state of size N.
+#[inline(always)]
+pub fn blocks(n: usize) -> (usize, usize, usize, usize) {
+    (0, n, 2 * n, 3 * n)
+}
+
+/// `ds = f(s)` for a drive value `drive = sin(ν τ)` at the time of `s`.
+// Keep in sync with `ring_rhs` in shaders/ring.wgsl (once the GPU backend lands).
+#[inline]
+pub fn ring_rhs<T: Real>(p: &RingParams<T>, s: &[T], drive: T, ds: &mut [T]) {
+    let n = p.n;
+    let (ix, ivx, iy, ivy) = blocks(n);
+    for j in 0..n {
+        let x = s[ix + j];
+        let vx = s[ivx + j];
+        let y = s[iy + j];
+        let vy = s[ivy + j];
+        let prev = s[ix + (j + n - 1) % n];
+        let stencil = match p.coupling {
+            Coupling::Bidirectional => s[ix + (j + 1) % n] - x - x + prev,
+            Coupling::Unidirectional => prev - x,
+        };
+        let ax =
+            p.force[j] * drive - p.damping[j] * vx - p.stiffness[j] * x - p.cubic[j] * x * x * x
+                + p.coriolis * vy
+                + p.lambda[j] * stencil;
+        let ay = -p.damping[j] * vy - p.stiffness[j] * y - p.cubic[j] * y * y * y - p.coriolis * vx;
+        ds[ix + j] = vx;
+        ds[ivx + j] = ax;
+        ds[iy + j] = vy;
+        ds[ivy + j] = ay;
+    }
+}

@@ -1,0 +1,283 @@
+//! Observables of one ring over the measurement window: running sums while integrating, then
+//! means, lock-in amplitudes and phases, synchronization error and settling in SI units.
+//!
+//! Sums are kept separately for the two halves of the window so that `settle` can compare them;
+//! the whole-window observables come from the sum of both halves.
+
+use crate::model::Scales;
+
+/// Running sums of one half of the measurement window (dimensionless state, f64).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sums {
+    pub n: usize,
+    /// Number of samples.
+    pub count: u64,
+    /// Σ X_j, Σ X_j², Σ X_j sin θ, Σ X_j cos θ, Σ Y_j sin θ, Σ Y_j cos θ (θ = drive phase).
+    pub x: Vec<f64>,
+    pub x2: Vec<f64>,
+    pub x_sin: Vec<f64>,
+    pub x_cos: Vec<f64>,
+    pub y_sin: Vec<f64>,
+    pub y_cos: Vec<f64>,
+    /// Σ (X_j − X_k)² for every pair j < k, in the order of [`pairs`].
+    pub diff2: Vec<f64>,
+}
+
+/// The pairs j < k in the order `Sums::diff2` stores them.
+pub fn pairs(n: usize) -> impl Iterator<Item = (usize, usize)> {
+    (0..n).flat_map(move |j| (j + 1..n).map(move |k| (j, k)))
+}
+
+impl Sums {
+    pub fn new(n: usize) -> Self {
+        let z = vec![0.0; n];
+        Sums {
+            n,
+            count: 0,
+            x: z.clone(),
+            x2: z.clone(),
+            x_sin: z.clone(),
+            x_cos: z.clone(),
+            y_sin: z.clone(),
+            y_cos: z,
+            diff2: vec![0.0; n * (n - 1) / 2],
+        }
+    }
+
+    /// Add one sample: drive axes `x`, sense axes `y`, drive phase sin θ and cos θ.
+    #[inline]
+    pub fn add(&mut self, x: &[f64], y: &[f64], sin: f64, cos: f64) {
+        let n = self.n;
+        self.count += 1;
+        for j in 0..n {
+            self.x[j] += x[j];
+            self.x2[j] += x[j] * x[j];
+            self.x_sin[j] += x[j] * sin;
+            self.x_cos[j] += x[j] * cos;
+            self.y_sin[j] += y[j] * sin;
+            self.y_cos[j] += y[j] * cos;
+        }
+        let mut p = 0;
+        for j in 0..n {
+            for k in j + 1..n {
+                let d = x[j] - x[k];
+                self.diff2[p] += d * d;
+                p += 1;
+            }
+        }
+    }
+
+    /// Element-wise sum of two halves.
+    pub fn merged(&self, other: &Sums) -> Sums {
+        let add = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p + q).collect::<Vec<_>>();
+        Sums {
+            n: self.n,
+            count: self.count + other.count,
+            x: add(&self.x, &other.x),
+            x2: add(&self.x2, &other.x2),
+            x_sin: add(&self.x_sin, &other.x_sin),
+            x_cos: add(&self.x_cos, &other.x_cos),
+            y_sin: add(&self.y_sin, &other.y_sin),
+            y_cos: add(&self.y_cos, &other.y_cos),
+            diff2: add(&self.diff2, &other.diff2),
+        }
+    }
+}
+
+/// Whether a ring stayed bounded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    Ok,
+    /// The state became non-finite or left the bound; the point's observables are NaN.
+    Diverged,
+}
+
+impl Status {
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Ok => "ok",
+            Status::Diverged => "diverged",
+        }
+    }
+}
+
+/// Observables of one parameter point, SI units (metres, radians).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observables {
+    pub mean_x: Vec<f64>,
+    pub amp_x: Vec<f64>,
+    pub phase_x: Vec<f64>,
+    pub amp_y: Vec<f64>,
+    pub phase_y: Vec<f64>,
+    pub sync_error: f64,
+    pub sense_amplitude: f64,
+    pub settle: f64,
+    pub status: Status,
+}
+
+/// Whole-window quantities of one set of sums, in dimensionless units.
+struct Reduced {
+    mean_x: Vec<f64>,
+    rms_x: Vec<f64>,
+    /// Lock-in phasors (a_s, a_c) with x ≈ mean + a_s sin θ + a_c cos θ.
+    zx: Vec<(f64, f64)>,
+    zy: Vec<(f64, f64)>,
+    sync_error: f64,
+}
+
+fn reduce(s: &Sums) -> Reduced {
+    let c = s.count as f64;
+    let phasor = |sin: &[f64], cos: &[f64]| -> Vec<(f64, f64)> {
+        sin.iter()
+            .zip(cos)
+            .map(|(a, b)| (2.0 * a / c, 2.0 * b / c))
+            .collect()
+    };
+    let rms_x: Vec<f64> = s.x2.iter().map(|v| (v / c).sqrt()).collect();
+    let mut sync_error: f64 = 0.0;
+    for ((j, k), d2) in pairs(s.n).zip(&s.diff2) {
+        let d = (d2 / c).sqrt();
+        if d > 0.0 {
+            sync_error = sync_error.max(d / rms_x[j].min(rms_x[k]));
+        }
+    }
+    Reduced {
+        mean_x: s.x.iter().map(|v| v / c).collect(),
+        rms_x,
+        zx: phasor(&s.x_sin, &s.x_cos),
+        zy: phasor(&s.y_sin, &s.y_cos),
+        sync_error,
+    }
+}
+
+fn amp((a, b): (f64, f64)) -> f64 {
+    a.hypot(b)
+}
+
+/// Phase φ of `amp · sin(θ + φ) = a_s sin θ + a_c cos θ`, in (−π, π].
+fn phase((a, b): (f64, f64)) -> f64 {
+    let p = b.atan2(a);
+    if p == -std::f64::consts::PI {
+        std::f64::consts::PI
+    } else {
+        p
+    }
+}
+
+/// Observables from the sums of the two halves of the window.
+pub fn finish(first: &Sums, second: &Sums, scales: &Scales) -> Observables {
+    let whole = reduce(&first.merged(second));
+    let (a, b) = (reduce(first), reduce(second));
+    let l = scales.length;
+    let n = first.n;
+
+    // settle: largest change between halves of a mean or a lock-in phasor (amplitude and phase
+    // together), relative to the largest RMS drive displacement; plus the change of sync_error.
+    let scale = whole.rms_x.iter().cloned().fold(0.0, f64::max);
+    let mut settle: f64 = (a.sync_error - b.sync_error).abs();
+    if scale > 0.0 {
+        for j in 0..n {
+            let dz = |p: (f64, f64), q: (f64, f64)| (p.0 - q.0).hypot(p.1 - q.1);
+            settle = settle
+                .max((a.mean_x[j] - b.mean_x[j]).abs() / scale)
+                .max(dz(a.zx[j], b.zx[j]) / scale)
+                .max(dz(a.zy[j], b.zy[j]) / scale);
+        }
+    }
+
+    let sum_y = whole
+        .zy
+        .iter()
+        .fold((0.0, 0.0), |acc, z| (acc.0 + z.0, acc.1 + z.1));
+    Observables {
+        mean_x: whole.mean_x.iter().map(|v| v * l).collect(),
+        amp_x: whole.zx.iter().map(|&z| amp(z) * l).collect(),
+        phase_x: whole.zx.iter().map(|&z| phase(z)).collect(),
+        amp_y: whole.zy.iter().map(|&z| amp(z) * l).collect(),
+        phase_y: whole.zy.iter().map(|&z| phase(z)).collect(),
+        sync_error: whole.sync_error,
+        sense_amplitude: amp(sum_y) * l / n as f64,
+        settle,
+        status: Status::Ok,
+    }
+}
+
+/// Observables of a point whose state diverged: NaN everywhere but the status.
+pub fn diverged(n: usize) -> Observables {
+    let nan = vec![f64::NAN; n];
+    Observables {
+        mean_x: nan.clone(),
+        amp_x: nan.clone(),
+        phase_x: nan.clone(),
+        amp_y: nan.clone(),
+        phase_y: nan,
+        sync_error: f64::NAN,
+        sense_amplitude: f64::NAN,
+        settle: f64::NAN,
+        status: Status::Diverged,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pure sinusoid sampled over whole periods gives back its mean, amplitude and phase.
+    #[test]
+    fn lock_in_recovers_a_sinusoid() {
+        let p = 64;
+        let (mean, amp_true, phi) = (0.3, 1.7, -2.1);
+        let mut first = Sums::new(2);
+        let mut second = Sums::new(2);
+        for k in 0..(10 * p) {
+            let th = 2.0 * std::f64::consts::PI * (k % p) as f64 / p as f64;
+            let x0 = mean + amp_true * (th + phi).sin();
+            let x = [x0, x0 * 0.5];
+            let y = [(th + 1.0).sin(), 0.0];
+            let s = if k < 5 * p { &mut first } else { &mut second };
+            s.add(&x, &y, th.sin(), th.cos());
+        }
+        let o = finish(
+            &first,
+            &second,
+            &Scales {
+                w0: 1.0,
+                length: 2.0,
+            },
+        );
+        assert!((o.mean_x[0] - 2.0 * mean).abs() < 1e-12);
+        assert!((o.amp_x[0] - 2.0 * amp_true).abs() < 1e-12);
+        assert!((o.phase_x[0] - phi).abs() < 1e-12);
+        assert!((o.phase_y[0] - 1.0).abs() < 1e-12);
+        assert!((o.sense_amplitude - 2.0 * 0.5).abs() < 1e-12);
+        assert!(o.settle < 1e-12);
+        // x_1 − x_0 = −x_0 / 2, so RMS(x_0 − x_1)/min RMS = (RMS/2)/(RMS/2) = 1.
+        assert!((o.sync_error - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn settle_sees_a_change_between_halves() {
+        let mut first = Sums::new(2);
+        let mut second = Sums::new(2);
+        for k in 0..64 {
+            let th = 2.0 * std::f64::consts::PI * k as f64 / 64.0;
+            first.add(&[th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos());
+            second.add(&[1.1 * th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos());
+        }
+        let o = finish(
+            &first,
+            &second,
+            &Scales {
+                w0: 1.0,
+                length: 1.0,
+            },
+        );
+        assert!(o.settle > 0.09 && o.settle < 0.11, "settle = {}", o.settle);
+    }
+
+    #[test]
+    fn phase_is_in_half_open_interval() {
+        assert_eq!(phase((-1.0, 0.0)), std::f64::consts::PI);
+        assert_eq!(phase((-1.0, -0.0)), std::f64::consts::PI);
+    }
+}

@@ -1,0 +1,142 @@
+//! Writers of scan results. Every format renders the same table of cells (see [`Table`]) and
+//! sits behind [`Output`]; [`write_all`] writes all outputs of a scan atomically.
+
+pub mod csv;
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use crate::error::Error;
+use crate::grid::Grid;
+use crate::observables::Observables;
+
+/// A scan's results as text cells: one row per grid point, in grid order.
+pub struct Table {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
+}
+
+/// Column names of a grid's long CSV.
+pub fn columns(grid: &Grid) -> Vec<String> {
+    let n = grid.base.n;
+    let mut h: Vec<String> = grid
+        .axes
+        .iter()
+        .map(|a| a.param.key().to_string())
+        .collect();
+    for name in ["mean_x", "amp_x", "phase_x", "amp_y", "phase_y"] {
+        h.extend((1..=n).map(|j| format!("{name}_{j}")));
+    }
+    h.extend(["sync_error", "sense_amplitude", "settle", "status"].map(String::from));
+    h
+}
+
+/// Shortest text that reads back as the same f64: plain between 1e-4 and 1e15, scientific
+/// otherwise (`8.4e-15`, not `0.0000000000000084`); `NaN` for a diverged point.
+pub fn cell(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 || !v.is_finite() || (1e-4..1e15).contains(&a) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+impl Table {
+    pub fn new(grid: &Grid, results: &[Observables]) -> Table {
+        let rows = results
+            .iter()
+            .enumerate()
+            .map(|(i, o)| {
+                let mut r: Vec<String> = grid.point(i).coords.into_iter().map(cell).collect();
+                for v in [&o.mean_x, &o.amp_x, &o.phase_x, &o.amp_y, &o.phase_y] {
+                    r.extend(v.iter().map(|&x| cell(x)));
+                }
+                r.extend([o.sync_error, o.sense_amplitude, o.settle].map(cell));
+                r.push(o.status.name().to_string());
+                r
+            })
+            .collect();
+        Table {
+            header: columns(grid),
+            rows,
+        }
+    }
+}
+
+/// One output file of a scan.
+pub trait Output {
+    /// Where it goes.
+    fn path(&self) -> &Path;
+    /// Render `table` of `grid` into `w`.
+    fn write(&self, grid: &Grid, table: &Table, w: &mut dyn Write) -> std::io::Result<()>;
+}
+
+/// A temporary file next to `path`, renamed onto it by [`write_all`].
+fn temp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
+}
+
+/// Files opened before a scan starts, so that an unwritable path fails before any work.
+pub struct Pending {
+    files: Vec<(PathBuf, PathBuf, File)>,
+}
+
+impl Pending {
+    pub fn open(outputs: &[Box<dyn Output>]) -> Result<Pending, Error> {
+        let mut files = Vec::new();
+        for o in outputs {
+            let tmp = temp_path(o.path());
+            match File::create(&tmp) {
+                Ok(f) => files.push((o.path().to_path_buf(), tmp, f)),
+                Err(source) => {
+                    drop(Pending { files });
+                    return Err(Error::Usage(format!(
+                        "cannot write output {}: {source}; choose another --out",
+                        o.path().display()
+                    )));
+                }
+            }
+        }
+        Ok(Pending { files })
+    }
+
+    /// Write every output to its temporary file, then rename them all into place.
+    pub fn write_all(
+        mut self,
+        outputs: &[Box<dyn Output>],
+        grid: &Grid,
+        table: &Table,
+    ) -> Result<(), Error> {
+        let io = |path: &Path, source| Error::Io {
+            what: "cannot write",
+            path: path.to_path_buf(),
+            source,
+        };
+        for (o, (_, tmp, file)) in outputs.iter().zip(&self.files) {
+            let mut w = BufWriter::new(file);
+            o.write(grid, table, &mut w)
+                .and_then(|_| w.flush())
+                .map_err(|e| io(tmp, e))?;
+            file.sync_all().map_err(|e| io(tmp, e))?;
+        }
+        for (path, tmp, _) in std::mem::take(&mut self.files) {
+            std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Pending {
+    /// Remove temporary files left behind by a failed scan.
+    fn drop(&mut self) {
+        for (_, tmp, _) in &self.files {
+            let _ = std::fs::remove_file(tmp);
+        }
+    }
+}
