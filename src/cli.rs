@@ -67,15 +67,12 @@ fn read_grid(path: Option<&Path>) -> Result<(String, Grid), Error> {
                 .map_err(|e| Error::Usage(format!("cannot read grid file {}: {e}", p.display())))?;
             (p.display().to_string(), text)
         }
-        None => (
-            "(embedded default: examples/adlambda.toml)".to_string(),
-            DEFAULT_GRID.to_string(),
-        ),
+        None => {
+            ("(embedded default: examples/adlambda.toml)".to_string(), DEFAULT_GRID.to_string())
+        }
     };
-    let grid = Grid::from_toml(&text).map_err(|source| Error::Grid {
-        path: name.clone(),
-        source,
-    })?;
+    let grid =
+        Grid::from_toml(&text).map_err(|source| Error::Grid { path: name.clone(), source })?;
     Ok((name, grid))
 }
 
@@ -96,10 +93,7 @@ fn same_file(a: &Path, b: &Path) -> bool {
 
 fn scan(args: ScanArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(args.grid.as_deref())?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| default_out(args.grid.as_deref()));
+    let out = args.out.clone().unwrap_or_else(|| default_out(args.grid.as_deref()));
     if let Some(g) = &args.grid {
         if same_file(g, &out) {
             return Err(Error::Usage(format!(
@@ -113,10 +107,7 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
         outputs.push(Box::new(HeatmapCsv::new(&out, &grid, z)?));
     }
     let backend = backend::select(args.backend)?;
-    let threads = args
-        .threads
-        .map(|t| t as usize)
-        .unwrap_or_else(rayon::current_num_threads);
+    let threads = args.threads.map(|t| t as usize).unwrap_or_else(rayon::current_num_threads);
     let pending = Pending::open(&outputs)?;
 
     let points = grid.len();
@@ -138,10 +129,8 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
     let table = Table::new(&grid, &results);
     pending.write_all(&outputs, &grid, &table)?;
     if !args.quiet {
-        let diverged = results
-            .iter()
-            .filter(|o| o.status != crate::observables::Status::Ok)
-            .count();
+        let diverged =
+            results.iter().filter(|o| o.status != crate::observables::Status::Ok).count();
         eprintln!(
             "gyroscan: {points} points in {secs:.2} s ({:.3e} ring-steps/s), {diverged} diverged",
             ring_steps / secs.max(1e-9)

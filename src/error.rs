@@ -6,21 +6,14 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum GridError {
     #[error("TOML syntax error at line {line}, column {column}: {message}")]
-    Syntax {
-        line: usize,
-        column: usize,
-        message: String,
-    },
+    Syntax { line: usize, column: usize, message: String },
     #[error("`{key}`: {message}")]
     Key { key: String, message: String },
 }
 
 impl GridError {
     pub fn key(key: impl Into<String>, message: impl Into<String>) -> Self {
-        GridError::Key {
-            key: key.into(),
-            message: message.into(),
-        }
+        GridError::Key { key: key.into(), message: message.into() }
     }
 }
 
@@ -35,11 +28,7 @@ pub enum Error {
     Usage(String),
     /// Reading or writing a file failed: exit code 1.
     #[error("{what} {path}: {source}")]
-    Io {
-        what: &'static str,
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { what: &'static str, path: PathBuf, source: std::io::Error },
     /// The requested backend cannot run here: exit code 1.
     #[error("{0}")]
     Backend(String),

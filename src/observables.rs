@@ -128,10 +128,7 @@ struct Reduced {
 fn reduce(s: &Sums) -> Reduced {
     let c = s.count as f64;
     let phasor = |sin: &[f64], cos: &[f64]| -> Vec<(f64, f64)> {
-        sin.iter()
-            .zip(cos)
-            .map(|(a, b)| (2.0 * a / c, 2.0 * b / c))
-            .collect()
+        sin.iter().zip(cos).map(|(a, b)| (2.0 * a / c, 2.0 * b / c)).collect()
     };
     let rms_x: Vec<f64> = s.x2.iter().map(|v| (v / c).sqrt()).collect();
     let mut sync_error: f64 = 0.0;
@@ -185,10 +182,7 @@ pub fn finish(first: &Sums, second: &Sums, scales: &Scales) -> Observables {
         }
     }
 
-    let sum_y = whole
-        .zy
-        .iter()
-        .fold((0.0, 0.0), |acc, z| (acc.0 + z.0, acc.1 + z.1));
+    let sum_y = whole.zy.iter().fold((0.0, 0.0), |acc, z| (acc.0 + z.0, acc.1 + z.1));
     Observables {
         mean_x: whole.mean_x.iter().map(|v| v * l).collect(),
         amp_x: whole.zx.iter().map(|&z| amp(z) * l).collect(),
@@ -237,14 +231,7 @@ mod tests {
             let s = if k < 5 * p { &mut first } else { &mut second };
             s.add(&x, &y, th.sin(), th.cos());
         }
-        let o = finish(
-            &first,
-            &second,
-            &Scales {
-                w0: 1.0,
-                length: 2.0,
-            },
-        );
+        let o = finish(&first, &second, &Scales { w0: 1.0, length: 2.0 });
         assert!((o.mean_x[0] - 2.0 * mean).abs() < 1e-12);
         assert!((o.amp_x[0] - 2.0 * amp_true).abs() < 1e-12);
         assert!((o.phase_x[0] - phi).abs() < 1e-12);
@@ -264,15 +251,10 @@ mod tests {
             first.add(&[th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos());
             second.add(&[1.1 * th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos());
         }
-        let o = finish(
-            &first,
-            &second,
-            &Scales {
-                w0: 1.0,
-                length: 1.0,
-            },
-        );
-        assert!(o.settle > 0.09 && o.settle < 0.11, "settle = {}", o.settle);
+        let o = finish(&first, &second, &Scales { w0: 1.0, length: 1.0 });
+        // The phasor of x_1 grows by 0.1; the scale is the RMS of x_1 over the whole window.
+        let rms = (0.5 * (0.5 + 0.5 * 1.21f64)).sqrt();
+        assert!((o.settle - 0.1 / rms).abs() < 1e-12, "settle = {}", o.settle);
     }
 
     #[test]

@@ -166,10 +166,8 @@ mod tests {
         assert!(err("[model]\nomega_z = 1").contains("did you mean `Omega_z`?"));
         assert!(err("[model]\nmass = -1e-9").contains("`model.mass`: must be a finite number > 0"));
         assert!(err("[model]\nn = 3\nmasses = [1e-9, 1e-9]").contains("`model.masses`"));
-        assert!(
-            err("[axes]\nA_d = { from = 0, to = 1, steps = 2, scale = \"log\" }")
-                .contains("`axes.A_d.from`")
-        );
+        assert!(err("[axes]\nA_d = { from = 0, to = 1, steps = 2, scale = \"log\" }")
+            .contains("`axes.A_d.from`"));
         assert!(err("[model]\nn = 1").contains("`model.n`"));
         assert!(err("[model]\nlambda = 1\n[axes]\nlambda = [1]").contains("is also set in [model]"));
         assert!(err("[model]\nn = \"3\"").contains("must be an integer"));

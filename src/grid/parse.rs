@@ -27,13 +27,8 @@ const MODEL_KEYS: [&str; 11] = [
     "lambda",
     "Omega_z",
 ];
-const INTEGRATION_KEYS: [&str; 5] = [
-    "steps_per_period",
-    "transient_periods",
-    "measure_periods",
-    "seed",
-    "perturbation",
-];
+const INTEGRATION_KEYS: [&str; 5] =
+    ["steps_per_period", "transient_periods", "measure_periods", "seed", "perturbation"];
 const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
 const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
 
@@ -41,9 +36,7 @@ type Result<T> = std::result::Result<T, GridError>;
 
 /// Parse and validate a grid file.
 pub fn parse(text: &str) -> Result<Grid> {
-    let root: Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| syntax_error(text, &e))?;
+    let root: Table = text.parse().map_err(|e: toml::de::Error| syntax_error(text, &e))?;
     for key in root.keys() {
         if !SECTIONS.contains(&key.as_str()) {
             return Err(unknown_key("", key, &SECTIONS));
@@ -79,12 +72,7 @@ pub fn parse(text: &str) -> Result<Grid> {
             Some(parse_initial(section("initial")?, base.n)?)
         }
     };
-    Ok(Grid {
-        base,
-        axes,
-        integration,
-        initial,
-    })
+    Ok(Grid { base, axes, integration, initial })
 }
 
 fn syntax_error(text: &str, e: &toml::de::Error) -> GridError {
@@ -92,11 +80,7 @@ fn syntax_error(text: &str, e: &toml::de::Error) -> GridError {
     let before = &text[..offset];
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    GridError::Syntax {
-        line,
-        column,
-        message: e.message().trim().replace('\n', " "),
-    }
+    GridError::Syntax { line, column, message: e.message().trim().replace('\n', " ") }
 }
 
 fn type_name(v: &Value) -> &'static str {
@@ -157,19 +141,13 @@ fn number(key: &str, v: &Value) -> Result<f64> {
         Value::Float(f) => *f,
         Value::Integer(i) => *i as f64,
         other => {
-            return Err(GridError::key(
-                key,
-                format!("must be a number, got {}", type_name(other)),
-            ))
+            return Err(GridError::key(key, format!("must be a number, got {}", type_name(other))))
         }
     };
     if x.is_finite() {
         Ok(x)
     } else {
-        Err(GridError::key(
-            key,
-            format!("must be a finite number, got {x}"),
-        ))
+        Err(GridError::key(key, format!("must be a finite number, got {x}")))
     }
 }
 
@@ -179,10 +157,7 @@ fn integer(key: &str, v: &Value, min: u64, max: u64) -> Result<u64> {
         other => {
             return Err(GridError::key(
                 key,
-                format!(
-                    "must be an integer from {min} to {max}, got {}",
-                    type_name(other)
-                ),
+                format!("must be an integer from {min} to {max}, got {}", type_name(other)),
             ))
         }
     };
@@ -197,11 +172,9 @@ fn integer(key: &str, v: &Value, min: u64, max: u64) -> Result<u64> {
 
 fn numbers(key: &str, v: &Value) -> Result<Vec<f64>> {
     match v {
-        Value::Array(items) => items
-            .iter()
-            .enumerate()
-            .map(|(i, item)| number(&format!("{key}[{i}]"), item))
-            .collect(),
+        Value::Array(items) => {
+            items.iter().enumerate().map(|(i, item)| number(&format!("{key}[{i}]"), item)).collect()
+        }
         other => Err(GridError::key(
             key,
             format!("must be an array of numbers, got {}", type_name(other)),
@@ -255,11 +228,7 @@ fn parse_model(t: &Table) -> Result<Physical> {
         if masses.len() != p.n {
             return Err(GridError::key(
                 "model.masses",
-                format!(
-                    "must list one mass per gyroscope (n = {}), got {}",
-                    p.n,
-                    masses.len()
-                ),
+                format!("must list one mass per gyroscope (n = {}), got {}", p.n, masses.len()),
             ));
         }
         for (i, &m) in masses.iter().enumerate() {
@@ -295,10 +264,7 @@ fn parse_axes(t: &Table, model: &Table, base: &Physical) -> Result<Vec<Axis>> {
             ));
         }
         if param == Param::Mass && base.masses.is_some() {
-            return Err(GridError::key(
-                &name,
-                "cannot be swept while [model] sets `masses`",
-            ));
+            return Err(GridError::key(&name, "cannot be swept while [model] sets `masses`"));
         }
         axes.push(parse_axis(param, &name, v)?);
     }
@@ -379,9 +345,7 @@ fn parse_integration(t: &Table) -> Result<Integration> {
     }
     let mut plan = Integration::default();
     let int = |key: &str, min: u64, max: u64| -> Result<Option<u64>> {
-        t.get(key)
-            .map(|v| integer(&path("integration", key), v, min, max))
-            .transpose()
+        t.get(key).map(|v| integer(&path("integration", key), v, min, max)).transpose()
     };
     if let Some(v) = int("steps_per_period", 4, 100_000)? {
         plan.steps_per_period = v as u32;
@@ -424,20 +388,12 @@ fn parse_initial(t: &Table, n: usize) -> Result<InitialState> {
                 if xs.len() != n {
                     return Err(GridError::key(
                         name,
-                        format!(
-                            "must list one value per gyroscope (n = {n}), got {}",
-                            xs.len()
-                        ),
+                        format!("must list one value per gyroscope (n = {n}), got {}", xs.len()),
                     ));
                 }
                 Ok(xs)
             }
         }
     };
-    Ok(InitialState {
-        x: get("x")?,
-        vx: get("vx")?,
-        y: get("y")?,
-        vy: get("vy")?,
-    })
+    Ok(InitialState { x: get("x")?, vx: get("vx")?, y: get("y")?, vy: get("vy")? })
 }

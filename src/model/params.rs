@@ -105,9 +105,7 @@ impl Physical {
     pub fn ring<T: Real>(&self) -> RingParams<T> {
         let Scales { w0, length } = self.scales();
         let per = |f: &dyn Fn(f64) -> f64| -> Vec<T> {
-            (0..self.n)
-                .map(|j| T::from_f64(f(self.mass_of(j))))
-                .collect()
+            (0..self.n).map(|j| T::from_f64(f(self.mass_of(j)))).collect()
         };
         RingParams {
             n: self.n,

@@ -19,10 +19,7 @@ impl<T: Real> DriveTable<T> {
         let sin_half = (0..2 * p)
             .map(|i| T::from_f64((std::f64::consts::PI * i as f64 / p as f64).sin()))
             .collect();
-        DriveTable {
-            steps_per_period: p,
-            sin_half,
-        }
+        DriveTable { steps_per_period: p, sin_half }
     }
 
     /// Drive at the start, middle and end of step `k` (k counted from the start of the run).
@@ -30,11 +27,7 @@ impl<T: Real> DriveTable<T> {
     pub fn at_step(&self, k: u64) -> [T; 3] {
         let p = self.steps_per_period;
         let i = (k % p as u64) as usize;
-        [
-            self.sin_half[2 * i],
-            self.sin_half[2 * i + 1],
-            self.sin_half[(2 * i + 2) % (2 * p)],
-        ]
+        [self.sin_half[2 * i], self.sin_half[2 * i + 1], self.sin_half[(2 * i + 2) % (2 * p)]]
     }
 }
 
@@ -50,13 +43,7 @@ pub struct Rk4<T> {
 impl<T: Real> Rk4<T> {
     pub fn new(len: usize) -> Self {
         let z = vec![T::ZERO; len];
-        Rk4 {
-            k1: z.clone(),
-            k2: z.clone(),
-            k3: z.clone(),
-            k4: z.clone(),
-            tmp: z,
-        }
+        Rk4 { k1: z.clone(), k2: z.clone(), k3: z.clone(), k4: z.clone(), tmp: z }
     }
 
     /// Advance `s` by one step `h`; `drive` = the drive at the start, middle and end of the step.

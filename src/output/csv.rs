@@ -42,9 +42,7 @@ impl HeatmapCsv {
     /// the grid has exactly two axes with more than one value and that the column exists.
     pub fn new(long_path: &Path, grid: &Grid, column: &str) -> Result<HeatmapCsv, Error> {
         let header = super::columns(grid);
-        let swept: Vec<usize> = (0..grid.axes.len())
-            .filter(|&k| grid.axes[k].steps > 1)
-            .collect();
+        let swept: Vec<usize> = (0..grid.axes.len()).filter(|&k| grid.axes[k].steps > 1).collect();
         if swept.len() != 2 {
             return Err(Error::Usage(format!(
                 "--heatmap {column}: needs a grid with exactly 2 axes of more than one value, this one has {}",
@@ -53,25 +51,16 @@ impl HeatmapCsv {
         }
         let is_axis = grid.axes.iter().any(|a| a.param.key() == column);
         if is_axis || !header.iter().any(|h| h == column) {
-            let choices: Vec<&str> = header[grid.axes.len()..]
-                .iter()
-                .map(String::as_str)
-                .collect();
+            let choices: Vec<&str> = header[grid.axes.len()..].iter().map(String::as_str).collect();
             return Err(Error::Usage(format!(
                 "--heatmap {column}: not an observable column; choose one of {}",
                 choices.join(", ")
             )));
         }
-        let stem = long_path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let stem =
+            long_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let path = long_path.with_file_name(format!("{stem}.{column}.csv"));
-        Ok(HeatmapCsv {
-            path,
-            column: column.to_string(),
-            axes: (swept[0], swept[1]),
-        })
+        Ok(HeatmapCsv { path, column: column.to_string(), axes: (swept[0], swept[1]) })
     }
 }
 
@@ -82,11 +71,7 @@ impl Output for HeatmapCsv {
 
     fn write(&self, grid: &Grid, table: &Table, w: &mut dyn Write) -> std::io::Result<()> {
         let (ra, ca) = (&grid.axes[self.axes.0], &grid.axes[self.axes.1]);
-        let col = table
-            .header
-            .iter()
-            .position(|h| *h == self.column)
-            .expect("checked in new");
+        let col = table.header.iter().position(|h| *h == self.column).expect("checked in new");
         let mut csv = ::csv::Writer::from_writer(w);
         let mut first = vec![format!("{}\\{}", ra.param.key(), ca.param.key())];
         first.extend(ca.values().into_iter().map(super::cell));
@@ -123,13 +108,7 @@ mod tests {
             r.sync_error = i as f64;
         }
         let table = Table::new(&grid, &results);
-        let long = render(
-            &LongCsv {
-                path: "x.csv".into(),
-            },
-            &grid,
-            &table,
-        );
+        let long = render(&LongCsv { path: "x.csv".into() }, &grid, &table);
         let lines: Vec<&str> = long.lines().collect();
         assert_eq!(lines.len(), 7);
         assert!(lines[0].starts_with("A_d,Omega_z,lambda,mean_x_1,mean_x_2,amp_x_1"));
@@ -139,10 +118,7 @@ mod tests {
 
         let h = HeatmapCsv::new(Path::new("out/x.csv"), &grid, "sync_error").unwrap();
         assert_eq!(h.path, Path::new("out/x.sync_error.csv"));
-        assert_eq!(
-            render(&h, &grid, &table),
-            "A_d\\lambda,0.1,0.2,0.3\n1,0,1,2\n2,3,4,5\n"
-        );
+        assert_eq!(render(&h, &grid, &table), "A_d\\lambda,0.1,0.2,0.3\n1,0,1,2\n2,3,4,5\n");
         assert!(HeatmapCsv::new(Path::new("x.csv"), &grid, "lambda").is_err());
         assert!(HeatmapCsv::new(Path::new("x.csv"), &grid, "sync").is_err());
     }

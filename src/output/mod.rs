@@ -20,11 +20,7 @@ pub struct Table {
 /// Column names of a grid's long CSV.
 pub fn columns(grid: &Grid) -> Vec<String> {
     let n = grid.base.n;
-    let mut h: Vec<String> = grid
-        .axes
-        .iter()
-        .map(|a| a.param.key().to_string())
-        .collect();
+    let mut h: Vec<String> = grid.axes.iter().map(|a| a.param.key().to_string()).collect();
     for name in ["mean_x", "amp_x", "phase_x", "amp_y", "phase_y"] {
         h.extend((1..=n).map(|j| format!("{name}_{j}")));
     }
@@ -58,10 +54,7 @@ impl Table {
                 r
             })
             .collect();
-        Table {
-            header: columns(grid),
-            rows,
-        }
+        Table { header: columns(grid), rows }
     }
 }
 
@@ -75,10 +68,7 @@ pub trait Output {
 
 /// A temporary file next to `path`, renamed onto it by [`write_all`].
 fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
 }
 
@@ -120,9 +110,7 @@ impl Pending {
         };
         for (o, (_, tmp, file)) in outputs.iter().zip(&self.files) {
             let mut w = BufWriter::new(file);
-            o.write(grid, table, &mut w)
-                .and_then(|_| w.flush())
-                .map_err(|e| io(tmp, e))?;
+            o.write(grid, table, &mut w).and_then(|_| w.flush()).map_err(|e| io(tmp, e))?;
             file.sync_all().map_err(|e| io(tmp, e))?;
         }
         for (path, tmp, _) in std::mem::take(&mut self.files) {
