@@ -1,0 +1,169 @@
+//! The real `gyroscan` binary on small grids: outputs, determinism, and bad input.
+
+use std::fs;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn gyroscan(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gyroscan")).current_dir(dir).args(args).output().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// 2 × 3 points around the critical coupling, short integration.
+const SMALL: &str = r#"
+[model]
+n = 3
+[axes]
+A_d = [5.0e-4, 1.0e-3]
+lambda = { from = -0.90, to = -0.86, steps = 3 }
+[integration]
+transient_periods = 400
+measure_periods = 20
+seed = 7
+"#;
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> =
+        fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn same_grid_and_seed_give_the_same_bytes_whatever_the_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(dir.path().join("small.toml"), SMALL).unwrap();
+    let mut outs = Vec::new();
+    for threads in ["1", "2", "3"] {
+        let out = format!("t{threads}.csv");
+        let o = gyroscan(
+            dir.path(),
+            &["scan", "--grid", "small.toml", "--out", &out, "--threads", threads, "--quiet"],
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(o.stderr.is_empty(), "--quiet printed {}", stderr(&o));
+        outs.push(fs::read(dir.path().join(out)).unwrap());
+    }
+    assert_eq!(outs[0], outs[1]);
+    assert_eq!(outs[0], outs[2]);
+    let text = String::from_utf8(outs[0].clone()).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 7);
+    assert!(lines[0].starts_with("A_d,lambda,mean_x_1,mean_x_2,mean_x_3,amp_x_1"));
+    assert!(lines.iter().skip(1).all(|l| l.ends_with(",ok")));
+}
+
+#[test]
+fn scan_writes_a_heatmap_beside_the_csv_and_names_the_backend() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(dir.path().join("small.toml"), SMALL).unwrap();
+    let o = gyroscan(dir.path(), &["scan", "--grid", "small.toml", "--heatmap", "sync_error"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("on cpu (f64 reference integrator"), "{}", stderr(&o));
+    assert_eq!(files_in(dir.path()), ["small.csv", "small.sync_error.csv", "small.toml"]);
+    let heat = fs::read_to_string(dir.path().join("small.sync_error.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = heat.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows[0], ["A_d\\lambda", "-0.9", "-0.88", "-0.86"]);
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[1][0], "0.0005");
+    // λ = −0.90 is below the critical coupling (buckled), λ = −0.86 above it (synchronized).
+    for row in &rows[1..] {
+        assert!(row[1].parse::<f64>().unwrap() > 0.1, "{row:?}");
+        assert!(row[3].parse::<f64>().unwrap() < 1e-3, "{row:?}");
+    }
+}
+
+/// The newcomer's first command: the embedded default grid, a real 2048-point map.
+#[test]
+fn scan_without_grid_maps_the_default_example() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = gyroscan(dir.path(), &["scan"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = fs::read_to_string(dir.path().join("adlambda.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(&header[..3], ["A_d", "lambda", "Omega_z"]);
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (lam, sync) = (col("lambda"), col("sync_error"));
+    let rows: Vec<Vec<String>> =
+        lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    assert_eq!(rows.len(), 32 * 64);
+    for r in &rows {
+        let (l, s): (f64, f64) = (r[lam].parse().unwrap(), r[sync].parse().unwrap());
+        // κ + 3λ < 0 well below −0.8835 for every A_d of the map; the boundary moves down
+        // with A_d (stiffening) but stays above −0.886 up to A_d = 2e-3.
+        if l < -0.8862 {
+            assert!(s > 0.1, "λ = {l}: sync_error {s}");
+        }
+        if l > -0.8828 {
+            assert!(s < 1e-3, "λ = {l}: sync_error {s}");
+        }
+    }
+}
+
+#[test]
+fn gpu_backend_is_a_clear_runtime_error_for_now() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(dir.path().join("small.toml"), SMALL).unwrap();
+    let o = gyroscan(dir.path(), &["scan", "--grid", "small.toml", "--backend", "gpu"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--backend gpu"), "{}", stderr(&o));
+    assert_eq!(files_in(dir.path()), ["small.toml"]);
+}
+
+/// Each bad grid file: exit code 2, one line naming the key, nothing written.
+#[test]
+fn bad_grid_files_exit_2_naming_the_key_and_write_nothing() {
+    let cases: &[(&str, &str)] = &[
+        ("[model\nn = 3\n", "TOML syntax error at line 1"),
+        ("[model]\nlamda = -0.8\n", "`model.lamda`: unknown key (did you mean `lambda`?)"),
+        ("[integraton]\nseed = 1\n", "`integraton`: unknown section (did you mean `integration`?)"),
+        ("[axes]\nlambda = { from = -1, to = 0, steps = 0 }\n", "`axes.lambda.steps`"),
+        ("[model]\nmass = -1e-9\n", "`model.mass`: must be a finite number > 0"),
+        ("[model]\nn = 3\nmasses = [1e-9, 1e-9]\n", "`model.masses`: must list one mass per gyroscope"),
+        ("[axes]\nA_d = { from = 0.0, to = 1e-3, steps = 4, scale = \"log\" }\n", "`axes.A_d.from`: a log axis"),
+        ("[model]\nn = 1\n", "`model.n`: must be an integer from 2"),
+        ("[model]\nlambda = -0.8\n[axes]\nlambda = [-0.9, -0.8]\n", "`axes.lambda`: is also set in [model]"),
+        ("[model]\nn = 3.0\n", "`model.n`: must be an integer"),
+        ("[axes]\nOmega_z = \"fast\"\n", "`axes.Omega_z`: must be"),
+        ("[integration]\nsteps_per_period = 0\n", "`integration.steps_per_period`"),
+        ("[model]\ncoupling = \"sideways\"\n", "`model.coupling`"),
+        ("[axes]\nlambda = { from = -1, to = 0 }\n", "`axes.lambda.steps`: is missing"),
+        ("[model]\ndamping = -1.0\n", "`model.damping`"),
+    ];
+    for (text, key) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        fs::write(dir.path().join("bad.toml"), text).unwrap();
+        let o = gyroscan(dir.path(), &["scan", "--grid", "bad.toml", "--out", "bad.csv"]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{text:?}: {err}");
+        assert!(err.contains(key), "{text:?}: expected {key:?} in {err:?}");
+        assert!(err.starts_with("gyroscan: error: grid file bad.toml: "), "{err:?}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err:?}");
+        assert_eq!(files_in(dir.path()), ["bad.toml"], "{text:?}");
+    }
+}
+
+#[test]
+fn bad_command_lines_exit_2_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(dir.path().join("small.toml"), SMALL).unwrap();
+    let cases: &[(&[&str], &str)] = &[
+        (&["scan", "--grid", "small.toml", "--heatmap", "nonsense"], "--heatmap nonsense"),
+        (&["scan", "--grid", "small.toml", "--heatmap", "lambda"], "not an observable column"),
+        (&["scan", "--grid", "small.toml", "--out", "small.toml"], "is the grid file itself"),
+        (&["scan", "--grid", "small.toml", "--out", "no/such/dir/x.csv"], "cannot write output"),
+        (&["scan", "--grid", "missing.toml"], "cannot read grid file missing.toml"),
+        (&["scan", "--grid", "small.toml", "--threads", "0"], "--threads"),
+    ];
+    for (args, msg) in cases {
+        let o = gyroscan(dir.path(), args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(msg), "{args:?}: {}", stderr(&o));
+        assert_eq!(files_in(dir.path()), ["small.toml"], "{args:?}");
+    }
+    assert_eq!(fs::read_to_string(dir.path().join("small.toml")).unwrap(), SMALL);
+}
