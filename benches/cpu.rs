@@ -1,1 +1,39 @@
-fn main() {}
+//! CPU reference backend throughput in ring-steps per second (one ring advanced one RK4 step,
+//! with its observables accumulated) for N = 3 and N = 8, on all cores.
+//!
+//! `cargo bench --bench cpu`; criterion prints the rate as `thrpt: … Melem/s`, one element
+//! being one ring-step.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use gyroscan::backend::cpu::CpuBackend;
+use gyroscan::grid::Grid;
+
+/// 64 points around the critical coupling, 50 + 50 periods of 64 steps each.
+fn workload(n: usize) -> Grid {
+    Grid::from_toml(&format!(
+        "[model]\nn = {n}\n[axes]\nlambda = {{ from = -0.90, to = -0.86, steps = 64 }}\n\
+         [integration]\ntransient_periods = 50\nmeasure_periods = 50\n"
+    ))
+    .unwrap()
+}
+
+fn bench(c: &mut Criterion) {
+    let threads = rayon::current_num_threads();
+    let mut group = c.benchmark_group("cpu_ring_steps");
+    group.sample_size(10);
+    for n in [3, 8] {
+        let grid = workload(n);
+        let plan = &grid.integration;
+        let ring_steps = grid.len() as u64
+            * (plan.transient_periods + plan.measure_periods)
+            * plan.steps_per_period as u64;
+        group.throughput(Throughput::Elements(ring_steps));
+        group.bench_function(format!("N={n} threads={threads}"), |b| {
+            b.iter(|| CpuBackend.run(&grid, 0..grid.len(), threads).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
