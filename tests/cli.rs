@@ -88,8 +88,7 @@ fn scan_without_grid_maps_the_default_example() {
     assert_eq!(&header[..3], ["A_d", "lambda", "Omega_z"]);
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let (lam, sync) = (col("lambda"), col("sync_error"));
-    let rows: Vec<Vec<String>> =
-        lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
     assert_eq!(rows.len(), 32 * 64);
     for r in &rows {
         let (l, s): (f64, f64) = (r[lam].parse().unwrap(), r[sync].parse().unwrap());
@@ -123,10 +122,19 @@ fn bad_grid_files_exit_2_naming_the_key_and_write_nothing() {
         ("[integraton]\nseed = 1\n", "`integraton`: unknown section (did you mean `integration`?)"),
         ("[axes]\nlambda = { from = -1, to = 0, steps = 0 }\n", "`axes.lambda.steps`"),
         ("[model]\nmass = -1e-9\n", "`model.mass`: must be a finite number > 0"),
-        ("[model]\nn = 3\nmasses = [1e-9, 1e-9]\n", "`model.masses`: must list one mass per gyroscope"),
-        ("[axes]\nA_d = { from = 0.0, to = 1e-3, steps = 4, scale = \"log\" }\n", "`axes.A_d.from`: a log axis"),
+        (
+            "[model]\nn = 3\nmasses = [1e-9, 1e-9]\n",
+            "`model.masses`: must list one mass per gyroscope",
+        ),
+        (
+            "[axes]\nA_d = { from = 0.0, to = 1e-3, steps = 4, scale = \"log\" }\n",
+            "`axes.A_d.from`: a log axis",
+        ),
         ("[model]\nn = 1\n", "`model.n`: must be an integer from 2"),
-        ("[model]\nlambda = -0.8\n[axes]\nlambda = [-0.9, -0.8]\n", "`axes.lambda`: is also set in [model]"),
+        (
+            "[model]\nlambda = -0.8\n[axes]\nlambda = [-0.9, -0.8]\n",
+            "`axes.lambda`: is also set in [model]",
+        ),
         ("[model]\nn = 3.0\n", "`model.n`: must be an integer"),
         ("[axes]\nOmega_z = \"fast\"\n", "`axes.Omega_z`: must be"),
         ("[integration]\nsteps_per_period = 0\n", "`integration.steps_per_period`"),

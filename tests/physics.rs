@@ -227,3 +227,16 @@ fn unidirectional_ring_flutters_above_the_damping_threshold() {
         assert!(sync(factor, 2000) > 3.0 * sync(factor, 1000), "{factor} λ_f should flutter");
     }
 }
+
+/// Why the seeded perturbation exists: from an exactly symmetric start (explicit `[initial]`,
+/// all gyroscopes at rest) the ring stays synchronized to the last bit even below λ_c, where the
+/// default perturbed start buckles.
+#[test]
+fn symmetric_start_stays_synchronized_where_that_state_is_unstable() {
+    use gyroscan::backend::cpu::run_point;
+    use gyroscan::grid::Grid;
+    let symmetric = Grid::from_toml("[model]\nlambda = -0.884\n[initial]\nx = [0.0, 0.0, 0.0]\n");
+    let perturbed = Grid::from_toml("[model]\nlambda = -0.884\n");
+    assert_eq!(run_point(&symmetric.unwrap(), 0).sync_error, 0.0);
+    assert!(run_point(&perturbed.unwrap(), 0).sync_error > 0.1);
+}
