@@ -1,15 +1,18 @@
-//! Command line: `gyroscan scan`.
+//! Command line: `gyroscan scan`, `gyroscan validate`, `gyroscan bench`.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
 
-use crate::backend::{self, BackendChoice};
+use crate::backend::{self, Backend, BackendChoice};
 use crate::error::Error;
 use crate::grid::{Grid, DEFAULT_GRID};
+use crate::observables::Status;
 use crate::output::csv::{HeatmapCsv, LongCsv};
+use crate::output::manifest::Manifest;
 use crate::output::{Output, Pending, Table};
+use crate::validate::Report;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -29,6 +32,29 @@ pub struct Cli {
 pub enum Command {
     /// Integrate one ring per grid point and write one CSV row per point.
     Scan(ScanArgs),
+    /// Run grid points on the GPU (f32) and on the CPU reference (f64) and compare.
+    Validate(ValidateArgs),
+    /// Ring-steps per second of each available backend for N = 3 and N = 8.
+    Bench(BenchArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct DeviceArgs {
+    /// Where to integrate.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    /// Pick the GPU adapter whose name contains NAME (case-insensitive).
+    #[arg(long, value_name = "NAME")]
+    pub adapter: Option<String>,
+    /// CPU threads [default: all cores].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=4096))]
+    pub threads: Option<u32>,
+}
+
+impl DeviceArgs {
+    fn threads(&self) -> usize {
+        self.threads.map(|t| t as usize).unwrap_or_else(rayon::current_num_threads)
+    }
 }
 
 #[derive(Args, Debug)]
@@ -36,15 +62,12 @@ pub struct ScanArgs {
     /// Grid file (TOML); without it, the embedded default grid (examples/adlambda.toml).
     #[arg(long, value_name = "FILE")]
     pub grid: Option<PathBuf>,
-    /// Output CSV [default: the grid file's name with .csv, in the current directory].
+    /// Output CSV [default: the grid file's name with .csv, in the current directory]; a JSON
+    /// manifest goes beside it (same name, .json).
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
-    /// Where to integrate.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
-    /// CPU threads [default: all cores].
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=4096))]
-    pub threads: Option<u32>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// Also write the matrix CSV of observable Z over a 2-axis grid (repeatable).
     #[arg(long, value_name = "Z")]
     pub heatmap: Vec<String>,
@@ -53,10 +76,47 @@ pub struct ScanArgs {
     pub quiet: bool,
 }
 
+#[derive(Args, Debug)]
+pub struct ValidateArgs {
+    /// Grid file (TOML); without it, the embedded default grid.
+    #[arg(long, value_name = "FILE")]
+    pub grid: Option<PathBuf>,
+    /// Number of points to compare, evenly spread over the grid [default: all, at most 4096].
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    pub sample: Option<u64>,
+    /// Pick the GPU adapter whose name contains NAME.
+    #[arg(long, value_name = "NAME")]
+    pub adapter: Option<String>,
+    /// CPU threads for the reference [default: all cores].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=4096))]
+    pub threads: Option<u32>,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Rings per batch of the fixed workload.
+    #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u64).range(64..=16_777_216))]
+    pub rings: u64,
+    /// Drive periods per ring (half transient, half measured).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(2..=100_000))]
+    pub periods: u64,
+    /// Pick the GPU adapter whose name contains NAME.
+    #[arg(long, value_name = "NAME")]
+    pub adapter: Option<String>,
+    /// CPU threads [default: all cores].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=4096))]
+    pub threads: Option<u32>,
+    /// Skip the CPU backend.
+    #[arg(long)]
+    pub no_cpu: bool,
+}
+
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
         Command::Scan(args) => scan(args),
+        Command::Validate(args) => validate(args),
+        Command::Bench(args) => bench(args),
     }
 }
 
@@ -91,13 +151,48 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
+fn ring_steps(grid: &Grid, points: usize) -> f64 {
+    let plan = &grid.integration;
+    points as f64
+        * (plan.transient_periods + plan.measure_periods) as f64
+        * plan.steps_per_period as f64
+}
+
+fn open_backend(device: &DeviceArgs, quiet: bool) -> Result<Backend, Error> {
+    let sel = backend::select(device.backend, device.adapter.as_deref(), device.threads())?;
+    if let (Some(why), false) = (&sel.fallback, quiet) {
+        eprintln!("gyroscan: {why}; computing on the CPU");
+    }
+    Ok(sel.backend)
+}
+
+fn device_json(backend: &Backend) -> serde_json::Value {
+    match backend {
+        Backend::Cpu { threads } => {
+            serde_json::json!({ "kind": "cpu", "precision": "f64", "threads": threads })
+        }
+        Backend::Gpu(g) => {
+            let info = g.adapter_info();
+            serde_json::json!({
+                "kind": "gpu",
+                "precision": "f32",
+                "adapter": info.name,
+                "api": format!("{:?}", info.backend),
+                "device_type": format!("{:?}", info.device_type),
+                "driver": format!("{} {}", info.driver, info.driver_info),
+            })
+        }
+    }
+}
+
 fn scan(args: ScanArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(args.grid.as_deref())?;
     let out = args.out.clone().unwrap_or_else(|| default_out(args.grid.as_deref()));
+    let manifest_path = Manifest::path_for(&out);
     if let Some(g) = &args.grid {
-        if same_file(g, &out) {
+        if same_file(g, &out) || same_file(g, &manifest_path) {
             return Err(Error::Usage(format!(
-                "--out {} is the grid file itself; choose another output path",
+                "--out {} would overwrite the grid file; choose another output path",
                 out.display()
             )));
         }
@@ -106,37 +201,144 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
     for z in &args.heatmap {
         outputs.push(Box::new(HeatmapCsv::new(&out, &grid, z)?));
     }
-    let backend = backend::select(args.backend)?;
-    let threads = args.threads.map(|t| t as usize).unwrap_or_else(rayon::current_num_threads);
-    let pending = Pending::open(&outputs)?;
+    let mut paths: Vec<&Path> = outputs.iter().map(|o| o.path()).collect();
+    paths.push(&manifest_path);
+    let pending = Pending::open(&paths)?;
+    let backend = open_backend(&args.device, args.quiet)?;
 
     let points = grid.len();
-    let plan = &grid.integration;
-    let ring_steps = points as f64
-        * (plan.transient_periods + plan.measure_periods) as f64
-        * plan.steps_per_period as f64;
+    let steps = ring_steps(&grid, points);
     if !args.quiet {
         eprintln!(
-            "gyroscan: grid {name}: {points} points, N = {}, {:.3e} ring-steps, on {}",
+            "gyroscan: grid {name}: {points} points, N = {}, {steps:.3e} ring-steps, on {}",
             grid.base.n,
-            ring_steps,
-            backend.describe(threads)
+            backend.describe()
         );
     }
     let start = Instant::now();
-    let results = backend.run(&grid, 0..points, threads)?;
+    let results = backend.run(&grid, 0..points)?;
     let secs = start.elapsed().as_secs_f64();
     let table = Table::new(&grid, &results);
+    let diverged = results.iter().filter(|o| o.status != Status::Ok).count();
+    let value = serde_json::json!({
+        "gyroscan": env!("CARGO_PKG_VERSION"),
+        "grid": name,
+        "points": points,
+        "n": grid.base.n,
+        "diverged": diverged,
+        "backend": device_json(&backend),
+        "ring_steps": steps,
+        "seconds": secs,
+        "ring_steps_per_second": steps / secs.max(1e-9),
+        "outputs": outputs.iter().map(|o| o.path().display().to_string()).collect::<Vec<_>>(),
+    });
+    outputs.push(Box::new(Manifest { path: manifest_path, value }));
     pending.write_all(&outputs, &grid, &table)?;
     if !args.quiet {
-        let diverged =
-            results.iter().filter(|o| o.status != crate::observables::Status::Ok).count();
         eprintln!(
             "gyroscan: {points} points in {secs:.2} s ({:.3e} ring-steps/s), {diverged} diverged",
-            ring_steps / secs.max(1e-9)
+            steps / secs.max(1e-9)
         );
         for o in &outputs {
             eprintln!("gyroscan: wrote {}", o.path().display());
+        }
+    }
+    Ok(())
+}
+
+/// Largest sample `validate` takes by default.
+const VALIDATE_MAX: usize = 4096;
+
+/// `k` grid indices spread evenly over `0..len` (all of them when k ≥ len).
+pub fn sample(len: usize, k: usize) -> Vec<usize> {
+    if k >= len {
+        return (0..len).collect();
+    }
+    (0..k).map(|i| i * len / k).collect()
+}
+
+fn validate(args: ValidateArgs) -> Result<(), Error> {
+    let (name, grid) = read_grid(args.grid.as_deref())?;
+    let k = args.sample.map(|k| k as usize).unwrap_or(VALIDATE_MAX);
+    let index = sample(grid.len(), k);
+    let gpu = backend::gpu::GpuBackend::new(args.adapter.as_deref())?;
+    let threads = args.threads.map(|t| t as usize).unwrap_or_else(rayon::current_num_threads);
+    eprintln!(
+        "gyroscan validate: grid {name}: {} of {} points on {} against the cpu (f64)",
+        index.len(),
+        grid.len(),
+        gpu.describe()
+    );
+    let mut cpu_rows = Vec::with_capacity(index.len());
+    let mut gpu_rows = Vec::with_capacity(index.len());
+    // Contiguous runs of the sample go to the GPU as one range each.
+    let mut i = 0;
+    while i < index.len() {
+        let mut j = i + 1;
+        while j < index.len() && index[j] == index[j - 1] + 1 {
+            j += 1;
+        }
+        gpu_rows.extend(gpu.run(&grid, index[i]..index[j - 1] + 1)?);
+        i = j;
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
+    pool.install(|| {
+        use rayon::prelude::*;
+        cpu_rows.par_extend(index.par_iter().map(|&i| backend::cpu::run_point(&grid, i)));
+    });
+    let report = Report::compare(&cpu_rows, &gpu_rows, &index);
+    print!("{}", report.render());
+    if report.passed() {
+        println!("validate: PASS");
+        Ok(())
+    } else {
+        Err(Error::Backend("validate: FAIL: the GPU rows are outside the tolerances".into()))
+    }
+}
+
+/// The fixed workload of `gyroscan bench`: `rings` couplings across the critical one.
+pub fn bench_grid(n: usize, rings: u64, periods: u64) -> Grid {
+    Grid::from_toml(&format!(
+        "[model]\nn = {n}\n[axes]\nlambda = {{ from = -0.90, to = -0.86, steps = {rings} }}\n\
+         [integration]\ntransient_periods = {}\nmeasure_periods = {}\n",
+        periods - periods / 2,
+        periods / 2
+    ))
+    .expect("the bench grid is valid")
+}
+
+fn bench(args: BenchArgs) -> Result<(), Error> {
+    let threads = args.threads.map(|t| t as usize).unwrap_or_else(rayon::current_num_threads);
+    let mut backends = Vec::new();
+    if !args.no_cpu {
+        backends.push(Backend::Cpu { threads });
+    }
+    match backend::gpu::GpuBackend::new(args.adapter.as_deref()) {
+        Ok(g) => backends.push(Backend::Gpu(Box::new(g))),
+        Err(e) => println!("gpu: not benchmarked: {e}"),
+    }
+    println!(
+        "workload: {} rings x {} periods x 64 steps (N = 3 and N = 8, observables over half)",
+        args.rings, args.periods
+    );
+    for b in &backends {
+        for n in [3, 8] {
+            let grid = bench_grid(n, args.rings, args.periods);
+            // One warm-up (shader compilation, thread start), then the timed run.
+            b.run(&grid, 0..grid.len().min(64))?;
+            let start = Instant::now();
+            b.run(&grid, 0..grid.len())?;
+            let secs = start.elapsed().as_secs_f64();
+            println!(
+                "{:<4} N = {n}: {:.3e} ring-steps/s  ({:.3} s)  on {}",
+                b.kind(),
+                ring_steps(&grid, grid.len()) / secs,
+                secs,
+                b.describe()
+            );
         }
     }
     Ok(())

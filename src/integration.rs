@@ -92,13 +92,18 @@ fn out_of_bounds<T: Real>(s: &[T]) -> bool {
     s.iter().any(|v| !v.is_finite() || v.abs() > bound)
 }
 
+/// The dimensionless RK4 step: one drive period 2π/ν split into `steps_per_period` steps.
+pub fn step<T: Real>(ring: &RingParams<T>, plan: &Integration) -> f64 {
+    2.0 * std::f64::consts::PI / (ring.drive_frequency * plan.steps_per_period as f64)
+}
+
 /// Integrate one ring in scalar type `T` from `state` (dimensionless) through the transient and
 /// the measurement window; observables accumulate in f64 as the GPU host does.
 pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) -> Observables {
     let ring: RingParams<T> = phys.ring();
     let n = phys.n;
     let p = plan.steps_per_period as u64;
-    let h = T::from_f64(2.0 * std::f64::consts::PI / (ring.drive_frequency * p as f64));
+    let h = T::from_f64(step(&ring, plan));
     let drive = DriveTable::<T>::new(p as usize);
     let lock_in: Vec<(f64, f64)> = (0..p)
         .map(|k| {

@@ -11,3 +11,4 @@ pub mod integration;
 pub mod model;
 pub mod observables;
 pub mod output;
+pub mod validate;

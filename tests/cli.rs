@@ -41,7 +41,10 @@ fn same_grid_and_seed_give_the_same_bytes_whatever_the_threads() {
         let out = format!("t{threads}.csv");
         let o = gyroscan(
             dir.path(),
-            &["scan", "--grid", "small.toml", "--out", &out, "--threads", threads, "--quiet"],
+            &["scan", "--grid", "small.toml", "--out", &out, "--backend", "cpu"]
+                .into_iter()
+                .chain(["--threads", threads, "--quiet"])
+                .collect::<Vec<_>>(),
         );
         assert!(o.status.success(), "{}", stderr(&o));
         assert!(o.stderr.is_empty(), "--quiet printed {}", stderr(&o));
@@ -60,10 +63,19 @@ fn same_grid_and_seed_give_the_same_bytes_whatever_the_threads() {
 fn scan_writes_a_heatmap_beside_the_csv_and_names_the_backend() {
     let dir = tempfile::tempdir().unwrap();
     fs::write(dir.path().join("small.toml"), SMALL).unwrap();
-    let o = gyroscan(dir.path(), &["scan", "--grid", "small.toml", "--heatmap", "sync_error"]);
+    let o = gyroscan(
+        dir.path(),
+        &["scan", "--grid", "small.toml", "--heatmap", "sync_error", "--backend", "cpu"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("on cpu (f64 reference integrator"), "{}", stderr(&o));
-    assert_eq!(files_in(dir.path()), ["small.csv", "small.sync_error.csv", "small.toml"]);
+    assert_eq!(
+        files_in(dir.path()),
+        ["small.csv", "small.json", "small.sync_error.csv", "small.toml"]
+    );
+    let manifest = fs::read_to_string(dir.path().join("small.json")).unwrap();
+    assert!(manifest.contains("\"kind\": \"cpu\""), "{manifest}");
+    assert!(manifest.contains("\"points\": 6"), "{manifest}");
     let heat = fs::read_to_string(dir.path().join("small.sync_error.csv")).unwrap();
     let rows: Vec<Vec<&str>> = heat.lines().map(|l| l.split(',').collect()).collect();
     assert_eq!(rows[0], ["A_d\\lambda", "-0.9", "-0.88", "-0.86"]);
@@ -103,14 +115,39 @@ fn scan_without_grid_maps_the_default_example() {
     }
 }
 
+/// With no adapter (the Vulkan loader pointed at no driver), `auto` falls back to the CPU and
+/// says so; `--backend gpu` fails with exit code 1 and writes nothing.
 #[test]
-fn gpu_backend_is_a_clear_runtime_error_for_now() {
+fn without_an_adapter_auto_falls_back_to_the_cpu_and_gpu_fails() {
     let dir = tempfile::tempdir().unwrap();
     fs::write(dir.path().join("small.toml"), SMALL).unwrap();
-    let o = gyroscan(dir.path(), &["scan", "--grid", "small.toml", "--backend", "gpu"]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("--backend gpu"), "{}", stderr(&o));
+    let no_gpu = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_gyroscan"))
+            .current_dir(dir.path())
+            .args(args)
+            .env("WGPU_BACKEND", "vulkan")
+            .env("VK_ICD_FILENAMES", "/nonexistent.json")
+            .env("VK_DRIVER_FILES", "/nonexistent.json")
+            .output()
+            .unwrap()
+    };
+    let o = no_gpu(&["scan", "--grid", "small.toml", "--backend", "gpu", "--out", "g.csv"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no GPU adapter"), "{}", stderr(&o));
     assert_eq!(files_in(dir.path()), ["small.toml"]);
+    let o = no_gpu(&["scan", "--grid", "small.toml", "--out", "a.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("computing on the CPU"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("on cpu (f64"), "{}", stderr(&o));
+    let cpu = gyroscan(
+        dir.path(),
+        &["scan", "--grid", "small.toml", "--out", "c.csv", "--backend", "cpu"],
+    );
+    assert!(cpu.status.success());
+    assert_eq!(
+        fs::read(dir.path().join("a.csv")).unwrap(),
+        fs::read(dir.path().join("c.csv")).unwrap()
+    );
 }
 
 /// Each bad grid file: exit code 2, one line naming the key, nothing written.
@@ -162,7 +199,7 @@ fn bad_command_lines_exit_2_and_write_nothing() {
     let cases: &[(&[&str], &str)] = &[
         (&["scan", "--grid", "small.toml", "--heatmap", "nonsense"], "--heatmap nonsense"),
         (&["scan", "--grid", "small.toml", "--heatmap", "lambda"], "not an observable column"),
-        (&["scan", "--grid", "small.toml", "--out", "small.toml"], "is the grid file itself"),
+        (&["scan", "--grid", "small.toml", "--out", "small.toml"], "would overwrite the grid file"),
         (&["scan", "--grid", "small.toml", "--out", "no/such/dir/x.csv"], "cannot write output"),
         (&["scan", "--grid", "missing.toml"], "cannot read grid file missing.toml"),
         (&["scan", "--grid", "small.toml", "--threads", "0"], "--threads"),

@@ -194,7 +194,7 @@ fn f32_integration_tracks_f64() {
 #[test]
 fn runaway_point_is_flagged_not_fatal() {
     // Softening cubic and a large drive: the well is escaped and the state runs off.
-    let p = Physical { cubic: -2000.0, a_d: 5e-3, ..Physical::default() };
+    let p = Physical { cubic: -2000.0, a_d: 2e-2, lambda: 0.5, ..Physical::default() };
     let plan = Integration::default();
     let o = integrate::<f64>(&p, &plan, &initial_state(&p, &plan, None));
     assert_eq!(o.status, Status::Diverged);

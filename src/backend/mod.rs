@@ -1,28 +1,83 @@
-//! Backends that integrate the points of a grid. The CPU reference (f64) exists everywhere; the
-//! GPU backend (wgpu) is the next issue.
+//! Backends that integrate the points of a grid: the GPU (WGSL through wgpu, f32) where an
+//! adapter exists, and the CPU reference (f64) everywhere.
 
 pub mod cpu;
+pub mod gpu;
 
 use crate::error::Error;
+use crate::grid::Grid;
+use crate::observables::Observables;
 
 /// `--backend` on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum BackendChoice {
-    /// A GPU adapter when one exists, otherwise the CPU (today: always the CPU).
+    /// A GPU adapter when one exists, otherwise the CPU.
     Auto,
     /// The f64 CPU reference integrator, on all cores.
     Cpu,
-    /// WGSL compute shaders through wgpu (not available yet).
+    /// WGSL compute shaders through wgpu (f32); an error when no adapter exists.
     Gpu,
 }
 
-/// Which backend computes a scan, as named on stderr.
-pub fn select(choice: BackendChoice) -> Result<cpu::CpuBackend, Error> {
+/// The backend a scan runs on.
+pub enum Backend {
+    Cpu { threads: usize },
+    Gpu(Box<gpu::GpuBackend>),
+}
+
+/// What `auto` fell back from, to tell the user.
+pub struct Selection {
+    pub backend: Backend,
+    /// Why the GPU is not used, when `auto` chose the CPU.
+    pub fallback: Option<String>,
+}
+
+/// Open the backend `choice` asks for; `adapter` picks a GPU adapter by name.
+pub fn select(
+    choice: BackendChoice,
+    adapter: Option<&str>,
+    threads: usize,
+) -> Result<Selection, Error> {
+    let cpu = Backend::Cpu { threads };
     match choice {
-        BackendChoice::Auto | BackendChoice::Cpu => Ok(cpu::CpuBackend),
-        BackendChoice::Gpu => Err(Error::Backend(
-            "--backend gpu: the GPU backend is not implemented yet; use --backend cpu (or auto)"
-                .into(),
-        )),
+        BackendChoice::Cpu => Ok(Selection { backend: cpu, fallback: None }),
+        BackendChoice::Gpu => Ok(Selection {
+            backend: Backend::Gpu(Box::new(gpu::GpuBackend::new(adapter)?)),
+            fallback: None,
+        }),
+        BackendChoice::Auto => match gpu::GpuBackend::new(adapter) {
+            Ok(g) => Ok(Selection { backend: Backend::Gpu(Box::new(g)), fallback: None }),
+            Err(e) if adapter.is_some() => Err(e),
+            Err(e) => Ok(Selection { backend: cpu, fallback: Some(e.to_string()) }),
+        },
+    }
+}
+
+impl Backend {
+    /// Name of the backend and device, for stderr and the manifest.
+    pub fn describe(&self) -> String {
+        match self {
+            Backend::Cpu { threads } => cpu::CpuBackend.describe(*threads),
+            Backend::Gpu(g) => g.describe(),
+        }
+    }
+
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Backend::Cpu { .. } => "cpu",
+            Backend::Gpu(_) => "gpu",
+        }
+    }
+
+    /// Observables of points `range` of `grid`, in grid order.
+    pub fn run(
+        &self,
+        grid: &Grid,
+        range: std::ops::Range<usize>,
+    ) -> Result<Vec<Observables>, Error> {
+        match self {
+            Backend::Cpu { threads } => cpu::CpuBackend.run(grid, range, *threads),
+            Backend::Gpu(g) => g.run(grid, range),
+        }
     }
 }

@@ -3,7 +3,7 @@
 use super::real::Real;
 
 /// How the drive axes of neighbouring gyroscopes are coupled.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Coupling {
     /// `λ (x_{j+1} − 2 x_j + x_{j−1})`, eq. (2) of the paper.
     Bidirectional,

@@ -2,6 +2,7 @@
 //! sits behind [`Output`]; [`write_all`] writes all outputs of a scan atomically.
 
 pub mod csv;
+pub mod manifest;
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -78,17 +79,17 @@ pub struct Pending {
 }
 
 impl Pending {
-    pub fn open(outputs: &[Box<dyn Output>]) -> Result<Pending, Error> {
+    pub fn open(paths: &[&Path]) -> Result<Pending, Error> {
         let mut files = Vec::new();
-        for o in outputs {
-            let tmp = temp_path(o.path());
+        for &path in paths {
+            let tmp = temp_path(path);
             match File::create(&tmp) {
-                Ok(f) => files.push((o.path().to_path_buf(), tmp, f)),
+                Ok(f) => files.push((path.to_path_buf(), tmp, f)),
                 Err(source) => {
                     drop(Pending { files });
                     return Err(Error::Usage(format!(
                         "cannot write output {}: {source}; choose another --out",
-                        o.path().display()
+                        path.display()
                     )));
                 }
             }
@@ -96,7 +97,8 @@ impl Pending {
         Ok(Pending { files })
     }
 
-    /// Write every output to its temporary file, then rename them all into place.
+    /// Write every output (in the order of the paths given to [`Pending::open`]) to its
+    /// temporary file, then rename them all into place.
     pub fn write_all(
         mut self,
         outputs: &[Box<dyn Output>],

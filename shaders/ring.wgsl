@@ -1,0 +1,164 @@
+// The gyroscope ring on the GPU: one invocation integrates one ring (one parameter point) for
+// one chunk of RK4 steps, its state kept in `state` between chunks.
+//
+// Keep in sync with src/model/ring.rs (`ring_rhs`), src/model/rk4.rs (`Rk4::step`) and
+// src/observables.rs (`Sums::add`). This file is a template: src/backend/gpu/wgsl.rs expands
+// every `{{...}}` line for one ring size N with the gyroscope loops unrolled (on lavapipe,
+// per-invocation arrays indexed in loops ran 45x slower than unrolled code). Variable names
+// follow the Rust: gyroscope j is `g{j}` = (X, X', Y, Y'), its coefficients `c{j}` =
+// (damping γ, stiffness k, cubic β, force f) and `l{j}` (coupling λ), all dimensionless.
+
+const N: u32 = {{N}}u;
+// Floats per ring in `params`: c_j (4N), l_j (N), coriolis, the step h, padding.
+const PARAMS: u32 = {{PARAMS}}u;
+// Floats per ring in `state`: 4N, then the divergence flag (0: running).
+const STATE: u32 = {{STATE}}u;
+// Floats per ring and chunk in `sums`, laid out as `Sums`: x, x2, x_sin, x_cos, y_sin, y_cos
+// (N each), then diff2 for every pair j < k.
+const SUMS: u32 = {{SUMS}}u;
+
+// Keep in sync with `Chunk` in src/backend/gpu/mod.rs.
+struct Chunk {
+    rings: u32,
+    steps: u32,
+    // Step index modulo steps_per_period at the start of the chunk.
+    phase0: u32,
+    steps_per_period: u32,
+    // |X|, |Y| beyond which a ring is frozen as diverged.
+    bound: f32,
+    // Where the measuring entry point writes this chunk's partial sums.
+    slot: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> chunk: Chunk;
+@group(0) @binding(1) var<storage, read> params: array<f32>;
+@group(0) @binding(2) var<storage, read_write> state: array<f32>;
+// sin(π i / P) for i = 0..2P (2P + 1 entries, the last one wraps), then cos(2π k / P), k < P.
+@group(0) @binding(3) var<storage, read> drive: array<f32>;
+@group(0) @binding(4) var<storage, read_write> sums: array<f32>;
+
+struct Ring {
+{{RING_FIELDS}}
+}
+
+{{PARAM_VARS}}
+var<private> coriolis: f32;
+var<private> ring_h: f32;
+
+// One gyroscope's derivative; `stencil` is the coupling term without λ.
+fn gyro_rhs(s: vec4<f32>, c: vec4<f32>, l: f32, drive: f32, stencil: f32) -> vec4<f32> {
+    let x = s.x;
+    let vx = s.y;
+    let y = s.z;
+    let vy = s.w;
+    let ax = c.w * drive - c.x * vx - c.y * x - c.z * x * x * x + coriolis * vy + l * stencil;
+    let ay = -c.x * vy - c.y * y - c.z * y * y * y - coriolis * vx;
+    return vec4<f32>(vx, ax, vy, ay);
+}
+
+fn ring_rhs(s: Ring, drive: f32) -> Ring {
+    var d: Ring;
+{{RHS}}
+    return d;
+}
+
+// a + t b
+fn axpy(a: Ring, t: f32, b: Ring) -> Ring {
+    var r: Ring;
+{{AXPY}}
+    return r;
+}
+
+// s + sixth (k1 + 2 (k2 + k3) + k4)
+fn rk4_combine(s: Ring, sixth: f32, k1: Ring, k2: Ring, k3: Ring, k4: Ring) -> Ring {
+    var r: Ring;
+{{COMBINE}}
+    return r;
+}
+
+fn rk4_step(s: Ring, h: f32, d0: f32, d1: f32, d2: f32) -> Ring {
+    let k1 = ring_rhs(s, d0);
+    let k2 = ring_rhs(axpy(s, 0.5 * h, k1), d1);
+    let k3 = ring_rhs(axpy(s, 0.5 * h, k2), d1);
+    let k4 = ring_rhs(axpy(s, h, k3), d2);
+    return rk4_combine(s, h / 6.0, k1, k2, k3, k4);
+}
+
+fn load_params(r: u32) {
+    let p = r * PARAMS;
+{{LOAD_PARAMS}}
+    coriolis = params[p + 5u * N];
+    ring_h = params[p + 5u * N + 1u];
+}
+
+fn load_state(r: u32) -> Ring {
+    let b = r * STATE;
+    var s: Ring;
+{{LOAD_STATE}}
+    return s;
+}
+
+// Inf or NaN, tested on the bits (a compiler may assume comparisons never see NaN).
+fn not_finite(v: f32) -> bool {
+    return (bitcast<u32>(v) & 0x7f800000u) == 0x7f800000u;
+}
+
+fn out_of_bounds(v: f32) -> bool {
+    return not_finite(v) || abs(v) > chunk.bound;
+}
+
+fn store_state(r: u32, s: Ring) {
+    let b = r * STATE;
+{{STORE_STATE}}
+    var bad = false;
+{{CHECK_STATE}}
+    if bad {
+        state[b + 4u * N] = 1.0;
+    }
+}
+
+fn next_phase(i: u32) -> u32 {
+    return select(i + 1u, 0u, i + 1u == chunk.steps_per_period);
+}
+
+@compute @workgroup_size(64)
+fn transient(@builtin(global_invocation_id) id: vec3<u32>) {
+    let r = id.x;
+    if r >= chunk.rings || state[r * STATE + 4u * N] != 0.0 {
+        return;
+    }
+    load_params(r);
+    var s = load_state(r);
+    var i = chunk.phase0;
+    for (var k = 0u; k < chunk.steps; k++) {
+        s = rk4_step(s, ring_h, drive[2u * i], drive[2u * i + 1u], drive[2u * i + 2u]);
+        i = next_phase(i);
+    }
+    store_state(r, s);
+}
+
+// Like `transient`, adding every sample (before each step) to this chunk's partial sums.
+@compute @workgroup_size(64)
+fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
+    let r = id.x;
+    if r >= chunk.rings || state[r * STATE + 4u * N] != 0.0 {
+        return;
+    }
+    load_params(r);
+    var s = load_state(r);
+{{ACC_DECL}}
+    var i = chunk.phase0;
+    let cos0 = 2u * chunk.steps_per_period + 1u;
+    for (var k = 0u; k < chunk.steps; k++) {
+        let sn = drive[2u * i];
+        let cs = drive[cos0 + i];
+{{ACC_ADD}}
+        s = rk4_step(s, ring_h, sn, drive[2u * i + 1u], drive[2u * i + 2u]);
+        i = next_phase(i);
+    }
+    store_state(r, s);
+    let o = (chunk.slot * chunk.rings + r) * SUMS;
+{{ACC_STORE}}
+}

@@ -1,0 +1,513 @@
+//! The GPU backend: WGSL compute shaders through wgpu, one invocation per ring, f32 state.
+//!
+//! Instance, adapter, device, bind-group layout and pipelines (one pair per ring size and
+//! topology) are built once; a scan uploads parameters and initial states per batch of rings,
+//! chains dispatches of at most [`CHUNK_STEPS`] RK4 steps (lavapipe silently stops an
+//! invocation after 65,535 loop iterations; real drivers have watchdogs), and reads back only
+//! the per-chunk partial sums of the observables, which the host adds up in f64.
+
+pub mod wgsl;
+
+use std::collections::HashMap;
+use std::sync::Mutex;
+
+use crate::error::Error;
+use crate::grid::Grid;
+use crate::integration::{initial_state, step, Integration, DIVERGENCE_BOUND};
+use crate::model::{Coupling, RingParams};
+use crate::observables::{self, Observables, Sums};
+
+/// RK4 steps per dispatch, well under lavapipe's 65,535 loop iterations per invocation.
+pub const CHUNK_STEPS: u64 = 2048;
+/// Invocations per workgroup; keep in sync with `@workgroup_size` in shaders/ring.wgsl.
+const WORKGROUP: u32 = 64;
+/// Largest batch of rings per submission.
+const MAX_BATCH: usize = 1 << 20;
+
+/// Uniforms of one dispatch. Keep in sync with `Chunk` in shaders/ring.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Chunk {
+    pub rings: u32,
+    pub steps: u32,
+    pub phase0: u32,
+    pub steps_per_period: u32,
+    pub bound: f32,
+    pub slot: u32,
+    pub _pad: [u32; 2],
+}
+
+/// One dispatch of the run plan: `steps` steps from global step `start`; measuring chunks
+/// write their sums to slot `slot` and belong to half `half` of the window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Piece {
+    pub start: u64,
+    pub steps: u64,
+    /// `Some((slot, half))` for a measuring chunk.
+    pub measure: Option<(u32, usize)>,
+}
+
+/// Split a run into dispatches: the transient, then each half of the window, in chunks of at
+/// most [`CHUNK_STEPS`] steps; no chunk straddles the two halves.
+pub fn pieces(plan: &Integration) -> Vec<Piece> {
+    let p = plan.steps_per_period as u64;
+    let first = plan.measure_periods / 2;
+    let spans = [
+        (plan.transient_periods * p, None),
+        (first * p, Some(0)),
+        ((plan.measure_periods - first) * p, Some(1)),
+    ];
+    let mut out = Vec::new();
+    let (mut start, mut slot) = (0u64, 0u32);
+    for (len, half) in spans {
+        let end = start + len;
+        while start < end {
+            let steps = CHUNK_STEPS.min(end - start);
+            let measure = half.map(|h| {
+                slot += 1;
+                (slot - 1, h)
+            });
+            out.push(Piece { start, steps, measure });
+            start += steps;
+        }
+    }
+    out
+}
+
+struct Pipelines {
+    transient: wgpu::ComputePipeline,
+    measure: wgpu::ComputePipeline,
+}
+
+/// A wgpu device ready to integrate rings.
+pub struct GpuBackend {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    info: wgpu::AdapterInfo,
+    limits: wgpu::Limits,
+    layout: wgpu::BindGroupLayout,
+    pipeline_layout: wgpu::PipelineLayout,
+    pipelines: Mutex<HashMap<(usize, Coupling), std::sync::Arc<Pipelines>>>,
+}
+
+fn rank(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    }
+}
+
+/// "NAME (API, device type)" of an adapter.
+pub fn describe_adapter(info: &wgpu::AdapterInfo) -> String {
+    format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type)
+}
+
+impl GpuBackend {
+    /// The best adapter that can run compute shaders (discrete GPU first, software last), or the
+    /// first whose name contains `adapter` (case-insensitive). `WGPU_BACKEND` limits the APIs.
+    pub fn new(adapter: Option<&str>) -> Result<GpuBackend, Error> {
+        let backends = wgpu::Backends::all().with_env();
+        let instance = wgpu::Instance::new(
+            wgpu::InstanceDescriptor {
+                backends,
+                ..wgpu::InstanceDescriptor::new_without_display_handle()
+            }
+            .with_env(),
+        );
+        let mut adapters: Vec<wgpu::Adapter> =
+            pollster::block_on(instance.enumerate_adapters(backends))
+                .into_iter()
+                .filter(|a| {
+                    a.get_downlevel_capabilities()
+                        .flags
+                        .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
+                })
+                .collect();
+        if adapters.is_empty() {
+            return Err(Error::Backend(
+                "no GPU adapter with compute shaders found (on Linux without a GPU, install Mesa's \
+                 lavapipe: apt-get install mesa-vulkan-drivers libvulkan1)"
+                    .into(),
+            ));
+        }
+        adapters.sort_by_key(|a| rank(a.get_info().device_type));
+        let chosen = match adapter {
+            None => adapters.swap_remove(0),
+            Some(want) => {
+                let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
+                let i = names.iter().position(|n| n.to_lowercase().contains(&want.to_lowercase()));
+                match i {
+                    Some(i) => adapters.swap_remove(i),
+                    None => {
+                        return Err(Error::Usage(format!(
+                            "--adapter {want}: no adapter's name contains it; adapters here: {}",
+                            names.join(", ")
+                        )))
+                    }
+                }
+            }
+        };
+        let info = chosen.get_info();
+        let limits = chosen.limits();
+        let (device, queue) = pollster::block_on(chosen.request_device(&wgpu::DeviceDescriptor {
+            label: Some("gyroscan"),
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .map_err(|e| Error::Backend(format!("{}: cannot open the device: {e}", info.name)))?;
+
+        let storage = |binding, read_only| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let layout =
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("ring"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::COMPUTE,
+                        ty: wgpu::BindingType::Buffer {
+                            ty: wgpu::BufferBindingType::Uniform,
+                            has_dynamic_offset: true,
+                            min_binding_size: wgpu::BufferSize::new(
+                                std::mem::size_of::<Chunk>() as u64
+                            ),
+                        },
+                        count: None,
+                    },
+                    storage(1, true),
+                    storage(2, false),
+                    storage(3, true),
+                    storage(4, false),
+                ],
+            });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("ring"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        Ok(GpuBackend {
+            device,
+            queue,
+            info,
+            limits,
+            layout,
+            pipeline_layout,
+            pipelines: Mutex::new(HashMap::new()),
+        })
+    }
+
+    pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
+        &self.info
+    }
+
+    pub fn describe(&self) -> String {
+        format!("gpu {} (f32)", describe_adapter(&self.info))
+    }
+
+    fn pipelines(&self, n: usize, coupling: Coupling) -> Result<std::sync::Arc<Pipelines>, Error> {
+        let mut cache = self.pipelines.lock().unwrap();
+        if let Some(p) = cache.get(&(n, coupling)) {
+            return Ok(p.clone());
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("ring.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(wgsl::generate(n, coupling).into()),
+        });
+        let make = |entry: &str| {
+            self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&self.pipeline_layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let p = Pipelines { transient: make("transient"), measure: make("measure") };
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Backend(format!("ring shader for N = {n} does not compile: {e}")));
+        }
+        let p = std::sync::Arc::new(p);
+        cache.insert((n, coupling), p.clone());
+        Ok(p)
+    }
+
+    /// Largest number of rings per submission that the device's buffer limits allow.
+    fn batch_size(&self, n: usize, slots: usize) -> usize {
+        let per_ring =
+            4 * (slots * wgsl::sums_len(n)).max(wgsl::params_len(n)).max(wgsl::state_len(n));
+        let max =
+            self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
+        let by_dispatch =
+            self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize;
+        (max / per_ring.max(1)).min(by_dispatch).min(MAX_BATCH).max(1)
+    }
+
+    /// Observables of points `range` of `grid`, in grid order.
+    pub fn run(
+        &self,
+        grid: &Grid,
+        range: std::ops::Range<usize>,
+    ) -> Result<Vec<Observables>, Error> {
+        let (n, coupling) = (grid.base.n, grid.base.coupling);
+        let pipelines = self.pipelines(n, coupling)?;
+        let plan = pieces(&grid.integration);
+        let slots = plan.iter().filter(|p| p.measure.is_some()).count();
+        let batch = self.batch_size(n, slots);
+        let mut out = Vec::with_capacity(range.len());
+        let mut start = range.start;
+        while start < range.end {
+            let end = range.end.min(start + batch);
+            out.extend(self.run_batch(grid, start..end, &pipelines, &plan, slots)?);
+            start = end;
+        }
+        Ok(out)
+    }
+
+    fn run_batch(
+        &self,
+        grid: &Grid,
+        range: std::ops::Range<usize>,
+        pipelines: &Pipelines,
+        plan: &[Piece],
+        slots: usize,
+    ) -> Result<Vec<Observables>, Error> {
+        use wgpu::util::DeviceExt;
+        let n = grid.base.n;
+        let rings = range.len();
+        let integration = &grid.integration;
+        let p = integration.steps_per_period as u64;
+        let (pl, sl, ul) = (wgsl::params_len(n), wgsl::state_len(n), wgsl::sums_len(n));
+
+        let mut params = vec![0f32; rings * pl];
+        let mut state = vec![0f32; rings * sl];
+        let mut scales = Vec::with_capacity(rings);
+        for (r, i) in range.clone().enumerate() {
+            let model = grid.point(i).model;
+            let ring: RingParams<f32> = model.ring();
+            let dst = &mut params[r * pl..(r + 1) * pl];
+            for j in 0..n {
+                dst[4 * j..4 * j + 4].copy_from_slice(&[
+                    ring.damping[j],
+                    ring.stiffness[j],
+                    ring.cubic[j],
+                    ring.force[j],
+                ]);
+                dst[4 * n + j] = ring.lambda[j];
+            }
+            dst[5 * n] = ring.coriolis;
+            dst[5 * n + 1] = step(&ring, integration) as f32;
+            let s0 = initial_state(&model, integration, grid.initial.as_ref());
+            for (d, v) in state[r * sl..r * sl + 4 * n].iter_mut().zip(&s0) {
+                *d = *v as f32;
+            }
+            scales.push(model.scales());
+        }
+
+        let mut drive: Vec<f32> = (0..=2 * p)
+            .map(|i| (std::f64::consts::PI * i as f64 / p as f64).sin() as f32)
+            .collect();
+        drive[2 * p as usize] = 0.0;
+        drive.extend(
+            (0..p).map(|k| (2.0 * std::f64::consts::PI * k as f64 / p as f64).cos() as f32),
+        );
+
+        let align = self.limits.min_uniform_buffer_offset_alignment.max(32) as usize;
+        let mut uniforms = vec![0u8; align * plan.len()];
+        for (k, piece) in plan.iter().enumerate() {
+            let c = Chunk {
+                rings: rings as u32,
+                steps: piece.steps as u32,
+                phase0: (piece.start % p) as u32,
+                steps_per_period: p as u32,
+                bound: DIVERGENCE_BOUND as f32,
+                slot: piece.measure.map_or(0, |m| m.0),
+                _pad: [0; 2],
+            };
+            uniforms[k * align..k * align + std::mem::size_of::<Chunk>()]
+                .copy_from_slice(bytemuck::bytes_of(&c));
+        }
+
+        let dev = &self.device;
+        let init = |label, contents: &[u8], usage| {
+            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage,
+            })
+        };
+        let storage = wgpu::BufferUsages::STORAGE;
+        let copy_src = wgpu::BufferUsages::COPY_SRC;
+        let uniform_buf = init("chunks", &uniforms, wgpu::BufferUsages::UNIFORM);
+        let params_buf = init("params", bytemuck::cast_slice(&params), storage);
+        let state_buf = init("state", bytemuck::cast_slice(&state), storage | copy_src);
+        let drive_buf = init("drive", bytemuck::cast_slice(&drive), storage);
+        let sums_bytes = (slots.max(1) * rings * ul * 4) as u64;
+        let sums_buf = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("sums"),
+            size: sums_bytes,
+            usage: storage | copy_src,
+            mapped_at_creation: false,
+        });
+        let read = |label, size| {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let state_bytes = (rings * sl * 4) as u64;
+        let sums_read = read("sums readback", sums_bytes);
+        let state_read = read("state readback", state_bytes);
+
+        fn entry(
+            binding: u32,
+            buffer: &wgpu::Buffer,
+            size: Option<wgpu::BufferSize>,
+        ) -> wgpu::BindGroupEntry<'_> {
+            wgpu::BindGroupEntry {
+                binding,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer,
+                    offset: 0,
+                    size,
+                }),
+            }
+        }
+        let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("ring"),
+            layout: &self.layout,
+            entries: &[
+                entry(0, &uniform_buf, wgpu::BufferSize::new(std::mem::size_of::<Chunk>() as u64)),
+                entry(1, &params_buf, None),
+                entry(2, &state_buf, None),
+                entry(3, &drive_buf, None),
+                entry(4, &sums_buf, None),
+            ],
+        });
+
+        let mut encoder =
+            dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scan") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("ring chunks"),
+                timestamp_writes: None,
+            });
+            let groups = (rings as u32).div_ceil(WORKGROUP);
+            for (k, piece) in plan.iter().enumerate() {
+                let pipeline =
+                    if piece.measure.is_some() { &pipelines.measure } else { &pipelines.transient };
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, &bind, &[(k * align) as u32]);
+                pass.dispatch_workgroups(groups, 1, 1);
+            }
+        }
+        encoder.copy_buffer_to_buffer(&sums_buf, 0, &sums_read, 0, sums_bytes);
+        encoder.copy_buffer_to_buffer(&state_buf, 0, &state_read, 0, state_bytes);
+        let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+        self.queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
+        }
+        let sums = self.read_back(&sums_read)?;
+        let state = self.read_back(&state_read)?;
+
+        let counts: Vec<u64> =
+            plan.iter().filter(|p| p.measure.is_some()).map(|p| p.steps).collect();
+        let halves: Vec<usize> = plan.iter().filter_map(|p| p.measure.map(|m| m.1)).collect();
+        Ok((0..rings)
+            .map(|r| {
+                if state[r * sl + 4 * n] != 0.0 {
+                    return observables::diverged(n);
+                }
+                let mut both = [Sums::new(n), Sums::new(n)];
+                for slot in 0..slots {
+                    let o = (slot * rings + r) * ul;
+                    add_partial(&mut both[halves[slot]], &sums[o..o + ul], counts[slot]);
+                }
+                observables::finish(&both[0], &both[1], &scales[r])
+            })
+            .collect())
+    }
+
+    fn read_back(&self, buffer: &wgpu::Buffer) -> Result<Vec<f32>, Error> {
+        let slice = buffer.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| {
+            Error::Backend(format!("{}: waiting for the GPU failed: {e}", self.info.name))
+        })?;
+        rx.recv()
+            .map_err(|e| Error::Backend(format!("{}: buffer map lost: {e}", self.info.name)))?
+            .map_err(|e| {
+                Error::Backend(format!("{}: cannot read results back: {e}", self.info.name))
+            })?;
+        let view = slice.get_mapped_range().map_err(|e| {
+            Error::Backend(format!("{}: cannot read results back: {e}", self.info.name))
+        })?;
+        let data = bytemuck::cast_slice::<u8, f32>(&view).to_vec();
+        drop(view);
+        buffer.unmap();
+        Ok(data)
+    }
+}
+
+/// Add one chunk's partial sums (laid out as in shaders/ring.wgsl) to a half's f64 sums.
+fn add_partial(s: &mut Sums, part: &[f32], count: u64) {
+    let n = s.n;
+    s.count += count;
+    for (k, field) in [&mut s.x, &mut s.x2, &mut s.x_sin, &mut s.x_cos, &mut s.y_sin, &mut s.y_cos]
+        .into_iter()
+        .enumerate()
+    {
+        for j in 0..n {
+            field[j] += part[k * n + j] as f64;
+        }
+    }
+    for (d, v) in s.diff2.iter_mut().zip(&part[6 * n..]) {
+        *d += *v as f64;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pieces_cover_the_run_without_straddling_the_halves() {
+        let plan =
+            Integration { transient_periods: 100, measure_periods: 65, ..Integration::default() };
+        let ps = pieces(&plan);
+        let p = 64;
+        assert_eq!(ps.iter().map(|x| x.steps).sum::<u64>(), 165 * p);
+        for w in ps.windows(2) {
+            assert_eq!(w[0].start + w[0].steps, w[1].start);
+        }
+        assert!(ps.iter().all(|x| x.steps <= CHUNK_STEPS));
+        let first_half_end = (100 + 32) * p;
+        for x in &ps {
+            match x.measure {
+                None => assert!(x.start + x.steps <= 100 * p),
+                Some((_, 0)) => assert!(x.start >= 100 * p && x.start + x.steps <= first_half_end),
+                Some((_, _)) => assert!(x.start >= first_half_end),
+            }
+        }
+        let slots: Vec<u32> = ps.iter().filter_map(|x| x.measure.map(|m| m.0)).collect();
+        assert_eq!(slots, (0..slots.len() as u32).collect::<Vec<_>>());
+    }
+}

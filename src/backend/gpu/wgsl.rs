@@ -1,0 +1,198 @@
+//! WGSL for one ring size N: `shaders/ring.wgsl` with its `{{...}}` lines expanded, the
+//! gyroscope loops unrolled.
+
+use std::fmt::Write;
+
+use crate::model::Coupling;
+
+/// The template; see its header.
+pub const TEMPLATE: &str = include_str!("../../../shaders/ring.wgsl");
+
+/// Floats per ring in the params buffer: c_j (4N), l_j (N), coriolis, the step h, padded to a
+/// multiple of 4.
+pub fn params_len(n: usize) -> usize {
+    (5 * n + 2).div_ceil(4) * 4
+}
+
+/// Floats per ring in the state buffer: 4N, then the divergence flag.
+pub fn state_len(n: usize) -> usize {
+    4 * n + 1
+}
+
+/// Floats per ring and chunk in the sums buffer (the fields of `Sums`).
+pub fn sums_len(n: usize) -> usize {
+    6 * n + n * (n - 1) / 2
+}
+
+/// The pairs j < k, in the order of `Sums::diff2`.
+fn pairs(n: usize) -> Vec<(usize, usize)> {
+    crate::observables::pairs(n).collect()
+}
+
+/// Shader source for rings of `n` gyroscopes coupled by `coupling`.
+pub fn generate(n: usize, coupling: Coupling) -> String {
+    let mut out = String::with_capacity(TEMPLATE.len() + 400 * n);
+    for line in TEMPLATE.lines() {
+        let key = line.trim();
+        if !(key.starts_with("{{") && key.ends_with("}}")) || key.len() < 5 {
+            writeln!(out, "{}", expand_inline(line, n)).unwrap();
+            continue;
+        }
+        let body = block(&key[2..key.len() - 2], n, coupling);
+        out.push_str(&body);
+    }
+    out
+}
+
+fn expand_inline(line: &str, n: usize) -> String {
+    line.replace("{{N}}", &n.to_string())
+        .replace("{{PARAMS}}", &params_len(n).to_string())
+        .replace("{{STATE}}", &state_len(n).to_string())
+        .replace("{{SUMS}}", &sums_len(n).to_string())
+}
+
+/// The unrolled lines of one `{{NAME}}` block, each gyroscope j (or pair) on its own line.
+fn block(name: &str, n: usize, coupling: Coupling) -> String {
+    let mut s = String::new();
+    let w = &mut s;
+    let prev = |j: usize| (j + n - 1) % n;
+    let next = |j: usize| (j + 1) % n;
+    match name {
+        "RING_FIELDS" => (0..n).for_each(|j| writeln!(w, "    g{j}: vec4<f32>,").unwrap()),
+        "PARAM_VARS" => (0..n).for_each(|j| {
+            writeln!(w, "var<private> c{j}: vec4<f32>;\nvar<private> l{j}: f32;").unwrap()
+        }),
+        "RHS" => (0..n).for_each(|j| {
+            // Keep in sync with the stencil of `ring_rhs` in src/model/ring.rs.
+            let stencil = match coupling {
+                Coupling::Bidirectional => {
+                    format!("s.g{}.x - s.g{j}.x - s.g{j}.x + s.g{}.x", next(j), prev(j))
+                }
+                Coupling::Unidirectional => format!("s.g{}.x - s.g{j}.x", prev(j)),
+            };
+            writeln!(w, "    d.g{j} = gyro_rhs(s.g{j}, c{j}, l{j}, drive, {stencil});").unwrap()
+        }),
+        "AXPY" => (0..n).for_each(|j| writeln!(w, "    r.g{j} = a.g{j} + t * b.g{j};").unwrap()),
+        "COMBINE" => (0..n).for_each(|j| {
+            writeln!(
+                w,
+                "    r.g{j} = s.g{j} + sixth * (k1.g{j} + 2.0 * (k2.g{j} + k3.g{j}) + k4.g{j});"
+            )
+            .unwrap()
+        }),
+        "LOAD_PARAMS" => (0..n).for_each(|j| {
+            let c = 4 * j;
+            writeln!(
+                w,
+                "    c{j} = vec4<f32>(params[p + {c}u], params[p + {}u], params[p + {}u], params[p + {}u]);\n    l{j} = params[p + {}u];",
+                c + 1,
+                c + 2,
+                c + 3,
+                4 * n + j
+            )
+            .unwrap()
+        }),
+        "LOAD_STATE" => (0..n).for_each(|j| {
+            writeln!(
+                w,
+                "    s.g{j} = vec4<f32>(state[b + {j}u], state[b + {}u], state[b + {}u], state[b + {}u]);",
+                n + j,
+                2 * n + j,
+                3 * n + j
+            )
+            .unwrap()
+        }),
+        "STORE_STATE" => (0..n).for_each(|j| {
+            writeln!(
+                w,
+                "    state[b + {j}u] = s.g{j}.x;\n    state[b + {}u] = s.g{j}.y;\n    state[b + {}u] = s.g{j}.z;\n    state[b + {}u] = s.g{j}.w;",
+                n + j,
+                2 * n + j,
+                3 * n + j
+            )
+            .unwrap()
+        }),
+        "CHECK_STATE" => (0..n).for_each(|j| {
+            writeln!(w, "    bad = bad || out_of_bounds(s.g{j}.x) || out_of_bounds(s.g{j}.z);")
+                .unwrap()
+        }),
+        "ACC_DECL" => {
+            (0..n).for_each(|j| {
+                writeln!(w, "    var ax{j} = vec4<f32>();\n    var ay{j} = vec2<f32>();").unwrap()
+            });
+            for (j, k) in pairs(n) {
+                writeln!(w, "    var d{j}_{k} = 0.0;").unwrap();
+            }
+        }
+        "ACC_ADD" => {
+            // Keep in sync with `Sums::add` in src/observables.rs.
+            (0..n).for_each(|j| {
+                writeln!(
+                    w,
+                    "        ax{j} += vec4<f32>(s.g{j}.x, s.g{j}.x * s.g{j}.x, s.g{j}.x * sn, s.g{j}.x * cs);\n        ay{j} += vec2<f32>(s.g{j}.z * sn, s.g{j}.z * cs);"
+                )
+                .unwrap()
+            });
+            for (j, k) in pairs(n) {
+                writeln!(w, "        let e{j}_{k} = s.g{j}.x - s.g{k}.x;\n        d{j}_{k} += e{j}_{k} * e{j}_{k};")
+                    .unwrap();
+            }
+        }
+        "ACC_STORE" => {
+            (0..n).for_each(|j| {
+                for (field, v) in ["ax{j}.x", "ax{j}.y", "ax{j}.z", "ax{j}.w", "ay{j}.x", "ay{j}.y"]
+                    .iter()
+                    .enumerate()
+                {
+                    let v = v.replace("{j}", &j.to_string());
+                    writeln!(w, "    sums[o + {}u] = {v};", field * n + j).unwrap();
+                }
+            });
+            for (p, (j, k)) in pairs(n).into_iter().enumerate() {
+                writeln!(w, "    sums[o + {}u] = d{j}_{k};", 6 * n + p).unwrap();
+            }
+        }
+        other => panic!("shaders/ring.wgsl: unknown template block {{{{{other}}}}}"),
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every generated shader parses and validates with naga, no adapter needed.
+    #[test]
+    fn generated_shaders_validate_with_naga() {
+        for n in [2, 3, 4, 8, 16, 64] {
+            for coupling in [Coupling::Bidirectional, Coupling::Unidirectional] {
+                let src = generate(n, coupling);
+                assert!(
+                    !src.lines().any(|l| l.trim().starts_with("{{")),
+                    "unexpanded block, N = {n}"
+                );
+                let module = naga::front::wgsl::parse_str(&src)
+                    .unwrap_or_else(|e| panic!("N = {n}: {}", e.emit_to_string(&src)));
+                naga::valid::Validator::new(
+                    naga::valid::ValidationFlags::all(),
+                    naga::valid::Capabilities::empty(),
+                )
+                .validate(&module)
+                .unwrap_or_else(|e| panic!("N = {n}: {}", e.emit_to_string(&src)));
+            }
+        }
+    }
+
+    #[test]
+    fn stencils_are_unrolled_with_ring_indices() {
+        let src = generate(3, Coupling::Bidirectional);
+        assert!(src
+            .contains("d.g0 = gyro_rhs(s.g0, c0, l0, drive, s.g1.x - s.g0.x - s.g0.x + s.g2.x);"));
+        assert!(src
+            .contains("d.g2 = gyro_rhs(s.g2, c2, l2, drive, s.g0.x - s.g2.x - s.g2.x + s.g1.x);"));
+        let uni = generate(3, Coupling::Unidirectional);
+        assert!(uni.contains("d.g0 = gyro_rhs(s.g0, c0, l0, drive, s.g2.x - s.g0.x);"));
+        // No dynamically indexed per-invocation array anywhere.
+        assert!(!src.contains("array<f32, "));
+    }
+}

@@ -1,0 +1,170 @@
+//! GPU (f32) against the CPU reference (f64) on the same points: the largest deviation of each
+//! observable and pass/fail against the tolerances documented in README.
+
+use crate::observables::{Observables, Status};
+
+/// Amplitudes: |Δamp_j| / max_k amp_k (same axis, same point).
+pub const AMP_TOL: f64 = 1e-4;
+/// Phases (rad), compared where amp_j > [`PHASE_MIN_AMP`] · max_k amp_k.
+pub const PHASE_TOL: f64 = 1e-3;
+pub const PHASE_MIN_AMP: f64 = 1e-3;
+/// Means: |Δ RMS_j(mean_j)| / max_k amp_x_k, the size of the buckling, at points that settled
+/// (`settle` below this on both backends: a point whose own observables still change by more
+/// between the halves of its window cannot be compared more finely). The per-gyroscope means
+/// are reported too but not held to it: near the pitchfork the orientation of the buckling
+/// pattern is nearly neutral and drifts over thousands of periods, and f32 round-off moves it
+/// (see README, "GPU tolerances").
+pub const MEAN_TOL: f64 = 1e-3;
+/// A point is synchronized when sync_error is below this.
+pub const SYNC_THRESHOLD: f64 = 1e-3;
+
+/// Largest deviations over a set of points.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Report {
+    pub points: usize,
+    pub amp: f64,
+    pub phase: f64,
+    /// |Δ RMS of the means| / max amp.
+    pub mean_rms: f64,
+    /// max_j |Δmean_j| / max amp (informational).
+    pub mean: f64,
+    /// Points not held to the means tolerance because they had not settled.
+    pub unsettled: usize,
+    /// Points whose synchronized/not verdict differs.
+    pub verdicts: Vec<usize>,
+    /// Points diverged on one backend only.
+    pub statuses: Vec<usize>,
+}
+
+fn wrap(d: f64) -> f64 {
+    let tau = 2.0 * std::f64::consts::PI;
+    (d + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+fn max_of(v: &[f64]) -> f64 {
+    v.iter().cloned().fold(0.0, f64::max)
+}
+
+impl Report {
+    /// Compare `gpu` with the reference `cpu`, point by point (`index[i]` names point i).
+    pub fn compare(cpu: &[Observables], gpu: &[Observables], index: &[usize]) -> Report {
+        let mut r = Report { points: cpu.len(), ..Report::default() };
+        for ((c, g), &i) in cpu.iter().zip(gpu).zip(index) {
+            if c.status != g.status {
+                r.statuses.push(i);
+                continue;
+            }
+            if c.status == Status::Diverged {
+                continue;
+            }
+            if (c.sync_error < SYNC_THRESHOLD) != (g.sync_error < SYNC_THRESHOLD) {
+                r.verdicts.push(i);
+            }
+            let scale_x = max_of(&c.amp_x);
+            for (ca, ga, cp, gp, scale) in [
+                (&c.amp_x, &g.amp_x, &c.phase_x, &g.phase_x, scale_x),
+                (&c.amp_y, &g.amp_y, &c.phase_y, &g.phase_y, max_of(&c.amp_y)),
+            ] {
+                if scale == 0.0 {
+                    continue;
+                }
+                for j in 0..ca.len() {
+                    r.amp = r.amp.max((ga[j] - ca[j]).abs() / scale);
+                    if ca[j] > PHASE_MIN_AMP * scale {
+                        r.phase = r.phase.max(wrap(gp[j] - cp[j]).abs());
+                    }
+                }
+            }
+            if scale_x > 0.0 {
+                for j in 0..c.mean_x.len() {
+                    r.mean = r.mean.max((g.mean_x[j] - c.mean_x[j]).abs() / scale_x);
+                }
+                if c.settle.max(g.settle) < MEAN_TOL {
+                    let d = (rms(&g.mean_x) - rms(&c.mean_x)).abs() / scale_x;
+                    r.mean_rms = r.mean_rms.max(d);
+                } else {
+                    r.unsettled += 1;
+                }
+            }
+        }
+        r
+    }
+
+    pub fn passed(&self) -> bool {
+        self.amp <= AMP_TOL
+            && self.phase <= PHASE_TOL
+            && self.mean_rms <= MEAN_TOL
+            && self.verdicts.is_empty()
+            && self.statuses.is_empty()
+    }
+
+    /// Lines for the terminal.
+    pub fn render(&self) -> String {
+        let mark = |ok: bool| if ok { "ok" } else { "FAIL" };
+        format!(
+            "points compared: {}\n\
+             amplitude  max |Δ|/max amp   {:.3e}  (tolerance {AMP_TOL:e})  {}\n\
+             phase      max |Δ| (rad)     {:.3e}  (tolerance {PHASE_TOL:e})  {}\n\
+             means      max |Δ rms|/max amp {:.3e}  (tolerance {MEAN_TOL:e}; {} unsettled points not held to it)  {}\n\
+             means      max |Δ|/max amp   {:.3e}  (per gyroscope, not held to a tolerance)\n\
+             sync verdict (sync_error < {SYNC_THRESHOLD:e}) differs at {} points {:?}  {}\n\
+             diverged on one backend only at {} points {:?}  {}\n",
+            self.points,
+            self.amp,
+            mark(self.amp <= AMP_TOL),
+            self.phase,
+            mark(self.phase <= PHASE_TOL),
+            self.mean_rms,
+            self.unsettled,
+            mark(self.mean_rms <= MEAN_TOL),
+            self.mean,
+            self.verdicts.len(),
+            &self.verdicts[..self.verdicts.len().min(10)],
+            mark(self.verdicts.is_empty()),
+            self.statuses.len(),
+            &self.statuses[..self.statuses.len().min(10)],
+            mark(self.statuses.is_empty()),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::observables::diverged;
+
+    fn obs(amp: f64, phase: f64, mean: f64, sync: f64) -> Observables {
+        let mut o = diverged(2);
+        o.status = Status::Ok;
+        o.amp_x = vec![amp, amp];
+        o.amp_y = vec![amp, 0.0];
+        o.phase_x = vec![phase, phase];
+        o.phase_y = vec![phase, 3.0];
+        o.mean_x = vec![mean, 0.0];
+        o.sync_error = sync;
+        o.settle = 0.0;
+        o
+    }
+
+    #[test]
+    fn deviations_are_measured_against_the_reference() {
+        let cpu = [obs(1.0, 3.1, 0.0, 1e-9)];
+        // Phase wraps around ±π; the y phase of a zero amplitude is not compared.
+        let gpu = [obs(1.00005, 3.1005 - 2.0 * std::f64::consts::PI, 2e-4, 2e-6)];
+        let r = Report::compare(&cpu, &gpu, &[7]);
+        assert!((r.amp - 5e-5).abs() < 1e-12);
+        assert!((r.phase - 5e-4).abs() < 1e-9, "{}", r.phase);
+        assert!((r.mean - 2e-4).abs() < 1e-12);
+        assert!((r.mean_rms - 2e-4 / 2f64.sqrt()).abs() < 1e-12);
+        assert!(r.passed(), "{r:?}");
+        let r = Report::compare(&cpu, &[obs(1.0, 3.1, 0.0, 0.5)], &[7]);
+        assert_eq!(r.verdicts, vec![7]);
+        assert!(!r.passed());
+        let r = Report::compare(&cpu, &[diverged(2)], &[3]);
+        assert_eq!(r.statuses, vec![3]);
+    }
+}

@@ -1,0 +1,154 @@
+//! The GPU backend (WGSL through wgpu, f32) against the Rust f32 mirror and the f64 CPU
+//! reference. Without an adapter these tests print why and pass, unless GYROSCAN_REQUIRE_GPU=1
+//! (set by .ci/run after installing lavapipe), where a missing adapter fails them.
+
+use gyroscan::backend::cpu::run_point;
+use gyroscan::backend::gpu::GpuBackend;
+use gyroscan::grid::{Grid, DEFAULT_GRID};
+use gyroscan::integration::{initial_state, integrate};
+use gyroscan::observables::Status;
+use gyroscan::validate::{Report, AMP_TOL, MEAN_TOL, PHASE_TOL, SYNC_THRESHOLD};
+
+fn gpu() -> Option<GpuBackend> {
+    match GpuBackend::new(None) {
+        Ok(g) => {
+            eprintln!("GPU tests on {}", g.describe());
+            Some(g)
+        }
+        Err(e) if std::env::var("GYROSCAN_REQUIRE_GPU").as_deref() == Ok("1") => {
+            panic!("GYROSCAN_REQUIRE_GPU=1 but no GPU adapter: {e}")
+        }
+        Err(e) => {
+            eprintln!("skipping GPU test: {e}");
+            None
+        }
+    }
+}
+
+/// The shader is the Rust model's mirror: same f32 arithmetic, same results to round-off, even
+/// where f32 and f64 part ways (just below the critical coupling).
+#[test]
+fn gpu_rows_equal_the_rust_f32_mirror() {
+    let Some(gpu) = gpu() else { return };
+    for coupling in ["bidirectional", "unidirectional"] {
+        let grid = Grid::from_toml(&format!(
+            "[model]\nn = 4\ncoupling = \"{coupling}\"\n[axes]\nlambda = [-0.6, -0.6625, -0.664, -0.67, 0.02]\n\
+             [integration]\ntransient_periods = 300\nmeasure_periods = 20\n"
+        ))
+        .unwrap();
+        let rows = gpu.run(&grid, 0..grid.len()).unwrap();
+        for (i, g) in rows.iter().enumerate() {
+            let m = grid.point(i).model;
+            let s0 = initial_state(&m, &grid.integration, None);
+            let f = integrate::<f32>(&m, &grid.integration, &s0);
+            let scale = f.amp_x.iter().cloned().fold(0.0, f64::max);
+            for j in 0..4 {
+                for (a, b) in
+                    [(g.mean_x[j], f.mean_x[j]), (g.amp_x[j], f.amp_x[j]), (g.amp_y[j], f.amp_y[j])]
+                {
+                    assert!((a - b).abs() < 1e-5 * scale, "{coupling} point {i}: {a} vs {b}");
+                }
+            }
+            assert!((g.sync_error - f.sync_error).abs() < 1e-4 * f.sync_error.max(1e-3));
+        }
+    }
+}
+
+/// The example map on the GPU against the f64 reference (every third point), with the
+/// tolerances of README: the verdict is the same wherever λ is farther than 1e-4 from the
+/// critical coupling λ_c(A_d) ≈ −(κ + 3μa²/2)/3 (a: the synchronized amplitude at that A_d).
+#[test]
+fn example_map_agrees_with_the_cpu_reference() {
+    let Some(gpu) = gpu() else { return };
+    let grid = Grid::from_toml(DEFAULT_GRID).unwrap();
+    let index: Vec<usize> = (0..grid.len()).step_by(3).collect();
+    let g_all = gpu.run(&grid, 0..grid.len()).unwrap();
+    let cpu: Vec<_> = index.iter().map(|&i| run_point(&grid, i)).collect();
+    let g: Vec<_> = index.iter().map(|&i| g_all[i].clone()).collect();
+    let r = Report::compare(&cpu, &g, &index);
+    eprintln!("{}", r.render());
+    assert!(r.amp <= AMP_TOL, "amp {}", r.amp);
+    assert!(r.phase <= PHASE_TOL, "phase {}", r.phase);
+    assert!(r.mean_rms <= MEAN_TOL, "mean {}", r.mean_rms);
+    assert!(r.unsettled < index.len() / 20, "{} unsettled points", r.unsettled);
+    assert!(r.statuses.is_empty());
+    let p = &grid.base;
+    let lambda_axis = 1;
+    let steps = grid.axes[lambda_axis].steps;
+    let mut checked = 0;
+    for &i in &r.verdicts {
+        let row = i / steps;
+        // λ = −0.86 (last column) is synchronized for every A_d of the map.
+        let a = g_all[row * steps + steps - 1].amp_x[0];
+        assert!(g_all[row * steps + steps - 1].sync_error < SYNC_THRESHOLD);
+        let lambda_c = -(p.stiffness + 1.5 * p.cubic * a * a) / 3.0;
+        let lambda = grid.point(i).model.lambda;
+        assert!(
+            (lambda - lambda_c).abs() <= 1e-4,
+            "verdicts differ at λ = {lambda}, λ_c = {lambda_c}"
+        );
+        checked += 1;
+    }
+    eprintln!("{checked} verdict differences, all within 1e-4 of λ_c");
+}
+
+/// Figs. 5/6 on the GPU: the same verdicts and synchronized state as the f64 reference.
+#[test]
+fn figs_5_and_6_on_the_gpu() {
+    let Some(gpu) = gpu() else { return };
+    let grid = Grid::from_toml("[axes]\nlambda = [-0.884, -0.883]\n").unwrap();
+    let rows = gpu.run(&grid, 0..2).unwrap();
+    assert!(rows[0].sync_error > 0.1, "λ = −0.884: {}", rows[0].sync_error);
+    assert!(rows[1].sync_error < SYNC_THRESHOLD, "λ = −0.883: {}", rows[1].sync_error);
+    let c = run_point(&grid, 1);
+    for j in 0..3 {
+        assert!((rows[1].amp_x[j] / c.amp_x[j] - 1.0).abs() < AMP_TOL);
+        assert!((rows[1].phase_y[j] - c.phase_y[j]).abs() < PHASE_TOL);
+        assert!(rows[1].mean_x[j].abs() < MEAN_TOL * c.amp_x[j]);
+    }
+}
+
+/// A runaway point is frozen and flagged on the GPU; its neighbours in the batch are untouched.
+#[test]
+fn diverging_point_does_not_spoil_the_batch() {
+    let Some(gpu) = gpu() else { return };
+    let grid = Grid::from_toml(
+        "[model]\ncubic = -2000.0\nlambda = 0.5\n[axes]\nA_d = [1e-4, 2e-2, 2e-4]\n\
+         [integration]\ntransient_periods = 200\nmeasure_periods = 20\n",
+    )
+    .unwrap();
+    let rows = gpu.run(&grid, 0..3).unwrap();
+    assert_eq!(
+        rows.iter().map(|o| o.status).collect::<Vec<_>>(),
+        [Status::Ok, Status::Diverged, Status::Ok]
+    );
+    for i in [0, 2] {
+        let c = run_point(&grid, i);
+        assert!((rows[i].amp_x[0] / c.amp_x[0] - 1.0).abs() < AMP_TOL);
+    }
+}
+
+/// Batches: a grid split over several submissions gives the rows of one submission.
+#[test]
+fn ranges_give_the_same_rows_as_one_run() {
+    let Some(gpu) = gpu() else { return };
+    let grid = Grid::from_toml(
+        "[axes]\nlambda = { from = -0.9, to = -0.8, steps = 7 }\n[integration]\ntransient_periods = 100\nmeasure_periods = 10\n",
+    )
+    .unwrap();
+    let whole = gpu.run(&grid, 0..7).unwrap();
+    let mut parts = gpu.run(&grid, 0..3).unwrap();
+    parts.extend(gpu.run(&grid, 3..7).unwrap());
+    assert_eq!(whole, parts);
+}
+
+#[test]
+fn unknown_adapter_name_is_an_input_error_listing_the_adapters() {
+    let Some(gpu) = gpu() else { return };
+    let err =
+        GpuBackend::new(Some("no-such-gpu-anywhere")).err().expect("no adapter has that name");
+    assert_eq!(err.exit_code(), 2);
+    let msg = err.to_string();
+    assert!(msg.contains("--adapter no-such-gpu-anywhere"), "{msg}");
+    assert!(msg.contains(&gpu.adapter_info().name), "{msg}");
+}
