@@ -119,8 +119,8 @@ fn store_state(r: u32, s: Ring) {
     }
 }
 
-fn next_phase(i: u32) -> u32 {
-    return select(i + 1u, 0u, i + 1u == chunk.steps_per_period);
+fn next_phase(i: u32, period: u32) -> u32 {
+    return select(i + 1u, 0u, i + 1u == period);
 }
 
 @compute @workgroup_size(64)
@@ -131,10 +131,13 @@ fn transient(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     load_params(r);
     var s = load_state(r);
+    let steps = chunk.steps;
+    let period = chunk.steps_per_period;
+    let h = ring_h;
     var i = chunk.phase0;
-    for (var k = 0u; k < chunk.steps; k++) {
-        s = rk4_step(s, ring_h, drive[2u * i], drive[2u * i + 1u], drive[2u * i + 2u]);
-        i = next_phase(i);
+    for (var k = 0u; k < steps; k++) {
+        s = rk4_step(s, h, drive[2u * i], drive[2u * i + 1u], drive[2u * i + 2u]);
+        i = next_phase(i, period);
     }
     store_state(r, s);
 }
@@ -149,14 +152,17 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
     load_params(r);
     var s = load_state(r);
 {{ACC_DECL}}
+    let steps = chunk.steps;
+    let period = chunk.steps_per_period;
+    let h = ring_h;
     var i = chunk.phase0;
-    let cos0 = 2u * chunk.steps_per_period + 1u;
-    for (var k = 0u; k < chunk.steps; k++) {
+    let cos0 = 2u * period + 1u;
+    for (var k = 0u; k < steps; k++) {
         let sn = drive[2u * i];
         let cs = drive[cos0 + i];
 {{ACC_ADD}}
-        s = rk4_step(s, ring_h, sn, drive[2u * i + 1u], drive[2u * i + 2u]);
-        i = next_phase(i);
+        s = rk4_step(s, h, sn, drive[2u * i + 1u], drive[2u * i + 2u]);
+        i = next_phase(i, period);
     }
     store_state(r, s);
     let o = (chunk.slot * chunk.rings + r) * SUMS;
