@@ -221,17 +221,12 @@ impl GpuBackend {
             return Ok(p.clone());
         }
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let desc = wgpu::ShaderModuleDescriptor {
+        // Naga's bounds clamps stay on: dropping them (create_shader_module_trusted) made no
+        // measurable difference on lavapipe (1.0-1.2e8 ring-steps/s either way, N = 3).
+        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("ring.wgsl"),
             source: wgpu::ShaderSource::Wgsl(wgsl::generate(n, coupling).into()),
-        };
-        // SAFETY: every index in the generated shader is in bounds by construction: `params`,
-        // `state` and `sums` are sized from `wgsl::*_len` for exactly `chunk.rings` rings, the
-        // ring index is checked against `chunk.rings`, and the drive index i < steps_per_period
-        // reads at most entry 2P + P of a table of 3P + 1. Loops are bounded by `chunk.steps`.
-        let module = unsafe {
-            self.device.create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked())
-        };
+        });
         let make = |entry: &str| {
             self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(entry),
