@@ -1,8 +1,10 @@
-//! The CPU reference backend: every point integrated in f64, points spread over all cores.
-//! Results come back in grid order whatever the number of threads.
+//! The CPU reference backend: every point integrated in f64, points spread over all cores in
+//! groups of [`LANES`] rings per kernel call (see [`super::lanes`]). Results come back in grid
+//! order, the same bytes whatever the number of threads.
 
 use rayon::prelude::*;
 
+use super::lanes::{integrate_lanes, LANES};
 use crate::error::Error;
 use crate::grid::Grid;
 use crate::integration::{initial_state, integrate};
@@ -26,11 +28,27 @@ impl CpuBackend {
             .num_threads(threads)
             .build()
             .map_err(|e| Error::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
-        Ok(pool.install(|| range.into_par_iter().map(|i| run_point(grid, i)).collect()))
+        let starts: Vec<usize> = range.clone().step_by(LANES).collect();
+        let groups: Vec<Vec<Observables>> = pool.install(|| {
+            starts
+                .into_par_iter()
+                .map(|start| {
+                    let end = range.end.min(start + LANES);
+                    let models: Vec<_> = (start..end).map(|i| grid.point(i).model).collect();
+                    let states: Vec<_> = models
+                        .iter()
+                        .map(|m| initial_state(m, &grid.integration, grid.initial.as_ref()))
+                        .collect();
+                    integrate_lanes(&models, &grid.integration, &states)
+                })
+                .collect()
+        });
+        Ok(groups.into_iter().flatten().collect())
     }
 }
 
-/// Integrate point `i` of `grid` on the CPU in f64.
+/// Integrate point `i` of `grid` on the CPU in f64 with the scalar reference integrator (the
+/// same numbers as [`CpuBackend::run`], one ring at a time).
 pub fn run_point(grid: &Grid, i: usize) -> Observables {
     let model = grid.point(i).model;
     let s0 = initial_state(&model, &grid.integration, grid.initial.as_ref());

@@ -3,6 +3,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod lanes;
 
 use crate::error::Error;
 use crate::grid::Grid;
