@@ -17,28 +17,28 @@ type Lane = [f64; LANES];
 
 const ZERO: Lane = [0.0; LANES];
 
-/// Coefficients of `LANES` rings, gyroscope-major: `damping[j][l]` is γ_j of ring l.
-struct LaneParams {
-    n: usize,
+/// Coefficients of `LANES` rings of N gyroscopes: `damping[j][l]` is γ_j of ring l.
+struct LaneParams<const N: usize> {
     coupling: Coupling,
-    damping: Vec<Lane>,
-    stiffness: Vec<Lane>,
-    cubic: Vec<Lane>,
-    force: Vec<Lane>,
-    lambda: Vec<Lane>,
+    damping: [Lane; N],
+    stiffness: [Lane; N],
+    cubic: [Lane; N],
+    force: [Lane; N],
+    lambda: [Lane; N],
     coriolis: Lane,
     h: Lane,
 }
 
-impl LaneParams {
-    fn new(models: &[Physical], plan: &Integration) -> LaneParams {
+/// State of `LANES` rings: `s[0]` = X, `s[1]` = X', `s[2]` = Y, `s[3]` = Y', each `[j][l]`.
+type State<const N: usize> = [[Lane; N]; 4];
+
+impl<const N: usize> LaneParams<N> {
+    fn new(models: &[Physical], plan: &Integration) -> Self {
         let rings: Vec<RingParams<f64>> = models.iter().map(|m| m.ring()).collect();
-        let n = rings[0].n;
-        let per = |f: &dyn Fn(&RingParams<f64>, usize) -> f64| -> Vec<Lane> {
-            (0..n).map(|j| std::array::from_fn(|l| f(&rings[l], j))).collect()
+        let per = |f: &dyn Fn(&RingParams<f64>, usize) -> f64| -> [Lane; N] {
+            std::array::from_fn(|j| std::array::from_fn(|l| f(&rings[l], j)))
         };
         LaneParams {
-            n,
             coupling: rings[0].coupling,
             damping: per(&|r, j| r.damping[j]),
             stiffness: per(&|r, j| r.stiffness[j]),
@@ -53,139 +53,113 @@ impl LaneParams {
 
 /// `ring_rhs` for every lane. Keep in sync with `ring_rhs` in src/model/ring.rs.
 #[inline(always)]
-fn rhs(p: &LaneParams, s: &[Lane], drive: f64, ds: &mut [Lane]) {
-    let n = p.n;
-    for j in 0..n {
-        let next = if j + 1 == n { 0 } else { j + 1 };
-        let prev = if j == 0 { n - 1 } else { j - 1 };
-        let (x, vx, y, vy) = (&s[j], &s[n + j], &s[2 * n + j], &s[3 * n + j]);
-        let (xn, xp) = (&s[next], &s[prev]);
-        let (mut ax, mut ay) = (ZERO, ZERO);
+fn rhs<const N: usize>(p: &LaneParams<N>, s: &State<N>, drive: f64) -> State<N> {
+    let mut d = [[ZERO; N]; 4];
+    let [x, vx, y, vy] = s;
+    for j in 0..N {
+        let next = if j + 1 == N { 0 } else { j + 1 };
+        let prev = if j == 0 { N - 1 } else { j - 1 };
         for l in 0..LANES {
             let stencil = match p.coupling {
-                Coupling::Bidirectional => xn[l] - x[l] - x[l] + xp[l],
-                Coupling::Unidirectional => xp[l] - x[l],
+                Coupling::Bidirectional => x[next][l] - x[j][l] - x[j][l] + x[prev][l],
+                Coupling::Unidirectional => x[prev][l] - x[j][l],
             };
-            ax[l] = p.force[j][l] * drive
-                - p.damping[j][l] * vx[l]
-                - p.stiffness[j][l] * x[l]
-                - p.cubic[j][l] * x[l] * x[l] * x[l]
-                + p.coriolis[l] * vy[l]
+            d[1][j][l] = p.force[j][l] * drive
+                - p.damping[j][l] * vx[j][l]
+                - p.stiffness[j][l] * x[j][l]
+                - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
+                + p.coriolis[l] * vy[j][l]
                 + p.lambda[j][l] * stencil;
-            ay[l] = -p.damping[j][l] * vy[l]
-                - p.stiffness[j][l] * y[l]
-                - p.cubic[j][l] * y[l] * y[l] * y[l]
-                - p.coriolis[l] * vx[l];
+            d[3][j][l] = -p.damping[j][l] * vy[j][l]
+                - p.stiffness[j][l] * y[j][l]
+                - p.cubic[j][l] * y[j][l] * y[j][l] * y[j][l]
+                - p.coriolis[l] * vx[j][l];
         }
-        ds[j] = *vx;
-        ds[n + j] = ax;
-        ds[2 * n + j] = *vy;
-        ds[3 * n + j] = ay;
     }
+    d[0] = *vx;
+    d[2] = *vy;
+    d
+}
+
+/// a + t b, lane by lane.
+#[inline(always)]
+fn axpy<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N> {
+    let mut r = *a;
+    for (ra, ba) in r.iter_mut().zip(b) {
+        for (rj, bj) in ra.iter_mut().zip(ba) {
+            for l in 0..LANES {
+                rj[l] += t[l] * bj[l];
+            }
+        }
+    }
+    r
 }
 
 /// One RK4 step of every lane. Keep in sync with `Rk4::step` in src/model/rk4.rs.
-struct Stepper {
-    k1: Vec<Lane>,
-    k2: Vec<Lane>,
-    k3: Vec<Lane>,
-    k4: Vec<Lane>,
-    tmp: Vec<Lane>,
-    half: Lane,
-    sixth: Lane,
-}
-
-impl Stepper {
-    fn new(p: &LaneParams) -> Stepper {
-        let z = vec![ZERO; 4 * p.n];
-        Stepper {
-            k1: z.clone(),
-            k2: z.clone(),
-            k3: z.clone(),
-            k4: z.clone(),
-            tmp: z,
-            half: p.h.map(|h| h * 0.5),
-            sixth: p.h.map(|h| h / 6.0),
-        }
-    }
-
-    #[inline(always)]
-    fn step(&mut self, p: &LaneParams, s: &mut [Lane], drive: [f64; 3]) {
-        let (half, sixth, h) = (self.half, self.sixth, p.h);
-        rhs(p, s, drive[0], &mut self.k1);
-        for (t, (a, k)) in self.tmp.iter_mut().zip(s.iter().zip(&self.k1)) {
+#[inline(always)]
+fn rk4_step<const N: usize>(
+    p: &LaneParams<N>,
+    s: &mut State<N>,
+    drive: [f64; 3],
+    half: &Lane,
+    sixth: &Lane,
+) {
+    let k1 = rhs(p, s, drive[0]);
+    let k2 = rhs(p, &axpy(s, half, &k1), drive[1]);
+    let k3 = rhs(p, &axpy(s, half, &k2), drive[1]);
+    let k4 = rhs(p, &axpy(s, &p.h, &k3), drive[2]);
+    for a in 0..4 {
+        for j in 0..N {
             for l in 0..LANES {
-                t[l] = a[l] + half[l] * k[l];
-            }
-        }
-        rhs(p, &self.tmp, drive[1], &mut self.k2);
-        for (t, (a, k)) in self.tmp.iter_mut().zip(s.iter().zip(&self.k2)) {
-            for l in 0..LANES {
-                t[l] = a[l] + half[l] * k[l];
-            }
-        }
-        rhs(p, &self.tmp, drive[1], &mut self.k3);
-        for (t, (a, k)) in self.tmp.iter_mut().zip(s.iter().zip(&self.k3)) {
-            for l in 0..LANES {
-                t[l] = a[l] + h[l] * k[l];
-            }
-        }
-        rhs(p, &self.tmp, drive[2], &mut self.k4);
-        for i in 0..s.len() {
-            let (k1, k2, k3, k4) = (&self.k1[i], &self.k2[i], &self.k3[i], &self.k4[i]);
-            for l in 0..LANES {
-                s[i][l] += sixth[l] * (k1[l] + 2.0 * (k2[l] + k3[l]) + k4[l]);
+                s[a][j][l] +=
+                    sixth[l] * (k1[a][j][l] + 2.0 * (k2[a][j][l] + k3[a][j][l]) + k4[a][j][l]);
             }
         }
     }
 }
 
-/// Running sums of every lane, laid out like [`Sums`]. Keep in sync with `Sums::add`.
-struct LaneSums {
-    n: usize,
+/// Running sums of every lane: x, x2, x_sin, x_cos, y_sin, y_cos, and the pair sums in the
+/// upper triangle of `diff2`. Keep in sync with `Sums::add`.
+struct LaneSums<const N: usize> {
     count: u64,
-    /// x, x2, x_sin, x_cos, y_sin, y_cos (N each), then diff2 per pair.
-    v: Vec<Lane>,
+    v: [[Lane; N]; 6],
+    diff2: [[Lane; N]; N],
 }
 
-impl LaneSums {
-    fn new(n: usize) -> LaneSums {
-        LaneSums { n, count: 0, v: vec![ZERO; 6 * n + n * (n - 1) / 2] }
+impl<const N: usize> LaneSums<N> {
+    fn new() -> Self {
+        LaneSums { count: 0, v: [[ZERO; N]; 6], diff2: [[ZERO; N]; N] }
     }
 
     #[inline(always)]
-    fn add(&mut self, s: &[Lane], sin: f64, cos: f64) {
-        let n = self.n;
+    fn add(&mut self, s: &State<N>, sin: f64, cos: f64) {
         self.count += 1;
-        for j in 0..n {
-            let (x, y) = (&s[j], &s[2 * n + j]);
+        let (x, y) = (&s[0], &s[2]);
+        for j in 0..N {
             for l in 0..LANES {
-                self.v[j][l] += x[l];
-                self.v[n + j][l] += x[l] * x[l];
-                self.v[2 * n + j][l] += x[l] * sin;
-                self.v[3 * n + j][l] += x[l] * cos;
-                self.v[4 * n + j][l] += y[l] * sin;
-                self.v[5 * n + j][l] += y[l] * cos;
+                self.v[0][j][l] += x[j][l];
+                self.v[1][j][l] += x[j][l] * x[j][l];
+                self.v[2][j][l] += x[j][l] * sin;
+                self.v[3][j][l] += x[j][l] * cos;
+                self.v[4][j][l] += y[j][l] * sin;
+                self.v[5][j][l] += y[j][l] * cos;
             }
         }
-        let mut p = 6 * n;
-        for j in 0..n {
-            for k in j + 1..n {
+        for j in 0..N {
+            for k in j + 1..N {
                 for l in 0..LANES {
-                    let d = s[j][l] - s[k][l];
-                    self.v[p][l] += d * d;
+                    let d = x[j][l] - x[k][l];
+                    self.diff2[j][k][l] += d * d;
                 }
-                p += 1;
             }
         }
     }
 
     /// The sums of lane `l`.
     fn lane(&self, l: usize) -> Sums {
-        let n = self.n;
-        let field = |f: usize| (0..n).map(|j| self.v[f * n + j][l]).collect::<Vec<f64>>();
+        let field = |f: usize| (0..N).map(|j| self.v[f][j][l]).collect::<Vec<f64>>();
         Sums {
-            n,
+            n: N,
             count: self.count,
             x: field(0),
             x2: field(1),
@@ -193,20 +167,27 @@ impl LaneSums {
             x_cos: field(3),
             y_sin: field(4),
             y_cos: field(5),
-            diff2: self.v[6 * n..].iter().map(|d| d[l]).collect(),
+            diff2: crate::observables::pairs(N).map(|(j, k)| self.diff2[j][k][l]).collect(),
         }
     }
 }
 
 /// Lanes whose state left the bound or stopped being finite; such a lane is frozen at zero
 /// (its row reports `diverged`), so that it cannot slow the others with NaN arithmetic.
-fn check(s: &mut [Lane], diverged: &mut [bool; LANES]) {
+fn check<const N: usize>(s: &mut State<N>, diverged: &mut [bool; LANES]) {
     for l in 0..LANES {
-        if !diverged[l] && s.iter().any(|v| !v[l].is_finite() || v[l].abs() > DIVERGENCE_BOUND) {
+        let bad = s.iter().flatten().any(|v| !v[l].is_finite() || v[l].abs() > DIVERGENCE_BOUND);
+        if !diverged[l] && bad {
             diverged[l] = true;
-            s.iter_mut().for_each(|v| v[l] = 0.0);
+            s.iter_mut().flatten().for_each(|v| v[l] = 0.0);
         }
     }
+}
+
+/// Ring sizes with a compiled lane kernel; other sizes run ring by ring on the scalar
+/// reference.
+pub fn has_kernel(n: usize) -> bool {
+    (2..=16).contains(&n)
 }
 
 /// Integrate up to [`LANES`] rings of the same size and topology from their dimensionless
@@ -216,56 +197,78 @@ pub fn integrate_lanes(
     plan: &Integration,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
+    macro_rules! dispatch {
+        ($($n:literal)*) => {
+            match models[0].n {
+                $($n => return by_target::<$n>(models, plan, states),)*
+                _ => {}
+            }
+        };
+    }
+    dispatch!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
+    models
+        .iter()
+        .zip(states)
+        .map(|(m, s)| crate::integration::integrate::<f64>(m, plan, s))
+        .collect()
+}
+
+fn by_target<const N: usize>(
+    models: &[Physical],
+    plan: &Integration,
+    states: &[Vec<f64>],
+) -> Vec<Observables> {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU supports AVX-512F (checked just above).
-            return unsafe { integrate_avx512(models, plan, states) };
+            return unsafe { integrate_avx512::<N>(models, plan, states) };
         }
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { integrate_avx2(models, plan, states) };
+            return unsafe { integrate_avx2::<N>(models, plan, states) };
         }
     }
-    integrate_generic(models, plan, states)
+    integrate_generic::<N>(models, plan, states)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn integrate_avx512(
+unsafe fn integrate_avx512<const N: usize>(
     models: &[Physical],
     plan: &Integration,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
-    integrate_generic(models, plan, states)
+    integrate_generic::<N>(models, plan, states)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn integrate_avx2(
+unsafe fn integrate_avx2<const N: usize>(
     models: &[Physical],
     plan: &Integration,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
-    integrate_generic(models, plan, states)
+    integrate_generic::<N>(models, plan, states)
 }
 
 /// The kernel itself, inlined into each target-feature variant above.
 #[inline(always)]
-fn integrate_generic(
+fn integrate_generic<const N: usize>(
     models: &[Physical],
     plan: &Integration,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
     let used = models.len();
-    assert!((1..=LANES).contains(&used) && states.len() == used);
+    assert!((1..=LANES).contains(&used) && states.len() == used && models[0].n == N);
     // Unused lanes repeat the last ring; their results are dropped.
     let lane_models: Vec<Physical> = (0..LANES).map(|l| models[l.min(used - 1)].clone()).collect();
-    let p = LaneParams::new(&lane_models, plan);
-    let n = p.n;
-    let mut s: Vec<Lane> =
-        (0..4 * n).map(|i| std::array::from_fn(|l| states[l.min(used - 1)][i])).collect();
-    let mut stepper = Stepper::new(&p);
+    let p = LaneParams::<N>::new(&lane_models, plan);
+    let mut s: State<N> = std::array::from_fn(|a| {
+        std::array::from_fn(|j| std::array::from_fn(|l| states[l.min(used - 1)][a * N + j]))
+    });
+    let half = p.h.map(|h| h * 0.5);
+    let sixth = p.h.map(|h| h / 6.0);
     let period = plan.steps_per_period as u64;
     let drive = DriveTable::<f64>::new(period as usize);
     let lock_in: Vec<(f64, f64)> = (0..period)
@@ -278,19 +281,19 @@ fn integrate_generic(
     let mut k: u64 = 0;
     for _ in 0..plan.transient_periods {
         for _ in 0..period {
-            stepper.step(&p, &mut s, drive.at_step(k));
+            rk4_step(&p, &mut s, drive.at_step(k), &half, &sixth);
             k += 1;
         }
         check(&mut s, &mut diverged);
     }
     let first_half = plan.measure_periods / 2;
-    let mut halves = [LaneSums::new(n), LaneSums::new(n)];
+    let mut halves = [LaneSums::<N>::new(), LaneSums::<N>::new()];
     for m in 0..plan.measure_periods {
         let sums = &mut halves[usize::from(m >= first_half)];
         for i in 0..period as usize {
             let (sin, cos) = lock_in[i];
             sums.add(&s, sin, cos);
-            stepper.step(&p, &mut s, drive.at_step(k));
+            rk4_step(&p, &mut s, drive.at_step(k), &half, &sixth);
             k += 1;
         }
         check(&mut s, &mut diverged);
@@ -298,7 +301,7 @@ fn integrate_generic(
     (0..used)
         .map(|l| {
             if diverged[l] {
-                observables::diverged(n)
+                observables::diverged(N)
             } else {
                 observables::finish(&halves[0].lane(l), &halves[1].lane(l), &models[l].scales())
             }
