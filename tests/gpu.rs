@@ -152,3 +152,43 @@ fn unknown_adapter_name_is_an_input_error_listing_the_adapters() {
     assert!(msg.contains("--adapter no-such-gpu-anywhere"), "{msg}");
     assert!(msg.contains(&gpu.adapter_info().name), "{msg}");
 }
+
+/// The binary on the GPU: `--backend gpu` computes there and records the adapter in the
+/// manifest; `auto` passes over a software adapter for the (faster, f64) CPU backend.
+#[test]
+fn scan_records_the_adapter_and_auto_skips_software_adapters() {
+    let Some(gpu) = gpu() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("g.toml"),
+        "[axes]\nlambda = [-0.9, -0.86]\n[integration]\ntransient_periods = 300\nmeasure_periods = 10\n",
+    )
+    .unwrap();
+    let run = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_gyroscan"))
+            .current_dir(dir.path())
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let o = run(&["scan", "--grid", "g.toml", "--backend", "gpu", "--out", "gpu.csv"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let name = &gpu.adapter_info().name;
+    assert!(err.contains(&format!("on gpu {name}")), "{err}");
+    let manifest = std::fs::read_to_string(dir.path().join("gpu.json")).unwrap();
+    assert!(
+        manifest.contains("\"kind\": \"gpu\"") && manifest.contains(name.as_str()),
+        "{manifest}"
+    );
+    let rows = std::fs::read_to_string(dir.path().join("gpu.csv")).unwrap();
+    let sync: Vec<f64> =
+        rows.lines().skip(1).map(|l| l.split(',').nth_back(3).unwrap().parse().unwrap()).collect();
+    assert!(sync[0] > 0.1 && sync[1] < SYNC_THRESHOLD, "{sync:?}");
+    if gpu.adapter_info().device_type == wgpu::DeviceType::Cpu {
+        let o = run(&["scan", "--grid", "g.toml", "--out", "auto.csv"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(err.contains("software one") && err.contains("on cpu (f64"), "{err}");
+    }
+}

@@ -347,4 +347,24 @@ mod tests {
             }
         }
     }
+
+    /// The smallest and largest compiled kernels, and a size that falls back to the scalar path.
+    #[test]
+    fn every_ring_size_matches_the_scalar_reference() {
+        let plan =
+            Integration { transient_periods: 5, measure_periods: 2, ..Integration::default() };
+        for n in [2, 16, 17] {
+            assert_eq!(has_kernel(n), n <= 16);
+            let models: Vec<Physical> = [-0.5, -0.7, 0.3]
+                .iter()
+                .map(|&lambda| Physical { n, lambda, ..Physical::default() })
+                .collect();
+            let states: Vec<Vec<f64>> =
+                models.iter().map(|m| initial_state(m, &plan, None)).collect();
+            let lanes = integrate_lanes(&models, &plan, &states);
+            for (i, m) in models.iter().enumerate() {
+                assert_eq!(lanes[i], integrate::<f64>(m, &plan, &states[i]), "N = {n}, ring {i}");
+            }
+        }
+    }
 }

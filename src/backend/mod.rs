@@ -12,7 +12,8 @@ use crate::observables::Observables;
 /// `--backend` on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum BackendChoice {
-    /// A GPU adapter when one exists, otherwise the CPU.
+    /// A hardware GPU adapter when one exists, otherwise the CPU (a software adapter such as
+    /// lavapipe only when named by --adapter).
     Auto,
     /// The f64 CPU reference integrator, on all cores.
     Cpu,
@@ -47,6 +48,17 @@ pub fn select(
             fallback: None,
         }),
         BackendChoice::Auto => match gpu::GpuBackend::new(adapter) {
+            // A software rasterizer (lavapipe, WARP) runs on the same cores as the CPU backend,
+            // slower and in f32 (README, "Speed"): auto takes it only when named by --adapter.
+            Ok(g) if g.adapter_info().device_type == wgpu::DeviceType::Cpu && adapter.is_none() => {
+                Ok(Selection {
+                    backend: cpu,
+                    fallback: Some(format!(
+                        "the only GPU adapter is the software one {} (slower here than the CPU backend, and f32; --backend gpu uses it)",
+                        gpu::describe_adapter(g.adapter_info())
+                    )),
+                })
+            }
             Ok(g) => Ok(Selection { backend: Backend::Gpu(Box::new(g)), fallback: None }),
             Err(e) if adapter.is_some() => Err(e),
             Err(e) => Ok(Selection { backend: cpu, fallback: Some(e.to_string()) }),
