@@ -6,23 +6,15 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use gyroscan::backend::cpu::CpuBackend;
-use gyroscan::grid::Grid;
-
-/// 64 points around the critical coupling, 50 + 50 periods of 64 steps each.
-fn workload(n: usize) -> Grid {
-    Grid::from_toml(&format!(
-        "[model]\nn = {n}\n[axes]\nlambda = {{ from = -0.90, to = -0.86, steps = 64 }}\n\
-         [integration]\ntransient_periods = 50\nmeasure_periods = 50\n"
-    ))
-    .unwrap()
-}
+use gyroscan::cli::bench_grid;
 
 fn bench(c: &mut Criterion) {
     let threads = rayon::current_num_threads();
     let mut group = c.benchmark_group("cpu_ring_steps");
     group.sample_size(10);
     for n in [3, 8] {
-        let grid = workload(n);
+        // The workload of `gyroscan bench`: 4096 couplings across λ_c, 50 + 50 periods.
+        let grid = bench_grid(n, 4096, 100);
         let plan = &grid.integration;
         let ring_steps = grid.len() as u64
             * (plan.transient_periods + plan.measure_periods)
