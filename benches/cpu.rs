@@ -15,11 +15,8 @@ fn bench(c: &mut Criterion) {
     for n in [3, 8] {
         // The workload of `gyroscan bench`: 4096 couplings across λ_c, 50 + 50 periods.
         let grid = bench_grid(n, 4096, 100);
-        let plan = &grid.integration;
-        let ring_steps = grid.len() as u64
-            * (plan.transient_periods + plan.measure_periods)
-            * plan.steps_per_period as u64;
-        group.throughput(Throughput::Elements(ring_steps));
+        let ring_steps = gyroscan::integration::ring_steps(&grid.integration, grid.len());
+        group.throughput(Throughput::Elements(ring_steps as u64));
         group.bench_function(format!("N={n} threads={threads}"), |b| {
             b.iter(|| CpuBackend.run(&grid, 0..grid.len(), threads).unwrap())
         });

@@ -20,11 +20,8 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     for n in [3, 8] {
         let grid = bench_grid(n, 4096, 100);
-        let plan = &grid.integration;
-        let ring_steps = grid.len() as u64
-            * (plan.transient_periods + plan.measure_periods)
-            * plan.steps_per_period as u64;
-        group.throughput(Throughput::Elements(ring_steps));
+        let ring_steps = gyroscan::integration::ring_steps(&grid.integration, grid.len());
+        group.throughput(Throughput::Elements(ring_steps as u64));
         gpu.run(&grid, 0..64).unwrap();
         group.bench_function(format!("N={n} {}", gpu.adapter_info().name), |b| {
             b.iter(|| gpu.run(&grid, 0..grid.len()).unwrap())

@@ -8,6 +8,7 @@ use clap::{Args, Parser, Subcommand};
 use crate::backend::{self, Backend, BackendChoice};
 use crate::error::Error;
 use crate::grid::{Grid, DEFAULT_GRID};
+use crate::integration::ring_steps;
 use crate::observables::Status;
 use crate::output::csv::{HeatmapCsv, LongCsv};
 use crate::output::manifest::Manifest;
@@ -151,13 +152,6 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
-fn ring_steps(grid: &Grid, points: usize) -> f64 {
-    let plan = &grid.integration;
-    points as f64
-        * (plan.transient_periods + plan.measure_periods) as f64
-        * plan.steps_per_period as f64
-}
-
 fn open_backend(device: &DeviceArgs, quiet: bool) -> Result<Backend, Error> {
     let sel = backend::select(device.backend, device.adapter.as_deref(), device.threads())?;
     if let (Some(why), false) = (&sel.fallback, quiet) {
@@ -207,7 +201,7 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
     let backend = open_backend(&args.device, args.quiet)?;
 
     let points = grid.len();
-    let steps = ring_steps(&grid, points);
+    let steps = ring_steps(&grid.integration, points);
     if !args.quiet {
         eprintln!(
             "gyroscan: grid {name}: {points} points, N = {}, {steps:.3e} ring-steps, on {}",
@@ -335,7 +329,7 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
             println!(
                 "{:<4} N = {n}: {:.3e} ring-steps/s  ({:.3} s)  on {}",
                 b.kind(),
-                ring_steps(&grid, grid.len()) / secs,
+                ring_steps(&grid.integration, grid.len()) / secs,
                 secs,
                 b.describe()
             );

@@ -92,6 +92,25 @@ fn out_of_bounds<T: Real>(s: &[T]) -> bool {
     s.iter().any(|v| !v.is_finite() || v.abs() > bound)
 }
 
+/// (sin θ_k, cos θ_k) of the drive phase θ_k = 2π k / P at the start of step k of a period,
+/// for the lock-in sums.
+pub fn lock_in_table(steps_per_period: u32) -> Vec<(f64, f64)> {
+    let p = steps_per_period as f64;
+    (0..steps_per_period)
+        .map(|k| {
+            let th = 2.0 * std::f64::consts::PI * k as f64 / p;
+            (th.sin(), th.cos())
+        })
+        .collect()
+}
+
+/// The number of ring-steps (one ring advanced one RK4 step) of `points` points of a plan.
+pub fn ring_steps(plan: &Integration, points: usize) -> f64 {
+    points as f64
+        * (plan.transient_periods + plan.measure_periods) as f64
+        * plan.steps_per_period as f64
+}
+
 /// The dimensionless RK4 step: one drive period 2π/ν split into `steps_per_period` steps.
 pub fn step<T: Real>(ring: &RingParams<T>, plan: &Integration) -> f64 {
     2.0 * std::f64::consts::PI / (ring.drive_frequency * plan.steps_per_period as f64)
@@ -105,12 +124,7 @@ pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) ->
     let p = plan.steps_per_period as u64;
     let h = T::from_f64(step(&ring, plan));
     let drive = DriveTable::<T>::new(p as usize);
-    let lock_in: Vec<(f64, f64)> = (0..p)
-        .map(|k| {
-            let th = 2.0 * std::f64::consts::PI * k as f64 / p as f64;
-            (th.sin(), th.cos())
-        })
-        .collect();
+    let lock_in = lock_in_table(plan.steps_per_period);
 
     let mut s: Vec<T> = state.iter().map(|&v| T::from_f64(v)).collect();
     let mut rk4 = Rk4::new(4 * n);

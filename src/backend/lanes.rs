@@ -7,7 +7,7 @@
 //! [`crate::model::Rk4`]) in the same order, and Rust never contracts a multiply and an add into
 //! an FMA on its own, so each lane's result is bit-for-bit the scalar one (a test checks this).
 
-use crate::integration::{step, Integration, DIVERGENCE_BOUND};
+use crate::integration::{lock_in_table, step, Integration, DIVERGENCE_BOUND};
 use crate::model::{Coupling, DriveTable, Physical, RingParams};
 use crate::observables::{self, Observables, Sums};
 
@@ -271,12 +271,7 @@ fn integrate_generic<const N: usize>(
     let sixth = p.h.map(|h| h / 6.0);
     let period = plan.steps_per_period as u64;
     let drive = DriveTable::<f64>::new(period as usize);
-    let lock_in: Vec<(f64, f64)> = (0..period)
-        .map(|k| {
-            let th = 2.0 * std::f64::consts::PI * k as f64 / period as f64;
-            (th.sin(), th.cos())
-        })
-        .collect();
+    let lock_in = lock_in_table(plan.steps_per_period);
     let mut diverged = [false; LANES];
     let mut k: u64 = 0;
     for _ in 0..plan.transient_periods {

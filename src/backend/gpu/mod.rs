@@ -13,8 +13,8 @@ use std::sync::Mutex;
 
 use crate::error::Error;
 use crate::grid::Grid;
-use crate::integration::{initial_state, step, Integration, DIVERGENCE_BOUND};
-use crate::model::{Coupling, RingParams};
+use crate::integration::{initial_state, lock_in_table, step, Integration, DIVERGENCE_BOUND};
+use crate::model::{Coupling, DriveTable, RingParams};
 use crate::observables::{self, Observables, Sums};
 
 /// RK4 steps per dispatch, well under lavapipe's 65,535 loop iterations per invocation.
@@ -318,13 +318,10 @@ impl GpuBackend {
             scales.push(model.scales());
         }
 
-        let mut drive: Vec<f32> = (0..=2 * p)
-            .map(|i| (std::f64::consts::PI * i as f64 / p as f64).sin() as f32)
-            .collect();
-        drive[2 * p as usize] = 0.0;
-        drive.extend(
-            (0..p).map(|k| (2.0 * std::f64::consts::PI * k as f64 / p as f64).cos() as f32),
-        );
+        // The model's drive table with its wrap-around entry (sin 2π = sin 0), then cos θ_k.
+        let mut drive = DriveTable::<f32>::new(p as usize).sin_half;
+        drive.push(drive[0]);
+        drive.extend(lock_in_table(integration.steps_per_period).iter().map(|&(_, c)| c as f32));
 
         let align = self.limits.min_uniform_buffer_offset_alignment.max(32) as usize;
         let mut uniforms = vec![0u8; align * plan.len()];
