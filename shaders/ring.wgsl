@@ -14,7 +14,7 @@ const PARAMS: u32 = {{PARAMS}}u;
 // Floats per ring in `state`: 4N, then the divergence flag (0: running).
 const STATE: u32 = {{STATE}}u;
 // Floats per ring and chunk in `sums`, laid out as `Sums`: x, x2, x_sin, x_cos, y_sin, y_cos
-// (N each), then diff2 for every pair j < k.
+// (N each), then diff2 for every pair j < k, then period_diff.
 const SUMS: u32 = {{SUMS}}u;
 
 // Keep in sync with `Chunk` in src/backend/gpu/mod.rs.
@@ -157,14 +157,27 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
     let h = ring_h;
     var i = chunk.phase0;
     let cos0 = 2u * period + 1u;
+    // The X, Y of the last period start in this chunk, to compare one period later
+    // (keep in sync with `Sums::add_period`).
+    var period_diff = 0.0;
+    var have_start = i == 0u;
+{{PERIOD_DECL}}
     for (var k = 0u; k < steps; k++) {
         let sn = drive[2u * i];
         let cs = drive[cos0 + i];
 {{ACC_ADD}}
         s = rk4_step(s, h, sn, drive[2u * i + 1u], drive[2u * i + 2u]);
         i = next_phase(i, period);
+        if i == 0u {
+            if have_start {
+{{PERIOD_CHECK}}
+            }
+{{PERIOD_SAVE}}
+            have_start = true;
+        }
     }
     store_state(r, s);
     let o = (chunk.slot * chunk.rings + r) * SUMS;
 {{ACC_STORE}}
+    sums[o + SUMS - 1u] = period_diff;
 }

@@ -143,8 +143,13 @@ pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) ->
     let first_half = plan.measure_periods / 2;
     let mut halves = [Sums::new(n), Sums::new(n)];
     let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
+    let mut period_start = s.clone();
     for period in 0..plan.measure_periods {
         let sums = &mut halves[usize::from(period >= first_half)];
+        if period > 0 {
+            sums.add_period(&s, &period_start);
+            period_start.copy_from_slice(&s);
+        }
         for k in 0..p {
             for j in 0..n {
                 x[j] = s[j].to_f64();
@@ -159,5 +164,6 @@ pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) ->
             return observables::diverged(n);
         }
     }
+    halves[1].add_period(&s, &period_start);
     observables::finish(&halves[0], &halves[1], &phys.scales())
 }

@@ -4,6 +4,7 @@
 //! → writers (CSV).
 
 pub mod backend;
+pub mod classify;
 pub mod cli;
 pub mod error;
 pub mod grid;

@@ -21,6 +21,9 @@ pub struct Sums {
     pub y_cos: Vec<f64>,
     /// Σ (X_j − X_k)² for every pair j < k, in the order of [`pairs`].
     pub diff2: Vec<f64>,
+    /// Largest change of any X_j or Y_j over one drive period, between consecutive period
+    /// starts (0 for a motion periodic at the drive period).
+    pub period_diff: f64,
 }
 
 /// The pairs j < k in the order `Sums::diff2` stores them.
@@ -41,6 +44,15 @@ impl Sums {
             y_sin: z.clone(),
             y_cos: z,
             diff2: vec![0.0; n * (n - 1) / 2],
+            period_diff: 0.0,
+        }
+    }
+
+    /// Compare the state `now` (`[X, X', Y, Y']`) with `then`, one drive period earlier.
+    pub fn add_period<T: crate::model::Real>(&mut self, now: &[T], then: &[T]) {
+        let n = self.n;
+        for i in (0..n).chain(2 * n..3 * n) {
+            self.period_diff = self.period_diff.max((now[i].to_f64() - then[i].to_f64()).abs());
         }
     }
 
@@ -80,6 +92,7 @@ impl Sums {
             y_sin: add(&self.y_sin, &other.y_sin),
             y_cos: add(&self.y_cos, &other.y_cos),
             diff2: add(&self.diff2, &other.diff2),
+            period_diff: self.period_diff.max(other.period_diff),
         }
     }
 }
@@ -112,6 +125,11 @@ pub struct Observables {
     pub sync_error: f64,
     pub sense_amplitude: f64,
     pub settle: f64,
+    /// Largest change of a drive or sense displacement over one period, relative to the largest
+    /// RMS(x_j): ~0 on a motion locked to the drive, O(1) on a torus or chaos.
+    pub period_error: f64,
+    /// RMS(x_j − x_k) / max_i RMS(x_i) for the pairs j < k in the order of [`pairs`].
+    pub pair_distance: Vec<f64>,
     pub status: Status,
 }
 
@@ -123,6 +141,8 @@ struct Reduced {
     zx: Vec<(f64, f64)>,
     zy: Vec<(f64, f64)>,
     sync_error: f64,
+    /// RMS(X_j − X_k) per pair.
+    pair_rms: Vec<f64>,
 }
 
 fn reduce(s: &Sums) -> Reduced {
@@ -132,8 +152,8 @@ fn reduce(s: &Sums) -> Reduced {
     };
     let rms_x: Vec<f64> = s.x2.iter().map(|v| (v / c).sqrt()).collect();
     let mut sync_error: f64 = 0.0;
-    for ((j, k), d2) in pairs(s.n).zip(&s.diff2) {
-        let d = (d2 / c).sqrt();
+    let pair_rms: Vec<f64> = s.diff2.iter().map(|d2| (d2 / c).sqrt()).collect();
+    for ((j, k), &d) in pairs(s.n).zip(&pair_rms) {
         if d > 0.0 {
             sync_error = sync_error.max(d / rms_x[j].min(rms_x[k]));
         }
@@ -144,6 +164,7 @@ fn reduce(s: &Sums) -> Reduced {
         zx: phasor(&s.x_sin, &s.x_cos),
         zy: phasor(&s.y_sin, &s.y_cos),
         sync_error,
+        pair_rms,
     }
 }
 
@@ -183,6 +204,7 @@ pub fn finish(first: &Sums, second: &Sums, scales: &Scales) -> Observables {
     }
 
     let sum_y = whole.zy.iter().fold((0.0, 0.0), |acc, z| (acc.0 + z.0, acc.1 + z.1));
+    let relative = |v: f64| if scale > 0.0 { v / scale } else { 0.0 };
     Observables {
         mean_x: whole.mean_x.iter().map(|v| v * l).collect(),
         amp_x: whole.zx.iter().map(|&z| amp(z) * l).collect(),
@@ -192,6 +214,8 @@ pub fn finish(first: &Sums, second: &Sums, scales: &Scales) -> Observables {
         sync_error: whole.sync_error,
         sense_amplitude: amp(sum_y) * l / n as f64,
         settle,
+        period_error: relative(first.period_diff.max(second.period_diff)),
+        pair_distance: whole.pair_rms.iter().map(|&d| relative(d)).collect(),
         status: Status::Ok,
     }
 }
@@ -208,6 +232,8 @@ pub fn diverged(n: usize) -> Observables {
         sync_error: f64::NAN,
         sense_amplitude: f64::NAN,
         settle: f64::NAN,
+        period_error: f64::NAN,
+        pair_distance: vec![f64::NAN; n * (n - 1) / 2],
         status: Status::Diverged,
     }
 }

@@ -56,7 +56,14 @@ fn same_grid_and_seed_give_the_same_bytes_whatever_the_threads() {
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 7);
     assert!(lines[0].starts_with("A_d,lambda,mean_x_1,mean_x_2,mean_x_3,amp_x_1"));
-    assert!(lines.iter().skip(1).all(|l| l.ends_with(",ok")));
+    // λ = −0.90 buckles into two equal means and one different; λ = −0.86 synchronizes.
+    assert!(lines.iter().skip(1).all(|l| l.contains(",ok,")), "{text}");
+    for i in [1, 4] {
+        let two_alike =
+            ["aab", "aba", "abb"].iter().any(|p| lines[i].ends_with(&format!(",ok,split,{p}")));
+        assert!(two_alike, "{}", lines[i]);
+    }
+    assert!(lines[3].ends_with(",ok,synchronized,aaa"), "{text}");
 }
 
 #[test]

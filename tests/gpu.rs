@@ -4,6 +4,7 @@
 
 use gyroscan::backend::cpu::run_point;
 use gyroscan::backend::gpu::GpuBackend;
+use gyroscan::classify::{classify, pattern};
 use gyroscan::grid::{Grid, DEFAULT_GRID};
 use gyroscan::integration::{initial_state, integrate};
 use gyroscan::observables::Status;
@@ -90,6 +91,22 @@ fn example_map_agrees_with_the_cpu_reference() {
         checked += 1;
     }
     eprintln!("{checked} verdict differences, all within 1e-4 of λ_c");
+    // The class and pattern agree wherever the point settled on both backends and lies
+    // farther than 1e-4 from λ_c.
+    let mut compared = 0;
+    for (k, &i) in index.iter().enumerate() {
+        let (c, g) = (&cpu[k], &g_all[i]);
+        let row = i / steps;
+        let a = g_all[row * steps + steps - 1].amp_x[0];
+        let lambda_c = -(p.stiffness + 1.5 * p.cubic * a * a) / 3.0;
+        let far = (grid.point(i).model.lambda - lambda_c).abs() > 1e-4;
+        if far && c.settle.max(g.settle) < MEAN_TOL {
+            assert_eq!(classify(c), classify(g), "point {i}");
+            assert_eq!(pattern(c), pattern(g), "point {i}");
+            compared += 1;
+        }
+    }
+    assert!(compared > index.len() * 9 / 10, "only {compared} points compared");
 }
 
 /// Figs. 5/6 on the GPU: the same verdicts and synchronized state as the f64 reference.
@@ -183,7 +200,7 @@ fn scan_records_the_adapter_and_auto_skips_software_adapters() {
     );
     let rows = std::fs::read_to_string(dir.path().join("gpu.csv")).unwrap();
     let sync: Vec<f64> =
-        rows.lines().skip(1).map(|l| l.split(',').nth_back(3).unwrap().parse().unwrap()).collect();
+        rows.lines().skip(1).map(|l| l.split(',').nth_back(6).unwrap().parse().unwrap()).collect();
     assert!(sync[0] > 0.1 && sync[1] < SYNC_THRESHOLD, "{sync:?}");
     if gpu.adapter_info().device_type == wgpu::DeviceType::Cpu {
         let o = run(&["scan", "--grid", "g.toml", "--out", "auto.csv"]);

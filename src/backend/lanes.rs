@@ -124,11 +124,24 @@ struct LaneSums<const N: usize> {
     count: u64,
     v: [[Lane; N]; 6],
     diff2: [[Lane; N]; N],
+    period_diff: Lane,
 }
 
 impl<const N: usize> LaneSums<N> {
     fn new() -> Self {
-        LaneSums { count: 0, v: [[ZERO; N]; 6], diff2: [[ZERO; N]; N] }
+        LaneSums { count: 0, v: [[ZERO; N]; 6], diff2: [[ZERO; N]; N], period_diff: ZERO }
+    }
+
+    /// Keep in sync with `Sums::add_period`.
+    fn add_period(&mut self, now: &State<N>, then: &State<N>) {
+        for a in [0, 2] {
+            for j in 0..N {
+                for l in 0..LANES {
+                    let d = (now[a][j][l] - then[a][j][l]).abs();
+                    self.period_diff[l] = self.period_diff[l].max(d);
+                }
+            }
+        }
     }
 
     #[inline(always)]
@@ -168,6 +181,7 @@ impl<const N: usize> LaneSums<N> {
             y_sin: field(4),
             y_cos: field(5),
             diff2: crate::observables::pairs(N).map(|(j, k)| self.diff2[j][k][l]).collect(),
+            period_diff: self.period_diff[l],
         }
     }
 }
@@ -283,8 +297,13 @@ fn integrate_generic<const N: usize>(
     }
     let first_half = plan.measure_periods / 2;
     let mut halves = [LaneSums::<N>::new(), LaneSums::<N>::new()];
+    let mut period_start = s;
     for m in 0..plan.measure_periods {
         let sums = &mut halves[usize::from(m >= first_half)];
+        if m > 0 {
+            sums.add_period(&s, &period_start);
+            period_start = s;
+        }
         for i in 0..period as usize {
             let (sin, cos) = lock_in[i];
             sums.add(&s, sin, cos);
@@ -293,6 +312,7 @@ fn integrate_generic<const N: usize>(
         }
         check(&mut s, &mut diverged);
     }
+    halves[1].add_period(&s, &period_start);
     (0..used)
         .map(|l| {
             if diverged[l] {

@@ -8,9 +8,10 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use crate::classify::{classify, pattern};
 use crate::error::Error;
 use crate::grid::Grid;
-use crate::observables::Observables;
+use crate::observables::{Observables, Status};
 
 /// A scan's results as text cells: one row per grid point, in grid order.
 pub struct Table {
@@ -25,7 +26,10 @@ pub fn columns(grid: &Grid) -> Vec<String> {
     for name in ["mean_x", "amp_x", "phase_x", "amp_y", "phase_y"] {
         h.extend((1..=n).map(|j| format!("{name}_{j}")));
     }
-    h.extend(["sync_error", "sense_amplitude", "settle", "status"].map(String::from));
+    h.extend(
+        ["sync_error", "sense_amplitude", "settle", "period_error", "status", "class", "pattern"]
+            .map(String::from),
+    );
     h
 }
 
@@ -50,8 +54,10 @@ impl Table {
                 for v in [&o.mean_x, &o.amp_x, &o.phase_x, &o.amp_y, &o.phase_y] {
                     r.extend(v.iter().map(|&x| cell(x)));
                 }
-                r.extend([o.sync_error, o.sense_amplitude, o.settle].map(cell));
+                r.extend([o.sync_error, o.sense_amplitude, o.settle, o.period_error].map(cell));
                 r.push(o.status.name().to_string());
+                r.push(classify(o).name().to_string());
+                r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });
                 r
             })
             .collect();

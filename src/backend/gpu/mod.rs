@@ -57,12 +57,15 @@ pub fn pieces(plan: &Integration) -> Vec<Piece> {
         (first * p, Some(0)),
         ((plan.measure_periods - first) * p, Some(1)),
     ];
+    // Whole periods per chunk where a period fits, so that every period of the window is
+    // compared with the next inside one dispatch (`period_error`).
+    let chunk = if p <= CHUNK_STEPS { CHUNK_STEPS / p * p } else { CHUNK_STEPS };
     let mut out = Vec::new();
     let (mut start, mut slot) = (0u64, 0u32);
     for (len, half) in spans {
         let end = start + len;
         while start < end {
-            let steps = CHUNK_STEPS.min(end - start);
+            let steps = chunk.min(end - start);
             let measure = half.map(|h| {
                 slot += 1;
                 (slot - 1, h)
@@ -478,9 +481,11 @@ fn add_partial(s: &mut Sums, part: &[f32], count: u64) {
             field[j] += part[k * n + j] as f64;
         }
     }
-    for (d, v) in s.diff2.iter_mut().zip(&part[6 * n..]) {
+    let pairs = s.diff2.len();
+    for (d, v) in s.diff2.iter_mut().zip(&part[6 * n..6 * n + pairs]) {
         *d += *v as f64;
     }
+    s.period_diff = s.period_diff.max(part[6 * n + pairs] as f64);
 }
 
 #[cfg(test)]
@@ -498,6 +503,8 @@ mod tests {
             assert_eq!(w[0].start + w[0].steps, w[1].start);
         }
         assert!(ps.iter().all(|x| x.steps <= CHUNK_STEPS));
+        let odd = Integration { steps_per_period: 100, ..plan.clone() };
+        assert!(pieces(&odd).iter().all(|x| x.start % 100 == 0 && x.steps % 100 == 0));
         let first_half_end = (100 + 32) * p;
         for x in &ps {
             match x.measure {

@@ -21,7 +21,7 @@ pub fn state_len(n: usize) -> usize {
 
 /// Floats per ring and chunk in the sums buffer (the fields of `Sums`).
 pub fn sums_len(n: usize) -> usize {
-    6 * n + n * (n - 1) / 2
+    6 * n + n * (n - 1) / 2 + 1
 }
 
 /// The pairs j < k, in the order of `Sums::diff2`.
@@ -151,6 +151,19 @@ fn block(name: &str, n: usize, coupling: Coupling) -> String {
             for (p, (j, k)) in pairs(n).into_iter().enumerate() {
                 writeln!(w, "    sums[o + {}u] = d{j}_{k};", 6 * n + p).unwrap();
             }
+        }
+        "PERIOD_DECL" => (0..n).for_each(|j| {
+            writeln!(w, "    var start{j} = s.g{j}.xz;").unwrap()
+        }),
+        "PERIOD_CHECK" => (0..n).for_each(|j| {
+            writeln!(
+                w,
+                "                period_diff = max(period_diff, max(abs(s.g{j}.x - start{j}.x), abs(s.g{j}.z - start{j}.y)));"
+            )
+            .unwrap()
+        }),
+        "PERIOD_SAVE" => {
+            (0..n).for_each(|j| writeln!(w, "            start{j} = s.g{j}.xz;").unwrap())
         }
         other => panic!("shaders/ring.wgsl: unknown template block {{{{{other}}}}}"),
     }

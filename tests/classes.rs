@@ -1,0 +1,70 @@
+//! Solution classes (Table II of the paper) on real runs of the CPU reference.
+
+use gyroscan::backend::cpu::run_point;
+use gyroscan::classify::{classify, pattern, Class};
+use gyroscan::grid::Grid;
+use gyroscan::observables::Observables;
+
+fn point(toml: &str) -> Observables {
+    run_point(&Grid::from_toml(toml).unwrap(), 0)
+}
+
+fn ring(n: usize, lambda: f64) -> Observables {
+    point(&format!("[model]\nn = {n}\nlambda = {lambda}\n"))
+}
+
+/// Bisect the coupling where the synchronized state of a ring of N loses stability.
+fn critical(n: usize, lo: f64, hi: f64) -> f64 {
+    let (mut lo, mut hi) = (lo, hi);
+    while hi - lo > 2e-6 {
+        let mid = 0.5 * (lo + hi);
+        if classify(&ring(n, mid)) == Class::Synchronized {
+            hi = mid
+        } else {
+            lo = mid
+        }
+    }
+    hi
+}
+
+/// N = 3 just below λ_c: two equal means and one different (the (a, a, b) solution, D_1).
+#[test]
+fn three_gyroscopes_split_into_two_alike_and_one_different() {
+    let o = ring(3, -0.89);
+    assert_eq!(classify(&o), Class::Split);
+    let p = pattern(&o);
+    assert!(["aab", "aba", "abb"].contains(&p.as_str()), "{p}");
+    assert_eq!(classify(&ring(3, -0.88)), Class::Synchronized);
+}
+
+/// Even rings buckle into alternating means where κ + 4λ, stiffened by the drive oscillation,
+/// turns negative: λ_c ≈ −(κ + 3μa²/2)/4 (the largest eigenvalue of the ring's negative
+/// Laplacian is 4 for even N), and just below it the pattern is a standing wave +s, −s, +s, −s.
+#[test]
+fn even_rings_buckle_into_standing_waves_near_minus_kappa_over_four() {
+    let p = gyroscan::model::Physical::default();
+    for n in [4, 8] {
+        let a = ring(n, -0.5).amp_x[0];
+        let estimate = -(p.stiffness + 1.5 * p.cubic * a * a) / 4.0;
+        let lc = critical(n, -0.67, -0.66);
+        eprintln!("N = {n}: λ_c = {lc:.6}, estimate {estimate:.6}");
+        assert!((lc - estimate).abs() < 1e-4, "N = {n}: λ_c = {lc}, estimate {estimate}");
+        let below = ring(n, lc - 3e-3);
+        assert_eq!(classify(&below), Class::StandingWave, "N = {n}");
+        assert_eq!(pattern(&below), "ab".repeat(n / 2));
+        assert!(below.mean_x[0].abs() > 0.1 * below.amp_x[0]);
+    }
+}
+
+/// A unidirectional ring above its flutter threshold leaves the drive period: a torus.
+#[test]
+fn fluttering_unidirectional_ring_is_unlocked() {
+    let toml = |lambda: f64| {
+        format!("[model]\ncoupling = \"unidirectional\"\nOmega_z = 0.0\nlambda = {lambda}\n")
+    };
+    let o = point(&toml(0.1));
+    assert_eq!(classify(&o), Class::Unlocked, "period_error {}", o.period_error);
+    let o = point(&toml(0.01));
+    assert_eq!(classify(&o), Class::Synchronized);
+    assert!(o.period_error < 1e-9, "{}", o.period_error);
+}
