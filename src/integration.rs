@@ -18,6 +18,8 @@ pub struct Integration {
     /// Size of the seeded random initial displacement, as a fraction of the length scale
     /// L = |A_d| / (c w0) (see README).
     pub perturbation: f64,
+    /// Whether to compute the Floquet multipliers of every point's final orbit.
+    pub floquet: bool,
 }
 
 impl Default for Integration {
@@ -28,6 +30,7 @@ impl Default for Integration {
             measure_periods: 100,
             seed: 1,
             perturbation: 1e-4,
+            floquet: true,
         }
     }
 }
@@ -165,5 +168,6 @@ pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) ->
         }
     }
     halves[1].add_period(&s, &period_start);
-    observables::finish(&halves[0], &halves[1], &phys.scales())
+    let end = s.iter().map(|v| v.to_f64()).collect();
+    observables::finish(&halves[0], &halves[1], &phys.scales(), end)
 }

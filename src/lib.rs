@@ -7,6 +7,7 @@ pub mod backend;
 pub mod classify;
 pub mod cli;
 pub mod error;
+pub mod floquet;
 pub mod grid;
 pub mod integration;
 pub mod model;

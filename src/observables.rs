@@ -130,6 +130,12 @@ pub struct Observables {
     pub period_error: f64,
     /// RMS(x_j − x_k) / max_i RMS(x_i) for the pairs j < k in the order of [`pairs`].
     pub pair_distance: Vec<f64>,
+    /// Leading Floquet multiplier of the orbit at the end of the window (see
+    /// [`crate::floquet`]), when computed.
+    pub floquet: Option<crate::floquet::Floquet>,
+    /// Dimensionless state `[X, X', Y, Y']` at the end of the window (a period start); empty
+    /// for a diverged point.
+    pub final_state: Vec<f64>,
     pub status: Status,
 }
 
@@ -182,8 +188,8 @@ fn phase((a, b): (f64, f64)) -> f64 {
     }
 }
 
-/// Observables from the sums of the two halves of the window.
-pub fn finish(first: &Sums, second: &Sums, scales: &Scales) -> Observables {
+/// Observables from the sums of the two halves of the window and the final state.
+pub fn finish(first: &Sums, second: &Sums, scales: &Scales, final_state: Vec<f64>) -> Observables {
     let whole = reduce(&first.merged(second));
     let (a, b) = (reduce(first), reduce(second));
     let l = scales.length;
@@ -216,6 +222,8 @@ pub fn finish(first: &Sums, second: &Sums, scales: &Scales) -> Observables {
         settle,
         period_error: relative(first.period_diff.max(second.period_diff)),
         pair_distance: whole.pair_rms.iter().map(|&d| relative(d)).collect(),
+        floquet: None,
+        final_state,
         status: Status::Ok,
     }
 }
@@ -234,6 +242,8 @@ pub fn diverged(n: usize) -> Observables {
         settle: f64::NAN,
         period_error: f64::NAN,
         pair_distance: vec![f64::NAN; n * (n - 1) / 2],
+        floquet: None,
+        final_state: Vec::new(),
         status: Status::Diverged,
     }
 }
@@ -257,7 +267,7 @@ mod tests {
             let s = if k < 5 * p { &mut first } else { &mut second };
             s.add(&x, &y, th.sin(), th.cos());
         }
-        let o = finish(&first, &second, &Scales { w0: 1.0, length: 2.0 });
+        let o = finish(&first, &second, &Scales { w0: 1.0, length: 2.0 }, vec![]);
         assert!((o.mean_x[0] - 2.0 * mean).abs() < 1e-12);
         assert!((o.amp_x[0] - 2.0 * amp_true).abs() < 1e-12);
         assert!((o.phase_x[0] - phi).abs() < 1e-12);
@@ -277,7 +287,7 @@ mod tests {
             first.add(&[th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos());
             second.add(&[1.1 * th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos());
         }
-        let o = finish(&first, &second, &Scales { w0: 1.0, length: 1.0 });
+        let o = finish(&first, &second, &Scales { w0: 1.0, length: 1.0 }, vec![]);
         // The phasor of x_1 grows by 0.1; the scale is the RMS of x_1 over the whole window.
         let rms = (0.5 * (0.5 + 0.5 * 1.21f64)).sqrt();
         assert!((o.settle - 0.1 / rms).abs() < 1e-12, "settle = {}", o.settle);

@@ -318,7 +318,13 @@ fn integrate_generic<const N: usize>(
             if diverged[l] {
                 observables::diverged(N)
             } else {
-                observables::finish(&halves[0].lane(l), &halves[1].lane(l), &models[l].scales())
+                let end = (0..4 * N).map(|i| s[i / N][i % N][l]).collect();
+                observables::finish(
+                    &halves[0].lane(l),
+                    &halves[1].lane(l),
+                    &models[l].scales(),
+                    end,
+                )
             }
         })
         .collect()

@@ -82,15 +82,46 @@ impl Backend {
         }
     }
 
-    /// Observables of points `range` of `grid`, in grid order.
+    /// Observables of points `range` of `grid`, in grid order, with the Floquet multipliers of
+    /// their final orbits (computed on the CPU in f64 for either backend) unless the grid
+    /// turns them off.
     pub fn run(
         &self,
         grid: &Grid,
         range: std::ops::Range<usize>,
     ) -> Result<Vec<Observables>, Error> {
-        match self {
-            Backend::Cpu { threads } => cpu::CpuBackend.run(grid, range, *threads),
-            Backend::Gpu(g) => g.run(grid, range),
+        let start = range.start;
+        let (mut rows, threads) = match self {
+            Backend::Cpu { threads } => (cpu::CpuBackend.run(grid, range, *threads)?, *threads),
+            Backend::Gpu(g) => (g.run(grid, range)?, rayon::current_num_threads()),
+        };
+        if grid.integration.floquet {
+            add_floquet(grid, start, &mut rows, threads)?;
         }
+        Ok(rows)
     }
+}
+
+/// Fill in the Floquet multipliers of rows `start..` of `grid` from their final states.
+pub fn add_floquet(
+    grid: &Grid,
+    start: usize,
+    rows: &mut [Observables],
+    threads: usize,
+) -> Result<(), Error> {
+    use rayon::prelude::*;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
+    pool.install(|| {
+        rows.par_iter_mut().enumerate().for_each(|(k, o)| {
+            if o.status == crate::observables::Status::Ok {
+                let model = grid.point(start + k).model;
+                o.floquet =
+                    Some(crate::floquet::floquet(&model, &grid.integration, &o.final_state));
+            }
+        })
+    });
+    Ok(())
 }

@@ -27,8 +27,8 @@ const MODEL_KEYS: [&str; 11] = [
     "lambda",
     "Omega_z",
 ];
-const INTEGRATION_KEYS: [&str; 5] =
-    ["steps_per_period", "transient_periods", "measure_periods", "seed", "perturbation"];
+const INTEGRATION_KEYS: [&str; 6] =
+    ["steps_per_period", "transient_periods", "measure_periods", "seed", "perturbation", "floquet"];
 const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
 const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
 
@@ -369,6 +369,14 @@ fn parse_integration(t: &Table) -> Result<Integration> {
             ));
         }
         plan.perturbation = x;
+    }
+    if let Some(v) = t.get("floquet") {
+        plan.floquet = v.as_bool().ok_or_else(|| {
+            GridError::key(
+                "integration.floquet",
+                format!("must be true or false, got {}", type_name(v)),
+            )
+        })?;
     }
     Ok(plan)
 }

@@ -39,3 +39,33 @@ pub fn ring_rhs<T: Real>(p: &RingParams<T>, s: &[T], drive: T, ds: &mut [T]) {
         ds[ivy + j] = ay;
     }
 }
+
+/// `dv = J(s) v`: the right-hand side linearized about the state `s` (the drive drops out),
+/// for the variational equations of the Floquet analysis.
+// Keep in sync with `ring_rhs` above.
+#[inline]
+pub fn ring_jvp<T: Real>(p: &RingParams<T>, s: &[T], v: &[T], dv: &mut [T]) {
+    let n = p.n;
+    let (ix, ivx, iy, ivy) = blocks(n);
+    let three = T::from_f64(3.0);
+    for j in 0..n {
+        let (x, y) = (s[ix + j], s[iy + j]);
+        let (dx, dvx, dy, dvy) = (v[ix + j], v[ivx + j], v[iy + j], v[ivy + j]);
+        let prev = v[ix + (j + n - 1) % n];
+        let stencil = match p.coupling {
+            Coupling::Bidirectional => v[ix + (j + 1) % n] - dx - dx + prev,
+            Coupling::Unidirectional => prev - dx,
+        };
+        let dax = -p.damping[j] * dvx - p.stiffness[j] * dx - three * p.cubic[j] * x * x * dx
+            + p.coriolis * dvy
+            + p.lambda[j] * stencil;
+        let day = -p.damping[j] * dvy
+            - p.stiffness[j] * dy
+            - three * p.cubic[j] * y * y * dy
+            - p.coriolis * dvx;
+        dv[ix + j] = dvx;
+        dv[ivx + j] = dax;
+        dv[iy + j] = dvy;
+        dv[ivy + j] = day;
+    }
+}

@@ -27,8 +27,18 @@ pub fn columns(grid: &Grid) -> Vec<String> {
         h.extend((1..=n).map(|j| format!("{name}_{j}")));
     }
     h.extend(
-        ["sync_error", "sense_amplitude", "settle", "period_error", "status", "class", "pattern"]
-            .map(String::from),
+        [
+            "sync_error",
+            "sense_amplitude",
+            "settle",
+            "period_error",
+            "floquet_max_abs",
+            "floquet_kind",
+            "status",
+            "class",
+            "pattern",
+        ]
+        .map(String::from),
     );
     h
 }
@@ -55,6 +65,8 @@ impl Table {
                     r.extend(v.iter().map(|&x| cell(x)));
                 }
                 r.extend([o.sync_error, o.sense_amplitude, o.settle, o.period_error].map(cell));
+                r.push(cell(o.floquet.map_or(f64::NAN, |f| f.max_abs)));
+                r.push(o.floquet.map_or(String::new(), |f| f.kind.name().to_string()));
                 r.push(o.status.name().to_string());
                 r.push(classify(o).name().to_string());
                 r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });

@@ -440,7 +440,8 @@ impl GpuBackend {
                     let o = (slot * rings + r) * ul;
                     add_partial(&mut both[halves[slot]], &sums[o..o + ul], counts[slot]);
                 }
-                observables::finish(&both[0], &both[1], &scales[r])
+                let end = state[r * sl..r * sl + 4 * n].iter().map(|&v| v as f64).collect();
+                observables::finish(&both[0], &both[1], &scales[r], end)
             })
             .collect())
     }

@@ -1,0 +1,186 @@
+//! Floquet multipliers of the orbit a point settled on: the variational equations integrated over
+//! one drive period alongside the orbit (RK4 on the combined system, so the monodromy matrix is
+//! the exact linearization of the discrete map the integrator iterates), then the eigenvalues of
+//! that 4N × 4N matrix (nalgebra).
+//!
+//! |μ| < 1 for every multiplier: the orbit is stable. Where the leading multiplier leaves the
+//! unit circle tells the bifurcation: real through +1 a pitchfork or fold, real through −1 a
+//! period doubling, a complex pair a torus.
+
+use nalgebra::DMatrix;
+
+use crate::integration::{step, Integration};
+use crate::model::ring::{ring_jvp, ring_rhs};
+use crate::model::{DriveTable, Physical, RingParams};
+
+/// What the leading multiplier is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// Real and positive: at |μ| = 1 a pitchfork or fold.
+    RealPositive,
+    /// Real and negative: at |μ| = 1 a period doubling.
+    RealNegative,
+    /// A complex pair: at |μ| = 1 a torus (Neimark–Sacker).
+    Complex,
+}
+
+impl Kind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::RealPositive => "real_positive",
+            Kind::RealNegative => "real_negative",
+            Kind::Complex => "complex",
+        }
+    }
+}
+
+/// The leading Floquet multiplier of an orbit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Floquet {
+    /// max |μ| over all multipliers.
+    pub max_abs: f64,
+    pub kind: Kind,
+    /// The leading multiplier (re, im).
+    pub leading: (f64, f64),
+}
+
+/// Imaginary part (relative to |μ|) under which a multiplier counts as real.
+pub const REAL_TOL: f64 = 1e-6;
+
+/// Monodromy matrix over one drive period of the ring `phys`, starting from the dimensionless
+/// state `state` at a period start (drive phase 0).
+pub fn monodromy(phys: &Physical, plan: &Integration, state: &[f64]) -> DMatrix<f64> {
+    let ring: RingParams<f64> = phys.ring();
+    let dim = 4 * phys.n;
+    let h = step(&ring, plan);
+    let drive = DriveTable::<f64>::new(plan.steps_per_period as usize);
+    let mut s = state.to_vec();
+    let mut v = DMatrix::<f64>::identity(dim, dim);
+    let z = vec![0.0; dim];
+    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (z.clone(), z.clone(), z.clone(), z.clone(), z);
+    let mut stages = [vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]];
+    let (mut c1, mut c2, mut c3, mut c4, mut ctmp) =
+        (vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]);
+    for k in 0..plan.steps_per_period as u64 {
+        let d = drive.at_step(k);
+        // The orbit's RK4 step, keeping its four stage states.
+        stages[0].copy_from_slice(&s);
+        ring_rhs(&ring, &stages[0], d[0], &mut k1);
+        for i in 0..dim {
+            tmp[i] = s[i] + 0.5 * h * k1[i];
+        }
+        stages[1].copy_from_slice(&tmp);
+        ring_rhs(&ring, &stages[1], d[1], &mut k2);
+        for i in 0..dim {
+            tmp[i] = s[i] + 0.5 * h * k2[i];
+        }
+        stages[2].copy_from_slice(&tmp);
+        ring_rhs(&ring, &stages[2], d[1], &mut k3);
+        for i in 0..dim {
+            tmp[i] = s[i] + h * k3[i];
+        }
+        stages[3].copy_from_slice(&tmp);
+        ring_rhs(&ring, &stages[3], d[2], &mut k4);
+        for i in 0..dim {
+            s[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        }
+        // The same step linearized, for every column of V.
+        for col in 0..dim {
+            let vc: Vec<f64> = v.column(col).iter().copied().collect();
+            ring_jvp(&ring, &stages[0], &vc, &mut c1);
+            for i in 0..dim {
+                ctmp[i] = vc[i] + 0.5 * h * c1[i];
+            }
+            ring_jvp(&ring, &stages[1], &ctmp, &mut c2);
+            for i in 0..dim {
+                ctmp[i] = vc[i] + 0.5 * h * c2[i];
+            }
+            ring_jvp(&ring, &stages[2], &ctmp, &mut c3);
+            for i in 0..dim {
+                ctmp[i] = vc[i] + h * c3[i];
+            }
+            ring_jvp(&ring, &stages[3], &ctmp, &mut c4);
+            let mut column = v.column_mut(col);
+            for i in 0..dim {
+                column[i] = vc[i] + h / 6.0 * (c1[i] + 2.0 * (c2[i] + c3[i]) + c4[i]);
+            }
+        }
+    }
+    v
+}
+
+/// The leading multiplier of a monodromy matrix.
+pub fn leading(m: DMatrix<f64>) -> Floquet {
+    let eig = m.complex_eigenvalues();
+    let mut best = (0.0, (0.0, 0.0));
+    for z in eig.iter() {
+        let a = z.norm();
+        if a > best.0 {
+            best = (a, (z.re, z.im));
+        }
+    }
+    let (max_abs, (re, im)) = best;
+    let kind = if im.abs() > REAL_TOL * max_abs {
+        Kind::Complex
+    } else if re >= 0.0 {
+        Kind::RealPositive
+    } else {
+        Kind::RealNegative
+    };
+    Floquet { max_abs, kind, leading: (re, im) }
+}
+
+/// Floquet analysis of the orbit through `state` (dimensionless, at a period start).
+pub fn floquet(phys: &Physical, plan: &Integration, state: &[f64]) -> Floquet {
+    leading(monodromy(phys, plan, state))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Linear uncoupled gyroscopes without rotation: every multiplier of the damped oscillator
+    /// has |μ| = exp(−γ T / 2), γ = c / (m w0), T the period in units of 1/w0.
+    #[test]
+    fn linear_damped_multipliers_match_the_closed_form() {
+        let p = Physical { cubic: 0.0, lambda: 0.0, omega_z: 0.0, ..Physical::default() };
+        let plan = Integration::default();
+        let f = floquet(&p, &plan, &vec![0.0; 12]);
+        let ring: RingParams<f64> = p.ring();
+        let period = 2.0 * std::f64::consts::PI / ring.drive_frequency;
+        let expect = (-ring.damping[0] * period / 2.0).exp();
+        // RK4 at 64 steps per period reproduces the decay per period to 3e-7.
+        assert!((f.max_abs - expect).abs() < 1e-6, "{} vs {expect}", f.max_abs);
+        assert_eq!(f.kind, Kind::Complex);
+    }
+
+    /// The monodromy matrix maps a small perturbation of the orbit over one period.
+    #[test]
+    fn monodromy_predicts_a_perturbed_orbit() {
+        use crate::model::Rk4;
+        let p = Physical::default();
+        let plan = Integration::default();
+        let mut s0 = crate::integration::initial_state(&p, &plan, None);
+        s0[1] = 0.3;
+        s0[3] = -0.2;
+        let m = monodromy(&p, &plan, &s0);
+        let ring: RingParams<f64> = p.ring();
+        let h = step(&ring, &plan);
+        let drive = DriveTable::<f64>::new(64);
+        let run = |s: &mut Vec<f64>| {
+            let mut rk = Rk4::new(12);
+            for k in 0..64 {
+                rk.step(&ring, s, h, drive.at_step(k));
+            }
+        };
+        let eps = 1e-7;
+        let (mut a, mut b) = (s0.clone(), s0.clone());
+        b[4] += eps;
+        run(&mut a);
+        run(&mut b);
+        for i in 0..12 {
+            let predicted = m[(i, 4)] * eps;
+            assert!((b[i] - a[i] - predicted).abs() < 1e-5 * eps.max(predicted.abs()) + 1e-13);
+        }
+    }
+}
