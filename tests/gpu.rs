@@ -199,8 +199,10 @@ fn scan_records_the_adapter_and_auto_skips_software_adapters() {
         "{manifest}"
     );
     let rows = std::fs::read_to_string(dir.path().join("gpu.csv")).unwrap();
+    let header: Vec<&str> = rows.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "sync_error").unwrap();
     let sync: Vec<f64> =
-        rows.lines().skip(1).map(|l| l.split(',').nth_back(6).unwrap().parse().unwrap()).collect();
+        rows.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect();
     assert!(sync[0] > 0.1 && sync[1] < SYNC_THRESHOLD, "{sync:?}");
     if gpu.adapter_info().device_type == wgpu::DeviceType::Cpu {
         let o = run(&["scan", "--grid", "g.toml", "--out", "auto.csv"]);
