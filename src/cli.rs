@@ -37,6 +37,28 @@ pub enum Command {
     Validate(ValidateArgs),
     /// Ring-steps per second of each available backend for N = 3 and N = 8.
     Bench(BenchArgs),
+    /// Locate the critical coupling λ_c of the synchronized state for every combination of the
+    /// other axes (bisection on its leading Floquet multiplier).
+    Boundary(BoundaryArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct BoundaryArgs {
+    /// Grid file (TOML) with a `lambda` axis bracketing the search.
+    #[arg(long, value_name = "FILE")]
+    pub grid: PathBuf,
+    /// The parameter to locate (only `lambda` today).
+    #[arg(long, value_name = "KEY", value_parser = ["lambda"])]
+    pub along: String,
+    /// Output CSV [default: the grid file's name with .boundary.csv, in the current directory].
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    /// CPU threads [default: all cores].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=4096))]
+    pub threads: Option<u32>,
+    /// Print nothing on stderr but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 #[derive(Args, Debug)]
@@ -118,6 +140,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Command::Scan(args) => scan(args),
         Command::Validate(args) => validate(args),
         Command::Bench(args) => bench(args),
+        Command::Boundary(args) => boundary(args),
     }
 }
 
@@ -334,6 +357,65 @@ fn bench(args: BenchArgs) -> Result<(), Error> {
                 b.describe()
             );
         }
+    }
+    Ok(())
+}
+
+fn boundary(args: BoundaryArgs) -> Result<(), Error> {
+    let (name, grid) = read_grid(Some(&args.grid))?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = args.grid.file_stem().map(|s| s.to_string_lossy().into_owned());
+        PathBuf::from(format!("{}.boundary.csv", stem.unwrap_or_else(|| "grid".into())))
+    });
+    if same_file(&args.grid, &out) {
+        return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
+    }
+    let threads = args.threads.map(|t| t as usize).unwrap_or_else(rayon::current_num_threads);
+    let pending = Pending::open(&[&out])?;
+    let start = Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
+    let (others, rows) = pool
+        .install(|| crate::boundary::locus(&grid))
+        .map_err(|msg| Error::Usage(format!("grid file {name}: {msg}")))?;
+    let mut header: Vec<String> = others.iter().map(|a| a.param.key().to_string()).collect();
+    header.extend(
+        ["lambda_c", "bracket_width", "multiplier_kind", "lambda_c_linear_estimate"]
+            .map(String::from),
+    );
+    let cells = rows
+        .iter()
+        .map(|c| {
+            let mut r: Vec<String> = c.coords.iter().map(|&v| crate::output::cell(v)).collect();
+            r.push(crate::output::cell(c.lambda_c));
+            r.push(crate::output::cell(c.bracket_width));
+            r.push(c.kind.map_or("none", |k| k.name()).to_string());
+            r.push(crate::output::cell(c.linear_estimate));
+            r
+        })
+        .collect();
+    let table = Table { header, rows: cells };
+    let outputs: Vec<Box<dyn Output>> = vec![Box::new(LongCsv { path: out.clone() })];
+    pending.write_all(&outputs, &grid, &table)?;
+    if !args.quiet {
+        eprintln!(
+            "gyroscan boundary: grid {name}: {} rows, tolerance {:e} in lambda, {:.2} s, on cpu (f64)",
+            rows.len(),
+            grid.boundary_tolerance,
+            start.elapsed().as_secs_f64()
+        );
+        for c in rows.iter().take(5) {
+            eprintln!(
+                "  {:?}: lambda_c = {:.7} (linear estimate {:.7}), {}",
+                c.coords,
+                c.lambda_c,
+                c.linear_estimate,
+                c.kind.map_or("no crossing in the lambda range", |k| k.name())
+            );
+        }
+        eprintln!("gyroscan: wrote {}", out.display());
     }
     Ok(())
 }

@@ -4,6 +4,7 @@
 //! → writers (CSV).
 
 pub mod backend;
+pub mod boundary;
 pub mod classify;
 pub mod cli;
 pub mod error;

@@ -66,7 +66,12 @@ pub struct Grid {
     pub axes: Vec<Axis>,
     pub integration: Integration,
     pub initial: Option<InitialState>,
+    /// `[boundary] tolerance`: bracket width in λ at which `gyroscan boundary` stops.
+    pub boundary_tolerance: f64,
 }
+
+/// Default of `[boundary] tolerance`.
+pub const DEFAULT_BOUNDARY_TOLERANCE: f64 = 1e-5;
 
 /// One parameter point: its axis values (in axis order) and the model there.
 #[derive(Clone, Debug, PartialEq)]

@@ -13,7 +13,7 @@ pub const MAX_N: usize = 1024;
 /// Largest number of values of one axis.
 pub const MAX_AXIS_STEPS: u64 = 1_000_000;
 
-const SECTIONS: [&str; 4] = ["model", "axes", "integration", "initial"];
+const SECTIONS: [&str; 5] = ["model", "axes", "integration", "initial", "boundary"];
 const MODEL_KEYS: [&str; 11] = [
     "n",
     "coupling",
@@ -72,7 +72,21 @@ pub fn parse(text: &str) -> Result<Grid> {
             Some(parse_initial(section("initial")?, base.n)?)
         }
     };
-    Ok(Grid { base, axes, integration, initial })
+    let boundary = section("boundary")?;
+    let mut boundary_tolerance = super::DEFAULT_BOUNDARY_TOLERANCE;
+    for (key, v) in boundary {
+        if key != "tolerance" {
+            return Err(unknown_key("boundary", key, &["tolerance"]));
+        }
+        boundary_tolerance = number("boundary.tolerance", v)?;
+        if boundary_tolerance <= 0.0 {
+            return Err(GridError::key(
+                "boundary.tolerance",
+                format!("must be > 0 (a bracket width in lambda, N/m), got {boundary_tolerance}"),
+            ));
+        }
+    }
+    Ok(Grid { base, axes, integration, initial, boundary_tolerance })
 }
 
 fn syntax_error(text: &str, e: &toml::de::Error) -> GridError {
