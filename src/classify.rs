@@ -35,6 +35,17 @@ pub enum Class {
 }
 
 impl Class {
+    /// Every class, in the order of the `fraction_*` columns.
+    pub const ALL: [Class; 7] = [
+        Class::Synchronized,
+        Class::Split,
+        Class::TravelingWave,
+        Class::StandingWave,
+        Class::Unlocked,
+        Class::Other,
+        Class::Diverged,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Class::Synchronized => "synchronized",

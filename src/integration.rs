@@ -20,6 +20,9 @@ pub struct Integration {
     pub perturbation: f64,
     /// Whether to compute the Floquet multipliers of every point's final orbit.
     pub floquet: bool,
+    /// Seeded starts per point (start r uses seed + r); the row reports start 0 and the
+    /// fraction of starts ending in each class.
+    pub initial_conditions: u32,
 }
 
 impl Default for Integration {
@@ -31,6 +34,7 @@ impl Default for Integration {
             seed: 1,
             perturbation: 1e-4,
             floquet: true,
+            initial_conditions: 1,
         }
     }
 }

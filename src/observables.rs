@@ -136,6 +136,9 @@ pub struct Observables {
     /// Dimensionless state `[X, X', Y, Y']` at the end of the window (a period start); empty
     /// for a diverged point.
     pub final_state: Vec<f64>,
+    /// With several seeded starts per point: how many ended in each class of
+    /// [`crate::classify::Class::ALL`]; empty otherwise.
+    pub class_counts: Vec<u32>,
     pub status: Status,
 }
 
@@ -224,6 +227,7 @@ pub fn finish(first: &Sums, second: &Sums, scales: &Scales, final_state: Vec<f64
         pair_distance: whole.pair_rms.iter().map(|&d| relative(d)).collect(),
         floquet: None,
         final_state,
+        class_counts: Vec::new(),
         status: Status::Ok,
     }
 }
@@ -244,6 +248,7 @@ pub fn diverged(n: usize) -> Observables {
         pair_distance: vec![f64::NAN; n * (n - 1) / 2],
         floquet: None,
         final_state: Vec::new(),
+        class_counts: Vec::new(),
         status: Status::Diverged,
     }
 }

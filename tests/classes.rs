@@ -68,3 +68,36 @@ fn fluttering_unidirectional_ring_is_unlocked() {
     assert_eq!(classify(&o), Class::Synchronized);
     assert!(o.period_error < 1e-9, "{}", o.period_error);
 }
+
+/// Several seeded starts per point: start 0 is the plain run, the others differ only in the
+/// seed, and the fractions per class say where each start ended (here: every start buckles at
+/// λ = −0.89, each into an (a, a, b) pattern, and every start synchronizes at λ = −0.87).
+#[test]
+fn seeded_starts_give_the_fraction_of_each_class() {
+    use gyroscan::backend::Backend;
+    let text = |k: u32| {
+        format!("[axes]\nlambda = [-0.89, -0.87]\n[integration]\ninitial_conditions = {k}\n")
+    };
+    let cpu = Backend::Cpu { threads: 2 };
+    let many = Grid::from_toml(&text(8)).unwrap();
+    let rows = cpu.run(&many, 0..2).unwrap();
+    let one = cpu.run(&Grid::from_toml(&text(1)).unwrap(), 0..2).unwrap();
+    let split = Class::ALL.iter().position(|&c| c == Class::Split).unwrap();
+    let sync = Class::ALL.iter().position(|&c| c == Class::Synchronized).unwrap();
+    assert_eq!(rows[0].class_counts[split], 8, "{:?}", rows[0].class_counts);
+    assert_eq!(rows[1].class_counts[sync], 8, "{:?}", rows[1].class_counts);
+    assert_eq!(rows[0].mean_x, one[0].mean_x);
+    assert!(one[0].class_counts.is_empty());
+    // The starts really differ: not every seed picks the same odd gyroscope.
+    let patterns: std::collections::BTreeSet<String> = (0..8)
+        .map(|r| {
+            let g = Grid::from_toml(&format!(
+                "[model]\nlambda = -0.89\n[integration]\nseed = {}\n",
+                1 + r
+            ))
+            .unwrap();
+            pattern(&run_point(&g, 0))
+        })
+        .collect();
+    assert!(patterns.len() > 1, "{patterns:?}");
+}

@@ -85,7 +85,40 @@ impl Backend {
     /// Observables of points `range` of `grid`, in grid order, with the Floquet multipliers of
     /// their final orbits (computed on the CPU in f64 for either backend) unless the grid
     /// turns them off.
+    ///
+    /// With `initial_conditions = K > 1` the grid runs K times, start r with seed + r; the rows
+    /// are those of start 0 with the class counts of all K.
     pub fn run(
+        &self,
+        grid: &Grid,
+        range: std::ops::Range<usize>,
+    ) -> Result<Vec<Observables>, Error> {
+        let mut rows = self.run_once(grid, range.clone())?;
+        let starts = grid.integration.initial_conditions;
+        if starts > 1 {
+            use crate::classify::{classify, Class};
+            let count = |rows: &[Observables], counts: &mut [Vec<u32>]| {
+                for (o, c) in rows.iter().zip(counts.iter_mut()) {
+                    let k = Class::ALL.iter().position(|&x| x == classify(o)).unwrap();
+                    c[k] += 1;
+                }
+            };
+            let mut counts = vec![vec![0u32; Class::ALL.len()]; rows.len()];
+            count(&rows, &mut counts);
+            for r in 1..starts {
+                let mut g = grid.clone();
+                g.integration.seed = grid.integration.seed.wrapping_add(r as u64);
+                g.integration.floquet = false;
+                count(&self.run_once(&g, range.clone())?, &mut counts);
+            }
+            for (o, c) in rows.iter_mut().zip(counts) {
+                o.class_counts = c;
+            }
+        }
+        Ok(rows)
+    }
+
+    fn run_once(
         &self,
         grid: &Grid,
         range: std::ops::Range<usize>,

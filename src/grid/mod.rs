@@ -182,5 +182,11 @@ mod tests {
         assert!(err("[axes]\nn = [2, 3]").contains("cannot be swept"));
         assert!(err("[model]\nA_d = nan").contains("finite"));
         assert!(err("[model\n").starts_with("TOML syntax error at line 1"));
+        assert!(err("[integration]\ninitial_conditions = 4\n[initial]\nx = [0, 0, 0]")
+            .contains("`integration.initial_conditions`"));
+        assert!(err("[integration]\nfloquet = 1")
+            .contains("`integration.floquet`: must be true or false"));
+        assert!(err("[boundary]\ntolerance = 0").contains("`boundary.tolerance`"));
+        assert!(err("[boundary]\ntolerence = 1e-6").contains("did you mean `tolerance`?"));
     }
 }

@@ -27,8 +27,15 @@ const MODEL_KEYS: [&str; 11] = [
     "lambda",
     "Omega_z",
 ];
-const INTEGRATION_KEYS: [&str; 6] =
-    ["steps_per_period", "transient_periods", "measure_periods", "seed", "perturbation", "floquet"];
+const INTEGRATION_KEYS: [&str; 7] = [
+    "steps_per_period",
+    "transient_periods",
+    "measure_periods",
+    "seed",
+    "perturbation",
+    "floquet",
+    "initial_conditions",
+];
 const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
 const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
 
@@ -63,6 +70,12 @@ pub fn parse(text: &str) -> Result<Grid> {
     let initial = match root.get("initial") {
         None => None,
         Some(_) => {
+            if integration.initial_conditions > 1 {
+                return Err(GridError::key(
+                    "integration.initial_conditions",
+                    "needs the seeded random starts; with [initial] every start is the same: remove one of them",
+                ));
+            }
             if integration_table.contains_key("perturbation") {
                 return Err(GridError::key(
                     "integration.perturbation",
@@ -383,6 +396,9 @@ fn parse_integration(t: &Table) -> Result<Integration> {
             ));
         }
         plan.perturbation = x;
+    }
+    if let Some(v) = int("initial_conditions", 1, 1024)? {
+        plan.initial_conditions = v as u32;
     }
     if let Some(v) = t.get("floquet") {
         plan.floquet = v.as_bool().ok_or_else(|| {

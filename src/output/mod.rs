@@ -8,7 +8,7 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use crate::classify::{classify, pattern};
+use crate::classify::{classify, pattern, Class};
 use crate::error::Error;
 use crate::grid::Grid;
 use crate::observables::{Observables, Status};
@@ -40,6 +40,9 @@ pub fn columns(grid: &Grid) -> Vec<String> {
         ]
         .map(String::from),
     );
+    if grid.integration.initial_conditions > 1 {
+        h.extend(Class::ALL.iter().map(|c| format!("fraction_{}", c.name())));
+    }
     h
 }
 
@@ -70,6 +73,8 @@ impl Table {
                 r.push(o.status.name().to_string());
                 r.push(classify(o).name().to_string());
                 r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });
+                let total: u32 = o.class_counts.iter().sum();
+                r.extend(o.class_counts.iter().map(|&c| cell(c as f64 / total as f64)));
                 r
             })
             .collect();
