@@ -93,7 +93,8 @@ fn letter(i: usize) -> char {
     }
 }
 
-fn wrap(d: f64) -> f64 {
+/// A phase difference brought into [−π, π).
+pub fn wrap(d: f64) -> f64 {
     let tau = 2.0 * std::f64::consts::PI;
     (d + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI
 }

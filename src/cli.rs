@@ -298,10 +298,7 @@ fn validate(args: ValidateArgs) -> Result<(), Error> {
         gpu_rows.extend(gpu.run(&grid, index[i]..index[j - 1] + 1)?);
         i = j;
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
+    let pool = backend::cpu::pool(threads)?;
     pool.install(|| {
         use rayon::prelude::*;
         cpu_rows.par_extend(index.par_iter().map(|&i| backend::cpu::run_point(&grid, i)));
@@ -373,10 +370,7 @@ fn boundary(args: BoundaryArgs) -> Result<(), Error> {
     let threads = args.threads.map(|t| t as usize).unwrap_or_else(rayon::current_num_threads);
     let pending = Pending::open(&[&out])?;
     let start = Instant::now();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
+    let pool = backend::cpu::pool(threads)?;
     let (others, rows) = pool
         .install(|| crate::boundary::locus(&grid))
         .map_err(|msg| Error::Usage(format!("grid file {name}: {msg}")))?;

@@ -1,6 +1,7 @@
 //! GPU (f32) against the CPU reference (f64) on the same points: the largest deviation of each
 //! observable and pass/fail against the tolerances documented in README.
 
+use crate::classify::wrap;
 use crate::observables::{Observables, Status};
 
 /// Amplitudes: |Δamp_j| / max_k amp_k (same axis, same point).
@@ -34,11 +35,6 @@ pub struct Report {
     pub verdicts: Vec<usize>,
     /// Points diverged on one backend only.
     pub statuses: Vec<usize>,
-}
-
-fn wrap(d: f64) -> f64 {
-    let tau = 2.0 * std::f64::consts::PI;
-    (d + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI
 }
 
 fn rms(v: &[f64]) -> f64 {

@@ -24,10 +24,7 @@ impl CpuBackend {
         range: std::ops::Range<usize>,
         threads: usize,
     ) -> Result<Vec<Observables>, Error> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| Error::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
+        let pool = pool(threads)?;
         let starts: Vec<usize> = range.clone().step_by(LANES).collect();
         let groups: Vec<Vec<Observables>> = pool.install(|| {
             starts
@@ -45,6 +42,14 @@ impl CpuBackend {
         });
         Ok(groups.into_iter().flatten().collect())
     }
+}
+
+/// A pool of `threads` worker threads for one command.
+pub fn pool(threads: usize) -> Result<rayon::ThreadPool, Error> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Backend(format!("cannot start {threads} CPU threads: {e}")))
 }
 
 /// Integrate point `i` of `grid` on the CPU in f64 with the scalar reference integrator (the

@@ -143,10 +143,7 @@ pub fn add_floquet(
     threads: usize,
 ) -> Result<(), Error> {
     use rayon::prelude::*;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
+    let pool = cpu::pool(threads)?;
     pool.install(|| {
         rows.par_iter_mut().enumerate().for_each(|(k, o)| {
             if o.status == crate::observables::Status::Ok {
