@@ -229,7 +229,7 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
         eprintln!(
             "gyroscan: grid {name}: {points} points, N = {}, {steps:.3e} ring-steps, on {}",
             grid.base.n,
-            backend.describe()
+            backend.describe_for(&grid)
         );
     }
     let start = Instant::now();
@@ -244,6 +244,7 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
         "n": grid.base.n,
         "diverged": diverged,
         "backend": device_json(&backend),
+        "sweep": grid.integration.sweep.name(),
         "ring_steps": steps,
         "seconds": secs,
         "ring_steps_per_second": steps / secs.max(1e-9),

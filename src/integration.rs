@@ -23,6 +23,8 @@ pub struct Integration {
     /// Seeded starts per point (start r uses seed + r); the row reports start 0 and the
     /// fraction of starts ending in each class.
     pub initial_conditions: u32,
+    /// Continuation along the last axis (see [`crate::sweep`]).
+    pub sweep: crate::sweep::Sweep,
 }
 
 impl Default for Integration {
@@ -35,6 +37,7 @@ impl Default for Integration {
             perturbation: 1e-4,
             floquet: true,
             initial_conditions: 1,
+            sweep: crate::sweep::Sweep::None,
         }
     }
 }

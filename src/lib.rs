@@ -14,4 +14,5 @@ pub mod integration;
 pub mod model;
 pub mod observables;
 pub mod output;
+pub mod sweep;
 pub mod validate;

@@ -69,6 +69,22 @@ pub fn select(
 impl Backend {
     /// Name of the backend and device, for stderr and the manifest.
     pub fn describe(&self) -> String {
+        self.describe_device()
+    }
+
+    /// Where a grid's rows are computed: sweeps always on the CPU reference.
+    pub fn describe_for(&self, grid: &Grid) -> String {
+        if grid.integration.sweep != crate::sweep::Sweep::None {
+            format!(
+                "cpu (f64 reference integrator, sweep {} along the last axis)",
+                grid.integration.sweep.name()
+            )
+        } else {
+            self.describe_device()
+        }
+    }
+
+    fn describe_device(&self) -> String {
         match self {
             Backend::Cpu { threads } => cpu::CpuBackend.describe(*threads),
             Backend::Gpu(g) => g.describe(),
@@ -124,9 +140,20 @@ impl Backend {
         range: std::ops::Range<usize>,
     ) -> Result<Vec<Observables>, Error> {
         let start = range.start;
-        let (mut rows, threads) = match self {
-            Backend::Cpu { threads } => (cpu::CpuBackend.run(grid, range, *threads)?, *threads),
-            Backend::Gpu(g) => (g.run(grid, range)?, rayon::current_num_threads()),
+        let threads = match self {
+            Backend::Cpu { threads } => *threads,
+            Backend::Gpu(_) => rayon::current_num_threads(),
+        };
+        let mut rows = if grid.integration.sweep != crate::sweep::Sweep::None {
+            // Sweeps are sequential along a row: the CPU reference runs them.
+            let all =
+                cpu::pool(threads)?.install(|| crate::sweep::run(grid, grid.integration.sweep));
+            all[range].to_vec()
+        } else {
+            match self {
+                Backend::Cpu { threads } => cpu::CpuBackend.run(grid, range, *threads)?,
+                Backend::Gpu(g) => g.run(grid, range)?,
+            }
         };
         if grid.integration.floquet {
             add_floquet(grid, start, &mut rows, threads)?;

@@ -187,6 +187,7 @@ mod tests {
         assert!(err("[integration]\nfloquet = 1")
             .contains("`integration.floquet`: must be true or false"));
         assert!(err("[boundary]\ntolerance = 0").contains("`boundary.tolerance`"));
+        assert!(err("[integration]\nsweep = \"sideways\"").contains("`integration.sweep`"));
         assert!(err("[boundary]\ntolerence = 1e-6").contains("did you mean `tolerance`?"));
     }
 }

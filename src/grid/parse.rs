@@ -27,7 +27,7 @@ const MODEL_KEYS: [&str; 11] = [
     "lambda",
     "Omega_z",
 ];
-const INTEGRATION_KEYS: [&str; 7] = [
+const INTEGRATION_KEYS: [&str; 8] = [
     "steps_per_period",
     "transient_periods",
     "measure_periods",
@@ -35,6 +35,7 @@ const INTEGRATION_KEYS: [&str; 7] = [
     "perturbation",
     "floquet",
     "initial_conditions",
+    "sweep",
 ];
 const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
 const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
@@ -399,6 +400,20 @@ fn parse_integration(t: &Table) -> Result<Integration> {
     }
     if let Some(v) = int("initial_conditions", 1, 1024)? {
         plan.initial_conditions = v as u32;
+    }
+    if let Some(v) = t.get("sweep") {
+        use crate::sweep::Sweep;
+        plan.sweep = match v.as_str() {
+            Some("none") => Sweep::None,
+            Some("up") => Sweep::Up,
+            Some("down") => Sweep::Down,
+            _ => {
+                return Err(GridError::key(
+                    "integration.sweep",
+                    format!("must be \"none\", \"up\" or \"down\" (along the last axis), got {v}"),
+                ))
+            }
+        };
     }
     if let Some(v) = t.get("floquet") {
         plan.floquet = v.as_bool().ok_or_else(|| {
