@@ -64,6 +64,20 @@ fn ring_rhs(s: Ring, drive: f32) -> Ring {
     return d;
 }
 
+// One gyroscope's linearized derivative along the tangent `v`; `stencil` is the coupling of
+// the tangent. Keep in sync with `ring_jvp` in src/model/ring.rs.
+fn gyro_jvp(s: vec4<f32>, v: vec4<f32>, c: vec4<f32>, l: f32, stencil: f32) -> vec4<f32> {
+    let dax = -c.x * v.y - c.y * v.x - 3.0 * c.z * s.x * s.x * v.x + coriolis * v.w + l * stencil;
+    let day = -c.x * v.w - c.y * v.z - 3.0 * c.z * s.z * s.z * v.z - coriolis * v.y;
+    return vec4<f32>(v.y, dax, v.w, day);
+}
+
+fn ring_jvp(s: Ring, v: Ring) -> Ring {
+    var d: Ring;
+{{JVP}}
+    return d;
+}
+
 // a + t b
 fn axpy(a: Ring, t: f32, b: Ring) -> Ring {
     var r: Ring;
@@ -180,4 +194,46 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
     let o = (chunk.slot * chunk.rings + r) * SUMS;
 {{ACC_STORE}}
     sums[o + SUMS - 1u] = period_diff;
+}
+
+// One column of the monodromy matrix: invocation (r, c) integrates ring r's orbit over one
+// drive period from its stored state (a period start) together with the tangent that starts as
+// the unit vector e_c, and writes the tangent's end into `sums` (4N floats at (r 4N + c) 4N).
+// Keep in sync with `monodromy` in src/floquet.rs.
+@compute @workgroup_size(64)
+fn variational(@builtin(global_invocation_id) id: vec3<u32>) {
+    let r = id.x / (4u * N);
+    let c = id.x % (4u * N);
+    if r >= chunk.rings {
+        return;
+    }
+    load_params(r);
+    var s = load_state(r);
+    var v: Ring;
+{{UNIT_TANGENT}}
+    let h = ring_h;
+    let period = chunk.steps_per_period;
+    for (var i = 0u; i < period; i++) {
+        let d0 = drive[2u * i];
+        let d1 = drive[2u * i + 1u];
+        let d2 = drive[2u * i + 2u];
+        let k1 = ring_rhs(s, d0);
+        let t1 = ring_jvp(s, v);
+        let s2 = axpy(s, 0.5 * h, k1);
+        let v2 = axpy(v, 0.5 * h, t1);
+        let k2 = ring_rhs(s2, d1);
+        let t2 = ring_jvp(s2, v2);
+        let s3 = axpy(s, 0.5 * h, k2);
+        let v3 = axpy(v, 0.5 * h, t2);
+        let k3 = ring_rhs(s3, d1);
+        let t3 = ring_jvp(s3, v3);
+        let s4 = axpy(s, h, k3);
+        let v4 = axpy(v, h, t3);
+        let k4 = ring_rhs(s4, d2);
+        let t4 = ring_jvp(s4, v4);
+        s = rk4_combine(s, h / 6.0, k1, k2, k3, k4);
+        v = rk4_combine(v, h / 6.0, t1, t2, t3, t4);
+    }
+    let o = (r * 4u * N + c) * 4u * N;
+{{STORE_TANGENT}}
 }

@@ -211,3 +211,43 @@ fn scan_records_the_adapter_and_auto_skips_software_adapters() {
         assert!(err.contains("software one") && err.contains("on cpu (f64"), "{err}");
     }
 }
+
+/// The variational pass on the GPU (one invocation per column, f32) reproduces the f64
+/// monodromy matrix of the CPU, and through it the leading multipliers of a map.
+#[test]
+fn gpu_monodromy_matches_the_cpu() {
+    use gyroscan::backend::Backend;
+    use gyroscan::floquet::monodromy;
+    let Some(gpu) = gpu() else { return };
+    let grid = Grid::from_toml(
+        "[axes]\nlambda = [-0.89, -0.8835, -0.5]\n[integration]\ntransient_periods = 600\nmeasure_periods = 10\n",
+    )
+    .unwrap();
+    let rows = Backend::Cpu { threads: 2 }.run(&grid, 0..3).unwrap();
+    let states: Vec<&[f64]> = rows.iter().map(|o| &o.final_state[..]).collect();
+    let m = gpu.monodromies(&grid, 0..3, &states).unwrap();
+    for i in 0..3 {
+        let c = monodromy(&grid.point(i).model, &grid.integration, &rows[i].final_state);
+        let scale = c.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for (k, v) in c.iter().enumerate() {
+            assert!(
+                (m[i][k] as f64 - v).abs() < 1e-4 * scale,
+                "point {i} entry {k}: {} vs {v}",
+                m[i][k]
+            );
+        }
+    }
+    let g = Backend::Gpu(Box::new(gpu));
+    let grid = Grid::from_toml(DEFAULT_GRID).unwrap();
+    let (gr, cr) = (
+        g.run(&grid, 0..grid.len()).unwrap(),
+        Backend::Cpu { threads: 2 }.run(&grid, 0..grid.len()).unwrap(),
+    );
+    let mut same_kind = 0;
+    for (a, b) in gr.iter().zip(&cr) {
+        let (fa, fb) = (a.floquet.unwrap(), b.floquet.unwrap());
+        assert!((fa.max_abs - fb.max_abs).abs() < 1e-3, "{} vs {}", fa.max_abs, fb.max_abs);
+        same_kind += usize::from(fa.kind == fb.kind);
+    }
+    assert!(same_kind * 100 >= gr.len() * 99, "{same_kind} of {} kinds agree", gr.len());
+}

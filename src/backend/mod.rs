@@ -156,7 +156,12 @@ impl Backend {
             }
         };
         if grid.integration.floquet {
-            add_floquet(grid, start, &mut rows, threads)?;
+            match self {
+                Backend::Gpu(g) if grid.integration.sweep == crate::sweep::Sweep::None => {
+                    add_floquet_gpu(g, grid, start, &mut rows, threads)?
+                }
+                _ => add_floquet(grid, start, &mut rows, threads)?,
+            }
         }
         Ok(rows)
     }
@@ -177,6 +182,35 @@ pub fn add_floquet(
                 let model = grid.point(start + k).model;
                 o.floquet =
                     Some(crate::floquet::floquet(&model, &grid.integration, &o.final_state));
+            }
+        })
+    });
+    Ok(())
+}
+
+/// The same with the monodromy matrices integrated on the GPU (f32, one invocation per
+/// column) and their eigenvalues taken on the CPU.
+pub fn add_floquet_gpu(
+    gpu: &gpu::GpuBackend,
+    grid: &Grid,
+    start: usize,
+    rows: &mut [Observables],
+    threads: usize,
+) -> Result<(), Error> {
+    use rayon::prelude::*;
+    let dim = 4 * grid.base.n;
+    let zeros = vec![0.0; dim];
+    let states: Vec<&[f64]> = rows
+        .iter()
+        .map(|o| if o.final_state.is_empty() { &zeros[..] } else { &o.final_state[..] })
+        .collect();
+    let m = gpu.monodromies(grid, start..start + rows.len(), &states)?;
+    cpu::pool(threads)?.install(|| {
+        rows.par_iter_mut().zip(m).for_each(|(o, m)| {
+            if o.status == crate::observables::Status::Ok {
+                let m: Vec<f64> = m.iter().map(|&v| v as f64).collect();
+                let m = nalgebra::DMatrix::from_column_slice(dim, dim, &m);
+                o.floquet = Some(crate::floquet::leading(m));
             }
         })
     });

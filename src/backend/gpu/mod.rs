@@ -80,6 +80,7 @@ pub fn pieces(plan: &Integration) -> Vec<Piece> {
 struct Pipelines {
     transient: wgpu::ComputePipeline,
     measure: wgpu::ComputePipeline,
+    variational: wgpu::ComputePipeline,
 }
 
 /// A wgpu device ready to integrate rings.
@@ -240,7 +241,11 @@ impl GpuBackend {
                 cache: None,
             })
         };
-        let p = Pipelines { transient: make("transient"), measure: make("measure") };
+        let p = Pipelines {
+            transient: make("transient"),
+            measure: make("measure"),
+            variational: make("variational"),
+        };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Backend(format!("ring shader for N = {n} does not compile: {e}")));
         }
@@ -294,37 +299,20 @@ impl GpuBackend {
         let rings = range.len();
         let integration = &grid.integration;
         let p = integration.steps_per_period as u64;
-        let (pl, sl, ul) = (wgsl::params_len(n), wgsl::state_len(n), wgsl::sums_len(n));
+        let (sl, ul) = (wgsl::state_len(n), wgsl::sums_len(n));
 
-        let mut params = vec![0f32; rings * pl];
+        let params = pack_params(grid, range.clone());
         let mut state = vec![0f32; rings * sl];
         let mut scales = Vec::with_capacity(rings);
         for (r, i) in range.clone().enumerate() {
             let model = grid.point(i).model;
-            let ring: RingParams<f32> = model.ring();
-            let dst = &mut params[r * pl..(r + 1) * pl];
-            for j in 0..n {
-                dst[4 * j..4 * j + 4].copy_from_slice(&[
-                    ring.damping[j],
-                    ring.stiffness[j],
-                    ring.cubic[j],
-                    ring.force[j],
-                ]);
-                dst[4 * n + j] = ring.lambda[j];
-            }
-            dst[5 * n] = ring.coriolis;
-            dst[5 * n + 1] = step(&ring, integration) as f32;
             let s0 = initial_state(&model, integration, grid.initial.as_ref());
             for (d, v) in state[r * sl..r * sl + 4 * n].iter_mut().zip(&s0) {
                 *d = *v as f32;
             }
             scales.push(model.scales());
         }
-
-        // The model's drive table with its wrap-around entry (sin 2π = sin 0), then cos θ_k.
-        let mut drive = DriveTable::<f32>::new(p as usize).sin_half;
-        drive.push(drive[0]);
-        drive.extend(lock_in_table(integration.steps_per_period).iter().map(|&(_, c)| c as f32));
+        let drive = drive_values(integration);
 
         let align = self.limits.min_uniform_buffer_offset_alignment.max(32) as usize;
         let mut uniforms = vec![0u8; align * plan.len()];
@@ -375,31 +363,7 @@ impl GpuBackend {
         let sums_read = read("sums readback", sums_bytes);
         let state_read = read("state readback", state_bytes);
 
-        fn entry(
-            binding: u32,
-            buffer: &wgpu::Buffer,
-            size: Option<wgpu::BufferSize>,
-        ) -> wgpu::BindGroupEntry<'_> {
-            wgpu::BindGroupEntry {
-                binding,
-                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                    buffer,
-                    offset: 0,
-                    size,
-                }),
-            }
-        }
-        let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("ring"),
-            layout: &self.layout,
-            entries: &[
-                entry(0, &uniform_buf, wgpu::BufferSize::new(std::mem::size_of::<Chunk>() as u64)),
-                entry(1, &params_buf, None),
-                entry(2, &state_buf, None),
-                entry(3, &drive_buf, None),
-                entry(4, &sums_buf, None),
-            ],
-        });
+        let bind = self.bind_group(&uniform_buf, &params_buf, &state_buf, &drive_buf, &sums_buf);
 
         let mut encoder =
             dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scan") });
@@ -446,6 +410,149 @@ impl GpuBackend {
             .collect())
     }
 
+    /// Monodromy matrices (column-major, 4N × 4N, f32 arithmetic) of points `range` of `grid`
+    /// over one drive period from their dimensionless `states` (at a period start), one
+    /// invocation per column. Keep in sync with `monodromy` in src/floquet.rs.
+    pub fn monodromies(
+        &self,
+        grid: &Grid,
+        range: std::ops::Range<usize>,
+        states: &[&[f64]],
+    ) -> Result<Vec<Vec<f32>>, Error> {
+        let n = grid.base.n;
+        let dim = 4 * n;
+        let pipelines = self.pipelines(n, grid.base.coupling)?;
+        let max =
+            self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
+        let by_dispatch =
+            self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize / dim;
+        let batch = (max / (4 * dim * dim)).min(by_dispatch).min(MAX_BATCH).max(1);
+        let mut out = Vec::with_capacity(range.len());
+        let mut start = 0;
+        while start < range.len() {
+            let end = range.len().min(start + batch);
+            let sub = range.start + start..range.start + end;
+            out.extend(self.monodromy_batch(
+                grid,
+                sub,
+                &states[start..end],
+                &pipelines.variational,
+            )?);
+            start = end;
+        }
+        Ok(out)
+    }
+
+    fn monodromy_batch(
+        &self,
+        grid: &Grid,
+        range: std::ops::Range<usize>,
+        states: &[&[f64]],
+        pipeline: &wgpu::ComputePipeline,
+    ) -> Result<Vec<Vec<f32>>, Error> {
+        use wgpu::util::DeviceExt;
+        let n = grid.base.n;
+        let (dim, sl, rings) = (4 * n, wgsl::state_len(n), range.len());
+        let mut state = vec![0f32; rings * sl];
+        for (r, s) in states.iter().enumerate() {
+            for (d, v) in state[r * sl..r * sl + dim].iter_mut().zip(s.iter()) {
+                *d = *v as f32;
+            }
+        }
+        let chunk = Chunk {
+            rings: rings as u32,
+            steps: grid.integration.steps_per_period,
+            phase0: 0,
+            steps_per_period: grid.integration.steps_per_period,
+            bound: DIVERGENCE_BOUND as f32,
+            slot: 0,
+            _pad: [0; 2],
+        };
+        let dev = &self.device;
+        let init = |label, contents: &[u8], usage| {
+            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage,
+            })
+        };
+        let storage = wgpu::BufferUsages::STORAGE;
+        let uniform_buf = init("chunk", bytemuck::bytes_of(&chunk), wgpu::BufferUsages::UNIFORM);
+        let params_buf =
+            init("params", bytemuck::cast_slice(&pack_params(grid, range.clone())), storage);
+        let state_buf = init("state", bytemuck::cast_slice(&state), storage);
+        let drive_buf =
+            init("drive", bytemuck::cast_slice(&drive_values(&grid.integration)), storage);
+        let bytes = (rings * dim * dim * 4) as u64;
+        let out_buf = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("monodromy"),
+            size: bytes,
+            usage: storage | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let read = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("monodromy readback"),
+            size: bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind = self.bind_group(&uniform_buf, &params_buf, &state_buf, &drive_buf, &out_buf);
+        let mut encoder =
+            dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("floquet") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("variational"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &bind, &[0]);
+            pass.dispatch_workgroups(((rings * dim) as u32).div_ceil(WORKGROUP), 1, 1);
+        }
+        encoder.copy_buffer_to_buffer(&out_buf, 0, &read, 0, bytes);
+        let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+        self.queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
+        }
+        let m = self.read_back(&read)?;
+        Ok(m.chunks(dim * dim).map(|c| c.to_vec()).collect())
+    }
+
+    fn bind_group(
+        &self,
+        uniform: &wgpu::Buffer,
+        params: &wgpu::Buffer,
+        state: &wgpu::Buffer,
+        drive: &wgpu::Buffer,
+        sums: &wgpu::Buffer,
+    ) -> wgpu::BindGroup {
+        fn entry(
+            binding: u32,
+            buffer: &wgpu::Buffer,
+            size: Option<wgpu::BufferSize>,
+        ) -> wgpu::BindGroupEntry<'_> {
+            wgpu::BindGroupEntry {
+                binding,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer,
+                    offset: 0,
+                    size,
+                }),
+            }
+        }
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("ring"),
+            layout: &self.layout,
+            entries: &[
+                entry(0, uniform, wgpu::BufferSize::new(std::mem::size_of::<Chunk>() as u64)),
+                entry(1, params, None),
+                entry(2, state, None),
+                entry(3, drive, None),
+                entry(4, sums, None),
+            ],
+        })
+    }
+
     fn read_back(&self, buffer: &wgpu::Buffer) -> Result<Vec<f32>, Error> {
         let slice = buffer.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
@@ -468,6 +575,37 @@ impl GpuBackend {
         buffer.unmap();
         Ok(data)
     }
+}
+
+/// Parameters of points `range` of `grid` as the shader reads them (see `wgsl::params_len`).
+fn pack_params(grid: &Grid, range: std::ops::Range<usize>) -> Vec<f32> {
+    let n = grid.base.n;
+    let pl = wgsl::params_len(n);
+    let mut params = vec![0f32; range.len() * pl];
+    for (r, i) in range.enumerate() {
+        let ring: RingParams<f32> = grid.point(i).model.ring();
+        let dst = &mut params[r * pl..(r + 1) * pl];
+        for j in 0..n {
+            dst[4 * j..4 * j + 4].copy_from_slice(&[
+                ring.damping[j],
+                ring.stiffness[j],
+                ring.cubic[j],
+                ring.force[j],
+            ]);
+            dst[4 * n + j] = ring.lambda[j];
+        }
+        dst[5 * n] = ring.coriolis;
+        dst[5 * n + 1] = step(&ring, &grid.integration) as f32;
+    }
+    params
+}
+
+/// The model's drive table with its wrap-around entry (sin 2π = sin 0), then cos θ_k.
+fn drive_values(integration: &Integration) -> Vec<f32> {
+    let mut drive = DriveTable::<f32>::new(integration.steps_per_period as usize).sin_half;
+    drive.push(drive[0]);
+    drive.extend(lock_in_table(integration.steps_per_period).iter().map(|&(_, c)| c as f32));
+    drive
 }
 
 /// Add one chunk's partial sums (laid out as in shaders/ring.wgsl) to a half's f64 sums.

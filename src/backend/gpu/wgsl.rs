@@ -72,6 +72,36 @@ fn block(name: &str, n: usize, coupling: Coupling) -> String {
             };
             writeln!(w, "    d.g{j} = gyro_rhs(s.g{j}, c{j}, l{j}, drive, {stencil});").unwrap()
         }),
+        "JVP" => (0..n).for_each(|j| {
+            // Keep in sync with the stencil of `ring_jvp` in src/model/ring.rs.
+            let stencil = match coupling {
+                Coupling::Bidirectional => {
+                    format!("v.g{}.x - v.g{j}.x - v.g{j}.x + v.g{}.x", next(j), prev(j))
+                }
+                Coupling::Unidirectional => format!("v.g{}.x - v.g{j}.x", prev(j)),
+            };
+            writeln!(w, "    d.g{j} = gyro_jvp(s.g{j}, v.g{j}, c{j}, l{j}, {stencil});").unwrap()
+        }),
+        "UNIT_TANGENT" => (0..n).for_each(|j| {
+            writeln!(
+                w,
+                "    v.g{j} = vec4<f32>(f32(c == {j}u), f32(c == {}u), f32(c == {}u), f32(c == {}u));",
+                n + j,
+                2 * n + j,
+                3 * n + j
+            )
+            .unwrap()
+        }),
+        "STORE_TANGENT" => (0..n).for_each(|j| {
+            writeln!(
+                w,
+                "    sums[o + {j}u] = v.g{j}.x;\n    sums[o + {}u] = v.g{j}.y;\n    sums[o + {}u] = v.g{j}.z;\n    sums[o + {}u] = v.g{j}.w;",
+                n + j,
+                2 * n + j,
+                3 * n + j
+            )
+            .unwrap()
+        }),
         "AXPY" => (0..n).for_each(|j| writeln!(w, "    r.g{j} = a.g{j} + t * b.g{j};").unwrap()),
         "COMBINE" => (0..n).for_each(|j| {
             writeln!(
