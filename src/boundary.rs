@@ -53,60 +53,113 @@ fn mean_square_x(model: &Physical, plan: &Integration, orbit: &[f64]) -> f64 {
     o.mean_x[0].powi(2) + o.amp_x[0].powi(2) / 2.0
 }
 
-/// Bisect λ in [lo, hi] for one row (`model` has every other parameter set).
-pub fn locate(model: &Physical, plan: &Integration, lo: f64, hi: f64, tol: f64) -> Crossing {
-    let orbit = synchronized_orbit(model, plan);
-    let at = |lambda: f64| -> Floquet {
-        floquet::floquet(&Physical { lambda, ..model.clone() }, plan, &orbit)
-    };
-    let unstable = |f: &Floquet| f.max_abs > 1.0;
-    let (mut a, mut b) = (lo, hi);
-    let (fa, fb) = (at(a), at(b));
-    let ms = if orbit.is_empty() { f64::NAN } else { mean_square_x(model, plan, &orbit) };
-    let linear_estimate = match model.coupling {
-        crate::model::Coupling::Bidirectional => {
-            -(model.stiffness + 3.0 * model.cubic * ms) / sigma_max(model.n)
-        }
-        crate::model::Coupling::Unidirectional => f64::NAN,
-    };
-    if orbit.is_empty() || unstable(&fa) == unstable(&fb) {
-        return Crossing {
-            coords: vec![],
-            lambda_c: f64::NAN,
-            bracket_width: f64::NAN,
-            kind: None,
-            linear_estimate,
-        };
-    }
-    let a_unstable = unstable(&fa);
-    let mut kind = if a_unstable { fa.kind } else { fb.kind };
-    while b - a > tol {
-        let mid = 0.5 * (a + b);
-        let fm = at(mid);
-        if unstable(&fm) == a_unstable {
-            a = mid;
-            if a_unstable {
-                kind = fm.kind;
-            }
-        } else {
-            b = mid;
-            if !a_unstable {
-                kind = fm.kind;
-            }
-        }
-    }
-    Crossing {
-        coords: vec![],
-        lambda_c: 0.5 * (a + b),
-        bracket_width: b - a,
-        kind: Some(kind),
-        linear_estimate,
+/// Leading multipliers of many rings at once, each around the orbit through its state.
+pub type Multipliers<'a> =
+    dyn Fn(&[Physical], &[&[f64]]) -> Result<Vec<Floquet>, String> + Sync + 'a;
+
+/// The CPU evaluator: f64 monodromy matrices, rings in parallel.
+pub fn cpu_multipliers(
+    plan: &Integration,
+) -> impl Fn(&[Physical], &[&[f64]]) -> Result<Vec<Floquet>, String> + Sync + '_ {
+    move |models, states| {
+        use rayon::prelude::*;
+        Ok(models.par_iter().zip(states).map(|(m, s)| floquet::floquet(m, plan, s)).collect())
     }
 }
 
+/// Bisect λ in [lo, hi] for every model (each with every other parameter set) at once: all
+/// rows take the same steps, so each step is one batch for `eval`.
+pub fn locate_all(
+    models: &[Physical],
+    plan: &Integration,
+    lo: f64,
+    hi: f64,
+    tol: f64,
+    eval: &Multipliers,
+) -> Result<Vec<Crossing>, String> {
+    use rayon::prelude::*;
+    let orbits: Vec<Vec<f64>> = models.par_iter().map(|m| synchronized_orbit(m, plan)).collect();
+    let rows = models.len();
+    let at = |lambdas: &[f64]| -> Result<Vec<Floquet>, String> {
+        let ms: Vec<Physical> = models
+            .iter()
+            .zip(lambdas)
+            .map(|(m, &lambda)| Physical { lambda, ..m.clone() })
+            .collect();
+        let zeros = vec![0.0; 4 * models.first().map_or(0, |m| m.n)];
+        let states: Vec<&[f64]> =
+            orbits.iter().map(|o| if o.is_empty() { &zeros[..] } else { &o[..] }).collect();
+        eval(&ms, &states)
+    };
+    let unstable = |f: &Floquet| f.max_abs > 1.0;
+    let (mut a, mut b) = (vec![lo; rows], vec![hi; rows]);
+    let (fa, fb) = (at(&a)?, at(&b)?);
+    let a_unstable: Vec<bool> = fa.iter().map(unstable).collect();
+    let crossing: Vec<bool> =
+        (0..rows).map(|r| !orbits[r].is_empty() && unstable(&fa[r]) != unstable(&fb[r])).collect();
+    let mut kind: Vec<Kind> =
+        (0..rows).map(|r| if a_unstable[r] { fa[r].kind } else { fb[r].kind }).collect();
+    let mut width = hi - lo;
+    while width > tol {
+        let mid: Vec<f64> = (0..rows).map(|r| 0.5 * (a[r] + b[r])).collect();
+        let fm = at(&mid)?;
+        for r in 0..rows {
+            if unstable(&fm[r]) == a_unstable[r] {
+                a[r] = mid[r];
+            } else {
+                b[r] = mid[r];
+            }
+            if unstable(&fm[r]) {
+                kind[r] = fm[r].kind;
+            }
+        }
+        width *= 0.5;
+    }
+    Ok((0..rows)
+        .map(|r| {
+            let model = &models[r];
+            let linear_estimate = match (model.coupling, orbits[r].is_empty()) {
+                (crate::model::Coupling::Bidirectional, false) => {
+                    let ms = mean_square_x(model, plan, &orbits[r]);
+                    -(model.stiffness + 3.0 * model.cubic * ms) / sigma_max(model.n)
+                }
+                _ => f64::NAN,
+            };
+            if crossing[r] {
+                Crossing {
+                    coords: vec![],
+                    lambda_c: 0.5 * (a[r] + b[r]),
+                    bracket_width: b[r] - a[r],
+                    kind: Some(kind[r]),
+                    linear_estimate,
+                }
+            } else {
+                Crossing {
+                    coords: vec![],
+                    lambda_c: f64::NAN,
+                    bracket_width: f64::NAN,
+                    kind: None,
+                    linear_estimate,
+                }
+            }
+        })
+        .collect())
+}
+
+/// Bisect λ in [lo, hi] for one row on the CPU (`model` has every other parameter set).
+pub fn locate(model: &Physical, plan: &Integration, lo: f64, hi: f64, tol: f64) -> Crossing {
+    let eval = cpu_multipliers(plan);
+    locate_all(std::slice::from_ref(model), plan, lo, hi, tol, &eval)
+        .expect("the CPU evaluator does not fail")
+        .remove(0)
+}
+
 /// λ_c for every combination of the axes other than `lambda` (whose range brackets the search),
-/// to the grid's `[boundary] tolerance`.
-pub fn locus(grid: &Grid) -> Result<(Vec<&Axis>, Vec<Crossing>), String> {
+/// to the grid's `[boundary] tolerance`, multipliers from `eval`.
+pub fn locus<'g>(
+    grid: &'g Grid,
+    eval: &Multipliers,
+) -> Result<(Vec<&'g Axis>, Vec<Crossing>), String> {
     let tol = grid.boundary_tolerance;
     let Some(lam) = grid.axes.iter().position(|a| a.param == Param::Lambda) else {
         return Err("--along lambda: the grid has no `lambda` axis to bracket the search".into());
@@ -120,21 +173,24 @@ pub fn locus(grid: &Grid) -> Result<(Vec<&Axis>, Vec<Crossing>), String> {
     let (lo, hi) = (axis.from.min(axis.to), axis.from.max(axis.to));
     let others: Vec<&Axis> = grid.axes.iter().filter(|a| a.param != Param::Lambda).collect();
     let rows: usize = others.iter().map(|a| a.steps).product();
-    use rayon::prelude::*;
-    let crossings = (0..rows)
-        .into_par_iter()
-        .map(|mut r| {
-            let mut coords = vec![0.0; others.len()];
-            for (k, a) in others.iter().enumerate().rev() {
-                coords[k] = a.value(r % a.steps);
-                r /= a.steps;
-            }
-            let mut model = grid.base.clone();
-            for (a, &v) in others.iter().zip(&coords) {
-                a.param.set(&mut model, v);
-            }
-            Crossing { coords, ..locate(&model, &grid.integration, lo, hi, tol) }
-        })
-        .collect();
-    Ok((others, crossings))
+    let mut coords_all = Vec::with_capacity(rows);
+    let mut models = Vec::with_capacity(rows);
+    for mut r in 0..rows {
+        let mut coords = vec![0.0; others.len()];
+        for (k, a) in others.iter().enumerate().rev() {
+            coords[k] = a.value(r % a.steps);
+            r /= a.steps;
+        }
+        let mut model = grid.base.clone();
+        for (a, &v) in others.iter().zip(&coords) {
+            a.param.set(&mut model, v);
+        }
+        coords_all.push(coords);
+        models.push(model);
+    }
+    let crossings = locate_all(&models, &grid.integration, lo, hi, tol, eval)?;
+    Ok((
+        others,
+        crossings.into_iter().zip(coords_all).map(|(c, coords)| Crossing { coords, ..c }).collect(),
+    ))
 }

@@ -53,9 +53,8 @@ pub struct BoundaryArgs {
     /// Output CSV [default: the grid file's name with .boundary.csv, in the current directory].
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
-    /// CPU threads [default: all cores].
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=4096))]
-    pub threads: Option<u32>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// Print nothing on stderr but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -368,12 +367,19 @@ fn boundary(args: BoundaryArgs) -> Result<(), Error> {
     if same_file(&args.grid, &out) {
         return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
     }
-    let threads = args.threads.map(|t| t as usize).unwrap_or_else(rayon::current_num_threads);
+    let threads = args.device.threads();
     let pending = Pending::open(&[&out])?;
+    let backend = open_backend(&args.device, args.quiet)?;
     let start = Instant::now();
     let pool = backend::cpu::pool(threads)?;
+    let cpu_eval = crate::boundary::cpu_multipliers(&grid.integration);
+    let eval = |models: &[crate::model::Physical], states: &[&[f64]]| match &backend {
+        Backend::Gpu(g) => backend::gpu_multipliers(g, models, &grid.integration, states)
+            .map_err(|e| e.to_string()),
+        Backend::Cpu { .. } => cpu_eval(models, states),
+    };
     let (others, rows) = pool
-        .install(|| crate::boundary::locus(&grid))
+        .install(|| crate::boundary::locus(&grid, &eval))
         .map_err(|msg| Error::Usage(format!("grid file {name}: {msg}")))?;
     let mut header: Vec<String> = others.iter().map(|a| a.param.key().to_string()).collect();
     header.extend(
@@ -396,10 +402,11 @@ fn boundary(args: BoundaryArgs) -> Result<(), Error> {
     pending.write_all(&outputs, &grid, &table)?;
     if !args.quiet {
         eprintln!(
-            "gyroscan boundary: grid {name}: {} rows, tolerance {:e} in lambda, {:.2} s, on cpu (f64)",
+            "gyroscan boundary: grid {name}: {} rows, tolerance {:e} in lambda, {:.2} s, multipliers on {}",
             rows.len(),
             grid.boundary_tolerance,
-            start.elapsed().as_secs_f64()
+            start.elapsed().as_secs_f64(),
+            backend.describe()
         );
         for c in rows.iter().take(5) {
             eprintln!(

@@ -46,6 +46,10 @@ pub struct Floquet {
 
 /// Imaginary part (relative to |μ|) under which a multiplier counts as real.
 pub const REAL_TOL: f64 = 1e-6;
+/// The same for a monodromy matrix integrated in f32 (GPU): round-off of order 1e-7 splits a
+/// degenerate real pair (the two transverse modes of a D3 ring) into a complex pair with
+/// imaginary parts of order sqrt(1e-7) ≈ 3e-4.
+pub const REAL_TOL_F32: f64 = 1e-3;
 
 /// Monodromy matrix over one drive period of the ring `phys`, starting from the dimensionless
 /// state `state` at a period start (drive phase 0).
@@ -109,8 +113,13 @@ pub fn monodromy(phys: &Physical, plan: &Integration, state: &[f64]) -> DMatrix<
     v
 }
 
-/// The leading multiplier of a monodromy matrix.
+/// The leading multiplier of an f64 monodromy matrix.
 pub fn leading(m: DMatrix<f64>) -> Floquet {
+    leading_within(m, REAL_TOL)
+}
+
+/// The leading multiplier, counting it real when |Im μ| < `real_tol` |μ|.
+pub fn leading_within(m: DMatrix<f64>, real_tol: f64) -> Floquet {
     let eig = m.complex_eigenvalues();
     let mut best = (0.0, (0.0, 0.0));
     for z in eig.iter() {
@@ -120,7 +129,7 @@ pub fn leading(m: DMatrix<f64>) -> Floquet {
         }
     }
     let (max_abs, (re, im)) = best;
-    let kind = if im.abs() > REAL_TOL * max_abs {
+    let kind = if im.abs() > real_tol * max_abs {
         Kind::Complex
     } else if re >= 0.0 {
         Kind::RealPositive

@@ -49,7 +49,8 @@ fn locus_agrees_with_the_class_boundary_of_the_scan() {
          [integration]\nfloquet = false\n[boundary]\ntolerance = 1e-7\n",
     )
     .unwrap();
-    let (_, rows) = locus(&grid).unwrap();
+    let eval = gyroscan::boundary::cpu_multipliers(&grid.integration);
+    let (_, rows) = locus(&grid, &eval).unwrap();
     let scan = CpuBackend.run(&grid, 0..grid.len(), 2).unwrap();
     let steps = grid.axes[1].steps;
     let mut checked = 0;

@@ -225,7 +225,8 @@ fn gpu_monodromy_matches_the_cpu() {
     .unwrap();
     let rows = Backend::Cpu { threads: 2 }.run(&grid, 0..3).unwrap();
     let states: Vec<&[f64]> = rows.iter().map(|o| &o.final_state[..]).collect();
-    let m = gpu.monodromies(&grid, 0..3, &states).unwrap();
+    let models: Vec<_> = (0..3).map(|i| grid.point(i).model).collect();
+    let m = gpu.monodromies(&models, &grid.integration, &states).unwrap();
     for i in 0..3 {
         let c = monodromy(&grid.point(i).model, &grid.integration, &rows[i].final_state);
         let scale = c.iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -250,4 +251,27 @@ fn gpu_monodromy_matches_the_cpu() {
         same_kind += usize::from(fa.kind == fb.kind);
     }
     assert!(same_kind * 100 >= gr.len() * 99, "{same_kind} of {} kinds agree", gr.len());
+}
+
+/// `gyroscan boundary` with the multipliers from the GPU: the same locus as the CPU (f64) to
+/// within the bisection tolerance, the same (real, positive) crossing multiplier.
+#[test]
+fn boundary_on_the_gpu_matches_the_cpu() {
+    use gyroscan::backend::gpu_multipliers;
+    use gyroscan::boundary::{cpu_multipliers, locus};
+    let Some(gpu) = gpu() else { return };
+    let grid = Grid::from_toml(
+        "[axes]\nA_d = [1e-4, 1e-3, 2e-3]\nlambda = [-0.90, -0.86]\n[boundary]\ntolerance = 1e-7\n",
+    )
+    .unwrap();
+    let cpu_eval = cpu_multipliers(&grid.integration);
+    let gpu_eval = |m: &[gyroscan::model::Physical], s: &[&[f64]]| {
+        gpu_multipliers(&gpu, m, &grid.integration, s).map_err(|e| e.to_string())
+    };
+    let (_, c) = locus(&grid, &cpu_eval).unwrap();
+    let (_, g) = locus(&grid, &gpu_eval).unwrap();
+    for (a, b) in c.iter().zip(&g) {
+        assert!((a.lambda_c - b.lambda_c).abs() < 3e-7, "{} vs {}", a.lambda_c, b.lambda_c);
+        assert_eq!(a.kind, b.kind);
+    }
 }

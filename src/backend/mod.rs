@@ -188,8 +188,27 @@ pub fn add_floquet(
     Ok(())
 }
 
-/// The same with the monodromy matrices integrated on the GPU (f32, one invocation per
-/// column) and their eigenvalues taken on the CPU.
+/// Leading multipliers of `models` around the orbits through `states`, the monodromy matrices
+/// integrated on the GPU (f32, one invocation per column), the eigenvalues taken on the CPU.
+pub fn gpu_multipliers(
+    gpu: &gpu::GpuBackend,
+    models: &[crate::model::Physical],
+    plan: &crate::integration::Integration,
+    states: &[&[f64]],
+) -> Result<Vec<crate::floquet::Floquet>, Error> {
+    use rayon::prelude::*;
+    let dim = 4 * models.first().map_or(0, |m| m.n);
+    let m = gpu.monodromies(models, plan, states)?;
+    Ok(m.par_iter()
+        .map(|m| {
+            let m: Vec<f64> = m.iter().map(|&v| v as f64).collect();
+            let m = nalgebra::DMatrix::from_column_slice(dim, dim, &m);
+            crate::floquet::leading_within(m, crate::floquet::REAL_TOL_F32)
+        })
+        .collect())
+}
+
+/// [`add_floquet`] with the monodromy matrices integrated on the GPU.
 pub fn add_floquet_gpu(
     gpu: &gpu::GpuBackend,
     grid: &Grid,
@@ -197,22 +216,18 @@ pub fn add_floquet_gpu(
     rows: &mut [Observables],
     threads: usize,
 ) -> Result<(), Error> {
-    use rayon::prelude::*;
-    let dim = 4 * grid.base.n;
-    let zeros = vec![0.0; dim];
+    let zeros = vec![0.0; 4 * grid.base.n];
     let states: Vec<&[f64]> = rows
         .iter()
         .map(|o| if o.final_state.is_empty() { &zeros[..] } else { &o.final_state[..] })
         .collect();
-    let m = gpu.monodromies(grid, start..start + rows.len(), &states)?;
-    cpu::pool(threads)?.install(|| {
-        rows.par_iter_mut().zip(m).for_each(|(o, m)| {
-            if o.status == crate::observables::Status::Ok {
-                let m: Vec<f64> = m.iter().map(|&v| v as f64).collect();
-                let m = nalgebra::DMatrix::from_column_slice(dim, dim, &m);
-                o.floquet = Some(crate::floquet::leading(m));
-            }
-        })
-    });
+    let models: Vec<_> = (start..start + rows.len()).map(|i| grid.point(i).model).collect();
+    let f = cpu::pool(threads)?
+        .install(|| gpu_multipliers(gpu, &models, &grid.integration, &states))?;
+    for (o, f) in rows.iter_mut().zip(f) {
+        if o.status == crate::observables::Status::Ok {
+            o.floquet = Some(f);
+        }
+    }
     Ok(())
 }

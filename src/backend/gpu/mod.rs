@@ -14,7 +14,7 @@ use std::sync::Mutex;
 use crate::error::Error;
 use crate::grid::Grid;
 use crate::integration::{initial_state, lock_in_table, step, Integration, DIVERGENCE_BOUND};
-use crate::model::{Coupling, DriveTable, RingParams};
+use crate::model::{Coupling, DriveTable, Physical, RingParams};
 use crate::observables::{self, Observables, Sums};
 
 /// RK4 steps per dispatch, well under lavapipe's 65,535 loop iterations per invocation.
@@ -301,7 +301,8 @@ impl GpuBackend {
         let p = integration.steps_per_period as u64;
         let (sl, ul) = (wgsl::state_len(n), wgsl::sums_len(n));
 
-        let params = pack_params(grid, range.clone());
+        let models: Vec<Physical> = range.clone().map(|i| grid.point(i).model).collect();
+        let params = pack_params(&models, integration);
         let mut state = vec![0f32; rings * sl];
         let mut scales = Vec::with_capacity(rings);
         for (r, i) in range.clone().enumerate() {
@@ -410,49 +411,40 @@ impl GpuBackend {
             .collect())
     }
 
-    /// Monodromy matrices (column-major, 4N × 4N, f32 arithmetic) of points `range` of `grid`
-    /// over one drive period from their dimensionless `states` (at a period start), one
-    /// invocation per column. Keep in sync with `monodromy` in src/floquet.rs.
+    /// Monodromy matrices (column-major, 4N × 4N, f32 arithmetic) of `models` (one ring size
+    /// and topology) over one drive period from their dimensionless `states` (at a period
+    /// start), one invocation per column. Keep in sync with `monodromy` in src/floquet.rs.
     pub fn monodromies(
         &self,
-        grid: &Grid,
-        range: std::ops::Range<usize>,
+        models: &[Physical],
+        integration: &Integration,
         states: &[&[f64]],
     ) -> Result<Vec<Vec<f32>>, Error> {
-        let n = grid.base.n;
-        let dim = 4 * n;
-        let pipelines = self.pipelines(n, grid.base.coupling)?;
+        let Some(first) = models.first() else { return Ok(Vec::new()) };
+        let dim = 4 * first.n;
+        let pipelines = self.pipelines(first.n, first.coupling)?;
         let max =
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
         let by_dispatch =
             self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize / dim;
         let batch = (max / (4 * dim * dim)).min(by_dispatch).min(MAX_BATCH).max(1);
-        let mut out = Vec::with_capacity(range.len());
-        let mut start = 0;
-        while start < range.len() {
-            let end = range.len().min(start + batch);
-            let sub = range.start + start..range.start + end;
-            out.extend(self.monodromy_batch(
-                grid,
-                sub,
-                &states[start..end],
-                &pipelines.variational,
-            )?);
-            start = end;
+        let mut out = Vec::with_capacity(models.len());
+        for (m, s) in models.chunks(batch).zip(states.chunks(batch)) {
+            out.extend(self.monodromy_batch(m, integration, s, &pipelines.variational)?);
         }
         Ok(out)
     }
 
     fn monodromy_batch(
         &self,
-        grid: &Grid,
-        range: std::ops::Range<usize>,
+        models: &[Physical],
+        integration: &Integration,
         states: &[&[f64]],
         pipeline: &wgpu::ComputePipeline,
     ) -> Result<Vec<Vec<f32>>, Error> {
         use wgpu::util::DeviceExt;
-        let n = grid.base.n;
-        let (dim, sl, rings) = (4 * n, wgsl::state_len(n), range.len());
+        let n = models[0].n;
+        let (dim, sl, rings) = (4 * n, wgsl::state_len(n), models.len());
         let mut state = vec![0f32; rings * sl];
         for (r, s) in states.iter().enumerate() {
             for (d, v) in state[r * sl..r * sl + dim].iter_mut().zip(s.iter()) {
@@ -461,9 +453,9 @@ impl GpuBackend {
         }
         let chunk = Chunk {
             rings: rings as u32,
-            steps: grid.integration.steps_per_period,
+            steps: integration.steps_per_period,
             phase0: 0,
-            steps_per_period: grid.integration.steps_per_period,
+            steps_per_period: integration.steps_per_period,
             bound: DIVERGENCE_BOUND as f32,
             slot: 0,
             _pad: [0; 2],
@@ -479,10 +471,9 @@ impl GpuBackend {
         let storage = wgpu::BufferUsages::STORAGE;
         let uniform_buf = init("chunk", bytemuck::bytes_of(&chunk), wgpu::BufferUsages::UNIFORM);
         let params_buf =
-            init("params", bytemuck::cast_slice(&pack_params(grid, range.clone())), storage);
+            init("params", bytemuck::cast_slice(&pack_params(models, integration)), storage);
         let state_buf = init("state", bytemuck::cast_slice(&state), storage);
-        let drive_buf =
-            init("drive", bytemuck::cast_slice(&drive_values(&grid.integration)), storage);
+        let drive_buf = init("drive", bytemuck::cast_slice(&drive_values(integration)), storage);
         let bytes = (rings * dim * dim * 4) as u64;
         let out_buf = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("monodromy"),
@@ -577,13 +568,13 @@ impl GpuBackend {
     }
 }
 
-/// Parameters of points `range` of `grid` as the shader reads them (see `wgsl::params_len`).
-fn pack_params(grid: &Grid, range: std::ops::Range<usize>) -> Vec<f32> {
-    let n = grid.base.n;
+/// Parameters of `models` as the shader reads them (see `wgsl::params_len`).
+fn pack_params(models: &[Physical], integration: &Integration) -> Vec<f32> {
+    let n = models.first().map_or(2, |m| m.n);
     let pl = wgsl::params_len(n);
-    let mut params = vec![0f32; range.len() * pl];
-    for (r, i) in range.enumerate() {
-        let ring: RingParams<f32> = grid.point(i).model.ring();
+    let mut params = vec![0f32; models.len() * pl];
+    for (r, model) in models.iter().enumerate() {
+        let ring: RingParams<f32> = model.ring();
         let dst = &mut params[r * pl..(r + 1) * pl];
         for j in 0..n {
             dst[4 * j..4 * j + 4].copy_from_slice(&[
@@ -595,7 +586,7 @@ fn pack_params(grid: &Grid, range: std::ops::Range<usize>) -> Vec<f32> {
             dst[4 * n + j] = ring.lambda[j];
         }
         dst[5 * n] = ring.coriolis;
-        dst[5 * n + 1] = step(&ring, &grid.integration) as f32;
+        dst[5 * n + 1] = step(&ring, integration) as f32;
     }
     params
 }
