@@ -317,7 +317,7 @@ fn validate(args: ValidateArgs) -> Result<(), Error> {
 pub fn bench_grid(n: usize, rings: u64, periods: u64) -> Grid {
     Grid::from_toml(&format!(
         "[model]\nn = {n}\n[axes]\nlambda = {{ from = -0.90, to = -0.86, steps = {rings} }}\n\
-         [integration]\ntransient_periods = {}\nmeasure_periods = {}\n",
+         [integration]\ntransient_periods = {}\nmeasure_periods = {}\nfloquet = false\n",
         periods - periods / 2,
         periods / 2
     ))
