@@ -164,10 +164,12 @@ pub fn locus<'g>(
     let Some(lam) = grid.axes.iter().position(|a| a.param == Param::Lambda) else {
         return Err("--along lambda: the grid has no `lambda` axis to bracket the search".into());
     };
-    if grid.base.masses.is_some() {
-        return Err(
-            "the synchronized orbit exists only for identical gyroscopes: remove `masses`".into()
-        );
+    let spread =
+        grid.base.mass_spread != 0.0 || grid.axes.iter().any(|a| a.param == Param::MassSpread);
+    if grid.base.masses.is_some() || spread {
+        return Err("the synchronized orbit exists only for identical gyroscopes: \
+                    remove `masses` and `mass_spread`"
+            .into());
     }
     let axis = &grid.axes[lam];
     let (lo, hi) = (axis.from.min(axis.to), axis.from.max(axis.to));

@@ -275,3 +275,18 @@ fn boundary_on_the_gpu_matches_the_cpu() {
         assert_eq!(a.kind, b.kind);
     }
 }
+
+/// Per-gyroscope masses drawn with `mass_spread` reach the shader: GPU rows within the README
+/// tolerances of the CPU reference.
+#[test]
+fn mismatched_masses_agree_with_the_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let grid = Grid::from_toml(
+        "[model]\nn = 5\nmass_spread = 0.1\n[axes]\nlambda = [-0.9, -0.5, 0.0, 0.5]\n",
+    )
+    .unwrap();
+    let g = gpu.run(&grid, 0..4).unwrap();
+    let c: Vec<_> = (0..4).map(|i| run_point(&grid, i)).collect();
+    let r = Report::compare(&c, &g, &[0, 1, 2, 3]);
+    assert!(r.passed(), "{}", r.render());
+}

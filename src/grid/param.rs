@@ -6,6 +6,7 @@ use crate::model::Physical;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Param {
     Mass,
+    MassSpread,
     Damping,
     Stiffness,
     Cubic,
@@ -19,13 +20,16 @@ pub enum Param {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Domain {
     Positive,
+    /// [0, 1): a relative spread that keeps every mass positive.
+    Fraction,
     NonNegative,
     Any,
 }
 
 impl Param {
-    pub const ALL: [Param; 8] = [
+    pub const ALL: [Param; 9] = [
         Param::Mass,
+        Param::MassSpread,
         Param::Damping,
         Param::Stiffness,
         Param::Cubic,
@@ -39,6 +43,7 @@ impl Param {
     pub fn key(self) -> &'static str {
         match self {
             Param::Mass => "mass",
+            Param::MassSpread => "mass_spread",
             Param::Damping => "damping",
             Param::Stiffness => "stiffness",
             Param::Cubic => "cubic",
@@ -53,6 +58,7 @@ impl Param {
     pub fn unit(self) -> &'static str {
         match self {
             Param::Mass => "kg",
+            Param::MassSpread => "1",
             Param::Damping => "N s/m",
             Param::Stiffness => "N/m",
             Param::Cubic => "N/m^3",
@@ -71,6 +77,7 @@ impl Param {
         match self {
             Param::Mass | Param::Stiffness | Param::DriveFrequency => Domain::Positive,
             Param::Damping => Domain::NonNegative,
+            Param::MassSpread => Domain::Fraction,
             Param::Cubic | Param::AD | Param::Lambda | Param::OmegaZ => Domain::Any,
         }
     }
@@ -80,6 +87,7 @@ impl Param {
         let ok = v.is_finite()
             && match self.domain() {
                 Domain::Positive => v > 0.0,
+                Domain::Fraction => (0.0..1.0).contains(&v),
                 Domain::NonNegative => v >= 0.0,
                 Domain::Any => true,
             };
@@ -88,6 +96,7 @@ impl Param {
         }
         let allowed = match self.domain() {
             Domain::Positive => "a finite number > 0",
+            Domain::Fraction => "a number from 0 up to (not including) 1",
             Domain::NonNegative => "a finite number >= 0",
             Domain::Any => "a finite number",
         };
@@ -97,6 +106,7 @@ impl Param {
     pub fn get(self, p: &Physical) -> f64 {
         match self {
             Param::Mass => p.mass,
+            Param::MassSpread => p.mass_spread,
             Param::Damping => p.damping,
             Param::Stiffness => p.stiffness,
             Param::Cubic => p.cubic,
@@ -110,6 +120,7 @@ impl Param {
     pub fn set(self, p: &mut Physical, v: f64) {
         match self {
             Param::Mass => p.mass = v,
+            Param::MassSpread => p.mass_spread = v,
             Param::Damping => p.damping = v,
             Param::Stiffness => p.stiffness = v,
             Param::Cubic => p.cubic = v,

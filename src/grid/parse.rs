@@ -14,11 +14,12 @@ pub const MAX_N: usize = 1024;
 pub const MAX_AXIS_STEPS: u64 = 1_000_000;
 
 const SECTIONS: [&str; 5] = ["model", "axes", "integration", "initial", "boundary"];
-const MODEL_KEYS: [&str; 11] = [
+const MODEL_KEYS: [&str; 12] = [
     "n",
     "coupling",
     "mass",
     "masses",
+    "mass_spread",
     "damping",
     "stiffness",
     "cubic",
@@ -65,9 +66,10 @@ pub fn parse(text: &str) -> Result<Grid> {
     let axes_table = section("axes")?;
     let integration_table = section("integration")?;
 
-    let base = parse_model(model)?;
+    let mut base = parse_model(model)?;
     let axes = parse_axes(axes_table, model, &base)?;
     let integration = parse_integration(integration_table)?;
+    base.mass_seed = integration.seed;
     let initial = match root.get("initial") {
         None => None,
         Some(_) => {
@@ -246,11 +248,13 @@ fn parse_model(t: &Table) -> Result<Physical> {
         }
     }
     if let Some(v) = t.get("masses") {
-        if t.contains_key("mass") {
-            return Err(GridError::key(
-                "model.masses",
-                "sets every gyroscope's mass: remove `mass` or `masses`",
-            ));
+        for other in ["mass", "mass_spread"] {
+            if t.contains_key(other) {
+                return Err(GridError::key(
+                    "model.masses",
+                    format!("sets every gyroscope's mass: remove `{other}` or `masses`"),
+                ));
+            }
         }
         let masses = numbers("model.masses", v)?;
         if masses.len() != p.n {
@@ -291,7 +295,7 @@ fn parse_axes(t: &Table, model: &Table, base: &Physical) -> Result<Vec<Axis>> {
                 format!("is also set in [model]; a swept parameter must not be fixed: remove `{key}` from [model]"),
             ));
         }
-        if param == Param::Mass && base.masses.is_some() {
+        if matches!(param, Param::Mass | Param::MassSpread) && base.masses.is_some() {
             return Err(GridError::key(&name, "cannot be swept while [model] sets `masses`"));
         }
         axes.push(parse_axis(param, &name, v)?);

@@ -35,6 +35,11 @@ pub struct Physical {
     pub mass: f64,
     /// m_j of each gyroscope (kg); overrides `mass` when present.
     pub masses: Option<Vec<f64>>,
+    /// s: without `masses`, m_j = m (1 + s u_j) with u_j uniform in [−1, 1) drawn from
+    /// `mass_seed` (eq. 8's mass mismatch; the paper uses s = 0.1).
+    pub mass_spread: f64,
+    /// Seed of the mass draws (the grid's `integration.seed`).
+    pub mass_seed: u64,
     /// c (N s/m), drive and sense axes alike.
     pub damping: f64,
     /// κ (N/m).
@@ -59,6 +64,8 @@ impl Default for Physical {
             coupling: Coupling::Bidirectional,
             mass: 1.0e-9,
             masses: None,
+            mass_spread: 0.0,
+            mass_seed: 1,
             damping: 5.1472e-7,
             stiffness: 2.6494,
             cubic: 2.933,
@@ -75,15 +82,18 @@ impl Physical {
     pub fn mass_of(&self, j: usize) -> f64 {
         match &self.masses {
             Some(m) => m[j],
+            None if self.mass_spread != 0.0 => {
+                self.mass * (1.0 + self.mass_spread * mass_draw(self.mass_seed, j))
+            }
             None => self.mass,
         }
     }
 
-    /// Reference mass for the time scale: `mass`, or the mean of `masses`.
+    /// Reference mass for the time scale: `mass`, or the mean of the gyroscopes' masses.
     pub fn reference_mass(&self) -> f64 {
-        match &self.masses {
-            Some(m) => m.iter().sum::<f64>() / m.len() as f64,
-            None => self.mass,
+        match (&self.masses, self.mass_spread) {
+            (None, s) if s == 0.0 => self.mass,
+            _ => (0..self.n).map(|j| self.mass_of(j)).sum::<f64>() / self.n as f64,
         }
     }
 
@@ -119,6 +129,12 @@ impl Physical {
             drive_frequency: self.drive_frequency / w0,
         }
     }
+}
+
+/// u_j in [−1, 1) of the mass draw of gyroscope j: its own stream of the counter-based
+/// generator, apart from the initial perturbation's.
+pub fn mass_draw(seed: u64, j: usize) -> f64 {
+    crate::integration::uniform(seed ^ 0x6D61_7373_6573_0000, j as u64)
 }
 
 /// Time and length scales of the dimensionless form.
