@@ -294,7 +294,6 @@ impl GpuBackend {
         plan: &[Piece],
         slots: usize,
     ) -> Result<Vec<Observables>, Error> {
-        use wgpu::util::DeviceExt;
         let n = grid.base.n;
         let rings = range.len();
         let integration = &grid.integration;
@@ -332,13 +331,7 @@ impl GpuBackend {
         }
 
         let dev = &self.device;
-        let init = |label, contents: &[u8], usage| {
-            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(label),
-                contents,
-                usage,
-            })
-        };
+        let init = |label, contents: &[u8], usage| self.upload(label, contents, usage);
         let storage = wgpu::BufferUsages::STORAGE;
         let copy_src = wgpu::BufferUsages::COPY_SRC;
         let uniform_buf = init("chunks", &uniforms, wgpu::BufferUsages::UNIFORM);
@@ -352,17 +345,9 @@ impl GpuBackend {
             usage: storage | copy_src,
             mapped_at_creation: false,
         });
-        let read = |label, size| {
-            dev.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
         let state_bytes = (rings * sl * 4) as u64;
-        let sums_read = read("sums readback", sums_bytes);
-        let state_read = read("state readback", state_bytes);
+        let sums_read = self.readback_buffer("sums readback", sums_bytes);
+        let state_read = self.readback_buffer("state readback", state_bytes);
 
         let bind = self.bind_group(&uniform_buf, &params_buf, &state_buf, &drive_buf, &sums_buf);
 
@@ -442,7 +427,6 @@ impl GpuBackend {
         states: &[&[f64]],
         pipeline: &wgpu::ComputePipeline,
     ) -> Result<Vec<Vec<f32>>, Error> {
-        use wgpu::util::DeviceExt;
         let n = models[0].n;
         let (dim, sl, rings) = (4 * n, wgsl::state_len(n), models.len());
         let mut state = vec![0f32; rings * sl];
@@ -461,13 +445,7 @@ impl GpuBackend {
             _pad: [0; 2],
         };
         let dev = &self.device;
-        let init = |label, contents: &[u8], usage| {
-            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(label),
-                contents,
-                usage,
-            })
-        };
+        let init = |label, contents: &[u8], usage| self.upload(label, contents, usage);
         let storage = wgpu::BufferUsages::STORAGE;
         let uniform_buf = init("chunk", bytemuck::bytes_of(&chunk), wgpu::BufferUsages::UNIFORM);
         let params_buf =
@@ -481,12 +459,7 @@ impl GpuBackend {
             usage: storage | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
-        let read = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("monodromy readback"),
-            size: bytes,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let read = self.readback_buffer("monodromy readback", bytes);
         let bind = self.bind_group(&uniform_buf, &params_buf, &state_buf, &drive_buf, &out_buf);
         let mut encoder =
             dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("floquet") });
@@ -507,6 +480,26 @@ impl GpuBackend {
         }
         let m = self.read_back(&read)?;
         Ok(m.chunks(dim * dim).map(|c| c.to_vec()).collect())
+    }
+
+    /// A buffer holding `contents`.
+    fn upload(&self, label: &str, contents: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        use wgpu::util::DeviceExt;
+        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents,
+            usage,
+        })
+    }
+
+    /// A mappable buffer to copy results into for [`GpuBackend::read_back`].
+    fn readback_buffer(&self, label: &str, size: u64) -> wgpu::Buffer {
+        self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
     }
 
     fn bind_group(
