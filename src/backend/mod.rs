@@ -69,7 +69,10 @@ pub fn select(
 impl Backend {
     /// Name of the backend and device, for stderr and the manifest.
     pub fn describe(&self) -> String {
-        self.describe_device()
+        match self {
+            Backend::Cpu { threads } => cpu::CpuBackend.describe(*threads),
+            Backend::Gpu(g) => g.describe(),
+        }
     }
 
     /// Where a grid's rows are computed: sweeps always on the CPU reference.
@@ -80,14 +83,7 @@ impl Backend {
                 grid.integration.sweep.name()
             )
         } else {
-            self.describe_device()
-        }
-    }
-
-    fn describe_device(&self) -> String {
-        match self {
-            Backend::Cpu { threads } => cpu::CpuBackend.describe(*threads),
-            Backend::Gpu(g) => g.describe(),
+            self.describe()
         }
     }
 

@@ -304,9 +304,8 @@ impl GpuBackend {
         let params = pack_params(&models, integration);
         let mut state = vec![0f32; rings * sl];
         let mut scales = Vec::with_capacity(rings);
-        for (r, i) in range.clone().enumerate() {
-            let model = grid.point(i).model;
-            let s0 = initial_state(&model, integration, grid.initial.as_ref());
+        for (r, model) in models.iter().enumerate() {
+            let s0 = initial_state(model, integration, grid.initial.as_ref());
             for (d, v) in state[r * sl..r * sl + 4 * n].iter_mut().zip(&s0) {
                 *d = *v as f32;
             }
