@@ -2,16 +2,19 @@
 // one chunk of RK4 steps, its state kept in `state` between chunks.
 //
 // Keep in sync with src/model/ring.rs (`ring_rhs`), src/model/rk4.rs (`Rk4::step`) and
-// src/observables.rs (`Sums::add`). This file is a template: src/backend/gpu/wgsl.rs expands
+// src/observables.rs (`Sums::add`), and the noise blocks with `Noise::advance` in
+// src/model/noise.rs (shaders/noise.wgsl is appended when the ring has noise). This file is a
+// template: src/backend/gpu/wgsl.rs expands
 // every `{{...}}` line for one ring size N with the gyroscope loops unrolled (on lavapipe,
 // per-invocation arrays indexed in loops ran 45x slower than unrolled code). Variable names
 // follow the Rust: gyroscope j is `g{j}` = (X, X', Y, Y'), its coefficients `c{j}` =
 // (damping γ, stiffness k, cubic β, force f) and `l{j}` (coupling λ), all dimensionless.
 
 const N: u32 = {{N}}u;
-// Floats per ring in `params`: c_j (4N), l_j (N), coriolis, the step h, padding.
+// Floats per ring in `params`: c_j (4N), l_j (N), coriolis, the step h, then with noise q_j
+// (N), the OU half-step decay and kick; padding.
 const PARAMS: u32 = {{PARAMS}}u;
-// Floats per ring in `state`: 4N, then the divergence flag (0: running).
+// Floats per ring in `state`: 4N, the divergence flag (0: running), then with noise z_j (N).
 const STATE: u32 = {{STATE}}u;
 // Floats per ring and chunk in `sums`, laid out as `Sums`: x, x2, x_sin, x_cos, y_sin, y_cos
 // (N each), then diff2 for every pair j < k, then period_diff.
@@ -28,8 +31,9 @@ struct Chunk {
     bound: f32,
     // Where the measuring entry point writes this chunk's partial sums.
     slot: u32,
-    _pad0: u32,
-    _pad1: u32,
+    // Global step index at the start of the chunk (the noise counter).
+    step0: u32,
+    _pad: u32,
 }
 
 @group(0) @binding(0) var<uniform> chunk: Chunk;
@@ -38,9 +42,16 @@ struct Chunk {
 // sin(π i / P) for i = 0..2P (2P + 1 entries, the last one wraps), then cos(2π k / P), k < P.
 @group(0) @binding(3) var<storage, read> drive: array<f32>;
 @group(0) @binding(4) var<storage, read_write> sums: array<f32>;
+// The noise key of each ring (two words), with noise only.
+@group(0) @binding(5) var<storage, read> keys: array<u32>;
 
 struct Ring {
 {{RING_FIELDS}}
+}
+
+// The sense-axis forcing q_j z_j of every gyroscope at one time (all zero without noise).
+struct Noise {
+{{NOISE_FIELDS}}
 }
 
 {{PARAM_VARS}}
@@ -58,7 +69,7 @@ fn gyro_rhs(s: vec4<f32>, c: vec4<f32>, l: f32, drive: f32, stencil: f32) -> vec
     return vec4<f32>(vx, ax, vy, ay);
 }
 
-fn ring_rhs(s: Ring, drive: f32) -> Ring {
+fn ring_rhs(s: Ring, drive: f32, w: Noise) -> Ring {
     var d: Ring;
 {{RHS}}
     return d;
@@ -92,11 +103,11 @@ fn rk4_combine(s: Ring, sixth: f32, k1: Ring, k2: Ring, k3: Ring, k4: Ring) -> R
     return r;
 }
 
-fn rk4_step(s: Ring, h: f32, d0: f32, d1: f32, d2: f32) -> Ring {
-    let k1 = ring_rhs(s, d0);
-    let k2 = ring_rhs(axpy(s, 0.5 * h, k1), d1);
-    let k3 = ring_rhs(axpy(s, 0.5 * h, k2), d1);
-    let k4 = ring_rhs(axpy(s, h, k3), d2);
+fn rk4_step(s: Ring, h: f32, d0: f32, d1: f32, d2: f32, w0: Noise, w1: Noise, w2: Noise) -> Ring {
+    let k1 = ring_rhs(s, d0, w0);
+    let k2 = ring_rhs(axpy(s, 0.5 * h, k1), d1, w1);
+    let k3 = ring_rhs(axpy(s, 0.5 * h, k2), d1, w1);
+    let k4 = ring_rhs(axpy(s, h, k3), d2, w2);
     return rk4_combine(s, h / 6.0, k1, k2, k3, k4);
 }
 
@@ -105,6 +116,7 @@ fn load_params(r: u32) {
 {{LOAD_PARAMS}}
     coriolis = params[p + 5u * N];
     ring_h = params[p + 5u * N + 1u];
+{{NOISE_PARAMS}}
 }
 
 fn load_state(r: u32) -> Ring {
@@ -149,11 +161,15 @@ fn transient(@builtin(global_invocation_id) id: vec3<u32>) {
     let period = chunk.steps_per_period;
     let h = ring_h;
     var i = chunk.phase0;
+{{NOISE_LOAD}}
     for (var k = 0u; k < steps; k++) {
-        s = rk4_step(s, h, drive[2u * i], drive[2u * i + 1u], drive[2u * i + 2u]);
+{{NOISE_STEP}}
+        s = rk4_step(s, h, drive[2u * i], drive[2u * i + 1u], drive[2u * i + 2u], w0, w1, w2);
+{{NOISE_END}}
         i = next_phase(i, period);
     }
     store_state(r, s);
+{{NOISE_STORE}}
 }
 
 // Like `transient`, adding every sample (before each step) to this chunk's partial sums.
@@ -176,11 +192,14 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
     var period_diff = 0.0;
     var have_start = i == 0u;
 {{PERIOD_DECL}}
+{{NOISE_LOAD}}
     for (var k = 0u; k < steps; k++) {
         let sn = drive[2u * i];
         let cs = drive[cos0 + i];
 {{ACC_ADD}}
-        s = rk4_step(s, h, sn, drive[2u * i + 1u], drive[2u * i + 2u]);
+{{NOISE_STEP}}
+        s = rk4_step(s, h, sn, drive[2u * i + 1u], drive[2u * i + 2u], w0, w1, w2);
+{{NOISE_END}}
         i = next_phase(i, period);
         if i == 0u {
             if have_start {
@@ -191,6 +210,7 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
         }
     }
     store_state(r, s);
+{{NOISE_STORE}}
     let o = (chunk.slot * chunk.rings + r) * SUMS;
 {{ACC_STORE}}
     sums[o + SUMS - 1u] = period_diff;
@@ -217,19 +237,19 @@ fn variational(@builtin(global_invocation_id) id: vec3<u32>) {
         let d0 = drive[2u * i];
         let d1 = drive[2u * i + 1u];
         let d2 = drive[2u * i + 2u];
-        let k1 = ring_rhs(s, d0);
+        let k1 = ring_rhs(s, d0, Noise());
         let t1 = ring_jvp(s, v);
         let s2 = axpy(s, 0.5 * h, k1);
         let v2 = axpy(v, 0.5 * h, t1);
-        let k2 = ring_rhs(s2, d1);
+        let k2 = ring_rhs(s2, d1, Noise());
         let t2 = ring_jvp(s2, v2);
         let s3 = axpy(s, 0.5 * h, k2);
         let v3 = axpy(v, 0.5 * h, t2);
-        let k3 = ring_rhs(s3, d1);
+        let k3 = ring_rhs(s3, d1, Noise());
         let t3 = ring_jvp(s3, v3);
         let s4 = axpy(s, h, k3);
         let v4 = axpy(v, h, t3);
-        let k4 = ring_rhs(s4, d2);
+        let k4 = ring_rhs(s4, d2, Noise());
         let t4 = ring_jvp(s4, v4);
         s = rk4_combine(s, h / 6.0, k1, k2, k3, k4);
         v = rk4_combine(v, h / 6.0, t1, t2, t3, t4);

@@ -69,22 +69,22 @@ pub fn monodromy(phys: &Physical, plan: &Integration, state: &[f64]) -> DMatrix<
         let d = drive.at_step(k);
         // The orbit's RK4 step, keeping its four stage states.
         stages[0].copy_from_slice(&s);
-        ring_rhs(&ring, &stages[0], d[0], &mut k1);
+        ring_rhs(&ring, &stages[0], d[0], &[], &mut k1);
         for i in 0..dim {
             tmp[i] = s[i] + 0.5 * h * k1[i];
         }
         stages[1].copy_from_slice(&tmp);
-        ring_rhs(&ring, &stages[1], d[1], &mut k2);
+        ring_rhs(&ring, &stages[1], d[1], &[], &mut k2);
         for i in 0..dim {
             tmp[i] = s[i] + 0.5 * h * k2[i];
         }
         stages[2].copy_from_slice(&tmp);
-        ring_rhs(&ring, &stages[2], d[1], &mut k3);
+        ring_rhs(&ring, &stages[2], d[1], &[], &mut k3);
         for i in 0..dim {
             tmp[i] = s[i] + h * k3[i];
         }
         stages[3].copy_from_slice(&tmp);
-        ring_rhs(&ring, &stages[3], d[2], &mut k4);
+        ring_rhs(&ring, &stages[3], d[2], &[], &mut k4);
         for i in 0..dim {
             s[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
         }
@@ -179,7 +179,7 @@ mod tests {
         let run = |s: &mut Vec<f64>| {
             let mut rk = Rk4::new(12);
             for k in 0..64 {
-                rk.step(&ring, s, h, drive.at_step(k));
+                rk.step(&ring, s, h, drive.at_step(k), [&[]; 3]);
             }
         };
         let eps = 1e-7;

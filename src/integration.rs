@@ -1,7 +1,7 @@
 //! Integrating one ring: the run plan (steps per period, transient, measurement window), the
 //! seeded initial state, and the loop that feeds the observable sums.
 
-use crate::model::{DriveTable, Physical, Real, RingParams, Rk4};
+use crate::model::{DriveTable, Noise, Physical, Real, RingParams, Rk4};
 use crate::observables::{self, Observables, Sums};
 
 /// How long and how finely each ring is integrated, and how it starts.
@@ -11,7 +11,7 @@ pub struct Integration {
     pub steps_per_period: u32,
     /// Drive periods integrated and discarded before measuring.
     pub transient_periods: u64,
-    /// Drive periods over which the observables are measured (two halves for `settle`).
+    /// Drive periods over which the observables are measured (cut into `windows`).
     pub measure_periods: u64,
     /// Seed of the initial perturbation.
     pub seed: u64,
@@ -25,6 +25,16 @@ pub struct Integration {
     pub initial_conditions: u32,
     /// Continuation along the last axis (see [`crate::sweep`]).
     pub sweep: crate::sweep::Sweep,
+    /// Equal windows the measurement is cut into (by whole periods, see [`window_start`]): the
+    /// summed sense output's phase in each feeds `phase_drift`; `settle` compares the first
+    /// and the second half of them.
+    pub windows: u32,
+    /// Realizations per point: realization r is the run with seed + r (its own initial
+    /// perturbation, mass draws and noise); the row reports their mean and standard deviation.
+    pub realizations: u32,
+    /// Also integrate every realization uncoupled (λ = 0, same masses, noise and start) for
+    /// `phase_drift_uncoupled` and `phase_drift_ratio`.
+    pub compare_uncoupled: bool,
 }
 
 impl Default for Integration {
@@ -38,6 +48,9 @@ impl Default for Integration {
             floquet: true,
             initial_conditions: 1,
             sweep: crate::sweep::Sweep::None,
+            windows: 2,
+            realizations: 1,
+            compare_uncoupled: false,
         }
     }
 }
@@ -114,6 +127,11 @@ pub fn lock_in_table(steps_per_period: u32) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// First measurement period of window `w` (w = windows gives the end of the window).
+pub fn window_start(plan: &Integration, w: u64) -> u64 {
+    w * plan.measure_periods / plan.windows as u64
+}
+
 /// The number of ring-steps (one ring advanced one RK4 step) of `points` points of a plan.
 pub fn ring_steps(plan: &Integration, points: usize) -> f64 {
     points as f64
@@ -126,23 +144,66 @@ pub fn step<T: Real>(ring: &RingParams<T>, plan: &Integration) -> f64 {
     2.0 * std::f64::consts::PI / (ring.drive_frequency * plan.steps_per_period as f64)
 }
 
+/// The OU state of a ring along its run, and the sense-axis forcing q_j z_j at the start, the
+/// middle and the end of the current step (all empty without noise).
+struct NoisePath<T> {
+    noise: Option<Noise<T>>,
+    z: Vec<T>,
+    mid: Vec<T>,
+    forcing: [Vec<T>; 3],
+}
+
+impl<T: Real> NoisePath<T> {
+    fn new(noise: Option<Noise<T>>, n: usize) -> Self {
+        let z = noise.as_ref().map_or(Vec::new(), |x| x.start(n));
+        let len = z.len();
+        NoisePath {
+            noise,
+            mid: vec![T::ZERO; len],
+            z,
+            forcing: std::array::from_fn(|_| vec![T::ZERO; len]),
+        }
+    }
+
+    /// Draw the noise of step `step`: z_j at its middle and end.
+    #[inline]
+    fn advance(&mut self, step: u64) {
+        let Some(noise) = &self.noise else { return };
+        for (f, (&g, &z)) in self.forcing[0].iter_mut().zip(noise.gain.iter().zip(&self.z)) {
+            *f = g * z;
+        }
+        noise.advance(step as u32, &mut self.z, &mut self.mid);
+        for j in 0..self.z.len() {
+            self.forcing[1][j] = noise.gain[j] * self.mid[j];
+            self.forcing[2][j] = noise.gain[j] * self.z[j];
+        }
+    }
+
+    fn forcing(&self) -> [&[T]; 3] {
+        [&self.forcing[0], &self.forcing[1], &self.forcing[2]]
+    }
+}
+
 /// Integrate one ring in scalar type `T` from `state` (dimensionless) through the transient and
 /// the measurement window; observables accumulate in f64 as the GPU host does.
 pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) -> Observables {
     let ring: RingParams<T> = phys.ring();
     let n = phys.n;
     let p = plan.steps_per_period as u64;
-    let h = T::from_f64(step(&ring, plan));
+    let h64 = step(&ring, plan);
+    let h = T::from_f64(h64);
     let drive = DriveTable::<T>::new(p as usize);
     let lock_in = lock_in_table(plan.steps_per_period);
 
     let mut s: Vec<T> = state.iter().map(|&v| T::from_f64(v)).collect();
     let mut rk4 = Rk4::new(4 * n);
     let mut step: u64 = 0;
+    let mut noise = NoisePath::new(phys.noise(&ring, h64), n);
 
     for _ in 0..plan.transient_periods {
         for _ in 0..p {
-            rk4.step(&ring, &mut s, h, drive.at_step(step));
+            noise.advance(step);
+            rk4.step(&ring, &mut s, h, drive.at_step(step), noise.forcing());
             step += 1;
         }
         if out_of_bounds(&s) {
@@ -150,12 +211,15 @@ pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) ->
         }
     }
 
-    let first_half = plan.measure_periods / 2;
-    let mut halves = [Sums::new(n), Sums::new(n)];
+    let mut windows = vec![Sums::new(n); plan.windows as usize];
     let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
     let mut period_start = s.clone();
+    let mut w = 0;
     for period in 0..plan.measure_periods {
-        let sums = &mut halves[usize::from(period >= first_half)];
+        if period == window_start(plan, w as u64 + 1) {
+            w += 1;
+        }
+        let sums = &mut windows[w];
         if period > 0 {
             sums.add_period(&s, &period_start);
             period_start.copy_from_slice(&s);
@@ -167,14 +231,15 @@ pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) ->
             }
             let (sin, cos) = lock_in[k as usize];
             sums.add(&x, &y, sin, cos);
-            rk4.step(&ring, &mut s, h, drive.at_step(step));
+            noise.advance(step);
+            rk4.step(&ring, &mut s, h, drive.at_step(step), noise.forcing());
             step += 1;
         }
         if out_of_bounds(&s) {
             return observables::diverged(n);
         }
     }
-    halves[1].add_period(&s, &period_start);
+    windows[w].add_period(&s, &period_start);
     let end = s.iter().map(|v| v.to_f64()).collect();
-    observables::finish(&halves[0], &halves[1], &phys.scales(), end)
+    observables::finish(&windows, &phys.scales(), end)
 }

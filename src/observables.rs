@@ -1,12 +1,14 @@
 //! Observables of one ring over the measurement window: running sums while integrating, then
 //! means, lock-in amplitudes and phases, synchronization error and settling in SI units.
 //!
-//! Sums are kept separately for the two halves of the window so that `settle` can compare them;
-//! the whole-window observables come from the sum of both halves.
+//! Sums are kept separately for each of the plan's `windows` (equal parts of the measurement
+//! window): `settle` compares their first half with their second half, `phase_drift` the phase
+//! of the summed sense output between them; the whole-window observables come from their sum.
 
+use crate::classify::wrap;
 use crate::model::Scales;
 
-/// Running sums of one half of the measurement window (dimensionless state, f64).
+/// Running sums of one measurement window (dimensionless state, f64).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sums {
     pub n: usize,
@@ -124,6 +126,8 @@ pub struct Observables {
     pub phase_y: Vec<f64>,
     pub sync_error: f64,
     pub sense_amplitude: f64,
+    /// Phase of the summed sense output Σ_j y_j relative to the drive (radians, (−π, π]).
+    pub sense_phase: f64,
     pub settle: f64,
     /// Largest change of a drive or sense displacement over one period, relative to the largest
     /// RMS(x_j): ~0 on a motion locked to the drive, O(1) on a torus or chaos.
@@ -139,7 +143,120 @@ pub struct Observables {
     /// With several seeded starts per point: how many ended in each class of
     /// [`crate::classify::Class::ALL`]; empty otherwise.
     pub class_counts: Vec<u32>,
+    /// Phase of Σ_j y_j in each measurement window (radians), the samples of `phase_drift`.
+    pub window_phases: Vec<f64>,
+    /// RMS deviation of `window_phases` (of every realization) from their circular mean, in
+    /// radians (see README, "Phase drift").
+    pub phase_drift: f64,
+    /// `phase_drift` of the same realizations with λ = 0, when the plan asks for it.
+    pub phase_drift_uncoupled: Option<f64>,
+    /// Statistics over the realizations of the point, when there are several.
+    pub ensemble: Option<Box<Ensemble>>,
     pub status: Status,
+}
+
+/// Mean and standard deviation over realizations of each of [`Observables::numeric`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ensemble {
+    pub mean: Vec<f64>,
+    pub std: Vec<f64>,
+    /// Realizations that stayed bounded (the statistics are over these).
+    pub ok: u32,
+    pub total: u32,
+}
+
+/// Circular mean of phases (radians); NaN for none.
+pub fn circular_mean(phases: &[f64]) -> f64 {
+    let (s, c) = phases.iter().fold((0.0, 0.0), |(s, c), p| (s + p.sin(), c + p.cos()));
+    if phases.is_empty() {
+        f64::NAN
+    } else {
+        s.atan2(c)
+    }
+}
+
+/// RMS deviation of phases from their circular mean (radians): the phase drift of a set of
+/// window phases; NaN for none.
+pub fn phase_spread(phases: &[f64]) -> f64 {
+    let m = circular_mean(phases);
+    let sq: f64 = phases.iter().map(|&p| wrap(p - m).powi(2)).sum();
+    (sq / phases.len() as f64).sqrt()
+}
+
+impl Observables {
+    /// Names of [`Observables::numeric`] for a ring of `n` (CSV column names).
+    pub fn numeric_names(n: usize) -> Vec<String> {
+        let mut h = Vec::new();
+        for name in ["mean_x", "amp_x", "phase_x", "amp_y", "phase_y"] {
+            h.extend((1..=n).map(|j| format!("{name}_{j}")));
+        }
+        h.extend(
+            ["sync_error", "sense_amplitude", "sense_phase", "settle", "period_error"]
+                .map(String::from),
+        );
+        h
+    }
+
+    /// The real-valued observables in column order, each with whether it is a phase.
+    pub fn numeric(&self) -> Vec<(f64, bool)> {
+        let mut v = Vec::new();
+        for (field, is_phase) in [
+            (&self.mean_x, false),
+            (&self.amp_x, false),
+            (&self.phase_x, true),
+            (&self.amp_y, false),
+            (&self.phase_y, true),
+        ] {
+            v.extend(field.iter().map(|&x| (x, is_phase)));
+        }
+        v.extend([
+            (self.sync_error, false),
+            (self.sense_amplitude, false),
+            (self.sense_phase, true),
+            (self.settle, false),
+            (self.period_error, false),
+        ]);
+        v
+    }
+}
+
+/// Statistics of the realizations `runs` of one point (the same model but for the seed): the
+/// mean and standard deviation (n − 1) of every numeric observable over the bounded ones,
+/// phases on the circle (circular mean, RMS deviation from it); `phase_drift` from the window
+/// phases of all of them; the class counts of all of them. Other fields are those of
+/// realization 0.
+pub fn ensemble(runs: &[Observables]) -> Observables {
+    let ok: Vec<&Observables> = runs.iter().filter(|o| o.status == Status::Ok).collect();
+    let mut out = runs[0].clone();
+    let width = Observables::numeric_names(runs[0].mean_x.len()).len();
+    let (mut mean, mut std) = (vec![f64::NAN; width], vec![f64::NAN; width]);
+    let columns: Vec<Vec<(f64, bool)>> = ok.iter().map(|o| o.numeric()).collect();
+    for k in 0..width {
+        if ok.is_empty() {
+            break;
+        }
+        let xs: Vec<f64> = columns.iter().map(|c| c[k].0).collect();
+        let m = xs.len() as f64;
+        let dof = (m - 1.0).max(1.0);
+        if columns[0][k].1 {
+            mean[k] = circular_mean(&xs);
+            std[k] = (xs.iter().map(|&x| wrap(x - mean[k]).powi(2)).sum::<f64>() / dof).sqrt();
+        } else {
+            mean[k] = xs.iter().sum::<f64>() / m;
+            std[k] = (xs.iter().map(|&x| (x - mean[k]).powi(2)).sum::<f64>() / dof).sqrt();
+        }
+    }
+    let phases: Vec<f64> = ok.iter().flat_map(|o| o.window_phases.iter().copied()).collect();
+    out.phase_drift = phase_spread(&phases);
+    out.class_counts = vec![0; crate::classify::Class::ALL.len()];
+    for o in runs {
+        let class = crate::classify::classify(o);
+        out.class_counts[crate::classify::Class::ALL.iter().position(|&c| c == class).unwrap()] +=
+            1;
+    }
+    out.ensemble =
+        Some(Box::new(Ensemble { mean, std, ok: ok.len() as u32, total: runs.len() as u32 }));
+    out
 }
 
 /// Whole-window quantities of one set of sums, in dimensionless units.
@@ -191,10 +308,22 @@ fn phase((a, b): (f64, f64)) -> f64 {
     }
 }
 
-/// Observables from the sums of the two halves of the window and the final state.
-pub fn finish(first: &Sums, second: &Sums, scales: &Scales, final_state: Vec<f64>) -> Observables {
-    let whole = reduce(&first.merged(second));
-    let (a, b) = (reduce(first), reduce(second));
+/// The element-wise sum of several windows' sums.
+fn merge_all(windows: &[Sums]) -> Sums {
+    windows[1..].iter().fold(windows[0].clone(), |acc, w| acc.merged(w))
+}
+
+/// Phase of the summed sense output Σ_j Y_j in one set of sums.
+fn summed_phase(s: &Sums) -> f64 {
+    phase((s.y_sin.iter().sum(), s.y_cos.iter().sum()))
+}
+
+/// Observables from the sums of the measurement windows (at least two) and the final state.
+pub fn finish(windows: &[Sums], scales: &Scales, final_state: Vec<f64>) -> Observables {
+    let half = windows.len() / 2;
+    let (first, second) = (merge_all(&windows[..half]), merge_all(&windows[half..]));
+    let whole = reduce(&first.merged(&second));
+    let (a, b) = (reduce(&first), reduce(&second));
     let l = scales.length;
     let n = first.n;
 
@@ -212,6 +341,7 @@ pub fn finish(first: &Sums, second: &Sums, scales: &Scales, final_state: Vec<f64
         }
     }
 
+    let window_phases: Vec<f64> = windows.iter().map(summed_phase).collect();
     let sum_y = whole.zy.iter().fold((0.0, 0.0), |acc, z| (acc.0 + z.0, acc.1 + z.1));
     let relative = |v: f64| if scale > 0.0 { v / scale } else { 0.0 };
     Observables {
@@ -222,12 +352,17 @@ pub fn finish(first: &Sums, second: &Sums, scales: &Scales, final_state: Vec<f64
         phase_y: whole.zy.iter().map(|&z| phase(z)).collect(),
         sync_error: whole.sync_error,
         sense_amplitude: amp(sum_y) * l / n as f64,
+        sense_phase: phase(sum_y),
         settle,
         period_error: relative(first.period_diff.max(second.period_diff)),
         pair_distance: whole.pair_rms.iter().map(|&d| relative(d)).collect(),
         floquet: None,
         final_state,
         class_counts: Vec::new(),
+        phase_drift: phase_spread(&window_phases),
+        window_phases,
+        phase_drift_uncoupled: None,
+        ensemble: None,
         status: Status::Ok,
     }
 }
@@ -243,12 +378,17 @@ pub fn diverged(n: usize) -> Observables {
         phase_y: nan,
         sync_error: f64::NAN,
         sense_amplitude: f64::NAN,
+        sense_phase: f64::NAN,
         settle: f64::NAN,
         period_error: f64::NAN,
         pair_distance: vec![f64::NAN; n * (n - 1) / 2],
         floquet: None,
         final_state: Vec::new(),
         class_counts: Vec::new(),
+        window_phases: Vec::new(),
+        phase_drift: f64::NAN,
+        phase_drift_uncoupled: None,
+        ensemble: None,
         status: Status::Diverged,
     }
 }
@@ -272,7 +412,7 @@ mod tests {
             let s = if k < 5 * p { &mut first } else { &mut second };
             s.add(&x, &y, th.sin(), th.cos());
         }
-        let o = finish(&first, &second, &Scales { w0: 1.0, length: 2.0 }, vec![]);
+        let o = finish(&[first, second], &Scales { w0: 1.0, length: 2.0 }, vec![]);
         assert!((o.mean_x[0] - 2.0 * mean).abs() < 1e-12);
         assert!((o.amp_x[0] - 2.0 * amp_true).abs() < 1e-12);
         assert!((o.phase_x[0] - phi).abs() < 1e-12);
@@ -292,7 +432,7 @@ mod tests {
             first.add(&[th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos());
             second.add(&[1.1 * th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos());
         }
-        let o = finish(&first, &second, &Scales { w0: 1.0, length: 1.0 }, vec![]);
+        let o = finish(&[first, second], &Scales { w0: 1.0, length: 1.0 }, vec![]);
         // The phasor of x_1 grows by 0.1; the scale is the RMS of x_1 over the whole window.
         let rms = (0.5 * (0.5 + 0.5 * 1.21f64)).sqrt();
         assert!((o.settle - 0.1 / rms).abs() < 1e-12, "settle = {}", o.settle);

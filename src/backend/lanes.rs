@@ -7,7 +7,7 @@
 //! [`crate::model::Rk4`]) in the same order, and Rust never contracts a multiply and an add into
 //! an FMA on its own, so each lane's result is bit-for-bit the scalar one (a test checks this).
 
-use crate::integration::{lock_in_table, step, Integration, DIVERGENCE_BOUND};
+use crate::integration::{lock_in_table, step, window_start, Integration, DIVERGENCE_BOUND};
 use crate::model::{Coupling, DriveTable, Physical, RingParams};
 use crate::observables::{self, Observables, Sums};
 
@@ -219,7 +219,10 @@ pub fn integrate_lanes(
             }
         };
     }
-    dispatch!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
+    // The lanes have no noise: noisy rings run on the scalar reference.
+    if models.iter().all(|m| m.noise_d == 0.0) {
+        dispatch!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
+    }
     models
         .iter()
         .zip(states)
@@ -295,11 +298,14 @@ fn integrate_generic<const N: usize>(
         }
         check(&mut s, &mut diverged);
     }
-    let first_half = plan.measure_periods / 2;
-    let mut halves = [LaneSums::<N>::new(), LaneSums::<N>::new()];
+    let mut windows: Vec<LaneSums<N>> = (0..plan.windows).map(|_| LaneSums::new()).collect();
     let mut period_start = s;
+    let mut w = 0;
     for m in 0..plan.measure_periods {
-        let sums = &mut halves[usize::from(m >= first_half)];
+        if m == window_start(plan, w as u64 + 1) {
+            w += 1;
+        }
+        let sums = &mut windows[w];
         if m > 0 {
             sums.add_period(&s, &period_start);
             period_start = s;
@@ -312,19 +318,15 @@ fn integrate_generic<const N: usize>(
         }
         check(&mut s, &mut diverged);
     }
-    halves[1].add_period(&s, &period_start);
+    windows[w].add_period(&s, &period_start);
     (0..used)
         .map(|l| {
             if diverged[l] {
                 observables::diverged(N)
             } else {
                 let end = (0..4 * N).map(|i| s[i / N][i % N][l]).collect();
-                observables::finish(
-                    &halves[0].lane(l),
-                    &halves[1].lane(l),
-                    &models[l].scales(),
-                    end,
-                )
+                let sums: Vec<Sums> = windows.iter().map(|w| w.lane(l)).collect();
+                observables::finish(&sums, &models[l].scales(), end)
             }
         })
         .collect()

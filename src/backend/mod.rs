@@ -7,7 +7,7 @@ pub mod lanes;
 
 use crate::error::Error;
 use crate::grid::Grid;
-use crate::observables::Observables;
+use crate::observables::{self, Observables};
 
 /// `--backend` on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -98,9 +98,52 @@ impl Backend {
     /// their final orbits (computed on the CPU in f64 for either backend) unless the grid
     /// turns them off.
     ///
-    /// With `initial_conditions = K > 1` the grid runs K times, start r with seed + r; the rows
-    /// are those of start 0 with the class counts of all K.
+    /// With `realizations = R > 1` the grid runs R times, realization r with seed + r (see
+    /// [`realization`]), and each row holds their statistics ([`observables::ensemble`]); with
+    /// `compare_uncoupled` each realization runs once more with λ = 0.
     pub fn run(
+        &self,
+        grid: &Grid,
+        range: std::ops::Range<usize>,
+    ) -> Result<Vec<Observables>, Error> {
+        let plan = &grid.integration;
+        let count = plan.realizations.max(1);
+        let mut runs = Vec::with_capacity(count as usize);
+        for r in 0..count {
+            runs.push(self.run_starts(&realization(grid, r), range.clone())?);
+        }
+        let mut rows: Vec<Observables> = if count == 1 {
+            runs.pop().unwrap()
+        } else {
+            (0..range.len())
+                .map(|k| {
+                    let point: Vec<Observables> = runs.iter().map(|run| run[k].clone()).collect();
+                    observables::ensemble(&point)
+                })
+                .collect()
+        };
+        if plan.compare_uncoupled {
+            let mut phases = vec![Vec::new(); range.len()];
+            for r in 0..count {
+                let mut g = uncoupled(&realization(grid, r));
+                g.integration.floquet = false;
+                for (p, o) in phases.iter_mut().zip(self.run_once(&g, range.clone())?) {
+                    if o.status == observables::Status::Ok {
+                        p.extend(o.window_phases);
+                    }
+                }
+            }
+            for (o, p) in rows.iter_mut().zip(phases) {
+                o.phase_drift_uncoupled = Some(observables::phase_spread(&p));
+            }
+        }
+        Ok(rows)
+    }
+
+    /// [`Backend::run`] of one realization: with `initial_conditions = K > 1` the grid runs K
+    /// times, start r with seed + r; the rows are those of start 0 with the class counts of
+    /// all K.
+    fn run_starts(
         &self,
         grid: &Grid,
         range: std::ops::Range<usize>,
@@ -163,6 +206,33 @@ impl Backend {
     }
 }
 
+/// Realization `r` of a grid: seed + r for its initial perturbation, its mass draws and its
+/// noise; the Floquet multipliers only for realization 0.
+pub fn realization(grid: &Grid, r: u32) -> Grid {
+    let mut g = grid.clone();
+    let seed = grid.integration.seed.wrapping_add(r as u64);
+    g.integration.seed = seed;
+    g.base.mass_seed = seed;
+    g.integration.floquet = grid.integration.floquet && r == 0;
+    g
+}
+
+/// The grid with every coupling λ set to 0 (every point keeps its index, so its masses, noise
+/// and start).
+pub fn uncoupled(grid: &Grid) -> Grid {
+    let mut g = grid.clone();
+    g.base.lambda = 0.0;
+    for axis in g.axes.iter_mut().filter(|a| a.param == crate::grid::Param::Lambda) {
+        *axis = crate::grid::Axis {
+            from: 0.0,
+            to: 0.0,
+            scale: crate::grid::Scale::List(vec![0.0; axis.steps]),
+            ..axis.clone()
+        };
+    }
+    g
+}
+
 /// Fill in the Floquet multipliers of rows `start..` of `grid` from their final states.
 pub fn add_floquet(
     grid: &Grid,
@@ -174,8 +244,9 @@ pub fn add_floquet(
     let pool = cpu::pool(threads)?;
     pool.install(|| {
         rows.par_iter_mut().enumerate().for_each(|(k, o)| {
-            if o.status == crate::observables::Status::Ok {
-                let model = grid.point(start + k).model;
+            let model = grid.point(start + k).model;
+            // A noisy orbit has no monodromy: its Floquet columns stay empty.
+            if o.status == crate::observables::Status::Ok && model.noise_d == 0.0 {
                 o.floquet =
                     Some(crate::floquet::floquet(&model, &grid.integration, &o.final_state));
             }

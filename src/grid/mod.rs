@@ -94,7 +94,25 @@ impl Grid {
                 format!("the grid has {total} points; at most {MAX_POINTS} are allowed per scan"),
             ));
         }
+        let plan = &grid.integration;
+        let steps = (plan.transient_periods + plan.measure_periods)
+            .saturating_mul(plan.steps_per_period as u64);
+        if grid.has_noise() && steps >= u32::MAX as u64 {
+            return Err(GridError::key(
+                "integration.transient_periods",
+                format!("with noise a run is at most {} RK4 steps (the noise counter is 32-bit), this one is {steps}: shorten the run", u32::MAX - 1),
+            ));
+        }
         Ok(grid)
+    }
+
+    /// Whether any point has sense-axis noise.
+    pub fn has_noise(&self) -> bool {
+        self.base.noise_d > 0.0
+            || self
+                .axes
+                .iter()
+                .any(|a| a.param == Param::NoiseD && a.values().iter().any(|&v| v > 0.0))
     }
 
     /// Number of parameter points.
@@ -107,13 +125,15 @@ impl Grid {
     }
 
     /// Point number `i` in grid order (row-major: the last axis varies fastest).
-    pub fn point(&self, mut i: usize) -> Point {
+    pub fn point(&self, index: usize) -> Point {
+        let mut i = index;
         let mut coords = vec![0.0; self.axes.len()];
         for (k, axis) in self.axes.iter().enumerate().rev() {
             coords[k] = axis.value(i % axis.steps);
             i /= axis.steps;
         }
         let mut model = self.base.clone();
+        model.point = index as u64;
         for (axis, &v) in self.axes.iter().zip(&coords) {
             axis.param.set(&mut model, v);
         }

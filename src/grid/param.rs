@@ -14,6 +14,8 @@ pub enum Param {
     AD,
     Lambda,
     OmegaZ,
+    NoiseD,
+    TauC,
 }
 
 /// Which values a parameter may take.
@@ -27,7 +29,7 @@ pub enum Domain {
 }
 
 impl Param {
-    pub const ALL: [Param; 9] = [
+    pub const ALL: [Param; 11] = [
         Param::Mass,
         Param::MassSpread,
         Param::Damping,
@@ -37,6 +39,8 @@ impl Param {
         Param::AD,
         Param::Lambda,
         Param::OmegaZ,
+        Param::NoiseD,
+        Param::TauC,
     ];
 
     /// Key in the grid file and column name in the CSV.
@@ -51,6 +55,8 @@ impl Param {
             Param::AD => "A_d",
             Param::Lambda => "lambda",
             Param::OmegaZ => "Omega_z",
+            Param::NoiseD => "noise_D",
+            Param::TauC => "tau_c",
         }
     }
 
@@ -66,6 +72,8 @@ impl Param {
             Param::AD => "N",
             Param::Lambda => "N/m",
             Param::OmegaZ => "rad/s",
+            Param::NoiseD => "N^2 s",
+            Param::TauC => "s",
         }
     }
 
@@ -75,8 +83,10 @@ impl Param {
 
     pub fn domain(self) -> Domain {
         match self {
-            Param::Mass | Param::Stiffness | Param::DriveFrequency => Domain::Positive,
-            Param::Damping => Domain::NonNegative,
+            Param::Mass | Param::Stiffness | Param::DriveFrequency | Param::TauC => {
+                Domain::Positive
+            }
+            Param::Damping | Param::NoiseD => Domain::NonNegative,
             Param::MassSpread => Domain::Fraction,
             Param::Cubic | Param::AD | Param::Lambda | Param::OmegaZ => Domain::Any,
         }
@@ -114,6 +124,8 @@ impl Param {
             Param::AD => p.a_d,
             Param::Lambda => p.lambda,
             Param::OmegaZ => p.omega_z,
+            Param::NoiseD => p.noise_d,
+            Param::TauC => p.tau_c,
         }
     }
 
@@ -128,6 +140,8 @@ impl Param {
             Param::AD => p.a_d = v,
             Param::Lambda => p.lambda = v,
             Param::OmegaZ => p.omega_z = v,
+            Param::NoiseD => p.noise_d = v,
+            Param::TauC => p.tau_c = v,
         }
     }
 }

@@ -14,7 +14,7 @@ pub const MAX_N: usize = 1024;
 pub const MAX_AXIS_STEPS: u64 = 1_000_000;
 
 const SECTIONS: [&str; 5] = ["model", "axes", "integration", "initial", "boundary"];
-const MODEL_KEYS: [&str; 12] = [
+const MODEL_KEYS: [&str; 14] = [
     "n",
     "coupling",
     "mass",
@@ -27,8 +27,10 @@ const MODEL_KEYS: [&str; 12] = [
     "A_d",
     "lambda",
     "Omega_z",
+    "noise_D",
+    "tau_c",
 ];
-const INTEGRATION_KEYS: [&str; 8] = [
+const INTEGRATION_KEYS: [&str; 11] = [
     "steps_per_period",
     "transient_periods",
     "measure_periods",
@@ -37,7 +39,12 @@ const INTEGRATION_KEYS: [&str; 8] = [
     "floquet",
     "initial_conditions",
     "sweep",
+    "windows",
+    "realizations",
+    "compare_uncoupled",
 ];
+/// Most measurement windows per run.
+pub const MAX_WINDOWS: u64 = 1000;
 const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
 const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
 
@@ -419,13 +426,50 @@ fn parse_integration(t: &Table) -> Result<Integration> {
             }
         };
     }
-    if let Some(v) = t.get("floquet") {
-        plan.floquet = v.as_bool().ok_or_else(|| {
-            GridError::key(
-                "integration.floquet",
-                format!("must be true or false, got {}", type_name(v)),
-            )
-        })?;
+    let boolean = |key: &str| -> Result<Option<bool>> {
+        t.get(key)
+            .map(|v| {
+                v.as_bool().ok_or_else(|| {
+                    GridError::key(
+                        path("integration", key),
+                        format!("must be true or false, got {}", type_name(v)),
+                    )
+                })
+            })
+            .transpose()
+    };
+    if let Some(v) = boolean("floquet")? {
+        plan.floquet = v;
+    }
+    if let Some(v) = boolean("compare_uncoupled")? {
+        plan.compare_uncoupled = v;
+    }
+    if let Some(v) = int("windows", 2, MAX_WINDOWS)? {
+        if v > plan.measure_periods {
+            return Err(GridError::key(
+                "integration.windows",
+                format!(
+                    "cuts measure_periods = {} into {v} windows; at most one window per period: lower `windows` or raise `measure_periods`",
+                    plan.measure_periods
+                ),
+            ));
+        }
+        plan.windows = v as u32;
+    }
+    if let Some(v) = int("realizations", 1, 100_000)? {
+        plan.realizations = v as u32;
+    }
+    if plan.realizations > 1 && plan.initial_conditions > 1 {
+        return Err(GridError::key(
+            "integration.realizations",
+            "already gives every realization its own seeded start (seed + r); remove `initial_conditions`",
+        ));
+    }
+    if plan.realizations > 1 && plan.sweep != crate::sweep::Sweep::None {
+        return Err(GridError::key(
+            "integration.realizations",
+            "cannot be combined with `sweep` (a sweep is one continuation): remove one of them",
+        ));
     }
     Ok(plan)
 }

@@ -25,7 +25,9 @@ impl Coupling {
 /// For gyroscope j (indices mod N):
 /// $$ m_j \ddot x_j + c\dot x_j + \kappa x_j + \mu x_j^3 = A_d \sin w_d t + 2 m_j\Omega_z \dot y_j
 ///    + \mathrm{coupling}_j $$
-/// $$ m_j \ddot y_j + c\dot y_j + \kappa y_j + \mu y_j^3 = -2 m_j\Omega_z \dot x_j $$
+/// $$ m_j \ddot y_j + c\dot y_j + \kappa y_j + \mu y_j^3 = -2 m_j\Omega_z \dot x_j + \eta_j(t) $$
+/// $$ \dot\eta_j = -\eta_j/\tau_c + (\sqrt{2D}/\tau_c)\,\xi_j(t) $$
+/// with η_j independent Ornstein–Uhlenbeck noises, ⟨η_j(t) η_j(s)⟩ = (D/τ_c) e^{−|t−s|/τ_c}.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Physical {
     /// Ring size N ≥ 2.
@@ -54,6 +56,12 @@ pub struct Physical {
     pub lambda: f64,
     /// Ω_z (rad/s).
     pub omega_z: f64,
+    /// D: intensity of the sense-axis noise (N² s); 0 for none.
+    pub noise_d: f64,
+    /// τ_c: correlation time of the noise (s).
+    pub tau_c: f64,
+    /// Index of the grid point, which keys the noise stream together with `mass_seed`.
+    pub point: u64,
 }
 
 impl Default for Physical {
@@ -73,6 +81,9 @@ impl Default for Physical {
             a_d: 1.0e-3,
             lambda: -0.883,
             omega_z: 308.0,
+            noise_d: 0.0,
+            tau_c: 1.0e-2,
+            point: 0,
         }
     }
 }
@@ -127,7 +138,28 @@ impl Physical {
             lambda: per(&|m| self.lambda / (m * w0 * w0)),
             coriolis: T::from_f64(2.0 * self.omega_z / w0),
             drive_frequency: self.drive_frequency / w0,
+            noise_gain: if self.noise_d > 0.0 {
+                let sigma = (self.noise_d / self.tau_c).sqrt();
+                per(&|m| sigma / (m * w0 * w0 * length))
+            } else {
+                Vec::new()
+            },
+            noise_time: self.tau_c * w0,
         }
+    }
+
+    /// The OU noise of this ring for the dimensionless step `h`; `None` without noise.
+    pub fn noise<T: Real>(&self, ring: &RingParams<T>, h: f64) -> Option<super::Noise<T>> {
+        if ring.noise_gain.is_empty() {
+            return None;
+        }
+        let a = (-0.5 * h / ring.noise_time).exp();
+        Some(super::Noise {
+            key: super::noise::ring_key(self.mass_seed, self.point),
+            gain: ring.noise_gain.clone(),
+            decay: T::from_f64(a),
+            kick: T::from_f64((1.0 - a * a).sqrt()),
+        })
     }
 }
 
@@ -150,7 +182,9 @@ pub struct Scales {
 /// $$ X_j'' = f_j \sin(\nu\tau) - \gamma_j X_j' - k_j X_j - \beta_j X_j^3 + g Y_j' + l_j C_j(X) $$
 /// $$ Y_j'' = -\gamma_j Y_j' - k_j Y_j - \beta_j Y_j^3 - g X_j' $$
 /// with γ_j = c/(m_j w0), k_j = κ/(m_j w0²), β_j = μL²/(m_j w0²), f_j = A_d/(m_j L w0²),
-/// l_j = λ/(m_j w0²), g = 2Ω_z/w0, ν = w_d/w0 and C_j the coupling stencil.
+/// l_j = λ/(m_j w0²), g = 2Ω_z/w0, ν = w_d/w0 and C_j the coupling stencil; with noise, Y_j''
+/// gains q_j z_j, z_j = η_j / sqrt(D/τ_c) a unit OU process of correlation time θ = τ_c w0 and
+/// q_j = sqrt(D/τ_c)/(m_j w0² L).
 // Keep in sync with `RingParams` in shaders/ring.wgsl (once the GPU backend lands).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RingParams<T> {
@@ -164,4 +198,8 @@ pub struct RingParams<T> {
     pub coriolis: T,
     /// ν = w_d / w0; the drive itself comes from a table indexed by the step number.
     pub drive_frequency: f64,
+    /// q_j; empty without noise.
+    pub noise_gain: Vec<T>,
+    /// θ = τ_c w0.
+    pub noise_time: f64,
 }

@@ -12,10 +12,11 @@ pub fn blocks(n: usize) -> (usize, usize, usize, usize) {
     (0, n, 2 * n, 3 * n)
 }
 
-/// `ds = f(s)` for a drive value `drive = sin(ν τ)` at the time of `s`.
-// Keep in sync with `ring_rhs` in shaders/ring.wgsl (once the GPU backend lands).
+/// `ds = f(s)` for a drive value `drive = sin(ν τ)` at the time of `s` and the sense-axis
+/// forcing `noise[j]` = q_j z_j there (an empty slice without noise).
+// Keep in sync with `ring_rhs` in shaders/ring.wgsl.
 #[inline]
-pub fn ring_rhs<T: Real>(p: &RingParams<T>, s: &[T], drive: T, ds: &mut [T]) {
+pub fn ring_rhs<T: Real>(p: &RingParams<T>, s: &[T], drive: T, noise: &[T], ds: &mut [T]) {
     let n = p.n;
     let (ix, ivx, iy, ivy) = blocks(n);
     for j in 0..n {
@@ -32,7 +33,11 @@ pub fn ring_rhs<T: Real>(p: &RingParams<T>, s: &[T], drive: T, ds: &mut [T]) {
             p.force[j] * drive - p.damping[j] * vx - p.stiffness[j] * x - p.cubic[j] * x * x * x
                 + p.coriolis * vy
                 + p.lambda[j] * stencil;
-        let ay = -p.damping[j] * vy - p.stiffness[j] * y - p.cubic[j] * y * y * y - p.coriolis * vx;
+        let mut ay =
+            -p.damping[j] * vy - p.stiffness[j] * y - p.cubic[j] * y * y * y - p.coriolis * vx;
+        if !noise.is_empty() {
+            ay += noise[j];
+        }
         ds[ix + j] = vx;
         ds[ivx + j] = ax;
         ds[iy + j] = vy;

@@ -46,26 +46,27 @@ impl<T: Real> Rk4<T> {
         Rk4 { k1: z.clone(), k2: z.clone(), k3: z.clone(), k4: z.clone(), tmp: z }
     }
 
-    /// Advance `s` by one step `h`; `drive` = the drive at the start, middle and end of the step.
-    // Keep in sync with `rk4_step` in shaders/ring.wgsl (once the GPU backend lands).
+    /// Advance `s` by one step `h`; `drive` = the drive at the start, middle and end of the step,
+    /// `noise` the sense-axis forcing there (empty slices without noise).
+    // Keep in sync with `rk4_step` in shaders/ring.wgsl.
     #[inline]
-    pub fn step(&mut self, p: &RingParams<T>, s: &mut [T], h: T, drive: [T; 3]) {
+    pub fn step(&mut self, p: &RingParams<T>, s: &mut [T], h: T, drive: [T; 3], noise: [&[T]; 3]) {
         let half = h * T::from_f64(0.5);
         let sixth = h / T::from_f64(6.0);
         let two = T::from_f64(2.0);
-        ring_rhs(p, s, drive[0], &mut self.k1);
+        ring_rhs(p, s, drive[0], noise[0], &mut self.k1);
         for i in 0..s.len() {
             self.tmp[i] = s[i] + half * self.k1[i];
         }
-        ring_rhs(p, &self.tmp, drive[1], &mut self.k2);
+        ring_rhs(p, &self.tmp, drive[1], noise[1], &mut self.k2);
         for i in 0..s.len() {
             self.tmp[i] = s[i] + half * self.k2[i];
         }
-        ring_rhs(p, &self.tmp, drive[1], &mut self.k3);
+        ring_rhs(p, &self.tmp, drive[1], noise[1], &mut self.k3);
         for i in 0..s.len() {
             self.tmp[i] = s[i] + h * self.k3[i];
         }
-        ring_rhs(p, &self.tmp, drive[2], &mut self.k4);
+        ring_rhs(p, &self.tmp, drive[2], noise[2], &mut self.k4);
         for i in 0..s.len() {
             s[i] += sixth * (self.k1[i] + two * (self.k2[i] + self.k3[i]) + self.k4[i]);
         }

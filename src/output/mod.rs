@@ -22,26 +22,23 @@ pub struct Table {
 /// Column names of a grid's long CSV.
 pub fn columns(grid: &Grid) -> Vec<String> {
     let n = grid.base.n;
+    let plan = &grid.integration;
     let mut h: Vec<String> = grid.axes.iter().map(|a| a.param.key().to_string()).collect();
-    for name in ["mean_x", "amp_x", "phase_x", "amp_y", "phase_y"] {
-        h.extend((1..=n).map(|j| format!("{name}_{j}")));
-    }
+    let numeric = Observables::numeric_names(n);
+    h.extend(numeric.iter().cloned());
     h.extend(
-        [
-            "sync_error",
-            "sense_amplitude",
-            "settle",
-            "period_error",
-            "floquet_max_abs",
-            "floquet_kind",
-            "status",
-            "class",
-            "pattern",
-        ]
-        .map(String::from),
+        ["floquet_max_abs", "floquet_kind", "status", "class", "pattern", "phase_drift"]
+            .map(String::from),
     );
-    if grid.integration.initial_conditions > 1 {
+    if plan.compare_uncoupled {
+        h.extend(["phase_drift_uncoupled", "phase_drift_ratio"].map(String::from));
+    }
+    if plan.initial_conditions > 1 || plan.realizations > 1 {
         h.extend(Class::ALL.iter().map(|c| format!("fraction_{}", c.name())));
+    }
+    if plan.realizations > 1 {
+        h.push("realizations_ok".to_string());
+        h.extend(numeric.iter().map(|c| format!("{c}_std")));
     }
     h
 }
@@ -58,23 +55,34 @@ pub fn cell(v: f64) -> String {
 }
 
 impl Table {
+    /// The rows of `results` (points 0.. of `grid`). With several realizations the numeric
+    /// columns hold their mean, the `_std` columns their standard deviation, and `status`,
+    /// `class`, `pattern` and the Floquet columns are those of realization 0.
     pub fn new(grid: &Grid, results: &[Observables]) -> Table {
         let rows = results
             .iter()
             .enumerate()
             .map(|(i, o)| {
                 let mut r: Vec<String> = grid.point(i).coords.into_iter().map(cell).collect();
-                for v in [&o.mean_x, &o.amp_x, &o.phase_x, &o.amp_y, &o.phase_y] {
-                    r.extend(v.iter().map(|&x| cell(x)));
+                match &o.ensemble {
+                    Some(e) => r.extend(e.mean.iter().map(|&x| cell(x))),
+                    None => r.extend(o.numeric().into_iter().map(|(x, _)| cell(x))),
                 }
-                r.extend([o.sync_error, o.sense_amplitude, o.settle, o.period_error].map(cell));
                 r.push(cell(o.floquet.map_or(f64::NAN, |f| f.max_abs)));
                 r.push(o.floquet.map_or(String::new(), |f| f.kind.name().to_string()));
                 r.push(o.status.name().to_string());
                 r.push(classify(o).name().to_string());
                 r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });
+                r.push(cell(o.phase_drift));
+                if let Some(u) = o.phase_drift_uncoupled {
+                    r.extend([cell(u), cell(o.phase_drift / u)]);
+                }
                 let total: u32 = o.class_counts.iter().sum();
                 r.extend(o.class_counts.iter().map(|&c| cell(c as f64 / total as f64)));
+                if let Some(e) = &o.ensemble {
+                    r.push(e.ok.to_string());
+                    r.extend(e.std.iter().map(|&x| cell(x)));
+                }
                 r
             })
             .collect();

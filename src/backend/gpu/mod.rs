@@ -13,7 +13,9 @@ use std::sync::Mutex;
 
 use crate::error::Error;
 use crate::grid::Grid;
-use crate::integration::{initial_state, lock_in_table, step, Integration, DIVERGENCE_BOUND};
+use crate::integration::{
+    initial_state, lock_in_table, step, window_start, Integration, DIVERGENCE_BOUND,
+};
 use crate::model::{Coupling, DriveTable, Physical, RingParams};
 use crate::observables::{self, Observables, Sums};
 
@@ -34,39 +36,40 @@ pub struct Chunk {
     pub steps_per_period: u32,
     pub bound: f32,
     pub slot: u32,
-    pub _pad: [u32; 2],
+    /// Global step index at the start of the chunk (the noise counter).
+    pub step0: u32,
+    pub _pad: u32,
 }
 
 /// One dispatch of the run plan: `steps` steps from global step `start`; measuring chunks
-/// write their sums to slot `slot` and belong to half `half` of the window.
+/// write their sums to slot `slot` and belong to measurement window `window`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Piece {
     pub start: u64,
     pub steps: u64,
-    /// `Some((slot, half))` for a measuring chunk.
+    /// `Some((slot, window))` for a measuring chunk.
     pub measure: Option<(u32, usize)>,
 }
 
-/// Split a run into dispatches: the transient, then each half of the window, in chunks of at
-/// most [`CHUNK_STEPS`] steps; no chunk straddles the two halves.
+/// Split a run into dispatches: the transient, then each measurement window, in chunks of at
+/// most [`CHUNK_STEPS`] steps; no chunk straddles two windows.
 pub fn pieces(plan: &Integration) -> Vec<Piece> {
     let p = plan.steps_per_period as u64;
-    let first = plan.measure_periods / 2;
-    let spans = [
-        (plan.transient_periods * p, None),
-        (first * p, Some(0)),
-        ((plan.measure_periods - first) * p, Some(1)),
-    ];
+    let mut spans = vec![(plan.transient_periods * p, None)];
+    for w in 0..plan.windows as u64 {
+        let periods = window_start(plan, w + 1) - window_start(plan, w);
+        spans.push((periods * p, Some(w as usize)));
+    }
     // Whole periods per chunk where a period fits, so that every period of the window is
     // compared with the next inside one dispatch (`period_error`).
     let chunk = if p <= CHUNK_STEPS { CHUNK_STEPS / p * p } else { CHUNK_STEPS };
     let mut out = Vec::new();
     let (mut start, mut slot) = (0u64, 0u32);
-    for (len, half) in spans {
+    for (len, window) in spans {
         let end = start + len;
         while start < end {
             let steps = chunk.min(end - start);
-            let measure = half.map(|h| {
+            let measure = window.map(|h| {
                 slot += 1;
                 (slot - 1, h)
             });
@@ -81,7 +84,12 @@ struct Pipelines {
     transient: wgpu::ComputePipeline,
     measure: wgpu::ComputePipeline,
     variational: wgpu::ComputePipeline,
+    /// The noise generator alone, for the tests (noisy shaders only).
+    rng_check: Option<wgpu::ComputePipeline>,
 }
+
+/// What selects a shader: ring size, topology, noise.
+type ShaderKey = (usize, Coupling, bool);
 
 /// A wgpu device ready to integrate rings.
 pub struct GpuBackend {
@@ -91,7 +99,7 @@ pub struct GpuBackend {
     limits: wgpu::Limits,
     layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
-    pipelines: Mutex<HashMap<(usize, Coupling), std::sync::Arc<Pipelines>>>,
+    pipelines: Mutex<HashMap<ShaderKey, std::sync::Arc<Pipelines>>>,
 }
 
 fn rank(t: wgpu::DeviceType) -> u8 {
@@ -193,6 +201,7 @@ impl GpuBackend {
                     storage(2, false),
                     storage(3, true),
                     storage(4, false),
+                    storage(5, true),
                 ],
             });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -219,9 +228,10 @@ impl GpuBackend {
         format!("gpu {} (f32)", describe_adapter(&self.info))
     }
 
-    fn pipelines(&self, n: usize, coupling: Coupling) -> Result<std::sync::Arc<Pipelines>, Error> {
+    fn pipelines(&self, key: ShaderKey) -> Result<std::sync::Arc<Pipelines>, Error> {
+        let (n, coupling, noisy) = key;
         let mut cache = self.pipelines.lock().unwrap();
-        if let Some(p) = cache.get(&(n, coupling)) {
+        if let Some(p) = cache.get(&key) {
             return Ok(p.clone());
         }
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -229,7 +239,7 @@ impl GpuBackend {
         // measurable difference on lavapipe (1.0-1.2e8 ring-steps/s either way, N = 3).
         let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("ring.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(wgsl::generate(n, coupling).into()),
+            source: wgpu::ShaderSource::Wgsl(wgsl::generate(n, coupling, noisy).into()),
         });
         let make = |entry: &str| {
             self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -245,19 +255,22 @@ impl GpuBackend {
             transient: make("transient"),
             measure: make("measure"),
             variational: make("variational"),
+            rng_check: noisy.then(|| make("rng_check")),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Backend(format!("ring shader for N = {n} does not compile: {e}")));
         }
         let p = std::sync::Arc::new(p);
-        cache.insert((n, coupling), p.clone());
+        cache.insert(key, p.clone());
         Ok(p)
     }
 
     /// Largest number of rings per submission that the device's buffer limits allow.
     fn batch_size(&self, n: usize, slots: usize) -> usize {
-        let per_ring =
-            4 * (slots * wgsl::sums_len(n)).max(wgsl::params_len(n)).max(wgsl::state_len(n));
+        let per_ring = 4
+            * (slots * wgsl::sums_len(n))
+                .max(wgsl::params_len(n, true))
+                .max(wgsl::state_len(n, true));
         let max =
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
         let by_dispatch =
@@ -272,7 +285,7 @@ impl GpuBackend {
         range: std::ops::Range<usize>,
     ) -> Result<Vec<Observables>, Error> {
         let (n, coupling) = (grid.base.n, grid.base.coupling);
-        let pipelines = self.pipelines(n, coupling)?;
+        let pipelines = self.pipelines((n, coupling, grid.has_noise()))?;
         let plan = pieces(&grid.integration);
         let slots = plan.iter().filter(|p| p.measure.is_some()).count();
         let batch = self.batch_size(n, slots);
@@ -298,16 +311,22 @@ impl GpuBackend {
         let rings = range.len();
         let integration = &grid.integration;
         let p = integration.steps_per_period as u64;
-        let (sl, ul) = (wgsl::state_len(n), wgsl::sums_len(n));
+        let noisy = pipelines.rng_check.is_some();
+        let (sl, ul) = (wgsl::state_len(n, noisy), wgsl::sums_len(n));
 
         let models: Vec<Physical> = range.clone().map(|i| grid.point(i).model).collect();
-        let params = pack_params(&models, integration);
+        let params = pack_params(&models, integration, noisy);
         let mut state = vec![0f32; rings * sl];
+        let mut keys = vec![0u32; 2 * rings];
         let mut scales = Vec::with_capacity(rings);
         for (r, model) in models.iter().enumerate() {
             let s0 = initial_state(model, integration, grid.initial.as_ref());
             for (d, v) in state[r * sl..r * sl + 4 * n].iter_mut().zip(&s0) {
                 *d = *v as f32;
+            }
+            if let Some(noise) = ring_noise(model, integration) {
+                state[r * sl + 4 * n + 1..r * sl + 5 * n + 1].copy_from_slice(&noise.start(n));
+                keys[2 * r..2 * r + 2].copy_from_slice(&noise.key);
             }
             scales.push(model.scales());
         }
@@ -323,7 +342,8 @@ impl GpuBackend {
                 steps_per_period: p as u32,
                 bound: DIVERGENCE_BOUND as f32,
                 slot: piece.measure.map_or(0, |m| m.0),
-                _pad: [0; 2],
+                step0: piece.start as u32,
+                _pad: 0,
             };
             uniforms[k * align..k * align + std::mem::size_of::<Chunk>()]
                 .copy_from_slice(bytemuck::bytes_of(&c));
@@ -337,6 +357,7 @@ impl GpuBackend {
         let params_buf = init("params", bytemuck::cast_slice(&params), storage);
         let state_buf = init("state", bytemuck::cast_slice(&state), storage | copy_src);
         let drive_buf = init("drive", bytemuck::cast_slice(&drive), storage);
+        let keys_buf = init("keys", bytemuck::cast_slice(&keys), storage);
         let sums_bytes = (slots.max(1) * rings * ul * 4) as u64;
         let sums_buf = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("sums"),
@@ -348,7 +369,9 @@ impl GpuBackend {
         let sums_read = self.readback_buffer("sums readback", sums_bytes);
         let state_read = self.readback_buffer("state readback", state_bytes);
 
-        let bind = self.bind_group(&uniform_buf, &params_buf, &state_buf, &drive_buf, &sums_buf);
+        let bind = self.bind_group(
+            [&uniform_buf, &params_buf, &state_buf, &drive_buf, &sums_buf, &keys_buf],
+        );
 
         let mut encoder =
             dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scan") });
@@ -378,19 +401,19 @@ impl GpuBackend {
 
         let counts: Vec<u64> =
             plan.iter().filter(|p| p.measure.is_some()).map(|p| p.steps).collect();
-        let halves: Vec<usize> = plan.iter().filter_map(|p| p.measure.map(|m| m.1)).collect();
+        let windows: Vec<usize> = plan.iter().filter_map(|p| p.measure.map(|m| m.1)).collect();
         Ok((0..rings)
             .map(|r| {
                 if state[r * sl + 4 * n] != 0.0 {
                     return observables::diverged(n);
                 }
-                let mut both = [Sums::new(n), Sums::new(n)];
+                let mut per_window = vec![Sums::new(n); integration.windows as usize];
                 for slot in 0..slots {
                     let o = (slot * rings + r) * ul;
-                    add_partial(&mut both[halves[slot]], &sums[o..o + ul], counts[slot]);
+                    add_partial(&mut per_window[windows[slot]], &sums[o..o + ul], counts[slot]);
                 }
                 let end = state[r * sl..r * sl + 4 * n].iter().map(|&v| v as f64).collect();
-                observables::finish(&both[0], &both[1], &scales[r], end)
+                observables::finish(&per_window, &scales[r], end)
             })
             .collect())
     }
@@ -406,7 +429,7 @@ impl GpuBackend {
     ) -> Result<Vec<Vec<f32>>, Error> {
         let Some(first) = models.first() else { return Ok(Vec::new()) };
         let dim = 4 * first.n;
-        let pipelines = self.pipelines(first.n, first.coupling)?;
+        let pipelines = self.pipelines((first.n, first.coupling, false))?;
         let max =
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
         let by_dispatch =
@@ -427,7 +450,7 @@ impl GpuBackend {
         pipeline: &wgpu::ComputePipeline,
     ) -> Result<Vec<Vec<f32>>, Error> {
         let n = models[0].n;
-        let (dim, sl, rings) = (4 * n, wgsl::state_len(n), models.len());
+        let (dim, sl, rings) = (4 * n, wgsl::state_len(n, false), models.len());
         let mut state = vec![0f32; rings * sl];
         for (r, s) in states.iter().enumerate() {
             for (d, v) in state[r * sl..r * sl + dim].iter_mut().zip(s.iter()) {
@@ -441,14 +464,15 @@ impl GpuBackend {
             steps_per_period: integration.steps_per_period,
             bound: DIVERGENCE_BOUND as f32,
             slot: 0,
-            _pad: [0; 2],
+            step0: 0,
+            _pad: 0,
         };
         let dev = &self.device;
         let init = |label, contents: &[u8], usage| self.upload(label, contents, usage);
         let storage = wgpu::BufferUsages::STORAGE;
         let uniform_buf = init("chunk", bytemuck::bytes_of(&chunk), wgpu::BufferUsages::UNIFORM);
         let params_buf =
-            init("params", bytemuck::cast_slice(&pack_params(models, integration)), storage);
+            init("params", bytemuck::cast_slice(&pack_params(models, integration, false)), storage);
         let state_buf = init("state", bytemuck::cast_slice(&state), storage);
         let drive_buf = init("drive", bytemuck::cast_slice(&drive_values(integration)), storage);
         let bytes = (rings * dim * dim * 4) as u64;
@@ -459,7 +483,10 @@ impl GpuBackend {
             mapped_at_creation: false,
         });
         let read = self.readback_buffer("monodromy readback", bytes);
-        let bind = self.bind_group(&uniform_buf, &params_buf, &state_buf, &drive_buf, &out_buf);
+        let keys_buf = init("keys", bytemuck::cast_slice(&[0u32; 2]), storage);
+        let bind = self.bind_group(
+            [&uniform_buf, &params_buf, &state_buf, &drive_buf, &out_buf, &keys_buf],
+        );
         let mut encoder =
             dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("floquet") });
         {
@@ -501,14 +528,9 @@ impl GpuBackend {
         })
     }
 
-    fn bind_group(
-        &self,
-        uniform: &wgpu::Buffer,
-        params: &wgpu::Buffer,
-        state: &wgpu::Buffer,
-        drive: &wgpu::Buffer,
-        sums: &wgpu::Buffer,
-    ) -> wgpu::BindGroup {
+    /// The bind group of `[uniform, params, state, drive, sums, keys]` (bindings 0 to 5).
+    fn bind_group(&self, buffers: [&wgpu::Buffer; 6]) -> wgpu::BindGroup {
+        let [uniform, params, state, drive, sums, keys] = buffers;
         fn entry(
             binding: u32,
             buffer: &wgpu::Buffer,
@@ -532,6 +554,7 @@ impl GpuBackend {
                 entry(2, state, None),
                 entry(3, drive, None),
                 entry(4, sums, None),
+                entry(5, keys, None),
             ],
         })
     }
@@ -560,10 +583,16 @@ impl GpuBackend {
     }
 }
 
+/// The f32 noise of a model's ring, as the host uploads it and the f32 mirror uses it.
+fn ring_noise(model: &Physical, integration: &Integration) -> Option<crate::model::Noise<f32>> {
+    let ring: RingParams<f32> = model.ring();
+    model.noise(&ring, step(&ring, integration))
+}
+
 /// Parameters of `models` as the shader reads them (see `wgsl::params_len`).
-fn pack_params(models: &[Physical], integration: &Integration) -> Vec<f32> {
+fn pack_params(models: &[Physical], integration: &Integration, noisy: bool) -> Vec<f32> {
     let n = models.first().map_or(2, |m| m.n);
-    let pl = wgsl::params_len(n);
+    let pl = wgsl::params_len(n, noisy);
     let mut params = vec![0f32; models.len() * pl];
     for (r, model) in models.iter().enumerate() {
         let ring: RingParams<f32> = model.ring();
@@ -579,6 +608,11 @@ fn pack_params(models: &[Physical], integration: &Integration) -> Vec<f32> {
         }
         dst[5 * n] = ring.coriolis;
         dst[5 * n + 1] = step(&ring, integration) as f32;
+        if let Some(noise) = ring_noise(model, integration).filter(|_| noisy) {
+            dst[5 * n + 2..6 * n + 2].copy_from_slice(&noise.gain);
+            dst[6 * n + 2] = noise.decay;
+            dst[6 * n + 3] = noise.kick;
+        }
     }
     params
 }
@@ -591,7 +625,7 @@ fn drive_values(integration: &Integration) -> Vec<f32> {
     drive
 }
 
-/// Add one chunk's partial sums (laid out as in shaders/ring.wgsl) to a half's f64 sums.
+/// Add one chunk's partial sums (laid out as in shaders/ring.wgsl) to a window's f64 sums.
 fn add_partial(s: &mut Sums, part: &[f32], count: u64) {
     let n = s.n;
     s.count += count;
@@ -615,7 +649,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn pieces_cover_the_run_without_straddling_the_halves() {
+    fn pieces_cover_the_run_without_straddling_windows() {
         let plan =
             Integration { transient_periods: 100, measure_periods: 65, ..Integration::default() };
         let ps = pieces(&plan);
@@ -637,5 +671,14 @@ mod tests {
         }
         let slots: Vec<u32> = ps.iter().filter_map(|x| x.measure.map(|m| m.0)).collect();
         assert_eq!(slots, (0..slots.len() as u32).collect::<Vec<_>>());
+        // Seven windows of 65 periods: starts at 0, 9, 18, 27, 37, 46, 55 (then 65).
+        let seven = Integration { windows: 7, ..plan.clone() };
+        for x in pieces(&seven) {
+            if let Some((_, w)) = x.measure {
+                let (a, b) = (window_start(&seven, w as u64), window_start(&seven, w as u64 + 1));
+                assert!(x.start >= (100 + a) * p && x.start + x.steps <= (100 + b) * p, "{x:?}");
+            }
+        }
+        assert_eq!(window_start(&seven, 4), 37);
     }
 }

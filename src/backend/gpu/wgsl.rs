@@ -7,16 +7,18 @@ use crate::model::Coupling;
 
 /// The template; see its header.
 pub const TEMPLATE: &str = include_str!("../../../shaders/ring.wgsl");
+/// The random numbers of the noise, appended to the template for a noisy ring.
+pub const NOISE: &str = include_str!("../../../shaders/noise.wgsl");
 
-/// Floats per ring in the params buffer: c_j (4N), l_j (N), coriolis, the step h, padded to a
-/// multiple of 4.
-pub fn params_len(n: usize) -> usize {
-    (5 * n + 2).div_ceil(4) * 4
+/// Floats per ring in the params buffer: c_j (4N), l_j (N), coriolis, the step h, then with
+/// noise q_j (N), the OU decay and kick; padded to a multiple of 4.
+pub fn params_len(n: usize, noisy: bool) -> usize {
+    (5 * n + 2 + if noisy { n + 2 } else { 0 }).div_ceil(4) * 4
 }
 
-/// Floats per ring in the state buffer: 4N, then the divergence flag.
-pub fn state_len(n: usize) -> usize {
-    4 * n + 1
+/// Floats per ring in the state buffer: 4N, the divergence flag, then with noise z_j (N).
+pub fn state_len(n: usize, noisy: bool) -> usize {
+    4 * n + 1 + if noisy { n } else { 0 }
 }
 
 /// Floats per ring and chunk in the sums buffer (the fields of `Sums`).
@@ -29,39 +31,103 @@ fn pairs(n: usize) -> Vec<(usize, usize)> {
     crate::observables::pairs(n).collect()
 }
 
-/// Shader source for rings of `n` gyroscopes coupled by `coupling`.
-pub fn generate(n: usize, coupling: Coupling) -> String {
-    let mut out = String::with_capacity(TEMPLATE.len() + 400 * n);
+/// Shader source for rings of `n` gyroscopes coupled by `coupling`, with or without noise.
+pub fn generate(n: usize, coupling: Coupling, noisy: bool) -> String {
+    let mut out = String::with_capacity(TEMPLATE.len() + NOISE.len() + 400 * n);
     for line in TEMPLATE.lines() {
         let key = line.trim();
         if !(key.starts_with("{{") && key.ends_with("}}")) || key.len() < 5 {
-            writeln!(out, "{}", expand_inline(line, n)).unwrap();
+            writeln!(out, "{}", expand_inline(line, n, noisy)).unwrap();
             continue;
         }
-        let body = block(&key[2..key.len() - 2], n, coupling);
+        let name = &key[2..key.len() - 2];
+        let body = match name.strip_prefix("NOISE_") {
+            Some(part) => noise_block(part, n, noisy),
+            None => block(name, n, coupling, noisy),
+        };
         out.push_str(&body);
+    }
+    if noisy {
+        out.push_str(NOISE);
     }
     out
 }
 
-fn expand_inline(line: &str, n: usize) -> String {
+fn expand_inline(line: &str, n: usize, noisy: bool) -> String {
     line.replace("{{N}}", &n.to_string())
-        .replace("{{PARAMS}}", &params_len(n).to_string())
-        .replace("{{STATE}}", &state_len(n).to_string())
+        .replace("{{PARAMS}}", &params_len(n, noisy).to_string())
+        .replace("{{STATE}}", &state_len(n, noisy).to_string())
         .replace("{{SUMS}}", &sums_len(n).to_string())
 }
 
+/// The `{{NOISE_*}}` blocks: the OU state z_j and its forcing q_j z_j, drawn as in
+/// `Noise::advance` (src/model/noise.rs); without noise only zero forcings.
+fn noise_block(part: &str, n: usize, noisy: bool) -> String {
+    let mut s = String::new();
+    let w = &mut s;
+    let each = |w: &mut String, f: &dyn Fn(usize) -> String| {
+        (0..n).for_each(|j| writeln!(w, "{}", f(j)).unwrap())
+    };
+    let forcing = |z: &str| -> String {
+        let terms: Vec<String> = (0..n).map(|j| format!("q{j} * {z}{j}")).collect();
+        format!("Noise({})", terms.join(", "))
+    };
+    let z_at = |j: usize| format!("state[r * STATE + 4u * N + 1u + {j}u]");
+    match (part, noisy) {
+        ("FIELDS", _) => each(w, &|j| format!("    w{j}: f32,")),
+        ("PARAMS", true) => {
+            each(w, &|j| format!("    q{j} = params[p + 5u * N + {}u];", 2 + j));
+            writeln!(w, "    ou_decay = params[p + 6u * N + 2u];\n    ou_kick = params[p + 6u * N + 3u];")
+                .unwrap();
+        }
+        ("LOAD", true) => {
+            writeln!(w, "    let key = vec2<u32>(keys[2u * r], keys[2u * r + 1u]);").unwrap();
+            each(w, &|j| format!("    var z{j} = {};", z_at(j)));
+        }
+        ("LOAD", false) => {
+            writeln!(w, "    let w0 = Noise();\n    let w1 = Noise();\n    let w2 = Noise();").unwrap()
+        }
+        ("STEP", true) => {
+            writeln!(w, "        let step = chunk.step0 + k;").unwrap();
+            each(w, &|j| {
+                format!(
+                    "        let n{j} = box_muller(threefry(vec2<u32>(step, {j}u), key));\n        let zm{j} = ou_decay * z{j} + ou_kick * n{j}.x;\n        let ze{j} = ou_decay * zm{j} + ou_kick * n{j}.y;"
+                )
+            });
+            writeln!(
+                w,
+                "        let w0 = {};\n        let w1 = {};\n        let w2 = {};",
+                forcing("z"),
+                forcing("zm"),
+                forcing("ze")
+            )
+            .unwrap();
+        }
+        ("END", true) => each(w, &|j| format!("        z{j} = ze{j};")),
+        ("STORE", true) => each(w, &|j| format!("    {} = z{j};", z_at(j))),
+        (_, false) => {}
+        (other, _) => panic!("shaders/ring.wgsl: unknown template block {{{{NOISE_{other}}}}}"),
+    }
+    s
+}
+
 /// The unrolled lines of one `{{NAME}}` block, each gyroscope j (or pair) on its own line.
-fn block(name: &str, n: usize, coupling: Coupling) -> String {
+fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
     let mut s = String::new();
     let w = &mut s;
     let prev = |j: usize| (j + n - 1) % n;
     let next = |j: usize| (j + 1) % n;
     match name {
         "RING_FIELDS" => (0..n).for_each(|j| writeln!(w, "    g{j}: vec4<f32>,").unwrap()),
-        "PARAM_VARS" => (0..n).for_each(|j| {
-            writeln!(w, "var<private> c{j}: vec4<f32>;\nvar<private> l{j}: f32;").unwrap()
-        }),
+        "PARAM_VARS" => {
+            (0..n).for_each(|j| {
+                writeln!(w, "var<private> c{j}: vec4<f32>;\nvar<private> l{j}: f32;").unwrap()
+            });
+            if noisy {
+                (0..n).for_each(|j| writeln!(w, "var<private> q{j}: f32;").unwrap());
+                writeln!(w, "var<private> ou_decay: f32;\nvar<private> ou_kick: f32;").unwrap();
+            }
+        }
         "RHS" => (0..n).for_each(|j| {
             // Keep in sync with the stencil of `ring_rhs` in src/model/ring.rs.
             let stencil = match coupling {
@@ -70,7 +136,11 @@ fn block(name: &str, n: usize, coupling: Coupling) -> String {
                 }
                 Coupling::Unidirectional => format!("s.g{}.x - s.g{j}.x", prev(j)),
             };
-            writeln!(w, "    d.g{j} = gyro_rhs(s.g{j}, c{j}, l{j}, drive, {stencil});").unwrap()
+            writeln!(w, "    d.g{j} = gyro_rhs(s.g{j}, c{j}, l{j}, drive, {stencil});").unwrap();
+            if noisy {
+                // Keep in sync with `ay += noise[j]` in `ring_rhs`.
+                writeln!(w, "    d.g{j}.w += w.w{j};").unwrap();
+            }
         }),
         "JVP" => (0..n).for_each(|j| {
             // Keep in sync with the stencil of `ring_jvp` in src/model/ring.rs.
@@ -207,9 +277,9 @@ mod tests {
     /// Every generated shader parses and validates with naga, no adapter needed.
     #[test]
     fn generated_shaders_validate_with_naga() {
-        for n in [2, 3, 4, 8, 16, 64] {
+        for (n, noisy) in [(2, true), (3, false), (3, true), (4, false), (8, true), (16, false), (64, false)] {
             for coupling in [Coupling::Bidirectional, Coupling::Unidirectional] {
-                let src = generate(n, coupling);
+                let src = generate(n, coupling, noisy);
                 assert!(
                     !src.lines().any(|l| l.trim().starts_with("{{")),
                     "unexpanded block, N = {n}"
@@ -228,14 +298,19 @@ mod tests {
 
     #[test]
     fn stencils_are_unrolled_with_ring_indices() {
-        let src = generate(3, Coupling::Bidirectional);
+        let src = generate(3, Coupling::Bidirectional, false);
         assert!(src
             .contains("d.g0 = gyro_rhs(s.g0, c0, l0, drive, s.g1.x - s.g0.x - s.g0.x + s.g2.x);"));
         assert!(src
             .contains("d.g2 = gyro_rhs(s.g2, c2, l2, drive, s.g0.x - s.g2.x - s.g2.x + s.g1.x);"));
-        let uni = generate(3, Coupling::Unidirectional);
+        let uni = generate(3, Coupling::Unidirectional, false);
         assert!(uni.contains("d.g0 = gyro_rhs(s.g0, c0, l0, drive, s.g2.x - s.g0.x);"));
         // No dynamically indexed per-invocation array anywhere.
         assert!(!src.contains("array<f32, "));
+        assert!(!src.contains("threefry"));
+        let noisy = generate(3, Coupling::Bidirectional, true);
+        assert!(noisy.contains("    d.g2.w += w.w2;"));
+        assert!(noisy.contains("let w1 = Noise(q0 * zm0, q1 * zm1, q2 * zm2);"));
+        assert!(noisy.contains("fn threefry("));
     }
 }
