@@ -227,7 +227,7 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
     if !args.quiet {
         eprintln!(
             "gyroscan: grid {name}: {points} points, N = {}, {steps:.3e} ring-steps, on {}",
-            grid.base.n,
+            ring_sizes(&grid),
             backend.describe_for(&grid)
         );
     }
@@ -240,10 +240,13 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
         "gyroscan": env!("CARGO_PKG_VERSION"),
         "grid": name,
         "points": points,
-        "n": grid.base.n,
+        "n": grid.max_n(),
         "diverged": diverged,
         "backend": device_json(&backend),
         "sweep": grid.integration.sweep.name(),
+        "seed": grid.integration.seed,
+        "realizations": grid.integration.realizations,
+        "random_draws": random_draws(&grid),
         "ring_steps": steps,
         "seconds": secs,
         "ring_steps_per_second": steps / secs.max(1e-9),
@@ -261,6 +264,40 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
         }
     }
     Ok(())
+}
+
+/// "3" or "3..8": the ring sizes of a grid.
+fn ring_sizes(grid: &Grid) -> String {
+    let small = grid
+        .axes
+        .iter()
+        .filter(|a| a.param == crate::grid::Param::N)
+        .flat_map(|a| a.values())
+        .map(|v| v as usize)
+        .min()
+        .unwrap_or(grid.base.n);
+    match grid.max_n() {
+        big if big == small => big.to_string(),
+        big => format!("{small}..{big}"),
+    }
+}
+
+/// How every random number of the scan can be drawn again (README, "Realizations and noise"),
+/// with the mass draws u_j of each realization listed.
+fn random_draws(grid: &Grid) -> serde_json::Value {
+    let n = grid.max_n();
+    let masses: Vec<Vec<f64>> = (0..grid.integration.realizations.max(1))
+        .map(|r| {
+            let seed = grid.integration.seed.wrapping_add(r as u64);
+            (0..n).map(|j| crate::model::params::mass_draw(seed, j)).collect()
+        })
+        .collect();
+    serde_json::json!({
+        "realization_seed": "seed + r for realization r = 0..realizations-1",
+        "masses": "m_j = mass * (1 + mass_spread * u_j), u_j = mass_u[r][j]",
+        "mass_u": masses,
+        "noise": "Threefry-2x32-20; ring key = threefry((point lo, point hi), (seed_r lo, seed_r hi ^ 0x6e6f6973)), point = row index; draw of step k, gyroscope j = threefry((k, j), key) -> Box-Muller",
+    })
 }
 
 /// Largest sample `validate` takes by default.

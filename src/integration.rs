@@ -132,9 +132,17 @@ pub fn window_start(plan: &Integration, w: u64) -> u64 {
     w * plan.measure_periods / plan.windows as u64
 }
 
-/// The number of ring-steps (one ring advanced one RK4 step) of `points` points of a plan.
+/// Runs of each point: every realization and seeded start, and the uncoupled reference.
+pub fn runs_per_point(plan: &Integration) -> u64 {
+    let r = plan.realizations.max(1) as u64;
+    r * plan.initial_conditions.max(1) as u64 + if plan.compare_uncoupled { r } else { 0 }
+}
+
+/// The number of ring-steps (one ring advanced one RK4 step) of `points` points of a plan,
+/// over all their runs.
 pub fn ring_steps(plan: &Integration, points: usize) -> f64 {
     points as f64
+        * runs_per_point(plan) as f64
         * (plan.transient_periods + plan.measure_periods) as f64
         * plan.steps_per_period as f64
 }
@@ -242,4 +250,68 @@ pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) ->
     windows[w].add_period(&s, &period_start);
     let end = s.iter().map(|v| v.to_f64()).collect();
     observables::finish(&windows, &phys.scales(), end)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Coupling;
+
+    /// A linear sense axis driven by the OU noise alone, Y'' = −γY' − kY + q z: the variance of
+    /// Y over a long run equals the stationary covariance of the linear system (Y, Y', z), which
+    /// solves A P + P Aᵀ + B Bᵀ = 0. Checks the noise's scale (D, τ_c), its entry into the
+    /// model and the RK4 scheme with the OU path sampled at half steps.
+    #[test]
+    fn noise_driven_linear_oscillator_has_the_lyapunov_variance() {
+        let phys = Physical {
+            n: 2,
+            lambda: 0.0,
+            omega_z: 0.0,
+            cubic: 0.0,
+            damping: 0.2 * 1e-9 * (2.6494f64 / 1e-9).sqrt(),
+            drive_frequency: (2.6494f64 / 1e-9).sqrt(),
+            noise_d: 1e-16,
+            tau_c: 2.0 / (2.6494f64 / 1e-9).sqrt(),
+            coupling: Coupling::Bidirectional,
+            ..Physical::default()
+        };
+        let plan = Integration { steps_per_period: 64, ..Integration::default() };
+        let ring: RingParams<f64> = phys.ring();
+        let (gamma, k, q, theta) =
+            (ring.damping[0], ring.stiffness[0], ring.noise_gain[0], ring.noise_time);
+        assert!(
+            (gamma - 0.2).abs() < 1e-12 && (k - 1.0).abs() < 1e-12 && (theta - 2.0).abs() < 1e-9
+        );
+
+        // vec(A P + P Aᵀ) = (I ⊗ A + A ⊗ I) vec(P) = −vec(B Bᵀ).
+        let a = nalgebra::Matrix3::new(0.0, 1.0, 0.0, -k, -gamma, q, 0.0, 0.0, -1.0 / theta);
+        let i3 = nalgebra::Matrix3::<f64>::identity();
+        let op = i3.kronecker(&a) + a.kronecker(&i3);
+        let mut bb = nalgebra::DVector::zeros(9);
+        bb[8] = -2.0 / theta;
+        let p = op.lu().solve(&bb).unwrap();
+        let var_y = p[0];
+
+        let h = step(&ring, &plan);
+        let mut noise = NoisePath::new(phys.noise(&ring, h), 2);
+        let mut s = vec![0.0; 8];
+        let mut rk4 = Rk4::new(8);
+        let zero = DriveTable::<f64>::new(64);
+        let (burn, steps) = (20_000u64, 2_000_000u64);
+        let mut sum2 = [0.0; 2];
+        for k in 0..burn + steps {
+            noise.advance(k);
+            // The drive acts on X only (Ω_z = 0 decouples Y); keep it for the mirror's sake.
+            rk4.step(&ring, &mut s, h, zero.at_step(k), noise.forcing());
+            if k >= burn {
+                sum2[0] += s[4] * s[4];
+                sum2[1] += s[5] * s[5];
+            }
+        }
+        for (j, s2) in sum2.iter().enumerate() {
+            let v = s2 / steps as f64;
+            // 2·10⁶ steps of 0.1 are ~10⁴ correlation times of Y (2/γ = 10): about 1.5 %.
+            assert!((v / var_y - 1.0).abs() < 0.06, "gyroscope {j}: var {v}, Lyapunov {var_y}");
+        }
+    }
 }

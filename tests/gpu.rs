@@ -290,3 +290,52 @@ fn mismatched_masses_agree_with_the_cpu() {
     let r = Report::compare(&c, &g, &[0, 1, 2, 3]);
     assert!(r.passed(), "{}", r.render());
 }
+
+/// The WGSL generator draws the CPU's stream: the same Threefry words bit for bit, and normals
+/// equal to the Rust f32 Box–Muller within f32 round-off of log, sin and cos.
+#[test]
+fn gpu_noise_stream_is_the_cpu_stream() {
+    use gyroscan::model::noise::{box_muller, ring_key, threefry};
+    let Some(gpu) = gpu() else { return };
+    let key = ring_key(12345, 678);
+    for j in [0u32, 5] {
+        let draws = gpu.noise_draws(key, j, 4096).unwrap();
+        for (k, (words, normals)) in draws.iter().enumerate() {
+            let want = threefry([k as u32, j], key);
+            assert_eq!(*words, want, "draw {k} of gyroscope {j}");
+            let z = box_muller::<f32>(want);
+            for (a, b) in normals.iter().zip(z) {
+                assert!((a - b).abs() < 1e-5 * (1.0 + b.abs()), "draw {k}: {a} vs {b}");
+            }
+        }
+    }
+}
+
+/// A noisy, mass-mismatched ring on the GPU against the Rust f32 mirror (same stream, so the
+/// same path to round-off) and the f64 reference (within the GPU tolerances).
+#[test]
+fn noisy_rings_on_the_gpu_follow_the_cpu_paths() {
+    let Some(gpu) = gpu() else { return };
+    let grid = Grid::from_toml(
+        "[model]\nn = 3\nOmega_z = 100\nmass_spread = 0.1\ntau_c = 2e-4\n\
+         [axes]\nnoise_D = [0, 1e-15, 1e-13]\nlambda = [-0.65, 0.0]\n\
+         [integration]\ntransient_periods = 300\nmeasure_periods = 40\nwindows = 4\nfloquet = false\n",
+    )
+    .unwrap();
+    let rows = gpu.run(&grid, 0..grid.len()).unwrap();
+    for (i, g) in rows.iter().enumerate() {
+        let m = grid.point(i).model;
+        let s0 = initial_state(&m, &grid.integration, None);
+        let f = integrate::<f32>(&m, &grid.integration, &s0);
+        let c = run_point(&grid, i);
+        let scale = f.amp_y.iter().cloned().fold(0.0, f64::max);
+        for j in 0..3 {
+            assert!((g.amp_y[j] - f.amp_y[j]).abs() < 1e-4 * scale, "point {i}: mirror");
+            assert!((g.amp_y[j] / c.amp_y[j] - 1.0).abs() < AMP_TOL, "point {i}: f64");
+            assert!((g.phase_y[j] - c.phase_y[j]).abs() < PHASE_TOL, "point {i}: f64 phase");
+        }
+        assert!((g.sense_phase - c.sense_phase).abs() < PHASE_TOL, "point {i}");
+    }
+    // The noise does move the sense output: the strongest noise changes the phase drift.
+    assert!((rows[4].phase_drift - rows[0].phase_drift).abs() > 1e-6, "{rows:?}");
+}

@@ -25,12 +25,23 @@ impl CpuBackend {
         threads: usize,
     ) -> Result<Vec<Observables>, Error> {
         let pool = pool(threads)?;
-        let starts: Vec<usize> = range.clone().step_by(LANES).collect();
+        // Groups of up to LANES consecutive points of one ring size and topology.
+        let mut starts: Vec<usize> = Vec::new();
+        let mut last = None;
+        for i in range.clone() {
+            let m = grid.point(i).model;
+            let key = Some((m.n, m.coupling));
+            if key != last || starts.last().is_some_and(|&s| i - s == LANES) {
+                starts.push(i);
+                last = key;
+            }
+        }
+        let ends: Vec<usize> = starts.iter().skip(1).copied().chain([range.end]).collect();
         let groups: Vec<Vec<Observables>> = pool.install(|| {
             starts
                 .into_par_iter()
-                .map(|start| {
-                    let end = range.end.min(start + LANES);
+                .zip(ends)
+                .map(|(start, end)| {
                     let models: Vec<_> = (start..end).map(|i| grid.point(i).model).collect();
                     let states: Vec<_> = models
                         .iter()

@@ -256,7 +256,8 @@ pub fn add_floquet(
 }
 
 /// Leading multipliers of `models` around the orbits through `states`, the monodromy matrices
-/// integrated on the GPU (f32, one invocation per column), the eigenvalues taken on the CPU.
+/// integrated on the GPU (f32, one invocation per column, one shader per ring size and
+/// topology), the eigenvalues taken on the CPU.
 pub fn gpu_multipliers(
     gpu: &gpu::GpuBackend,
     models: &[crate::model::Physical],
@@ -264,15 +265,30 @@ pub fn gpu_multipliers(
     states: &[&[f64]],
 ) -> Result<Vec<crate::floquet::Floquet>, Error> {
     use rayon::prelude::*;
-    let dim = 4 * models.first().map_or(0, |m| m.n);
-    let m = gpu.monodromies(models, plan, states)?;
-    Ok(m.par_iter()
-        .map(|m| {
-            let m: Vec<f64> = m.iter().map(|&v| v as f64).collect();
-            let m = nalgebra::DMatrix::from_column_slice(dim, dim, &m);
-            crate::floquet::leading_within(m, crate::floquet::REAL_TOL_F32)
-        })
-        .collect())
+    let mut out = vec![None; models.len()];
+    let mut todo: Vec<usize> = (0..models.len()).collect();
+    while let Some(&first) = todo.first() {
+        let key = (models[first].n, models[first].coupling);
+        let (group, rest): (Vec<usize>, Vec<usize>) =
+            todo.iter().partition(|&&i| (models[i].n, models[i].coupling) == key);
+        todo = rest;
+        let ms: Vec<_> = group.iter().map(|&i| models[i].clone()).collect();
+        let ss: Vec<&[f64]> = group.iter().map(|&i| states[i]).collect();
+        let dim = 4 * key.0;
+        let m = gpu.monodromies(&ms, plan, &ss)?;
+        let f: Vec<_> = m
+            .par_iter()
+            .map(|m| {
+                let m: Vec<f64> = m.iter().map(|&v| v as f64).collect();
+                let m = nalgebra::DMatrix::from_column_slice(dim, dim, &m);
+                crate::floquet::leading_within(m, crate::floquet::REAL_TOL_F32)
+            })
+            .collect();
+        for (i, f) in group.into_iter().zip(f) {
+            out[i] = Some(f);
+        }
+    }
+    Ok(out.into_iter().map(|f| f.expect("every model is in one group")).collect())
 }
 
 /// [`add_floquet`] with the monodromy matrices integrated on the GPU.
@@ -283,16 +299,22 @@ pub fn add_floquet_gpu(
     rows: &mut [Observables],
     threads: usize,
 ) -> Result<(), Error> {
-    let zeros = vec![0.0; 4 * grid.base.n];
+    let zeros = vec![0.0; 4 * grid.max_n()];
     let states: Vec<&[f64]> = rows
         .iter()
-        .map(|o| if o.final_state.is_empty() { &zeros[..] } else { &o.final_state[..] })
+        .map(|o| {
+            if o.final_state.is_empty() {
+                &zeros[..4 * o.mean_x.len()]
+            } else {
+                &o.final_state[..]
+            }
+        })
         .collect();
     let models: Vec<_> = (start..start + rows.len()).map(|i| grid.point(i).model).collect();
     let f = cpu::pool(threads)?
         .install(|| gpu_multipliers(gpu, &models, &grid.integration, &states))?;
-    for (o, f) in rows.iter_mut().zip(f) {
-        if o.status == crate::observables::Status::Ok {
+    for ((o, f), m) in rows.iter_mut().zip(f).zip(&models) {
+        if o.status == crate::observables::Status::Ok && m.noise_d == 0.0 {
             o.floquet = Some(f);
         }
     }

@@ -106,6 +106,17 @@ impl Grid {
         Ok(grid)
     }
 
+    /// The largest ring size of any point (the CSV has per-gyroscope columns up to it).
+    pub fn max_n(&self) -> usize {
+        self.axes
+            .iter()
+            .filter(|a| a.param == Param::N)
+            .flat_map(|a| a.values())
+            .map(|v| v as usize)
+            .max()
+            .unwrap_or(self.base.n)
+    }
+
     /// Whether any point has sense-axis noise.
     pub fn has_noise(&self) -> bool {
         self.base.noise_d > 0.0
@@ -167,6 +178,18 @@ mod tests {
     }
 
     #[test]
+    fn ring_size_and_topology_axes_set_the_model() {
+        let g = grid("[axes]\nn = [3, 8]\ncoupling = [\"bidirectional\", \"unidirectional\"]\n");
+        assert_eq!(g.len(), 4);
+        assert_eq!(g.max_n(), 8);
+        let p = g.point(3).model;
+        assert_eq!((p.n, p.coupling), (8, crate::model::Coupling::Unidirectional));
+        assert_eq!(g.point(1).model.coupling, crate::model::Coupling::Unidirectional);
+        assert_eq!(g.point(1).model.n, 3);
+        assert_eq!(Param::Coupling.format(1.0), "unidirectional");
+    }
+
+    #[test]
     fn log_axis_is_geometric() {
         let g = grid("[axes]\nA_d = { from = 1e-4, to = 1e-2, steps = 3, scale = \"log\" }\n");
         let v = g.axes[0].values();
@@ -199,7 +222,17 @@ mod tests {
         assert!(
             err("[integration]\nsteps_per_period = 2.5").contains("`integration.steps_per_period`")
         );
-        assert!(err("[axes]\nn = [2, 3]").contains("cannot be swept"));
+        assert!(err("[axes]\nmasses = [2, 3]").contains("cannot be swept"));
+        assert!(err("[axes]\nn = [2, 3.5]").contains("`axes.n[1]`: must be an integer from 2 to"));
+        assert!(err("[axes]\nn = { from = 2, to = 5, steps = 3 }")
+            .contains("`axes.n`: every ring size must be an integer"));
+        assert!(err("[axes]\ncoupling = [\"both\"]").contains("`axes.coupling[0]`"));
+        assert!(err("[axes]\nn = [3, 4]\n[initial]\nx = [0, 0, 0]").contains("`initial`"));
+        assert!(err("[integration]\nwindows = 300").contains("`integration.windows`"));
+        assert!(err("[integration]\nrealizations = 2\ninitial_conditions = 2")
+            .contains("`integration.realizations`"));
+        assert!(err("[model]\nnoise_D = -1").contains("`model.noise_D`"));
+        assert!(err("[model]\ntau_c = 0").contains("`model.tau_c`"));
         assert!(err("[model]\nA_d = nan").contains("finite"));
         assert!(err("[model\n").starts_with("TOML syntax error at line 1"));
         assert!(err("[integration]\ninitial_conditions = 4\n[initial]\nx = [0, 0, 0]")

@@ -1,10 +1,14 @@
-//! The scalar model parameters a grid may fix in `[model]` or sweep in `[axes]`.
+//! The model parameters a grid may fix in `[model]` or sweep in `[axes]`.
 
-use crate::model::Physical;
+use crate::model::{Coupling, Physical};
 
-/// A real-valued model parameter, named as in the grid file and the CSV header.
+/// A model parameter, named as in the grid file and the CSV header. Every one is held as an
+/// f64 on an axis: the ring size `n` as an integer, `coupling` as 0 (bidirectional) or 1
+/// (unidirectional).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Param {
+    N,
+    Coupling,
     Mass,
     MassSpread,
     Damping,
@@ -21,6 +25,10 @@ pub enum Param {
 /// Which values a parameter may take.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Domain {
+    /// An integer from 2 to [`super::MAX_N`].
+    RingSize,
+    /// 0 or 1, written as the topology's name.
+    Topology,
     Positive,
     /// [0, 1): a relative spread that keeps every mass positive.
     Fraction,
@@ -29,7 +37,9 @@ pub enum Domain {
 }
 
 impl Param {
-    pub const ALL: [Param; 11] = [
+    pub const ALL: [Param; 13] = [
+        Param::N,
+        Param::Coupling,
         Param::Mass,
         Param::MassSpread,
         Param::Damping,
@@ -46,6 +56,8 @@ impl Param {
     /// Key in the grid file and column name in the CSV.
     pub fn key(self) -> &'static str {
         match self {
+            Param::N => "n",
+            Param::Coupling => "coupling",
             Param::Mass => "mass",
             Param::MassSpread => "mass_spread",
             Param::Damping => "damping",
@@ -63,6 +75,7 @@ impl Param {
     /// SI unit, for messages and README.
     pub fn unit(self) -> &'static str {
         match self {
+            Param::N | Param::Coupling => "1",
             Param::Mass => "kg",
             Param::MassSpread => "1",
             Param::Damping => "N s/m",
@@ -77,12 +90,22 @@ impl Param {
         }
     }
 
+    /// A value as the CSV writes it: the topology's name for `coupling`, else the number.
+    pub fn format(self, v: f64) -> String {
+        match self {
+            Param::Coupling => Coupling::ALL[v as usize].name().to_string(),
+            _ => crate::output::cell(v),
+        }
+    }
+
     pub fn from_key(key: &str) -> Option<Param> {
         Param::ALL.into_iter().find(|p| p.key() == key)
     }
 
     pub fn domain(self) -> Domain {
         match self {
+            Param::N => Domain::RingSize,
+            Param::Coupling => Domain::Topology,
             Param::Mass | Param::Stiffness | Param::DriveFrequency | Param::TauC => {
                 Domain::Positive
             }
@@ -96,6 +119,8 @@ impl Param {
     pub fn check(self, v: f64) -> Option<String> {
         let ok = v.is_finite()
             && match self.domain() {
+                Domain::RingSize => v.fract() == 0.0 && (2.0..=super::MAX_N as f64).contains(&v),
+                Domain::Topology => v == 0.0 || v == 1.0,
                 Domain::Positive => v > 0.0,
                 Domain::Fraction => (0.0..1.0).contains(&v),
                 Domain::NonNegative => v >= 0.0,
@@ -105,16 +130,23 @@ impl Param {
             return None;
         }
         let allowed = match self.domain() {
+            Domain::RingSize => &*format!("an integer from 2 to {}", super::MAX_N),
+            Domain::Topology => "\"bidirectional\" or \"unidirectional\"",
             Domain::Positive => "a finite number > 0",
             Domain::Fraction => "a number from 0 up to (not including) 1",
             Domain::NonNegative => "a finite number >= 0",
             Domain::Any => "a finite number",
         };
-        Some(format!("must be {allowed} (in {}), got {v}", self.unit()))
+        match self.unit() {
+            "1" => Some(format!("must be {allowed}, got {v}")),
+            unit => Some(format!("must be {allowed} (in {unit}), got {v}")),
+        }
     }
 
     pub fn get(self, p: &Physical) -> f64 {
         match self {
+            Param::N => p.n as f64,
+            Param::Coupling => f64::from(p.coupling == Coupling::Unidirectional),
             Param::Mass => p.mass,
             Param::MassSpread => p.mass_spread,
             Param::Damping => p.damping,
@@ -131,6 +163,11 @@ impl Param {
 
     pub fn set(self, p: &mut Physical, v: f64) {
         match self {
+            Param::N => p.n = v as usize,
+            Param::Coupling => {
+                p.coupling =
+                    if v == 0.0 { Coupling::Bidirectional } else { Coupling::Unidirectional }
+            }
             Param::Mass => p.mass = v,
             Param::MassSpread => p.mass_spread = v,
             Param::Damping => p.damping = v,

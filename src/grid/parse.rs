@@ -77,9 +77,23 @@ pub fn parse(text: &str) -> Result<Grid> {
     let axes = parse_axes(axes_table, model, &base)?;
     let integration = parse_integration(integration_table)?;
     base.mass_seed = integration.seed;
+    let swept = |p: Param| axes.iter().any(|a| a.param == p && a.steps > 1);
+    if (swept(Param::N) || swept(Param::Coupling)) && integration.sweep != crate::sweep::Sweep::None
+    {
+        return Err(GridError::key(
+            "integration.sweep",
+            "continues one ring along the last axis: it cannot be combined with an `n` or `coupling` axis",
+        ));
+    }
     let initial = match root.get("initial") {
         None => None,
         Some(_) => {
+            if swept(Param::N) {
+                return Err(GridError::key(
+                    "initial",
+                    "gives one state per gyroscope, which a grid with an `n` axis cannot: remove [initial] or the axis",
+                ));
+            }
             if integration.initial_conditions > 1 {
                 return Err(GridError::key(
                     "integration.initial_conditions",
@@ -237,18 +251,9 @@ fn parse_model(t: &Table) -> Result<Physical> {
         p.n = integer("model.n", v, 2, MAX_N as u64)? as usize;
     }
     if let Some(v) = t.get("coupling") {
-        p.coupling = match v.as_str() {
-            Some("bidirectional") => Coupling::Bidirectional,
-            Some("unidirectional") => Coupling::Unidirectional,
-            _ => {
-                return Err(GridError::key(
-                    "model.coupling",
-                    format!("must be \"bidirectional\" or \"unidirectional\", got {v}"),
-                ))
-            }
-        };
+        p.coupling = coupling("model.coupling", v)?;
     }
-    for param in Param::ALL {
+    for param in Param::ALL.into_iter().filter(|p| !matches!(p, Param::N | Param::Coupling)) {
         if let Some(v) = t.get(param.key()) {
             let key = path("model", param.key());
             param.set(&mut p, checked(param, &key, number(&key, v)?)?);
@@ -278,6 +283,12 @@ fn parse_model(t: &Table) -> Result<Physical> {
     Ok(p)
 }
 
+fn coupling(key: &str, v: &Value) -> Result<Coupling> {
+    v.as_str().and_then(Coupling::from_name).ok_or_else(|| {
+        GridError::key(key, format!("must be \"bidirectional\" or \"unidirectional\", got {v}"))
+    })
+}
+
 fn parse_axes(t: &Table, model: &Table, base: &Physical) -> Result<Vec<Axis>> {
     let keys: Vec<&str> = Param::ALL.iter().map(|p| p.key()).collect();
     let mut axes = Vec::new();
@@ -302,10 +313,44 @@ fn parse_axes(t: &Table, model: &Table, base: &Physical) -> Result<Vec<Axis>> {
                 format!("is also set in [model]; a swept parameter must not be fixed: remove `{key}` from [model]"),
             ));
         }
-        if matches!(param, Param::Mass | Param::MassSpread) && base.masses.is_some() {
+        if matches!(param, Param::Mass | Param::MassSpread | Param::N) && base.masses.is_some() {
             return Err(GridError::key(&name, "cannot be swept while [model] sets `masses`"));
         }
-        axes.push(parse_axis(param, &name, v)?);
+        if param == Param::Coupling {
+            let names = match v {
+                Value::Array(items) if !items.is_empty() => items,
+                _ => {
+                    return Err(GridError::key(
+                        &name,
+                        "must list topologies, e.g. [\"bidirectional\", \"unidirectional\"]",
+                    ))
+                }
+            };
+            let values = names
+                .iter()
+                .enumerate()
+                .map(|(i, x)| {
+                    Ok(f64::from(coupling(&format!("{name}[{i}]"), x)? == Coupling::Unidirectional))
+                })
+                .collect::<Result<Vec<f64>>>()?;
+            axes.push(Axis {
+                param,
+                from: values[0],
+                to: values[values.len() - 1],
+                steps: values.len(),
+                scale: Scale::List(values),
+            });
+            continue;
+        }
+        let axis = parse_axis(param, &name, v)?;
+        if param == Param::N {
+            for x in axis.values() {
+                if let Some(msg) = param.check(x) {
+                    return Err(GridError::key(&name, format!("every ring size {msg}")));
+                }
+            }
+        }
+        axes.push(axis);
     }
     Ok(axes)
 }

@@ -12,6 +12,13 @@ pub enum Coupling {
 }
 
 impl Coupling {
+    /// In the order of their axis values 0 and 1.
+    pub const ALL: [Coupling; 2] = [Coupling::Bidirectional, Coupling::Unidirectional];
+
+    pub fn from_name(name: &str) -> Option<Coupling> {
+        Coupling::ALL.into_iter().find(|c| c.name() == name)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Coupling::Bidirectional => "bidirectional",

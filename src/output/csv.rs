@@ -74,11 +74,11 @@ impl Output for HeatmapCsv {
         let col = table.header.iter().position(|h| *h == self.column).expect("checked in new");
         let mut csv = ::csv::Writer::from_writer(w);
         let mut first = vec![format!("{}\\{}", ra.param.key(), ca.param.key())];
-        first.extend(ca.values().into_iter().map(super::cell));
+        first.extend(ca.values().into_iter().map(|v| ca.param.format(v)));
         csv.write_record(&first)?;
         // Every other axis has one value, so point (i, j) is row i * ca.steps + j.
         for (i, v) in ra.values().into_iter().enumerate() {
-            let mut rec = vec![super::cell(v)];
+            let mut rec = vec![ra.param.format(v)];
             rec.extend((0..ca.steps).map(|j| table.rows[i * ca.steps + j][col].clone()));
             csv.write_record(&rec)?;
         }

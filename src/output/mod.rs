@@ -21,7 +21,7 @@ pub struct Table {
 
 /// Column names of a grid's long CSV.
 pub fn columns(grid: &Grid) -> Vec<String> {
-    let n = grid.base.n;
+    let n = grid.max_n();
     let plan = &grid.integration;
     let mut h: Vec<String> = grid.axes.iter().map(|a| a.param.key().to_string()).collect();
     let numeric = Observables::numeric_names(n);
@@ -59,15 +59,22 @@ impl Table {
     /// columns hold their mean, the `_std` columns their standard deviation, and `status`,
     /// `class`, `pattern` and the Floquet columns are those of realization 0.
     pub fn new(grid: &Grid, results: &[Observables]) -> Table {
+        let max_n = grid.max_n();
         let rows = results
             .iter()
             .enumerate()
             .map(|(i, o)| {
-                let mut r: Vec<String> = grid.point(i).coords.into_iter().map(cell).collect();
-                match &o.ensemble {
-                    Some(e) => r.extend(e.mean.iter().map(|&x| cell(x))),
-                    None => r.extend(o.numeric().into_iter().map(|(x, _)| cell(x))),
-                }
+                let mut r: Vec<String> = grid
+                    .axes
+                    .iter()
+                    .zip(grid.point(i).coords)
+                    .map(|(a, v)| a.param.format(v))
+                    .collect();
+                let numeric: Vec<f64> = match &o.ensemble {
+                    Some(e) => e.mean.clone(),
+                    None => o.numeric().into_iter().map(|(x, _)| x).collect(),
+                };
+                r.extend(padded(&numeric, o.mean_x.len(), max_n));
                 r.push(cell(o.floquet.map_or(f64::NAN, |f| f.max_abs)));
                 r.push(o.floquet.map_or(String::new(), |f| f.kind.name().to_string()));
                 r.push(o.status.name().to_string());
@@ -81,13 +88,25 @@ impl Table {
                 r.extend(o.class_counts.iter().map(|&c| cell(c as f64 / total as f64)));
                 if let Some(e) = &o.ensemble {
                     r.push(e.ok.to_string());
-                    r.extend(e.std.iter().map(|&x| cell(x)));
+                    r.extend(padded(&e.std, o.mean_x.len(), max_n));
                 }
                 r
             })
             .collect();
         Table { header: columns(grid), rows }
     }
+}
+
+/// Cells of [`Observables::numeric`] values of a ring of `n` in the columns of rings up to
+/// `max_n`: the five per-gyroscope blocks padded with empty cells for j > n.
+fn padded(values: &[f64], n: usize, max_n: usize) -> Vec<String> {
+    let mut out = Vec::with_capacity(values.len() + 5 * (max_n - n));
+    for block in 0..5 {
+        out.extend(values[block * n..(block + 1) * n].iter().map(|&x| cell(x)));
+        out.extend(std::iter::repeat_n(String::new(), max_n - n));
+    }
+    out.extend(values[5 * n..].iter().map(|&x| cell(x)));
+    out
 }
 
 /// One output file of a scan.

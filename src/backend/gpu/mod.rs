@@ -278,43 +278,55 @@ impl GpuBackend {
         (max / per_ring.max(1)).min(by_dispatch).min(MAX_BATCH).max(1)
     }
 
-    /// Observables of points `range` of `grid`, in grid order.
+    /// Observables of points `range` of `grid`, in grid order: the points of each ring size,
+    /// topology and noise (one shader each) in batches, put back in order.
     pub fn run(
         &self,
         grid: &Grid,
         range: std::ops::Range<usize>,
     ) -> Result<Vec<Observables>, Error> {
-        let (n, coupling) = (grid.base.n, grid.base.coupling);
-        let pipelines = self.pipelines((n, coupling, grid.has_noise()))?;
+        let noisy = grid.has_noise();
+        let mut groups: Vec<(ShaderKey, Vec<usize>)> = Vec::new();
+        for i in range.clone() {
+            let m = grid.point(i).model;
+            let key = (m.n, m.coupling, noisy);
+            match groups.iter_mut().find(|(k, _)| *k == key) {
+                Some((_, v)) => v.push(i),
+                None => groups.push((key, vec![i])),
+            }
+        }
         let plan = pieces(&grid.integration);
         let slots = plan.iter().filter(|p| p.measure.is_some()).count();
-        let batch = self.batch_size(n, slots);
-        let mut out = Vec::with_capacity(range.len());
-        let mut start = range.start;
-        while start < range.end {
-            let end = range.end.min(start + batch);
-            out.extend(self.run_batch(grid, start..end, &pipelines, &plan, slots)?);
-            start = end;
+        let mut out: Vec<Option<Observables>> = vec![None; range.len()];
+        for (key, index) in groups {
+            let pipelines = self.pipelines(key)?;
+            let batch = self.batch_size(key.0, slots);
+            for part in index.chunks(batch) {
+                let rows = self.run_batch(grid, part, key.0, &pipelines, &plan, slots)?;
+                for (&i, o) in part.iter().zip(rows) {
+                    out[i - range.start] = Some(o);
+                }
+            }
         }
-        Ok(out)
+        Ok(out.into_iter().map(|o| o.expect("every point is in one group")).collect())
     }
 
     fn run_batch(
         &self,
         grid: &Grid,
-        range: std::ops::Range<usize>,
+        index: &[usize],
+        n: usize,
         pipelines: &Pipelines,
         plan: &[Piece],
         slots: usize,
     ) -> Result<Vec<Observables>, Error> {
-        let n = grid.base.n;
-        let rings = range.len();
+        let rings = index.len();
         let integration = &grid.integration;
         let p = integration.steps_per_period as u64;
         let noisy = pipelines.rng_check.is_some();
         let (sl, ul) = (wgsl::state_len(n, noisy), wgsl::sums_len(n));
 
-        let models: Vec<Physical> = range.clone().map(|i| grid.point(i).model).collect();
+        let models: Vec<Physical> = index.iter().map(|&i| grid.point(i).model).collect();
         let params = pack_params(&models, integration, noisy);
         let mut state = vec![0f32; rings * sl];
         let mut keys = vec![0u32; 2 * rings];
@@ -369,9 +381,14 @@ impl GpuBackend {
         let sums_read = self.readback_buffer("sums readback", sums_bytes);
         let state_read = self.readback_buffer("state readback", state_bytes);
 
-        let bind = self.bind_group(
-            [&uniform_buf, &params_buf, &state_buf, &drive_buf, &sums_buf, &keys_buf],
-        );
+        let bind = self.bind_group([
+            &uniform_buf,
+            &params_buf,
+            &state_buf,
+            &drive_buf,
+            &sums_buf,
+            &keys_buf,
+        ]);
 
         let mut encoder =
             dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scan") });
@@ -484,9 +501,14 @@ impl GpuBackend {
         });
         let read = self.readback_buffer("monodromy readback", bytes);
         let keys_buf = init("keys", bytemuck::cast_slice(&[0u32; 2]), storage);
-        let bind = self.bind_group(
-            [&uniform_buf, &params_buf, &state_buf, &drive_buf, &out_buf, &keys_buf],
-        );
+        let bind = self.bind_group([
+            &uniform_buf,
+            &params_buf,
+            &state_buf,
+            &drive_buf,
+            &out_buf,
+            &keys_buf,
+        ]);
         let mut encoder =
             dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("floquet") });
         {
@@ -506,6 +528,55 @@ impl GpuBackend {
         }
         let m = self.read_back(&read)?;
         Ok(m.chunks(dim * dim).map(|c| c.to_vec()).collect())
+    }
+
+    /// The first `count` draws (step k = 0..count, gyroscope `j`) of the noise stream `key`, as
+    /// the shaders compute them: the two random words and their two normals (`rng_check` in
+    /// shaders/noise.wgsl), for comparing with [`crate::model::noise`].
+    pub fn noise_draws(
+        &self,
+        key: [u32; 2],
+        j: u32,
+        count: u32,
+    ) -> Result<Vec<([u32; 2], [f32; 2])>, Error> {
+        let pipelines = self.pipelines((2, Coupling::Bidirectional, true))?;
+        let pipeline = pipelines.rng_check.as_ref().expect("a noisy shader has rng_check");
+        let chunk = Chunk { rings: count, ..bytemuck::Zeroable::zeroed() };
+        let storage = wgpu::BufferUsages::STORAGE;
+        let uniform_buf =
+            self.upload("chunk", bytemuck::bytes_of(&chunk), wgpu::BufferUsages::UNIFORM);
+        let dummy = self.upload("unused", &[0u8; 16], storage);
+        let state_buf = self.upload("unused state", &[0u8; 16], storage);
+        let keys_buf = self.upload("keys", bytemuck::cast_slice(&[key[0], key[1], j, 0]), storage);
+        let bytes = (6 * count.max(1) as usize * 4) as u64;
+        let out_buf = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("draws"),
+            size: bytes,
+            usage: storage | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let read = self.readback_buffer("draws readback", bytes);
+        let bind = self.bind_group([&uniform_buf, &dummy, &state_buf, &dummy, &out_buf, &keys_buf]);
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("rng") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("rng_check"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &bind, &[0]);
+            pass.dispatch_workgroups(count.div_ceil(WORKGROUP), 1, 1);
+        }
+        encoder.copy_buffer_to_buffer(&out_buf, 0, &read, 0, bytes);
+        self.queue.submit([encoder.finish()]);
+        let v = self.read_back(&read)?;
+        let word = |lo: f32, hi: f32| lo as u32 | (hi as u32) << 16;
+        Ok(v.chunks(6)
+            .take(count as usize)
+            .map(|c| ([word(c[0], c[1]), word(c[2], c[3])], [c[4], c[5]]))
+            .collect())
     }
 
     /// A buffer holding `contents`.

@@ -77,15 +77,19 @@ fn noise_block(part: &str, n: usize, noisy: bool) -> String {
         ("FIELDS", _) => each(w, &|j| format!("    w{j}: f32,")),
         ("PARAMS", true) => {
             each(w, &|j| format!("    q{j} = params[p + 5u * N + {}u];", 2 + j));
-            writeln!(w, "    ou_decay = params[p + 6u * N + 2u];\n    ou_kick = params[p + 6u * N + 3u];")
-                .unwrap();
+            writeln!(
+                w,
+                "    ou_decay = params[p + 6u * N + 2u];\n    ou_kick = params[p + 6u * N + 3u];"
+            )
+            .unwrap();
         }
         ("LOAD", true) => {
             writeln!(w, "    let key = vec2<u32>(keys[2u * r], keys[2u * r + 1u]);").unwrap();
             each(w, &|j| format!("    var z{j} = {};", z_at(j)));
         }
         ("LOAD", false) => {
-            writeln!(w, "    let w0 = Noise();\n    let w1 = Noise();\n    let w2 = Noise();").unwrap()
+            writeln!(w, "    let w0 = Noise();\n    let w1 = Noise();\n    let w2 = Noise();")
+                .unwrap()
         }
         ("STEP", true) => {
             writeln!(w, "        let step = chunk.step0 + k;").unwrap();
@@ -277,7 +281,9 @@ mod tests {
     /// Every generated shader parses and validates with naga, no adapter needed.
     #[test]
     fn generated_shaders_validate_with_naga() {
-        for (n, noisy) in [(2, true), (3, false), (3, true), (4, false), (8, true), (16, false), (64, false)] {
+        for (n, noisy) in
+            [(2, true), (3, false), (3, true), (4, false), (8, true), (16, false), (64, false)]
+        {
             for coupling in [Coupling::Bidirectional, Coupling::Unidirectional] {
                 let src = generate(n, coupling, noisy);
                 assert!(
