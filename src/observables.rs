@@ -148,8 +148,13 @@ pub struct Observables {
     /// RMS deviation of `window_phases` (of every realization) from their circular mean, in
     /// radians (see README, "Phase drift").
     pub phase_drift: f64,
-    /// `phase_drift` of the same realizations with λ = 0, when the plan asks for it.
+    /// RMS deviation of the window phases from each realization's own circular mean, pooled
+    /// over realizations (radians): the temporal part of `phase_drift`, what noise does.
+    pub phase_jitter: f64,
+    /// `phase_drift` and `phase_jitter` of the same realizations with λ = 0, when the plan
+    /// asks for them.
     pub phase_drift_uncoupled: Option<f64>,
+    pub phase_jitter_uncoupled: Option<f64>,
     /// Statistics over the realizations of the point, when there are several.
     pub ensemble: Option<Box<Ensemble>>,
     pub status: Status,
@@ -181,6 +186,12 @@ pub fn phase_spread(phases: &[f64]) -> f64 {
     let m = circular_mean(phases);
     let sq: f64 = phases.iter().map(|&p| wrap(p - m).powi(2)).sum();
     (sq / phases.len() as f64).sqrt()
+}
+
+/// `phase_jitter` of a set of bounded runs: sqrt of the mean of their squared window spreads.
+pub fn pooled_jitter(runs: &[&Observables]) -> f64 {
+    let sq: f64 = runs.iter().map(|o| phase_spread(&o.window_phases).powi(2)).sum();
+    (sq / runs.len() as f64).sqrt()
 }
 
 impl Observables {
@@ -248,6 +259,7 @@ pub fn ensemble(runs: &[Observables]) -> Observables {
     }
     let phases: Vec<f64> = ok.iter().flat_map(|o| o.window_phases.iter().copied()).collect();
     out.phase_drift = phase_spread(&phases);
+    out.phase_jitter = pooled_jitter(&ok);
     out.class_counts = vec![0; crate::classify::Class::ALL.len()];
     for o in runs {
         let class = crate::classify::classify(o);
@@ -360,8 +372,10 @@ pub fn finish(windows: &[Sums], scales: &Scales, final_state: Vec<f64>) -> Obser
         final_state,
         class_counts: Vec::new(),
         phase_drift: phase_spread(&window_phases),
+        phase_jitter: phase_spread(&window_phases),
         window_phases,
         phase_drift_uncoupled: None,
+        phase_jitter_uncoupled: None,
         ensemble: None,
         status: Status::Ok,
     }
@@ -387,7 +401,9 @@ pub fn diverged(n: usize) -> Observables {
         class_counts: Vec::new(),
         window_phases: Vec::new(),
         phase_drift: f64::NAN,
+        phase_jitter: f64::NAN,
         phase_drift_uncoupled: None,
+        phase_jitter_uncoupled: None,
         ensemble: None,
         status: Status::Diverged,
     }
@@ -436,6 +452,16 @@ mod tests {
         // The phasor of x_1 grows by 0.1; the scale is the RMS of x_1 over the whole window.
         let rms = (0.5 * (0.5 + 0.5 * 1.21f64)).sqrt();
         assert!((o.settle - 0.1 / rms).abs() < 1e-12, "settle = {}", o.settle);
+    }
+
+    /// The spread is taken on the circle: phases either side of ±π are close together.
+    #[test]
+    fn phase_spread_is_circular() {
+        assert!((phase_spread(&[0.1, -0.1, 0.1, -0.1]) - 0.1).abs() < 1e-15);
+        let pi = std::f64::consts::PI;
+        assert!((phase_spread(&[pi - 0.1, -pi + 0.1]) - 0.1).abs() < 1e-12);
+        assert_eq!(phase_spread(&[2.0, 2.0, 2.0]), 0.0);
+        assert!(phase_spread(&[]).is_nan());
     }
 
     #[test]

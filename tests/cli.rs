@@ -219,3 +219,46 @@ fn bad_command_lines_exit_2_and_write_nothing() {
     }
     assert_eq!(fs::read_to_string(dir.path().join("small.toml")).unwrap(), SMALL);
 }
+
+/// A robustness scan's CSV: ring sizes and topologies by name, empty cells for the missing
+/// gyroscopes of the smaller ring, `_std` columns and the uncoupled reference; the manifest
+/// lists the mass draws that rebuild every realization's masses.
+#[test]
+fn robustness_scan_writes_statistics_and_the_mass_draws() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = "[model]\nmass_spread = 0.1\nOmega_z = 100\n[axes]\nn = [2, 4]\n\
+                coupling = [\"bidirectional\", \"unidirectional\"]\nlambda = [-0.5]\n\
+                [integration]\ntransient_periods = 50\nmeasure_periods = 8\nwindows = 4\n\
+                realizations = 3\ncompare_uncoupled = true\nfloquet = false\nseed = 9\n";
+    fs::write(dir.path().join("r.toml"), grid).unwrap();
+    let o = gyroscan(dir.path(), &["scan", "--grid", "r.toml", "--out", "r.csv", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = fs::read_to_string(dir.path().join("r.csv")).unwrap();
+    let mut rdr = csv::Reader::from_reader(text.as_bytes());
+    let header: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+    let rows: Vec<csv::StringRecord> = rdr.records().map(|r| r.unwrap()).collect();
+    let col =
+        |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("{name}"));
+    assert_eq!(rows.len(), 4);
+    assert_eq!(&rows[1][col("coupling")], "unidirectional");
+    assert_eq!(&rows[0][col("n")], "2");
+    assert_eq!(&rows[0][col("amp_y_3")], "", "N = 2 has no third gyroscope");
+    assert_ne!(&rows[2][col("amp_y_4")], "");
+    assert_eq!(&rows[0][col("realizations_ok")], "3");
+    assert!(rows[0][col("sense_amplitude_std")].parse::<f64>().unwrap() > 0.0);
+    let ratio: f64 = rows[0][col("phase_drift_ratio")].parse().unwrap();
+    let drift: f64 = rows[0][col("phase_drift")].parse().unwrap();
+    let uncoupled: f64 = rows[0][col("phase_drift_uncoupled")].parse().unwrap();
+    assert!((ratio - drift / uncoupled).abs() < 1e-12);
+    assert!(col("fraction_synchronized") < col("realizations_ok"));
+
+    let manifest: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(dir.path().join("r.json")).unwrap()).unwrap();
+    let u = &manifest["random_draws"]["mass_u"];
+    assert_eq!(u.as_array().unwrap().len(), 3);
+    assert_eq!(u[0].as_array().unwrap().len(), 4);
+    let g = gyroscan::grid::Grid::from_toml(grid).unwrap();
+    let r2 = gyroscan::backend::realization(&g, 2).point(2).model;
+    let m = 1e-9 * (1.0 + 0.1 * u[2][3].as_f64().unwrap());
+    assert_eq!(r2.mass_of(3), m);
+}

@@ -54,6 +54,9 @@ fn realizations_are_the_runs_with_seed_plus_r() {
     let pooled: Vec<f64> = runs.iter().flat_map(|o| o.window_phases.clone()).collect();
     assert_eq!(pooled.len(), 12);
     assert_eq!(row.phase_drift, phase_spread(&pooled));
+    let jitter2: f64 = runs.iter().map(|o| phase_spread(&o.window_phases).powi(2)).sum();
+    assert!((row.phase_jitter - (jitter2 / 3.0).sqrt()).abs() < 1e-15);
+    assert!(row.phase_jitter < row.phase_drift, "the mass draws add to the temporal spread");
     // The masses of realization r are those of the grid with seed 5 + r.
     let g = grid(&body(6, ""));
     let r1 = gyroscan::backend::realization(&grid(&body(5, "realizations = 3\n")), 1);
@@ -73,6 +76,7 @@ fn uncoupled_reference_is_the_lambda_zero_ensemble() {
     let zero = cpu(&grid(&body("[0.0]", "")));
     for row in &rows {
         assert_eq!(row.phase_drift_uncoupled, Some(zero[0].phase_drift));
+        assert_eq!(row.phase_jitter_uncoupled, Some(zero[0].phase_jitter));
     }
     assert_eq!(rows[1].phase_drift, zero[0].phase_drift);
 }

@@ -123,18 +123,21 @@ impl Backend {
                 .collect()
         };
         if plan.compare_uncoupled {
-            let mut phases = vec![Vec::new(); range.len()];
+            let mut runs: Vec<Vec<Observables>> = vec![Vec::new(); range.len()];
             for r in 0..count {
                 let mut g = uncoupled(&realization(grid, r));
                 g.integration.floquet = false;
-                for (p, o) in phases.iter_mut().zip(self.run_once(&g, range.clone())?) {
+                for (p, o) in runs.iter_mut().zip(self.run_once(&g, range.clone())?) {
                     if o.status == observables::Status::Ok {
-                        p.extend(o.window_phases);
+                        p.push(o);
                     }
                 }
             }
-            for (o, p) in rows.iter_mut().zip(phases) {
-                o.phase_drift_uncoupled = Some(observables::phase_spread(&p));
+            for (o, p) in rows.iter_mut().zip(runs) {
+                let ok: Vec<&Observables> = p.iter().collect();
+                let phases: Vec<f64> = p.iter().flat_map(|o| o.window_phases.clone()).collect();
+                o.phase_drift_uncoupled = Some(observables::phase_spread(&phases));
+                o.phase_jitter_uncoupled = Some(observables::pooled_jitter(&ok));
             }
         }
         Ok(rows)

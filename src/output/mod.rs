@@ -27,11 +27,27 @@ pub fn columns(grid: &Grid) -> Vec<String> {
     let numeric = Observables::numeric_names(n);
     h.extend(numeric.iter().cloned());
     h.extend(
-        ["floquet_max_abs", "floquet_kind", "status", "class", "pattern", "phase_drift"]
-            .map(String::from),
+        [
+            "floquet_max_abs",
+            "floquet_kind",
+            "status",
+            "class",
+            "pattern",
+            "phase_drift",
+            "phase_jitter",
+        ]
+        .map(String::from),
     );
     if plan.compare_uncoupled {
-        h.extend(["phase_drift_uncoupled", "phase_drift_ratio"].map(String::from));
+        h.extend(
+            [
+                "phase_drift_uncoupled",
+                "phase_drift_ratio",
+                "phase_jitter_uncoupled",
+                "phase_jitter_ratio",
+            ]
+            .map(String::from),
+        );
     }
     if plan.initial_conditions > 1 || plan.realizations > 1 {
         h.extend(Class::ALL.iter().map(|c| format!("fraction_{}", c.name())));
@@ -80,9 +96,9 @@ impl Table {
                 r.push(o.status.name().to_string());
                 r.push(classify(o).name().to_string());
                 r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });
-                r.push(cell(o.phase_drift));
-                if let Some(u) = o.phase_drift_uncoupled {
-                    r.extend([cell(u), cell(o.phase_drift / u)]);
+                r.extend([cell(o.phase_drift), cell(o.phase_jitter)]);
+                if let (Some(u), Some(v)) = (o.phase_drift_uncoupled, o.phase_jitter_uncoupled) {
+                    r.extend([cell(u), cell(o.phase_drift / u), cell(v), cell(o.phase_jitter / v)]);
                 }
                 let total: u32 = o.class_counts.iter().sum();
                 r.extend(o.class_counts.iter().map(|&c| cell(c as f64 / total as f64)));
