@@ -88,6 +88,16 @@ pub fn initial_state(
     plan: &Integration,
     explicit: Option<&InitialState>,
 ) -> Vec<f64> {
+    seeded_state(phys, plan, plan.seed, explicit)
+}
+
+/// [`initial_state`] with the perturbation drawn from `seed` instead of the plan's.
+pub fn seeded_state(
+    phys: &Physical,
+    plan: &Integration,
+    seed: u64,
+    explicit: Option<&InitialState>,
+) -> Vec<f64> {
     let n = phys.n;
     let sc = phys.scales();
     let mut s = vec![0.0; 4 * n];
@@ -102,8 +112,8 @@ pub fn initial_state(
         }
         None => {
             for j in 0..n {
-                s[j] = plan.perturbation * uniform(plan.seed, 2 * j as u64);
-                s[2 * n + j] = plan.perturbation * uniform(plan.seed, 2 * j as u64 + 1);
+                s[j] = plan.perturbation * uniform(seed, 2 * j as u64);
+                s[2 * n + j] = plan.perturbation * uniform(seed, 2 * j as u64 + 1);
             }
         }
     }

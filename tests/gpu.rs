@@ -339,3 +339,36 @@ fn noisy_rings_on_the_gpu_follow_the_cpu_paths() {
     // The noise does move the sense output: the strongest noise changes the phase drift.
     assert!((rows[4].phase_drift - rows[0].phase_drift).abs() > 1e-6, "{rows:?}");
 }
+
+/// On the GPU too, the zero-noise points of a noisy grid are the deterministic rows exactly
+/// (they run the noiseless shader), and realizations batch with the other points.
+#[test]
+fn zero_noise_rows_on_the_gpu_equal_the_deterministic_scan() {
+    use gyroscan::backend::Backend;
+    let Some(gpu) = gpu() else { return };
+    let gpu = Backend::Gpu(Box::new(gpu));
+    let short = "[integration]\ntransient_periods = 200\nmeasure_periods = 20\nfloquet = false\n";
+    let noisy =
+        Grid::from_toml(&format!("[axes]\nnoise_D = [0, 1e-14]\nlambda = [-0.9, -0.7]\n{short}"))
+            .unwrap();
+    let plain = Grid::from_toml(&format!("[axes]\nlambda = [-0.9, -0.7]\n{short}")).unwrap();
+    let (a, b) = (gpu.run(&noisy, 0..4).unwrap(), gpu.run(&plain, 0..2).unwrap());
+    assert_eq!(a[0], b[0]);
+    assert_eq!(a[1], b[1]);
+    assert_ne!(a[2].amp_y, b[0].amp_y);
+    let many = Grid::from_toml(&format!(
+        "[model]\nmass_spread = 0.1\n[axes]\nlambda = [-0.9, -0.7]\n{short}realizations = 3\n"
+    ))
+    .unwrap();
+    let rows = gpu.run(&many, 0..2).unwrap();
+    let cpu = Backend::Cpu { threads: 2 }.run(&many, 0..2).unwrap();
+    for (g, c) in rows.iter().zip(&cpu) {
+        let (ge, ce) = (g.ensemble.as_ref().unwrap(), c.ensemble.as_ref().unwrap());
+        assert_eq!((ge.ok, ge.total), (3, 3));
+        let k = gyroscan::observables::Observables::numeric_names(3)
+            .iter()
+            .position(|c| c == "sense_amplitude")
+            .unwrap();
+        assert!((ge.mean[k] / ce.mean[k] - 1.0).abs() < AMP_TOL, "{} {}", ge.mean[k], ce.mean[k]);
+    }
+}

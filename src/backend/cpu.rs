@@ -7,7 +7,8 @@ use rayon::prelude::*;
 use super::lanes::{integrate_lanes, LANES};
 use crate::error::Error;
 use crate::grid::Grid;
-use crate::integration::{initial_state, integrate};
+use crate::integration::{initial_state, integrate, Integration};
+use crate::model::Physical;
 use crate::observables::Observables;
 
 pub struct CpuBackend;
@@ -17,38 +18,45 @@ impl CpuBackend {
         format!("cpu (f64 reference integrator, {threads} threads)")
     }
 
-    /// Observables of points `range` of `grid`, in grid order, on `threads` threads.
+    /// Observables of points `range` of `grid` (one run each, from the grid's start), in grid
+    /// order, on `threads` threads.
     pub fn run(
         &self,
         grid: &Grid,
         range: std::ops::Range<usize>,
         threads: usize,
     ) -> Result<Vec<Observables>, Error> {
+        let models: Vec<_> = range.map(|i| grid.point(i).model).collect();
+        let states: Vec<_> = models
+            .iter()
+            .map(|m| initial_state(m, &grid.integration, grid.initial.as_ref()))
+            .collect();
+        self.run_rings(&grid.integration, &models, &states, threads)
+    }
+
+    /// Integrate `models` from `states`, in order: groups of up to [`LANES`] consecutive rings
+    /// of one ring size and topology per kernel call, the groups spread over `threads` threads.
+    pub fn run_rings(
+        &self,
+        plan: &Integration,
+        models: &[Physical],
+        states: &[Vec<f64>],
+        threads: usize,
+    ) -> Result<Vec<Observables>, Error> {
         let pool = pool(threads)?;
-        // Groups of up to LANES consecutive points of one ring size and topology.
         let mut starts: Vec<usize> = Vec::new();
-        let mut last = None;
-        for i in range.clone() {
-            let m = grid.point(i).model;
-            let key = Some((m.n, m.coupling));
-            if key != last || starts.last().is_some_and(|&s| i - s == LANES) {
+        for (i, m) in models.iter().enumerate() {
+            let same = i > 0 && (m.n, m.coupling) == (models[i - 1].n, models[i - 1].coupling);
+            if !same || starts.last().is_some_and(|&s| i - s == LANES) {
                 starts.push(i);
-                last = key;
             }
         }
-        let ends: Vec<usize> = starts.iter().skip(1).copied().chain([range.end]).collect();
+        let ends: Vec<usize> = starts.iter().skip(1).copied().chain([models.len()]).collect();
         let groups: Vec<Vec<Observables>> = pool.install(|| {
             starts
                 .into_par_iter()
                 .zip(ends)
-                .map(|(start, end)| {
-                    let models: Vec<_> = (start..end).map(|i| grid.point(i).model).collect();
-                    let states: Vec<_> = models
-                        .iter()
-                        .map(|m| initial_state(m, &grid.integration, grid.initial.as_ref()))
-                        .collect();
-                    integrate_lanes(&models, &grid.integration, &states)
-                })
+                .map(|(a, b)| integrate_lanes(&models[a..b], plan, &states[a..b]))
                 .collect()
         });
         Ok(groups.into_iter().flatten().collect())

@@ -98,54 +98,72 @@ impl Backend {
     /// their final orbits (computed on the CPU in f64 for either backend) unless the grid
     /// turns them off.
     ///
-    /// With `realizations = R > 1` the grid runs R times, realization r with seed + r (see
-    /// [`realization`]), and each row holds their statistics ([`observables::ensemble`]); with
-    /// `compare_uncoupled` each realization runs once more with λ = 0.
+    /// Every run of a point goes to the backend in one batch with the runs of the other points
+    /// ([`runs_of`]): its realizations (realization r uses seed + r, see [`realization`]) with
+    /// statistics in the row ([`observables::ensemble`]), its seeded starts (the row is start
+    /// 0's, with the class counts of all), and with `compare_uncoupled` every realization once
+    /// more at λ = 0.
     pub fn run(
         &self,
         grid: &Grid,
         range: std::ops::Range<usize>,
     ) -> Result<Vec<Observables>, Error> {
-        let plan = &grid.integration;
-        let count = plan.realizations.max(1);
-        let mut runs = Vec::with_capacity(count as usize);
-        for r in 0..count {
-            runs.push(self.run_starts(&realization(grid, r), range.clone())?);
+        if grid.integration.sweep != crate::sweep::Sweep::None {
+            return self.run_starts(grid, range);
         }
-        let mut rows: Vec<Observables> = if count == 1 {
-            runs.pop().unwrap()
-        } else {
-            (0..range.len())
-                .map(|k| {
-                    let point: Vec<Observables> = runs.iter().map(|run| run[k].clone()).collect();
-                    observables::ensemble(&point)
-                })
-                .collect()
-        };
-        if plan.compare_uncoupled {
-            let mut runs: Vec<Vec<Observables>> = vec![Vec::new(); range.len()];
-            for r in 0..count {
-                let mut g = uncoupled(&realization(grid, r));
-                g.integration.floquet = false;
-                for (p, o) in runs.iter_mut().zip(self.run_once(&g, range.clone())?) {
-                    if o.status == observables::Status::Ok {
-                        p.push(o);
-                    }
+        let plan = &grid.integration;
+        let runs = crate::integration::runs_per_point(plan) as usize;
+        let per_chunk = (CHUNK_RINGS / runs).max(1);
+        let mut rows = Vec::with_capacity(range.len());
+        let mut start = range.start;
+        while start < range.end {
+            let end = range.end.min(start + per_chunk);
+            let (mut models, mut states) = (Vec::new(), Vec::new());
+            for i in start..end {
+                for (m, s) in runs_of(grid, i) {
+                    models.push(m);
+                    states.push(s);
                 }
             }
-            for (o, p) in rows.iter_mut().zip(runs) {
-                let ok: Vec<&Observables> = p.iter().collect();
-                let phases: Vec<f64> = p.iter().flat_map(|o| o.window_phases.clone()).collect();
-                o.phase_drift_uncoupled = Some(observables::phase_spread(&phases));
-                o.phase_jitter_uncoupled = Some(observables::pooled_jitter(&ok));
+            let out = self.run_rings(plan, &models, &states)?;
+            let mut chunk: Vec<Observables> =
+                out.chunks(runs).map(|r| summarize(plan, r)).collect();
+            if plan.floquet {
+                let threads = self.threads();
+                match self {
+                    Backend::Gpu(g) => add_floquet_gpu(g, grid, start, &mut chunk, threads)?,
+                    Backend::Cpu { .. } => add_floquet(grid, start, &mut chunk, threads)?,
+                }
             }
+            rows.extend(chunk);
+            start = end;
         }
         Ok(rows)
     }
 
-    /// [`Backend::run`] of one realization: with `initial_conditions = K > 1` the grid runs K
-    /// times, start r with seed + r; the rows are those of start 0 with the class counts of
-    /// all K.
+    fn threads(&self) -> usize {
+        match self {
+            Backend::Cpu { threads } => *threads,
+            Backend::Gpu(_) => rayon::current_num_threads(),
+        }
+    }
+
+    /// Integrate `models` from their dimensionless `states` (no Floquet pass), in order.
+    pub fn run_rings(
+        &self,
+        plan: &crate::integration::Integration,
+        models: &[crate::model::Physical],
+        states: &[Vec<f64>],
+    ) -> Result<Vec<Observables>, Error> {
+        match self {
+            Backend::Cpu { threads } => cpu::CpuBackend.run_rings(plan, models, states, *threads),
+            Backend::Gpu(g) => g.run_rings(plan, models, states),
+        }
+    }
+
+    /// [`Backend::run`] of a sweep (one realization, on the CPU reference): with
+    /// `initial_conditions = K > 1` the grid runs K times, start r with seed + r; the rows are
+    /// those of start 0 with the class counts of all K.
     fn run_starts(
         &self,
         grid: &Grid,
@@ -181,32 +199,76 @@ impl Backend {
         grid: &Grid,
         range: std::ops::Range<usize>,
     ) -> Result<Vec<Observables>, Error> {
-        let start = range.start;
-        let threads = match self {
-            Backend::Cpu { threads } => *threads,
-            Backend::Gpu(_) => rayon::current_num_threads(),
-        };
-        let mut rows = if grid.integration.sweep != crate::sweep::Sweep::None {
-            // Sweeps are sequential along a row: the CPU reference runs them.
-            let all =
-                cpu::pool(threads)?.install(|| crate::sweep::run(grid, grid.integration.sweep));
-            all[range].to_vec()
-        } else {
-            match self {
-                Backend::Cpu { threads } => cpu::CpuBackend.run(grid, range, *threads)?,
-                Backend::Gpu(g) => g.run(grid, range)?,
-            }
-        };
+        let threads = self.threads();
+        // Sweeps are sequential along a row: the CPU reference runs them.
+        let all = cpu::pool(threads)?.install(|| crate::sweep::run(grid, grid.integration.sweep));
+        let mut rows = all[range.clone()].to_vec();
         if grid.integration.floquet {
-            match self {
-                Backend::Gpu(g) if grid.integration.sweep == crate::sweep::Sweep::None => {
-                    add_floquet_gpu(g, grid, start, &mut rows, threads)?
-                }
-                _ => add_floquet(grid, start, &mut rows, threads)?,
-            }
+            add_floquet(grid, range.start, &mut rows, threads)?;
         }
         Ok(rows)
     }
+}
+
+/// Rings per backend call of [`Backend::run`] (runs of all points of one chunk of the grid).
+const CHUNK_RINGS: usize = 1 << 18;
+
+/// Every run of point `i`, as (model, dimensionless start): realizations r = 0..R (model and
+/// start seeded with seed + r) each with its starts s = 0..K (start seeded with seed + r + s),
+/// then with `compare_uncoupled` realization r again at λ = 0.
+pub fn runs_of(grid: &Grid, i: usize) -> Vec<(crate::model::Physical, Vec<f64>)> {
+    let plan = &grid.integration;
+    let point = grid.point(i).model;
+    let explicit = grid.initial.as_ref();
+    let mut out = Vec::new();
+    let seeded = |r: u32| {
+        let mut m = point.clone();
+        m.mass_seed = plan.seed.wrapping_add(r as u64);
+        m
+    };
+    for r in 0..plan.realizations.max(1) {
+        let m = seeded(r);
+        for s in 0..plan.initial_conditions.max(1) {
+            let seed = m.mass_seed.wrapping_add(s as u64);
+            out.push((m.clone(), crate::integration::seeded_state(&m, plan, seed, explicit)));
+        }
+    }
+    if plan.compare_uncoupled {
+        for r in 0..plan.realizations.max(1) {
+            let mut m = seeded(r);
+            m.lambda = 0.0;
+            let state = crate::integration::seeded_state(&m, plan, m.mass_seed, explicit);
+            out.push((m, state));
+        }
+    }
+    out
+}
+
+/// The row of one point from its runs, in the order of [`runs_of`].
+fn summarize(plan: &crate::integration::Integration, runs: &[Observables]) -> Observables {
+    use crate::classify::{classify, Class};
+    let count = (plan.realizations.max(1) * plan.initial_conditions.max(1)) as usize;
+    let (main, reference) = runs.split_at(count);
+    let mut row = if plan.realizations > 1 {
+        observables::ensemble(main)
+    } else {
+        let mut row = main[0].clone();
+        if plan.initial_conditions > 1 {
+            row.class_counts = vec![0; Class::ALL.len()];
+            for o in main {
+                row.class_counts[Class::ALL.iter().position(|&c| c == classify(o)).unwrap()] += 1;
+            }
+        }
+        row
+    };
+    if plan.compare_uncoupled {
+        let ok: Vec<&Observables> =
+            reference.iter().filter(|o| o.status == observables::Status::Ok).collect();
+        let phases: Vec<f64> = ok.iter().flat_map(|o| o.window_phases.iter().copied()).collect();
+        row.phase_drift_uncoupled = Some(observables::phase_spread(&phases));
+        row.phase_jitter_uncoupled = Some(observables::pooled_jitter(&ok));
+    }
+    row
 }
 
 /// Realization `r` of a grid: seed + r for its initial perturbation, its mass draws and its
@@ -217,22 +279,6 @@ pub fn realization(grid: &Grid, r: u32) -> Grid {
     g.integration.seed = seed;
     g.base.mass_seed = seed;
     g.integration.floquet = grid.integration.floquet && r == 0;
-    g
-}
-
-/// The grid with every coupling λ set to 0 (every point keeps its index, so its masses, noise
-/// and start).
-pub fn uncoupled(grid: &Grid) -> Grid {
-    let mut g = grid.clone();
-    g.base.lambda = 0.0;
-    for axis in g.axes.iter_mut().filter(|a| a.param == crate::grid::Param::Lambda) {
-        *axis = crate::grid::Axis {
-            from: 0.0,
-            to: 0.0,
-            scale: crate::grid::Scale::List(vec![0.0; axis.steps]),
-            ..axis.clone()
-        };
-    }
     g
 }
 

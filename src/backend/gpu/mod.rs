@@ -278,62 +278,76 @@ impl GpuBackend {
         (max / per_ring.max(1)).min(by_dispatch).min(MAX_BATCH).max(1)
     }
 
-    /// Observables of points `range` of `grid`, in grid order: the points of each ring size,
-    /// topology and noise (one shader each) in batches, put back in order.
+    /// Observables of points `range` of `grid` (one run each, from the grid's start), in grid
+    /// order.
     pub fn run(
         &self,
         grid: &Grid,
         range: std::ops::Range<usize>,
     ) -> Result<Vec<Observables>, Error> {
-        let noisy = grid.has_noise();
+        let models: Vec<Physical> = range.map(|i| grid.point(i).model).collect();
+        let states: Vec<Vec<f64>> = models
+            .iter()
+            .map(|m| initial_state(m, &grid.integration, grid.initial.as_ref()))
+            .collect();
+        self.run_rings(&grid.integration, &models, &states)
+    }
+
+    /// Integrate `models` from `states`, in order: the rings of each ring size, topology and
+    /// noise (one shader each) in batches, put back in order.
+    pub fn run_rings(
+        &self,
+        integration: &Integration,
+        models: &[Physical],
+        states: &[Vec<f64>],
+    ) -> Result<Vec<Observables>, Error> {
         let mut groups: Vec<(ShaderKey, Vec<usize>)> = Vec::new();
-        for i in range.clone() {
-            let m = grid.point(i).model;
-            let key = (m.n, m.coupling, noisy);
+        for (i, m) in models.iter().enumerate() {
+            let key = (m.n, m.coupling, m.noise_d > 0.0);
             match groups.iter_mut().find(|(k, _)| *k == key) {
                 Some((_, v)) => v.push(i),
                 None => groups.push((key, vec![i])),
             }
         }
-        let plan = pieces(&grid.integration);
+        let plan = pieces(integration);
         let slots = plan.iter().filter(|p| p.measure.is_some()).count();
-        let mut out: Vec<Option<Observables>> = vec![None; range.len()];
+        let mut out: Vec<Option<Observables>> = vec![None; models.len()];
         for (key, index) in groups {
             let pipelines = self.pipelines(key)?;
             let batch = self.batch_size(key.0, slots);
             for part in index.chunks(batch) {
-                let rows = self.run_batch(grid, part, key.0, &pipelines, &plan, slots)?;
+                let ms: Vec<Physical> = part.iter().map(|&i| models[i].clone()).collect();
+                let ss: Vec<&[f64]> = part.iter().map(|&i| &states[i][..]).collect();
+                let rows = self.run_batch(integration, &ms, &ss, &pipelines, &plan, slots)?;
                 for (&i, o) in part.iter().zip(rows) {
-                    out[i - range.start] = Some(o);
+                    out[i] = Some(o);
                 }
             }
         }
-        Ok(out.into_iter().map(|o| o.expect("every point is in one group")).collect())
+        Ok(out.into_iter().map(|o| o.expect("every ring is in one group")).collect())
     }
 
     fn run_batch(
         &self,
-        grid: &Grid,
-        index: &[usize],
-        n: usize,
+        integration: &Integration,
+        models: &[Physical],
+        states: &[&[f64]],
         pipelines: &Pipelines,
         plan: &[Piece],
         slots: usize,
     ) -> Result<Vec<Observables>, Error> {
-        let rings = index.len();
-        let integration = &grid.integration;
+        let n = models[0].n;
+        let rings = models.len();
         let p = integration.steps_per_period as u64;
         let noisy = pipelines.rng_check.is_some();
         let (sl, ul) = (wgsl::state_len(n, noisy), wgsl::sums_len(n));
 
-        let models: Vec<Physical> = index.iter().map(|&i| grid.point(i).model).collect();
-        let params = pack_params(&models, integration, noisy);
+        let params = pack_params(models, integration, noisy);
         let mut state = vec![0f32; rings * sl];
         let mut keys = vec![0u32; 2 * rings];
         let mut scales = Vec::with_capacity(rings);
         for (r, model) in models.iter().enumerate() {
-            let s0 = initial_state(model, integration, grid.initial.as_ref());
-            for (d, v) in state[r * sl..r * sl + 4 * n].iter_mut().zip(&s0) {
+            for (d, v) in state[r * sl..r * sl + 4 * n].iter_mut().zip(states[r]) {
                 *d = *v as f32;
             }
             if let Some(noise) = ring_noise(model, integration) {
