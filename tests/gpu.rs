@@ -276,19 +276,21 @@ fn boundary_on_the_gpu_matches_the_cpu() {
     }
 }
 
-/// Per-gyroscope masses drawn with `mass_spread` reach the shader: GPU rows within the README
-/// tolerances of the CPU reference.
+/// Per-gyroscope masses, drawn with `mass_spread` or listed in `masses`, reach the shader: GPU
+/// rows within the README tolerances of the CPU reference.
 #[test]
 fn mismatched_masses_agree_with_the_cpu() {
     let Some(gpu) = gpu() else { return };
-    let grid = Grid::from_toml(
-        "[model]\nn = 5\nmass_spread = 0.1\n[axes]\nlambda = [-0.9, -0.5, 0.0, 0.5]\n",
-    )
-    .unwrap();
-    let g = gpu.run(&grid, 0..4).unwrap();
-    let c: Vec<_> = (0..4).map(|i| run_point(&grid, i)).collect();
-    let r = Report::compare(&c, &g, &[0, 1, 2, 3]);
-    assert!(r.passed(), "{}", r.render());
+    for masses in ["mass_spread = 0.1", "masses = [0.93e-9, 1.0e-9, 1.08e-9, 0.97e-9, 1.02e-9]"] {
+        let grid = Grid::from_toml(&format!(
+            "[model]\nn = 5\n{masses}\n[axes]\nlambda = [-0.9, -0.5, 0.0, 0.5]\n"
+        ))
+        .unwrap();
+        let g = gpu.run(&grid, 0..4).unwrap();
+        let c: Vec<_> = (0..4).map(|i| run_point(&grid, i)).collect();
+        let r = Report::compare(&c, &g, &[0, 1, 2, 3]);
+        assert!(r.passed(), "{masses}: {}", r.render());
+    }
 }
 
 /// The WGSL generator draws the CPU's stream: the same Threefry words bit for bit, and normals
