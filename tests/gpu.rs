@@ -281,11 +281,16 @@ fn boundary_on_the_gpu_matches_the_cpu() {
 #[test]
 fn mismatched_masses_agree_with_the_cpu() {
     let Some(gpu) = gpu() else { return };
-    for masses in ["mass_spread = 0.1", "masses = [0.93e-9, 1.0e-9, 1.08e-9, 0.97e-9, 1.02e-9]"] {
-        let grid = Grid::from_toml(&format!(
-            "[model]\nn = 5\n{masses}\n[axes]\nlambda = [-0.9, -0.5, 0.0, 0.5]\n"
-        ))
-        .unwrap();
+    // Above λ_c(5) ≈ −0.73 the ring has one attractor; below it buckles into one of several
+    // static patterns, and f32 round-off may pick another one than f64 (README, "GPU
+    // tolerances"): the explicit masses below land on two different ones at λ = −0.9.
+    for (masses, lambdas) in [
+        ("mass_spread = 0.1", "[-0.9, -0.5, 0.0, 0.5]"),
+        ("masses = [0.93e-9, 1.0e-9, 1.08e-9, 0.97e-9, 1.02e-9]", "[-0.6, -0.5, 0.0, 0.5]"),
+    ] {
+        let grid =
+            Grid::from_toml(&format!("[model]\nn = 5\n{masses}\n[axes]\nlambda = {lambdas}\n"))
+                .unwrap();
         let g = gpu.run(&grid, 0..4).unwrap();
         let c: Vec<_> = (0..4).map(|i| run_point(&grid, i)).collect();
         let r = Report::compare(&c, &g, &[0, 1, 2, 3]);
