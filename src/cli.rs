@@ -9,7 +9,6 @@ use crate::backend::{self, Backend, BackendChoice};
 use crate::error::Error;
 use crate::grid::{Grid, DEFAULT_GRID};
 use crate::integration::ring_steps;
-use crate::observables::Status;
 use crate::output::csv::{HeatmapCsv, LongCsv};
 use crate::output::manifest::Manifest;
 use crate::output::{Output, Pending, Table};
@@ -40,6 +39,8 @@ pub enum Command {
     /// Locate the critical coupling λ_c of the synchronized state for every combination of the
     /// other axes (bisection on its leading Floquet multiplier).
     Boundary(BoundaryArgs),
+    /// Join the CSVs of `scan --shard i/n` runs into the CSV of the whole grid.
+    Merge(MergeArgs),
 }
 
 #[derive(Args, Debug)]
@@ -82,10 +83,13 @@ impl DeviceArgs {
 #[derive(Args, Debug)]
 pub struct ScanArgs {
     /// Grid file (TOML); without it, the embedded default grid (examples/adlambda.toml).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", conflicts_with = "manifest")]
     pub grid: Option<PathBuf>,
-    /// Output CSV [default: the grid file's name with .csv, in the current directory]; a JSON
-    /// manifest goes beside it (same name, .json).
+    /// Run the grid recorded in this manifest (of an earlier scan) again.
+    #[arg(long, value_name = "FILE.json")]
+    pub manifest: Option<PathBuf>,
+    /// Output CSV [default: the grid file's name with .csv, in the current directory; with
+    /// --manifest, its name with .rerun.csv]; a JSON manifest goes beside it (same name, .json).
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
     #[command(flatten)]
@@ -93,6 +97,30 @@ pub struct ScanArgs {
     /// Also write the matrix CSV of observable Z over a 2-axis grid (repeatable).
     #[arg(long, value_name = "Z")]
     pub heatmap: Vec<String>,
+    /// Finish the unfinished scan of the same grid into the same --out, keeping its rows.
+    #[arg(long)]
+    pub resume: bool,
+    /// Compute part I of N contiguous parts of the grid (0 <= I < N); join them with
+    /// `gyroscan merge`.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<crate::scan::Shard>,
+    /// Points per chunk written to disk [default: about 5e8 ring-steps of work, 2e10 on a
+    /// hardware GPU].
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    pub chunk_points: Option<u64>,
+    /// Print nothing on stderr but errors (and no progress bar).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// Shard CSVs of one grid (each with its manifest beside it), in any order.
+    #[arg(required = true, value_name = "SHARD.csv")]
+    pub shards: Vec<PathBuf>,
+    /// The merged CSV; its manifest goes beside it.
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: PathBuf,
     /// Print nothing on stderr but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -140,6 +168,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Command::Validate(args) => validate(args),
         Command::Bench(args) => bench(args),
         Command::Boundary(args) => boundary(args),
+        Command::Merge(args) => crate::merge::merge(&args.shards, &args.out, args.quiet),
     }
 }
 
@@ -167,7 +196,8 @@ fn default_out(grid: Option<&Path>) -> PathBuf {
     PathBuf::from(format!("{stem}.csv"))
 }
 
-fn same_file(a: &Path, b: &Path) -> bool {
+/// Whether two paths name the same existing file.
+pub fn same_file(a: &Path, b: &Path) -> bool {
     match (a.canonicalize(), b.canonicalize()) {
         (Ok(x), Ok(y)) => x == y,
         _ => false,
@@ -201,19 +231,55 @@ fn device_json(backend: &Backend) -> serde_json::Value {
     }
 }
 
+/// The grid recorded in a scan manifest.
+fn read_manifest(path: &Path) -> Result<(String, Grid), Error> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::Usage(format!("cannot read manifest {name}: {e}")))?;
+    let value: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| Error::Usage(format!("manifest {name}: not JSON ({e})")))?;
+    let toml = value["grid_toml"].as_str().ok_or_else(|| {
+        Error::Usage(format!(
+            "manifest {name}: no `grid_toml`; is it the manifest of a gyroscan scan?"
+        ))
+    })?;
+    let grid = Grid::from_toml(toml)
+        .map_err(|source| Error::Grid { path: format!("{name} (grid_toml)"), source })?;
+    Ok((name, grid))
+}
+
 fn scan(args: ScanArgs) -> Result<(), Error> {
-    let (name, grid) = read_grid(args.grid.as_deref())?;
-    let out = args.out.clone().unwrap_or_else(|| default_out(args.grid.as_deref()));
+    let (name, grid) = match &args.manifest {
+        Some(m) => read_manifest(m)?,
+        None => read_grid(args.grid.as_deref())?,
+    };
+    let out = match (&args.out, &args.manifest) {
+        (Some(o), _) => o.clone(),
+        (None, Some(m)) => m.with_extension("rerun.csv"),
+        (None, None) => default_out(args.grid.as_deref()),
+    };
     let manifest_path = Manifest::path_for(&out);
-    if let Some(g) = &args.grid {
-        if same_file(g, &out) || same_file(g, &manifest_path) {
+    for input in args.grid.iter().chain(&args.manifest) {
+        if same_file(input, &out) || same_file(input, &manifest_path) {
             return Err(Error::Usage(format!(
-                "--out {} would overwrite the grid file; choose another output path",
-                out.display()
+                "--out {} would overwrite the input {}; choose another output path",
+                out.display(),
+                input.display()
             )));
         }
     }
-    let mut outputs: Vec<Box<dyn Output>> = vec![Box::new(LongCsv { path: out.clone() })];
+    let shard = args.shard.unwrap_or(crate::scan::Shard::WHOLE);
+    if shard.count > 1 && grid.integration.sweep != crate::sweep::Sweep::None {
+        return Err(Error::Usage(
+            "--shard: a sweep continues along whole rows of the grid and cannot be sharded; run it whole".into(),
+        ));
+    }
+    if shard.count > 1 && !args.heatmap.is_empty() {
+        return Err(Error::Usage(
+            "--heatmap needs the whole grid: drop it from the shards (merge them first)".into(),
+        ));
+    }
+    let mut outputs: Vec<Box<dyn Output>> = Vec::new();
     for z in &args.heatmap {
         outputs.push(Box::new(HeatmapCsv::new(&out, &grid, z)?));
     }
@@ -222,48 +288,97 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
     let pending = Pending::open(&paths)?;
     let backend = open_backend(&args.device, args.quiet)?;
 
-    let points = grid.len();
+    let range = shard.range(grid.len());
+    let points = range.len();
     let steps = ring_steps(&grid.integration, points);
+    let part = if shard.count > 1 {
+        format!(" (shard {shard}: points {}..{} of {})", range.start, range.end, grid.len())
+    } else {
+        String::new()
+    };
     if !args.quiet {
         eprintln!(
-            "gyroscan: grid {name}: {points} points, N = {}, {steps:.3e} ring-steps, on {}",
+            "gyroscan: grid {name}: {points} points{part}, N = {}, {steps:.3e} ring-steps, on {}",
             ring_sizes(&grid),
             backend.describe_for(&grid)
         );
     }
-    let start = Instant::now();
-    let results = backend.run(&grid, 0..points)?;
-    let secs = start.elapsed().as_secs_f64();
-    let table = Table::new(&grid, &results);
-    let diverged = results.iter().filter(|o| o.status != Status::Ok).count();
+    let chunk = crate::scan::chunk_points(&grid, &backend, args.chunk_points.map(|k| k as usize));
+    let bar = progress_bar(points, args.quiet);
+    let mut report = |done: usize, _total: usize, rate: f64| {
+        if let Some(b) = &bar {
+            b.set_position(done as u64);
+            if rate > 0.0 {
+                b.set_message(format!("{rate:.2e} ring-steps/s"));
+            }
+        }
+    };
+    let outcome = crate::scan::run(&grid, &backend, shard, &out, args.resume, chunk, &mut report)?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    crate::scan::finish(&out)?;
+    let columns: Vec<String> = args.heatmap.clone();
+    let table = crate::scan::read_columns(&out, &columns)?;
+    let rate = outcome.ring_steps / outcome.seconds.max(1e-9);
     let value = serde_json::json!({
         "gyroscan": env!("CARGO_PKG_VERSION"),
         "grid": name,
+        "grid_toml": grid.resolved_toml(),
+        "grid_sha256": crate::scan::fingerprint(&grid),
+        "shard": { "index": shard.index, "count": shard.count, "points": [range.start, range.end] },
         "points": points,
         "n": grid.max_n(),
-        "diverged": diverged,
+        "diverged": outcome.diverged,
         "backend": device_json(&backend),
         "sweep": grid.integration.sweep.name(),
         "seed": grid.integration.seed,
         "realizations": grid.integration.realizations,
         "random_draws": random_draws(&grid),
-        "ring_steps": steps,
-        "seconds": secs,
-        "ring_steps_per_second": steps / secs.max(1e-9),
-        "outputs": outputs.iter().map(|o| o.path().display().to_string()).collect::<Vec<_>>(),
+        "resumed_rows": outcome.resumed_rows,
+        "chunk_points": chunk,
+        "ring_steps": outcome.ring_steps,
+        "seconds": outcome.seconds,
+        "ring_steps_per_second": rate,
+        "csv": out.display().to_string(),
+        "csv_sha256": outcome.csv_sha256,
+        "outputs": std::iter::once(out.display().to_string())
+            .chain(outputs.iter().map(|o| o.path().display().to_string()))
+            .collect::<Vec<_>>(),
     });
     outputs.push(Box::new(Manifest { path: manifest_path, value }));
     pending.write_all(&outputs, &grid, &table)?;
     if !args.quiet {
+        let resumed = match outcome.resumed_rows {
+            0 => String::new(),
+            k => format!(", {k} rows kept from the unfinished run"),
+        };
         eprintln!(
-            "gyroscan: {points} points in {secs:.2} s ({:.3e} ring-steps/s), {diverged} diverged",
-            steps / secs.max(1e-9)
+            "gyroscan: {points} points in {:.2} s ({rate:.3e} ring-steps/s), {} diverged{resumed}",
+            outcome.seconds, outcome.diverged
         );
+        eprintln!("gyroscan: wrote {}", out.display());
         for o in &outputs {
             eprintln!("gyroscan: wrote {}", o.path().display());
         }
     }
     Ok(())
+}
+
+/// A progress bar on stderr when it is a terminal (points done, ETA, ring-steps/s).
+fn progress_bar(points: usize, quiet: bool) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(points as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} points, {elapsed} elapsed, ETA {eta}, {msg}",
+        )
+        .expect("a valid template"),
+    );
+    Some(bar)
 }
 
 /// "3" or "3..8": the ring sizes of a grid.

@@ -206,7 +206,16 @@ fn bad_command_lines_exit_2_and_write_nothing() {
     let cases: &[(&[&str], &str)] = &[
         (&["scan", "--grid", "small.toml", "--heatmap", "nonsense"], "--heatmap nonsense"),
         (&["scan", "--grid", "small.toml", "--heatmap", "lambda"], "not an observable column"),
-        (&["scan", "--grid", "small.toml", "--out", "small.toml"], "would overwrite the grid file"),
+        (
+            &["scan", "--grid", "small.toml", "--out", "small.toml"],
+            "would overwrite the input small.toml",
+        ),
+        (&["scan", "--grid", "small.toml", "--shard", "3/3"], "0 <= i < n"),
+        (
+            &["scan", "--grid", "small.toml", "--shard", "1/2", "--heatmap", "sync_error"],
+            "whole grid",
+        ),
+        (&["merge", "missing.csv", "--out", "m.csv"], "cannot read its manifest"),
         (&["scan", "--grid", "small.toml", "--out", "no/such/dir/x.csv"], "cannot write output"),
         (&["scan", "--grid", "missing.toml"], "cannot read grid file missing.toml"),
         (&["scan", "--grid", "small.toml", "--threads", "0"], "--threads"),

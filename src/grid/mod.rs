@@ -3,6 +3,7 @@
 
 pub mod param;
 mod parse;
+mod resolved;
 
 pub use param::Param;
 pub use parse::{MAX_AXIS_STEPS, MAX_N};

@@ -75,6 +75,11 @@ impl Table {
     /// columns hold their mean, the `_std` columns their standard deviation, and `status`,
     /// `class`, `pattern` and the Floquet columns are those of realization 0.
     pub fn new(grid: &Grid, results: &[Observables]) -> Table {
+        Table::for_points(grid, 0, results)
+    }
+
+    /// The rows of `results`, the observables of points `start..` of `grid`.
+    pub fn for_points(grid: &Grid, start: usize, results: &[Observables]) -> Table {
         let max_n = grid.max_n();
         let rows = results
             .iter()
@@ -83,7 +88,7 @@ impl Table {
                 let mut r: Vec<String> = grid
                     .axes
                     .iter()
-                    .zip(grid.point(i).coords)
+                    .zip(grid.point(start + i).coords)
                     .map(|(a, v)| a.param.format(v))
                     .collect();
                 let numeric: Vec<f64> = match &o.ensemble {

@@ -1,0 +1,325 @@
+//! A scan from grid to files, safe to leave running: the points go to the backend in chunks,
+//! and every finished chunk's rows are appended to a partial CSV and flushed to disk, so a
+//! killed scan loses at most the chunk in flight and `--resume` finishes it without computing
+//! a finished point twice. `--shard i/n` computes one contiguous 1/n of the grid; `gyroscan
+//! merge` joins the shards. The final CSV appears only when complete (the partial file is
+//! renamed onto it), then its heatmaps and its manifest.
+//!
+//! Files beside `OUT.csv` while a scan runs: `.OUT.csv.partial` (the CSV so far, header first)
+//! and `.OUT.csv.partial.json` (what it belongs to: the grid's fingerprint and the shard).
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Read, Seek, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use sha2::{Digest, Sha256};
+
+use crate::backend::Backend;
+use crate::error::Error;
+use crate::grid::Grid;
+use crate::integration::ring_steps;
+use crate::observables::Status;
+use crate::output::Table;
+
+/// `--shard i/n`: part `index` (0-based) of `count` contiguous parts of the grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// Points `[index · len / count, (index + 1) · len / count)`.
+    pub fn range(self, len: usize) -> std::ops::Range<usize> {
+        let at = |k: usize| (k as u128 * len as u128 / self.count as u128) as usize;
+        at(self.index)..at(self.index + 1)
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Shard, String> {
+        let bad = || format!("`{s}`: write the shard as i/n with 0 <= i < n, e.g. 3/16");
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let (index, count): (usize, usize) =
+            (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// Hex SHA-256 of some bytes.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Hex SHA-256 of a file's contents.
+pub fn file_sha256(path: &Path) -> std::io::Result<String> {
+    let mut f = File::open(path)?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let k = f.read(&mut buf)?;
+        if k == 0 {
+            break;
+        }
+        h.update(&buf[..k]);
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// The grid's fingerprint: SHA-256 of its resolved TOML (every default explicit).
+pub fn fingerprint(grid: &Grid) -> String {
+    sha256_hex(grid.resolved_toml().as_bytes())
+}
+
+fn hidden(out: &Path, suffix: &str) -> PathBuf {
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    out.with_file_name(format!(".{name}{suffix}"))
+}
+
+/// The partial CSV of a scan writing `out`.
+pub fn partial_path(out: &Path) -> PathBuf {
+    hidden(out, ".partial")
+}
+
+/// What the partial CSV belongs to.
+pub fn partial_meta_path(out: &Path) -> PathBuf {
+    hidden(out, ".partial.json")
+}
+
+/// Points per chunk: about `target` ring-steps of work each (a few seconds on the CPU), or
+/// `forced`.
+pub fn chunk_points(grid: &Grid, backend: &Backend, forced: Option<usize>) -> usize {
+    if let Some(k) = forced {
+        return k.max(1);
+    }
+    let target = match backend {
+        Backend::Gpu(g) if g.adapter_info().device_type != wgpu::DeviceType::Cpu => 2e10,
+        _ => 5e8,
+    };
+    let per_point = ring_steps(&grid.integration, 1).max(1.0);
+    ((target / per_point) as usize).clamp(1, 1 << 20)
+}
+
+/// How a scan went.
+pub struct Outcome {
+    pub points: usize,
+    /// Rows found finished in the partial file and not computed again.
+    pub resumed_rows: usize,
+    pub diverged: usize,
+    /// Ring-steps computed by this process.
+    pub ring_steps: f64,
+    pub seconds: f64,
+    /// The complete CSV's SHA-256.
+    pub csv_sha256: String,
+}
+
+/// The partial CSV, opened for appending after its last complete row; how many rows it holds.
+fn open_partial(
+    out: &Path,
+    meta: &serde_json::Value,
+    header: &str,
+    resume: bool,
+) -> Result<(File, usize), Error> {
+    let (path, meta_path) = (partial_path(out), partial_meta_path(out));
+    let usage = |msg: String| Error::Usage(msg);
+    if path.exists() && !resume {
+        return Err(usage(format!(
+            "an unfinished scan of {} is at {}: pass --resume to finish it, or delete that file to start again",
+            out.display(),
+            path.display()
+        )));
+    }
+    if resume && path.exists() {
+        let recorded: serde_json::Value = std::fs::read_to_string(&meta_path)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .ok_or_else(|| {
+                usage(format!(
+                    "--resume: {} is missing or unreadable, so {} cannot be trusted; delete it to start again",
+                    meta_path.display(),
+                    path.display()
+                ))
+            })?;
+        if recorded != *meta {
+            return Err(usage(format!(
+                "--resume: {} was written for another grid or shard ({} against {}); delete it or run the grid it belongs to",
+                path.display(),
+                recorded,
+                meta
+            )));
+        }
+        let mut f = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)
+            .map_err(|e| Error::Io { what: "cannot open", path: path.clone(), source: e })?;
+        // Keep the complete lines: the header and every row ended by a newline.
+        let (mut kept, mut lines) = (0u64, 0usize);
+        let mut reader = BufReader::new(&mut f);
+        let mut line = Vec::new();
+        let mut first = None;
+        loop {
+            line.clear();
+            let k = reader.read_until(b'\n', &mut line).map_err(|e| Error::Io {
+                what: "cannot read",
+                path: path.clone(),
+                source: e,
+            })?;
+            if k == 0 || line.last() != Some(&b'\n') {
+                break;
+            }
+            if first.is_none() {
+                first = Some(String::from_utf8_lossy(&line).trim_end().to_string());
+            }
+            kept += k as u64;
+            lines += 1;
+        }
+        drop(reader);
+        if first.as_deref() != Some(header) {
+            return Err(usage(format!(
+                "--resume: {} does not start with this scan's header; delete it to start again",
+                path.display()
+            )));
+        }
+        f.set_len(kept)
+            .and_then(|_| f.seek(std::io::SeekFrom::End(0)).map(|_| ()))
+            .map_err(|e| Error::Io { what: "cannot truncate", path: path.clone(), source: e })?;
+        return Ok((f, lines - 1));
+    }
+    let io = |p: &Path, e| {
+        Error::Usage(format!("cannot write output {}: {e}; choose another --out", p.display()))
+    };
+    std::fs::write(&meta_path, serde_json::to_string_pretty(meta).unwrap() + "\n")
+        .map_err(|e| io(&meta_path, e))?;
+    let mut f = File::create(&path).map_err(|e| io(&path, e))?;
+    writeln!(f, "{header}").and_then(|_| f.sync_all()).map_err(|e| io(&path, e))?;
+    Ok((f, 0))
+}
+
+/// Compute `shard` of `grid` into `out` (see the module docs). `progress` is told the rows
+/// done after every chunk.
+pub fn run(
+    grid: &Grid,
+    backend: &Backend,
+    shard: Shard,
+    out: &Path,
+    resume: bool,
+    chunk: usize,
+    progress: &mut dyn FnMut(usize, usize, f64),
+) -> Result<Outcome, Error> {
+    let range = shard.range(grid.len());
+    let header = {
+        let mut w = ::csv::Writer::from_writer(Vec::new());
+        w.write_record(crate::output::columns(grid)).unwrap();
+        String::from_utf8(w.into_inner().unwrap()).unwrap().trim_end().to_string()
+    };
+    let meta = serde_json::json!({
+        "grid_sha256": fingerprint(grid),
+        "shard": shard.to_string(),
+        "points": [range.start, range.end],
+    });
+    let (mut file, done) = open_partial(out, &meta, &header, resume)?;
+    let path = partial_path(out);
+    let io = |e| Error::Io { what: "cannot write", path: path.clone(), source: e };
+    // A sweep continues along its rows: it runs as one chunk.
+    let chunk =
+        if grid.integration.sweep == crate::sweep::Sweep::None { chunk } else { range.len() };
+    let start = Instant::now();
+    let (mut diverged, mut computed) = (0, 0usize);
+    let mut at = range.start + done.min(range.len());
+    progress(at - range.start, range.len(), 0.0);
+    while at < range.end {
+        let end = range.end.min(at + chunk);
+        let rows = backend.run(grid, at..end)?;
+        diverged += rows.iter().filter(|o| o.status != Status::Ok).count();
+        let table = Table::for_points(grid, at, &rows);
+        let mut w = ::csv::Writer::from_writer(Vec::new());
+        for row in &table.rows {
+            w.write_record(row).unwrap();
+        }
+        file.write_all(&w.into_inner().unwrap()).and_then(|_| file.sync_data()).map_err(io)?;
+        computed += end - at;
+        at = end;
+        let secs = start.elapsed().as_secs_f64();
+        progress(
+            at - range.start,
+            range.len(),
+            ring_steps(&grid.integration, computed) / secs.max(1e-9),
+        );
+    }
+    file.sync_all().map_err(io)?;
+    drop(file);
+    let seconds = start.elapsed().as_secs_f64();
+    let csv_sha256 = file_sha256(&path).map_err(io)?;
+    Ok(Outcome {
+        points: range.len(),
+        resumed_rows: done,
+        diverged,
+        ring_steps: ring_steps(&grid.integration, computed),
+        seconds,
+        csv_sha256,
+    })
+}
+
+/// Rename the finished partial CSV onto `out` and drop its sidecar.
+pub fn finish(out: &Path) -> Result<(), Error> {
+    let path = partial_path(out);
+    std::fs::rename(&path, out).map_err(|e| Error::Io {
+        what: "cannot write",
+        path: out.to_path_buf(),
+        source: e,
+    })?;
+    let _ = std::fs::remove_file(partial_meta_path(out));
+    Ok(())
+}
+
+/// Columns `names` of the finished CSV at `path`, as a table for the heatmap writers.
+pub fn read_columns(path: &Path, names: &[String]) -> Result<Table, Error> {
+    let io = |e: ::csv::Error| Error::Backend(format!("cannot read back {}: {e}", path.display()));
+    let mut rdr = ::csv::Reader::from_path(path).map_err(io)?;
+    let header = rdr.headers().map_err(io)?.clone();
+    let index: Vec<usize> =
+        names.iter().map(|n| header.iter().position(|h| h == n).expect("checked")).collect();
+    let mut rows = Vec::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(io)?;
+        rows.push(index.iter().map(|&k| rec[k].to_string()).collect());
+    }
+    Ok(Table { header: names.to_vec(), rows })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_cover_the_grid_once_in_order() {
+        for (len, n) in [(10, 3), (7, 7), (5, 8), (1_000_003, 16)] {
+            let mut next = 0;
+            for i in 0..n {
+                let r = Shard { index: i, count: n }.range(len);
+                assert_eq!(r.start, next);
+                next = r.end;
+            }
+            assert_eq!(next, len);
+        }
+        assert_eq!("3/16".parse::<Shard>().unwrap(), Shard { index: 3, count: 16 });
+        for bad in ["16/16", "1", "a/2", "1/0", "-1/3"] {
+            assert!(bad.parse::<Shard>().unwrap_err().contains("i/n"), "{bad}");
+        }
+    }
+}

@@ -1,0 +1,194 @@
+//! Long scans that survive: chunked writing, `--resume` after `kill -9`, shards and `merge`,
+//! and `--manifest` reruns, all byte for byte against one uninterrupted scan.
+
+use std::fs;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gyroscan"))
+}
+
+fn gyroscan(dir: &Path, args: &[&str]) -> Output {
+    bin().current_dir(dir).args(args).output().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// 96 rings of 16 gyroscopes: a few seconds of work, one point per chunk when asked.
+const SLOW: &str = "[model]\nn = 16\n[axes]\nlambda = { from = -0.9, to = -0.3, steps = 96 }\n\
+                    [integration]\ntransient_periods = 1500\nmeasure_periods = 20\nfloquet = false\n";
+
+const SMALL: &str =
+    "[axes]\nA_d = [5.0e-4, 1.0e-3]\nlambda = { from = -0.90, to = -0.86, steps = 9 }\n\
+                     [integration]\ntransient_periods = 300\nmeasure_periods = 20\n";
+
+#[test]
+fn killed_scan_resumes_to_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("slow.toml"), SLOW).unwrap();
+    let args = ["scan", "--grid", "slow.toml", "--out", "k.csv", "--backend", "cpu", "--quiet"];
+    let mut child = bin()
+        .current_dir(d)
+        .args(args)
+        .args(["--chunk-points", "1"])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it (SIGKILL) once a few rows are on disk.
+    let partial = d.join(".k.csv.partial");
+    let t0 = Instant::now();
+    loop {
+        let rows = fs::read_to_string(&partial).map(|t| t.lines().count()).unwrap_or(0);
+        if rows >= 4 {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "no rows after 120 s");
+        assert!(child.try_wait().unwrap().is_none(), "the scan ended before it could be killed");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!d.join("k.csv").exists(), "a killed scan must not leave its final CSV");
+    let kept = fs::read_to_string(&partial).unwrap().lines().count() - 1;
+    assert!(kept < 96, "killed after {kept} rows");
+
+    // Without --resume the unfinished scan is not overwritten.
+    let o = gyroscan(d, &args);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--resume"), "{}", stderr(&o));
+
+    let o = gyroscan(
+        d,
+        &["scan", "--grid", "slow.toml", "--out", "k.csv", "--backend", "cpu", "--resume"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("rows kept from the unfinished run"), "{}", stderr(&o));
+    assert!(!partial.exists() && !d.join(".k.csv.partial.json").exists());
+    let manifest: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(d.join("k.json")).unwrap()).unwrap();
+    assert!(manifest["resumed_rows"].as_u64().unwrap() >= kept as u64);
+
+    let o = gyroscan(
+        d,
+        &["scan", "--grid", "slow.toml", "--out", "whole.csv", "--backend", "cpu", "--quiet"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(fs::read(d.join("k.csv")).unwrap(), fs::read(d.join("whole.csv")).unwrap());
+}
+
+#[test]
+fn resume_refuses_the_partial_output_of_another_grid() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("a.toml"), SMALL).unwrap();
+    fs::write(d.join("b.toml"), SMALL.replace("steps = 9", "steps = 8")).unwrap();
+    fs::write(d.join(".x.csv.partial"), "A_d,lambda\n").unwrap();
+    fs::write(
+        d.join(".x.csv.partial.json"),
+        r#"{"grid_sha256": "0000", "shard": "0/1", "points": [0, 16]}"#,
+    )
+    .unwrap();
+    let o = gyroscan(
+        d,
+        &["scan", "--grid", "b.toml", "--out", "x.csv", "--resume", "--backend", "cpu"],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("written for another grid or shard"), "{}", stderr(&o));
+    assert!(!d.join("x.csv").exists());
+}
+
+#[test]
+fn merged_shards_are_the_unsharded_scan_and_bad_sets_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("g.toml"), SMALL).unwrap();
+    let run = |args: &[&str]| {
+        let o = gyroscan(d, args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    };
+    run(&["scan", "--grid", "g.toml", "--out", "whole.csv", "--backend", "cpu", "--quiet"]);
+    for i in 0..4 {
+        let (shard, out) = (format!("{i}/4"), format!("s{i}.csv"));
+        run(&[
+            "scan",
+            "--grid",
+            "g.toml",
+            "--out",
+            &out,
+            "--shard",
+            &shard,
+            "--backend",
+            "cpu",
+            "--quiet",
+        ]);
+    }
+    run(&["merge", "s3.csv", "s1.csv", "s0.csv", "s2.csv", "--out", "merged.csv", "--quiet"]);
+    assert_eq!(fs::read(d.join("merged.csv")).unwrap(), fs::read(d.join("whole.csv")).unwrap());
+
+    let refused = |args: &[&str], want: &str| {
+        let o = gyroscan(d, args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
+        assert!(!d.join("bad.csv").exists());
+    };
+    refused(&["merge", "s0.csv", "s1.csv", "s3.csv", "--out", "bad.csv"], "shard 2/4 missing");
+    refused(
+        &["merge", "s0.csv", "s1.csv", "s1.csv", "s2.csv", "s3.csv", "--out", "bad.csv"],
+        "given twice",
+    );
+    fs::write(
+        d.join("h.toml"),
+        SMALL.replace("seed", "").replace("measure_periods = 20", "measure_periods = 21"),
+    )
+    .unwrap();
+    run(&[
+        "scan",
+        "--grid",
+        "h.toml",
+        "--out",
+        "h2.csv",
+        "--shard",
+        "2/4",
+        "--backend",
+        "cpu",
+        "--quiet",
+    ]);
+    refused(&["merge", "s0.csv", "s1.csv", "h2.csv", "s3.csv", "--out", "bad.csv"], "another grid");
+    let mut t = fs::read_to_string(d.join("s1.csv")).unwrap();
+    t.push_str("1,2,3\n");
+    fs::write(d.join("s1.csv"), t).unwrap();
+    refused(&["merge", "s0.csv", "s1.csv", "s2.csv", "s3.csv", "--out", "bad.csv"], "checksum");
+}
+
+#[test]
+fn manifest_reruns_the_same_scan() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("g.toml"), SMALL).unwrap();
+    let o =
+        gyroscan(d, &["scan", "--grid", "g.toml", "--out", "a.csv", "--backend", "cpu", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(d.join("a.json")).unwrap()).unwrap();
+    let toml = m["grid_toml"].as_str().unwrap();
+    // Every default is written out.
+    for key in ["stiffness", "noise_D", "steps_per_period", "windows", "realizations", "tolerance"]
+    {
+        assert!(toml.contains(key), "{key} missing from\n{toml}");
+    }
+    assert_eq!(
+        m["csv_sha256"].as_str().unwrap(),
+        gyroscan::scan::file_sha256(&d.join("a.csv")).unwrap()
+    );
+    let o = gyroscan(d, &["scan", "--manifest", "a.json", "--backend", "cpu", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(fs::read(d.join("a.csv")).unwrap(), fs::read(d.join("a.rerun.csv")).unwrap());
+    let o = gyroscan(d, &["scan", "--manifest", "g.toml", "--out", "z.csv"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("not JSON"), "{}", stderr(&o));
+}
