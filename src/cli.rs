@@ -340,6 +340,7 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
         "ring_steps": outcome.ring_steps,
         "seconds": outcome.seconds,
         "ring_steps_per_second": rate,
+        "peak_rss_bytes": crate::scan::peak_rss_bytes(),
         "csv": out.display().to_string(),
         "csv_sha256": outcome.csv_sha256,
         "outputs": std::iter::once(out.display().to_string())

@@ -111,7 +111,19 @@ pub fn chunk_points(grid: &Grid, backend: &Backend, forced: Option<usize>) -> us
         _ => 5e8,
     };
     let per_point = ring_steps(&grid.integration, 1).max(1.0);
-    ((target / per_point) as usize).clamp(1, 1 << 20)
+    // At most 2^16 points in memory (about 1 kB of observables each, N = 3).
+    ((target / per_point) as usize).clamp(1, MAX_CHUNK_POINTS)
+}
+
+/// Largest automatic chunk: what bounds a scan's memory, whatever the size of the grid.
+pub const MAX_CHUNK_POINTS: usize = 1 << 16;
+
+/// Peak resident memory of this process (bytes), where the OS tells it (Linux: VmHWM).
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 /// How a scan went.
@@ -246,12 +258,14 @@ pub fn run(
         let end = range.end.min(at + chunk);
         let rows = backend.run(grid, at..end)?;
         diverged += rows.iter().filter(|o| o.status != Status::Ok).count();
-        let table = Table::for_points(grid, at, &rows);
-        let mut w = ::csv::Writer::from_writer(Vec::new());
-        for row in &table.rows {
-            w.write_record(row).unwrap();
+        {
+            let mut w = ::csv::Writer::from_writer(std::io::BufWriter::new(&mut file));
+            for (k, o) in rows.iter().enumerate() {
+                w.write_record(crate::output::row(grid, at + k, o)).map_err(|e| io(e.into()))?;
+            }
+            w.flush().map_err(io)?;
         }
-        file.write_all(&w.into_inner().unwrap()).and_then(|_| file.sync_data()).map_err(io)?;
+        file.sync_data().map_err(io)?;
         computed += end - at;
         at = end;
         let secs = start.elapsed().as_secs_f64();

@@ -192,3 +192,28 @@ fn manifest_reruns_the_same_scan() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("not JSON"), "{}", stderr(&o));
 }
+
+/// Memory stays bounded by the chunk, not the grid: 2.5·10⁵ points (a 130 MB CSV) within a
+/// 400 MB peak, where holding every row's cells at once took over 1 GB.
+#[test]
+fn a_large_grid_runs_in_bounded_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let grid = "[axes]\nA_d = { from = 1e-4, to = 2e-3, steps = 500 }\n\
+                lambda = { from = -0.9, to = -0.86, steps = 500 }\n\
+                [integration]\nsteps_per_period = 16\ntransient_periods = 0\nmeasure_periods = 2\nfloquet = false\n";
+    fs::write(d.join("big.toml"), grid).unwrap();
+    let o = gyroscan(
+        d,
+        &["scan", "--grid", "big.toml", "--out", "big.csv", "--backend", "cpu", "--quiet"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(d.join("big.json")).unwrap()).unwrap();
+    if let Some(peak) = m["peak_rss_bytes"].as_u64() {
+        assert!(peak < 400 << 20, "peak resident memory {} MB", peak >> 20);
+    } else {
+        eprintln!("skipping the memory check: this OS does not report peak memory");
+    }
+    assert_eq!(fs::read_to_string(d.join("big.csv")).unwrap().lines().count(), 250_001);
+}

@@ -80,42 +80,37 @@ impl Table {
 
     /// The rows of `results`, the observables of points `start..` of `grid`.
     pub fn for_points(grid: &Grid, start: usize, results: &[Observables]) -> Table {
-        let max_n = grid.max_n();
-        let rows = results
-            .iter()
-            .enumerate()
-            .map(|(i, o)| {
-                let mut r: Vec<String> = grid
-                    .axes
-                    .iter()
-                    .zip(grid.point(start + i).coords)
-                    .map(|(a, v)| a.param.format(v))
-                    .collect();
-                let numeric: Vec<f64> = match &o.ensemble {
-                    Some(e) => e.mean.clone(),
-                    None => o.numeric().into_iter().map(|(x, _)| x).collect(),
-                };
-                r.extend(padded(&numeric, o.mean_x.len(), max_n));
-                r.push(cell(o.floquet.map_or(f64::NAN, |f| f.max_abs)));
-                r.push(o.floquet.map_or(String::new(), |f| f.kind.name().to_string()));
-                r.push(o.status.name().to_string());
-                r.push(classify(o).name().to_string());
-                r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });
-                r.extend([cell(o.phase_drift), cell(o.phase_jitter)]);
-                if let (Some(u), Some(v)) = (o.phase_drift_uncoupled, o.phase_jitter_uncoupled) {
-                    r.extend([cell(u), cell(o.phase_drift / u), cell(v), cell(o.phase_jitter / v)]);
-                }
-                let total: u32 = o.class_counts.iter().sum();
-                r.extend(o.class_counts.iter().map(|&c| cell(c as f64 / total as f64)));
-                if let Some(e) = &o.ensemble {
-                    r.push(e.ok.to_string());
-                    r.extend(padded(&e.std, o.mean_x.len(), max_n));
-                }
-                r
-            })
-            .collect();
+        let rows = results.iter().enumerate().map(|(i, o)| row(grid, start + i, o)).collect();
         Table { header: columns(grid), rows }
     }
+}
+
+/// The cells of point `i` of `grid` with observables `o`, in the order of [`columns`].
+pub fn row(grid: &Grid, i: usize, o: &Observables) -> Vec<String> {
+    let max_n = grid.max_n();
+    let mut r: Vec<String> =
+        grid.axes.iter().zip(grid.point(i).coords).map(|(a, v)| a.param.format(v)).collect();
+    let numeric: Vec<f64> = match &o.ensemble {
+        Some(e) => e.mean.clone(),
+        None => o.numeric().into_iter().map(|(x, _)| x).collect(),
+    };
+    r.extend(padded(&numeric, o.mean_x.len(), max_n));
+    r.push(cell(o.floquet.map_or(f64::NAN, |f| f.max_abs)));
+    r.push(o.floquet.map_or(String::new(), |f| f.kind.name().to_string()));
+    r.push(o.status.name().to_string());
+    r.push(classify(o).name().to_string());
+    r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });
+    r.extend([cell(o.phase_drift), cell(o.phase_jitter)]);
+    if let (Some(u), Some(v)) = (o.phase_drift_uncoupled, o.phase_jitter_uncoupled) {
+        r.extend([cell(u), cell(o.phase_drift / u), cell(v), cell(o.phase_jitter / v)]);
+    }
+    let total: u32 = o.class_counts.iter().sum();
+    r.extend(o.class_counts.iter().map(|&c| cell(c as f64 / total as f64)));
+    if let Some(e) = &o.ensemble {
+        r.push(e.ok.to_string());
+        r.extend(padded(&e.std, o.mean_x.len(), max_n));
+    }
+    r
 }
 
 /// Cells of [`Observables::numeric`] values of a ring of `n` in the columns of rings up to
