@@ -41,6 +41,36 @@ pub enum Command {
     Boundary(BoundaryArgs),
     /// Join the CSVs of `scan --shard i/n` runs into the CSV of the whole grid.
     Merge(MergeArgs),
+    /// Draw one column of a scan's CSV over two axes as a PNG map.
+    Plot(PlotArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct PlotArgs {
+    /// The long CSV of a scan (or a merge).
+    #[arg(value_name = "FILE.csv")]
+    pub csv: PathBuf,
+    /// Column on the horizontal axis.
+    #[arg(long, value_name = "COLUMN")]
+    pub x: String,
+    /// Column on the vertical axis.
+    #[arg(long, value_name = "COLUMN")]
+    pub y: String,
+    /// Column to colour by: numeric (colour bar) or categorical such as `class` (legend).
+    #[arg(long, value_name = "COLUMN", default_value = "class")]
+    pub z: String,
+    /// Colour by log10 of z.
+    #[arg(long)]
+    pub log: bool,
+    /// A `gyroscan boundary` CSV whose λ_c locus is drawn on the map.
+    #[arg(long, value_name = "FILE.csv")]
+    pub boundary: Option<PathBuf>,
+    /// The PNG [default: FILE.Z.png beside the CSV].
+    #[arg(long, value_name = "FILE.png")]
+    pub out: Option<PathBuf>,
+    /// Print nothing on stderr but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 #[derive(Args, Debug)]
@@ -108,6 +138,9 @@ pub struct ScanArgs {
     /// hardware GPU].
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
     pub chunk_points: Option<u64>,
+    /// Also draw the map of `class` over the grid's two axes to FILE.png (beside the CSV).
+    #[arg(long)]
+    pub png: bool,
     /// Print nothing on stderr but errors (and no progress bar).
     #[arg(long, short)]
     pub quiet: bool,
@@ -169,6 +202,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Command::Bench(args) => bench(args),
         Command::Boundary(args) => boundary(args),
         Command::Merge(args) => crate::merge::merge(&args.shards, &args.out, args.quiet),
+        Command::Plot(args) => plot(args),
     }
 }
 
@@ -231,6 +265,66 @@ fn device_json(backend: &Backend) -> serde_json::Value {
     }
 }
 
+/// Render `spec` from `csv` to `png` through a temporary file, so that a failed drawing leaves
+/// nothing behind.
+fn write_png(csv: &Path, spec: &crate::output::png::PlotSpec, png: &Path) -> Result<(), Error> {
+    let name = png.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = png.with_file_name(format!(".{name}.tmp{}.png", std::process::id()));
+    let result = crate::output::png::render(csv, spec, &tmp).and_then(|_| {
+        std::fs::rename(&tmp, png).map_err(|source| Error::Io {
+            what: "cannot write",
+            path: png.to_path_buf(),
+            source,
+        })
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn plot(args: PlotArgs) -> Result<(), Error> {
+    let out =
+        args.out.clone().unwrap_or_else(|| args.csv.with_extension(format!("{}.png", args.z)));
+    if same_file(&args.csv, &out) {
+        return Err(Error::Usage(format!(
+            "--out {} is the CSV itself; choose another path",
+            out.display()
+        )));
+    }
+    let spec = crate::output::png::PlotSpec {
+        x: args.x,
+        y: args.y,
+        z: args.z,
+        log: args.log,
+        boundary: args.boundary,
+    };
+    write_png(&args.csv, &spec, &out)?;
+    if !args.quiet {
+        eprintln!("gyroscan: wrote {}", out.display());
+    }
+    Ok(())
+}
+
+/// The map `scan --png` draws: `class` over the grid's two axes of more than one value.
+fn class_map(grid: &Grid) -> Result<crate::output::png::PlotSpec, Error> {
+    let swept: Vec<&str> =
+        grid.axes.iter().filter(|a| a.steps > 1).map(|a| a.param.key()).collect();
+    match swept[..] {
+        [y, x] => Ok(crate::output::png::PlotSpec {
+            x: x.to_string(),
+            y: y.to_string(),
+            z: "class".to_string(),
+            log: false,
+            boundary: None,
+        }),
+        _ => Err(Error::Usage(format!(
+            "--png draws a map over two axes; this grid sweeps {} (use `gyroscan plot` on the CSV)",
+            swept.len()
+        ))),
+    }
+}
+
 /// The grid recorded in a scan manifest.
 fn read_manifest(path: &Path) -> Result<(String, Grid), Error> {
     let name = path.display().to_string();
@@ -279,6 +373,13 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
             "--heatmap needs the whole grid: drop it from the shards (merge them first)".into(),
         ));
     }
+    let png = match args.png {
+        true if shard.count > 1 => {
+            return Err(Error::Usage("--png needs the whole grid: drop it from the shards".into()))
+        }
+        true => Some((class_map(&grid)?, out.with_extension("png"))),
+        false => None,
+    };
     let mut outputs: Vec<Box<dyn Output>> = Vec::new();
     for z in &args.heatmap {
         outputs.push(Box::new(HeatmapCsv::new(&out, &grid, z)?));
@@ -318,6 +419,9 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
         b.finish_and_clear();
     }
     crate::scan::finish(&out)?;
+    if let Some((spec, path)) = &png {
+        write_png(&out, spec, path)?;
+    }
     let columns: Vec<String> = args.heatmap.clone();
     let table = crate::scan::read_columns(&out, &columns)?;
     let rate = outcome.ring_steps / outcome.seconds.max(1e-9);
@@ -344,6 +448,7 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
         "csv": out.display().to_string(),
         "csv_sha256": outcome.csv_sha256,
         "outputs": std::iter::once(out.display().to_string())
+            .chain(png.iter().map(|(_, p)| p.display().to_string()))
             .chain(outputs.iter().map(|o| o.path().display().to_string()))
             .collect::<Vec<_>>(),
     });
@@ -359,6 +464,9 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
             outcome.seconds, outcome.diverged
         );
         eprintln!("gyroscan: wrote {}", out.display());
+        if let Some((_, p)) = &png {
+            eprintln!("gyroscan: wrote {}", p.display());
+        }
         for o in &outputs {
             eprintln!("gyroscan: wrote {}", o.path().display());
         }

@@ -3,6 +3,7 @@
 
 pub mod csv;
 pub mod manifest;
+pub mod png;
 
 use std::fs::File;
 use std::io::{BufWriter, Write};

@@ -1,0 +1,127 @@
+//! `gyroscan plot` and `scan --png`: the picture shows every cell where the CSV puts it, in the
+//! colour of its value.
+
+use std::fs;
+use std::path::Path;
+use std::process::Command;
+
+use gyroscan::output::png::{category_color, render, viridis, PlotSpec, MISSING};
+
+fn pixel(png: &Path, (x, y): (i32, i32)) -> [u8; 3] {
+    let img = image::open(png).unwrap().to_rgb8();
+    img.get_pixel(x as u32, y as u32).0
+}
+
+fn spec(z: &str, log: bool) -> PlotSpec {
+    PlotSpec { x: "lambda".into(), y: "A_d".into(), z: z.into(), log, boundary: None }
+}
+
+/// A 3 × 2 map of classes (rows in any order): each cell's centre has its class's colour,
+/// lambda increasing to the right and A_d upwards.
+#[test]
+fn class_cells_are_drawn_where_the_csv_puts_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("m.csv");
+    fs::write(
+        &csv,
+        "A_d,lambda,sync_error,class\n\
+         2e-3,-0.8,1e-14,synchronized\n1e-3,-0.9,1.2,split\n1e-3,-0.8,1e-14,synchronized\n\
+         2e-3,-0.9,0.9,split\n1e-3,-0.7,NaN,diverged\n2e-3,-0.7,1e-13,synchronized\n",
+    )
+    .unwrap();
+    let png = dir.path().join("m.png");
+    let layout = render(&csv, &spec("class", false), &png).unwrap();
+    assert_eq!(layout.xs, [-0.9, -0.8, -0.7]);
+    assert_eq!(layout.ys, [1e-3, 2e-3]);
+    let want = [["split", "synchronized", "diverged"], ["split", "synchronized", "synchronized"]];
+    for (iy, row) in want.iter().enumerate() {
+        for (ix, class) in row.iter().enumerate() {
+            let k = layout.legend.iter().position(|(n, _)| n == class).unwrap();
+            let c = category_color(class, k);
+            assert_eq!(
+                pixel(&png, layout.centers[iy][ix]),
+                [c.0, c.1, c.2],
+                "{class} at ({ix}, {iy})"
+            );
+        }
+    }
+    // Upwards and rightwards on the picture.
+    assert!(layout.centers[1][0].1 < layout.centers[0][0].1);
+    assert!(layout.centers[0][2].0 > layout.centers[0][0].0);
+
+    // Numeric, on a log scale: the smallest value is the bottom of the map, NaN is grey.
+    let layout = render(&csv, &spec("sync_error", true), &png).unwrap();
+    let low = viridis(0.0);
+    assert_eq!(pixel(&png, layout.centers[0][1]), [low.0, low.1, low.2]);
+    let high = viridis(1.0);
+    assert_eq!(pixel(&png, layout.centers[0][0]), [high.0, high.1, high.2]);
+    assert_eq!(pixel(&png, layout.centers[0][2]), [MISSING.0, MISSING.1, MISSING.2]);
+}
+
+#[test]
+fn bad_plots_are_input_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("m.csv");
+    fs::write(&csv, "A_d,lambda,Omega_z,class\n1,2,3,split\n1,2,4,split\n").unwrap();
+    let png = dir.path().join("m.png");
+    let e = render(&csv, &spec("class", false), &png).unwrap_err();
+    assert!(e.to_string().contains("other axes hold one value"), "{e}");
+    let e = render(&csv, &spec("nope", false), &png).unwrap_err();
+    assert!(e.to_string().contains("no column `nope`"), "{e}");
+    fs::write(&csv, "A_d,lambda,class\n1,2,split\n").unwrap();
+    let e = render(&csv, &spec("class", true), &png).unwrap_err();
+    assert!(e.to_string().contains("--log needs a numeric column"), "{e}");
+    let o = Command::new(env!("CARGO_BIN_EXE_gyroscan"))
+        .current_dir(dir.path())
+        .args(["plot", "m.csv", "--x", "lambda", "--y", "A_d", "--z", "nope"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!dir.path().join("m.nope.png").exists());
+    assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1, "nothing left behind");
+}
+
+/// `scan --png` maps the class over the grid's two axes: below λ_c the ring splits, above it
+/// synchronizes, in the cells the CSV gives.
+#[test]
+fn scan_png_shows_the_boundary_where_the_csv_has_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(
+        d.join("g.toml"),
+        "[axes]\nA_d = [5e-4, 1e-3]\nlambda = [-0.9, -0.885, -0.88, -0.86]\n\
+         [integration]\ntransient_periods = 600\nmeasure_periods = 20\nfloquet = false\n",
+    )
+    .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_gyroscan"))
+        .current_dir(d)
+        .args([
+            "scan",
+            "--grid",
+            "g.toml",
+            "--out",
+            "g.csv",
+            "--png",
+            "--backend",
+            "cpu",
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = fs::read_to_string(d.join("g.csv")).unwrap();
+    let mut rdr = csv::Reader::from_reader(text.as_bytes());
+    let h = rdr.headers().unwrap().clone();
+    let ci = h.iter().position(|c| c == "class").unwrap();
+    let classes: Vec<String> = rdr.records().map(|r| r.unwrap()[ci].to_string()).collect();
+    assert_eq!(classes[0], "split");
+    assert_eq!(classes[3], "synchronized");
+    // Draw it again to learn the layout, and compare with scan's picture.
+    let again = d.join("again.png");
+    let layout = render(&d.join("g.csv"), &spec("class", false), &again).unwrap();
+    for (k, class) in classes.iter().enumerate() {
+        let (iy, ix) = (k / 4, k % 4);
+        let c = layout.legend.iter().find(|(n, _)| n == class).unwrap().1;
+        assert_eq!(pixel(&d.join("g.png"), layout.centers[iy][ix]), [c.0, c.1, c.2], "point {k}");
+    }
+}
