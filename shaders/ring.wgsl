@@ -14,7 +14,8 @@ const N: u32 = {{N}}u;
 // Floats per ring in `params`: c_j (4N), l_j (N), coriolis, the step h, then with noise q_j
 // (N), the OU half-step decay and kick; padding.
 const PARAMS: u32 = {{PARAMS}}u;
-// Floats per ring in `state`: 4N, the divergence flag (0: running), then with noise z_j (N).
+// Floats per ring in `state`: 4N, the divergence flag (0: running, else the period it was
+// found at), then with noise z_j (N).
 const STATE: u32 = {{STATE}}u;
 // Floats per ring and chunk in `sums`, laid out as `Sums`: x, x2, x_sin, x_cos, y_sin, y_cos
 // (N each), then diff2 for every pair j < k, then period_diff.
@@ -140,8 +141,9 @@ fn store_state(r: u32, s: Ring) {
 {{STORE_STATE}}
     var bad = false;
 {{CHECK_STATE}}
+    // The flag records the drive periods integrated by the end of this chunk (at least 1).
     if bad {
-        state[b + 4u * N] = 1.0;
+        state[b + 4u * N] = f32((chunk.step0 + chunk.steps + chunk.steps_per_period - 1u) / chunk.steps_per_period);
     }
 }
 

@@ -149,7 +149,7 @@ mod tests {
     /// the waveforms themselves.
     fn ring(means: &[f64], amps: &[f64], phases: &[f64]) -> Observables {
         let n = means.len();
-        let mut o = diverged(n);
+        let mut o = diverged(n, 7);
         o.status = Status::Ok;
         o.mean_x = means.to_vec();
         o.amp_x = amps.to_vec();
@@ -186,7 +186,7 @@ mod tests {
         let mut torus = sync.clone();
         torus.period_error = 0.3;
         assert_eq!(classify(&torus), Class::Unlocked);
-        assert_eq!(classify(&diverged(3)), Class::Diverged);
+        assert_eq!(classify(&diverged(3, 7)), Class::Diverged);
     }
 
     /// f32-sized differences between gyroscopes do not split a synchronized ring.

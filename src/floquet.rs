@@ -120,6 +120,15 @@ pub fn leading(m: DMatrix<f64>) -> Floquet {
 
 /// The leading multiplier, counting it real when |Im μ| < `real_tol` |μ|.
 pub fn leading_within(m: DMatrix<f64>, real_tol: f64) -> Floquet {
+    // A monodromy that overflowed (f32 on the GPU) grew past 1e38 in one period: report it as
+    // unbounded; nalgebra's eigenvalue iteration never ends on non-finite entries.
+    if !m.iter().all(|v| v.is_finite()) {
+        return Floquet {
+            max_abs: f64::INFINITY,
+            kind: Kind::RealPositive,
+            leading: (f64::INFINITY, 0.0),
+        };
+    }
     let eig = m.complex_eigenvalues();
     let mut best = (0.0, (0.0, 0.0));
     for z in eig.iter() {
@@ -147,6 +156,15 @@ pub fn floquet(phys: &Physical, plan: &Integration, state: &[f64]) -> Floquet {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An overflowed monodromy is unbounded, at once (not an endless eigenvalue iteration).
+    #[test]
+    fn non_finite_monodromy_is_unbounded() {
+        let mut m = DMatrix::<f64>::identity(4, 4);
+        m[(1, 2)] = f64::NAN;
+        let f = leading_within(m, REAL_TOL);
+        assert_eq!(f.max_abs, f64::INFINITY);
+    }
 
     /// Linear uncoupled gyroscopes without rotation: every multiplier of the damped oscillator
     /// has |μ| = exp(−γ T / 2), γ = c / (m w0), T the period in units of 1/w0.

@@ -218,14 +218,14 @@ pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) ->
     let mut step: u64 = 0;
     let mut noise = NoisePath::new(phys.noise(&ring, h64), n);
 
-    for _ in 0..plan.transient_periods {
+    for t in 0..plan.transient_periods {
         for _ in 0..p {
             noise.advance(step);
             rk4.step(&ring, &mut s, h, drive.at_step(step), noise.forcing());
             step += 1;
         }
         if out_of_bounds(&s) {
-            return observables::diverged(n);
+            return observables::diverged(n, t + 1);
         }
     }
 
@@ -254,7 +254,7 @@ pub fn integrate<T: Real>(phys: &Physical, plan: &Integration, state: &[f64]) ->
             step += 1;
         }
         if out_of_bounds(&s) {
-            return observables::diverged(n);
+            return observables::diverged(n, plan.transient_periods + period + 1);
         }
     }
     windows[w].add_period(&s, &period_start);

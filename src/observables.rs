@@ -157,6 +157,9 @@ pub struct Observables {
     pub phase_jitter_uncoupled: Option<f64>,
     /// Statistics over the realizations of the point, when there are several.
     pub ensemble: Option<Box<Ensemble>>,
+    /// For a diverged point: the drive periods integrated when the divergence was found
+    /// (checked after every period on the CPU, after every chunk of periods on the GPU).
+    pub diverged_period: Option<u64>,
     pub status: Status,
 }
 
@@ -377,12 +380,14 @@ pub fn finish(windows: &[Sums], scales: &Scales, final_state: Vec<f64>) -> Obser
         phase_drift_uncoupled: None,
         phase_jitter_uncoupled: None,
         ensemble: None,
+        diverged_period: None,
         status: Status::Ok,
     }
 }
 
-/// Observables of a point whose state diverged: NaN everywhere but the status.
-pub fn diverged(n: usize) -> Observables {
+/// Observables of a point whose state diverged, found so after `period` drive periods: NaN
+/// everywhere but the status and the period.
+pub fn diverged(n: usize, period: u64) -> Observables {
     let nan = vec![f64::NAN; n];
     Observables {
         mean_x: nan.clone(),
@@ -405,6 +410,7 @@ pub fn diverged(n: usize) -> Observables {
         phase_drift_uncoupled: None,
         phase_jitter_uncoupled: None,
         ensemble: None,
+        diverged_period: Some(period),
         status: Status::Diverged,
     }
 }

@@ -134,7 +134,7 @@ mod tests {
     use crate::observables::diverged;
 
     fn obs(amp: f64, phase: f64, mean: f64, sync: f64) -> Observables {
-        let mut o = diverged(2);
+        let mut o = diverged(2, 7);
         o.status = Status::Ok;
         o.amp_x = vec![amp, amp];
         o.amp_y = vec![amp, 0.0];
@@ -160,7 +160,7 @@ mod tests {
         let r = Report::compare(&cpu, &[obs(1.0, 3.1, 0.0, 0.5)], &[7]);
         assert_eq!(r.verdicts, vec![7]);
         assert!(!r.passed());
-        let r = Report::compare(&cpu, &[diverged(2)], &[3]);
+        let r = Report::compare(&cpu, &[diverged(2, 7)], &[3]);
         assert_eq!(r.statuses, vec![3]);
     }
 }

@@ -188,11 +188,12 @@ impl<const N: usize> LaneSums<N> {
 
 /// Lanes whose state left the bound or stopped being finite; such a lane is frozen at zero
 /// (its row reports `diverged`), so that it cannot slow the others with NaN arithmetic.
-fn check<const N: usize>(s: &mut State<N>, diverged: &mut [bool; LANES]) {
+/// `period` is the number of periods integrated so far, recorded for a lane found diverged.
+fn check<const N: usize>(s: &mut State<N>, diverged: &mut [Option<u64>; LANES], period: u64) {
     for l in 0..LANES {
         let bad = s.iter().flatten().any(|v| !v[l].is_finite() || v[l].abs() > DIVERGENCE_BOUND);
-        if !diverged[l] && bad {
-            diverged[l] = true;
+        if diverged[l].is_none() && bad {
+            diverged[l] = Some(period);
             s.iter_mut().flatten().for_each(|v| v[l] = 0.0);
         }
     }
@@ -289,14 +290,14 @@ fn integrate_generic<const N: usize>(
     let period = plan.steps_per_period as u64;
     let drive = DriveTable::<f64>::new(period as usize);
     let lock_in = lock_in_table(plan.steps_per_period);
-    let mut diverged = [false; LANES];
+    let mut diverged = [None; LANES];
     let mut k: u64 = 0;
-    for _ in 0..plan.transient_periods {
+    for t in 0..plan.transient_periods {
         for _ in 0..period {
             rk4_step(&p, &mut s, drive.at_step(k), &half, &sixth);
             k += 1;
         }
-        check(&mut s, &mut diverged);
+        check(&mut s, &mut diverged, t + 1);
     }
     let mut windows: Vec<LaneSums<N>> = (0..plan.windows).map(|_| LaneSums::new()).collect();
     let mut period_start = s;
@@ -316,13 +317,13 @@ fn integrate_generic<const N: usize>(
             rk4_step(&p, &mut s, drive.at_step(k), &half, &sixth);
             k += 1;
         }
-        check(&mut s, &mut diverged);
+        check(&mut s, &mut diverged, plan.transient_periods + m + 1);
     }
     windows[w].add_period(&s, &period_start);
     (0..used)
         .map(|l| {
-            if diverged[l] {
-                observables::diverged(N)
+            if let Some(period) = diverged[l] {
+                observables::diverged(N, period)
             } else {
                 let end = (0..4 * N).map(|i| s[i / N][i % N][l]).collect();
                 let sums: Vec<Sums> = windows.iter().map(|w| w.lane(l)).collect();

@@ -103,7 +103,7 @@ mod tests {
             "[model]\nn = 2\n[axes]\nA_d = [1.0, 2.0]\nOmega_z = [5.0]\nlambda = [0.1, 0.2, 0.3]\n",
         )
         .unwrap();
-        let mut results: Vec<_> = (0..6).map(|_| diverged(2)).collect();
+        let mut results: Vec<_> = (0..6).map(|_| diverged(2, 7)).collect();
         for (i, r) in results.iter_mut().enumerate() {
             r.sync_error = i as f64;
         }
@@ -113,9 +113,9 @@ mod tests {
         assert_eq!(lines.len(), 7);
         assert!(lines[0].starts_with("A_d,Omega_z,lambda,mean_x_1,mean_x_2,amp_x_1"));
         assert!(lines[0]
-            .ends_with("sync_error,sense_amplitude,sense_phase,settle,period_error,floquet_max_abs,floquet_kind,status,class,pattern,phase_drift,phase_jitter"));
+            .ends_with("sync_error,sense_amplitude,sense_phase,settle,period_error,floquet_max_abs,floquet_kind,status,diverged_period,class,pattern,phase_drift,phase_jitter"));
         assert!(lines[6].starts_with("2,5,0.3,NaN"));
-        assert!(lines[6].ends_with(",5,NaN,NaN,NaN,NaN,NaN,,diverged,diverged,,NaN,NaN"));
+        assert!(lines[6].ends_with(",5,NaN,NaN,NaN,NaN,NaN,,diverged,7,diverged,,NaN,NaN"));
 
         let h = HeatmapCsv::new(Path::new("out/x.csv"), &grid, "sync_error").unwrap();
         assert_eq!(h.path, Path::new("out/x.sync_error.csv"));

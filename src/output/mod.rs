@@ -32,6 +32,7 @@ pub fn columns(grid: &Grid) -> Vec<String> {
             "floquet_max_abs",
             "floquet_kind",
             "status",
+            "diverged_period",
             "class",
             "pattern",
             "phase_drift",
@@ -99,6 +100,7 @@ pub fn row(grid: &Grid, i: usize, o: &Observables) -> Vec<String> {
     r.push(cell(o.floquet.map_or(f64::NAN, |f| f.max_abs)));
     r.push(o.floquet.map_or(String::new(), |f| f.kind.name().to_string()));
     r.push(o.status.name().to_string());
+    r.push(o.diverged_period.map_or(String::new(), |p| p.to_string()));
     r.push(classify(o).name().to_string());
     r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });
     r.extend([cell(o.phase_drift), cell(o.phase_jitter)]);

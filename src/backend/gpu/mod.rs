@@ -435,8 +435,9 @@ impl GpuBackend {
         let windows: Vec<usize> = plan.iter().filter_map(|p| p.measure.map(|m| m.1)).collect();
         Ok((0..rings)
             .map(|r| {
-                if state[r * sl + 4 * n] != 0.0 {
-                    return observables::diverged(n);
+                let flag = state[r * sl + 4 * n];
+                if flag != 0.0 {
+                    return observables::diverged(n, flag as u64);
                 }
                 let mut per_window = vec![Sums::new(n); integration.windows as usize];
                 for slot in 0..slots {
