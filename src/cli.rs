@@ -141,6 +141,9 @@ pub struct ScanArgs {
     /// Also draw the map of `class` over the grid's two axes to FILE.png (beside the CSV).
     #[arg(long)]
     pub png: bool,
+    /// Run even a grid estimated at more than a day of work on this device.
+    #[arg(long)]
+    pub force: bool,
     /// Print nothing on stderr but errors (and no progress bar).
     #[arg(long, short)]
     pub quiet: bool,
@@ -403,6 +406,18 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
             ring_sizes(&grid),
             backend.describe_for(&grid)
         );
+    }
+    let (seconds, rate) = crate::scan::estimate(&grid, points, &backend);
+    if seconds > crate::scan::MAX_SECONDS && !args.force {
+        return Err(Error::Usage(format!(
+            "grid {name}: {points} points, {steps:.2e} ring-steps of N <= {}, about {} on {} \
+             (at a rough {rate:.0e} gyroscope-steps/s) and {} MB of memory at most: more than a \
+             day; shrink the grid or pass --force",
+            grid.max_n(),
+            crate::scan::duration(seconds),
+            backend.describe_for(&grid),
+            crate::scan::MEMORY_BOUND_MB,
+        )));
     }
     let chunk = crate::scan::chunk_points(&grid, &backend, args.chunk_points.map(|k| k as usize));
     let bar = progress_bar(points, args.quiet);

@@ -117,6 +117,9 @@ pub fn chunk_points(grid: &Grid, backend: &Backend, forced: Option<usize>) -> us
 
 /// Largest automatic chunk: what bounds a scan's memory, whatever the size of the grid.
 pub const MAX_CHUNK_POINTS: usize = 1 << 16;
+/// The memory a scan stays within at the largest chunk, as README measured it (157 MB peak
+/// for a 10⁶-point N = 3 grid) with room for larger rings.
+pub const MEMORY_BOUND_MB: u64 = 400;
 
 /// Peak resident memory of this process (bytes), where the OS tells it (Linux: VmHWM).
 pub fn peak_rss_bytes() -> Option<u64> {
@@ -124,6 +127,35 @@ pub fn peak_rss_bytes() -> Option<u64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
+}
+
+/// Refuse scans estimated at more than this much work (seconds) unless `--force`.
+pub const MAX_SECONDS: f64 = 86_400.0;
+
+/// A rough estimate of a scan's time on `backend`: (seconds, the rate it assumes, in
+/// gyroscope-steps per second). The rates are the lower ends of what README's "Speed" measured
+/// on the 2-core development machine (CPU f64 lanes: 8e7 per thread; the scalar path of noisy
+/// rings: 4e6 per thread; lavapipe: 1e8 in all) and, for a hardware GPU, an assumed 5e9 (not
+/// measured here).
+pub fn estimate(grid: &Grid, points: usize, backend: &Backend) -> (f64, f64) {
+    let gyro_steps = ring_steps(&grid.integration, points) * grid.max_n() as f64;
+    let rate = match backend {
+        Backend::Cpu { threads } if grid.has_noise() => 4e6 * *threads as f64,
+        Backend::Cpu { threads } => 8e7 * *threads as f64,
+        Backend::Gpu(g) if g.adapter_info().device_type == wgpu::DeviceType::Cpu => 1e8,
+        Backend::Gpu(_) => 5e9,
+    };
+    (gyro_steps / rate, rate)
+}
+
+/// "3.2 h", "5 d".
+pub fn duration(seconds: f64) -> String {
+    match seconds {
+        s if s < 120.0 => format!("{s:.0} s"),
+        s if s < 7200.0 => format!("{:.0} min", s / 60.0),
+        s if s < 172_800.0 => format!("{:.1} h", s / 3600.0),
+        s => format!("{:.0} days", s / 86_400.0),
+    }
 }
 
 /// How a scan went.

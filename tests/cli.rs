@@ -5,11 +5,17 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn gyroscan(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gyroscan")).current_dir(dir).args(args).output().unwrap()
+    let o =
+        Command::new(env!("CARGO_BIN_EXE_gyroscan")).current_dir(dir).args(args).output().unwrap();
+    stderr(&o);
+    o
 }
 
+/// stderr of a run, which must never show a panic, whatever the input.
 fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    let text = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!text.contains("panicked"), "gyroscan panicked: {text}");
+    text
 }
 
 /// 2 × 3 points around the critical coupling, short integration.
@@ -185,7 +191,26 @@ fn bad_grid_files_exit_2_naming_the_key_and_write_nothing() {
         ("[model]\ncoupling = \"sideways\"\n", "`model.coupling`"),
         ("[axes]\nlambda = { from = -1, to = 0 }\n", "`axes.lambda.steps`: is missing"),
         ("[model]\ndamping = -1.0\n", "`model.damping`"),
+        ("[model]\nA_d = nan\n", "`model.A_d`: must be a finite number"),
+        ("[axes]\nlambda = [-0.9, inf]\n", "`axes.lambda[1]`: must be a finite number"),
+        ("[integration]\nmeasure_periods = 0\n", "`integration.measure_periods`"),
+        ("[integration]\ntransient_periods = -5\n", "`integration.transient_periods`"),
+        ("[model]\nmasses = \"heavy\"\n", "`model.masses`: must be an array of numbers"),
+        ("[model]\nn = 100000\n", "`model.n`: must be an integer from 2 to 1024"),
+        ("[integration]\nwindows = 500\n", "`integration.windows`"),
+        ("model = 3\n", "`model`: must be a table"),
+        (
+            "[axes]\nA_d = { from = 1e-4, to = 1e-3, steps = 2, sacle = \"log\" }\n",
+            "`axes.A_d.sacle`: unknown key (did you mean `scale`?)",
+        ),
+        ("[model]\nnoise_D = -1e-14\n", "`model.noise_D`"),
+        ("[model]\ntau_c = 0\n", "`model.tau_c`"),
+        ("[integration]\nrealizations = 0\n", "`integration.realizations`"),
+        ("[axes]\ncoupling = [\"both\"]\n", "`axes.coupling[0]`"),
+        ("[model]\nn = 3\nn = 4\n", "TOML syntax error at line 3"),
+        ("[axes]\nn = [3, 4]\n[initial]\nx = [0, 0, 0]\n", "`initial`"),
     ];
+    assert!(cases.len() >= 25);
     for (text, key) in cases {
         let dir = tempfile::tempdir().unwrap();
         fs::write(dir.path().join("bad.toml"), text).unwrap();
@@ -203,6 +228,8 @@ fn bad_grid_files_exit_2_naming_the_key_and_write_nothing() {
 fn bad_command_lines_exit_2_and_write_nothing() {
     let dir = tempfile::tempdir().unwrap();
     fs::write(dir.path().join("small.toml"), SMALL).unwrap();
+    let huge = "[axes]\nlambda = { from = -1, to = 0, steps = 100000 }\n[integration]\ntransient_periods = 1000000\n";
+    fs::write(dir.path().join("huge.toml"), huge).unwrap();
     let cases: &[(&[&str], &str)] = &[
         (&["scan", "--grid", "small.toml", "--heatmap", "nonsense"], "--heatmap nonsense"),
         (&["scan", "--grid", "small.toml", "--heatmap", "lambda"], "not an observable column"),
@@ -216,6 +243,7 @@ fn bad_command_lines_exit_2_and_write_nothing() {
             "whole grid",
         ),
         (&["merge", "missing.csv", "--out", "m.csv"], "cannot read its manifest"),
+        (&["scan", "--grid", "huge.toml"], "more than a day; shrink the grid or pass --force"),
         (&["scan", "--grid", "small.toml", "--out", "no/such/dir/x.csv"], "cannot write output"),
         (&["scan", "--grid", "missing.toml"], "cannot read grid file missing.toml"),
         (&["scan", "--grid", "small.toml", "--threads", "0"], "--threads"),
@@ -224,7 +252,7 @@ fn bad_command_lines_exit_2_and_write_nothing() {
         let o = gyroscan(dir.path(), args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(msg), "{args:?}: {}", stderr(&o));
-        assert_eq!(files_in(dir.path()), ["small.toml"], "{args:?}");
+        assert_eq!(files_in(dir.path()), ["huge.toml", "small.toml"], "{args:?}");
     }
     assert_eq!(fs::read_to_string(dir.path().join("small.toml")).unwrap(), SMALL);
 }

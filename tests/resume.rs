@@ -11,11 +11,16 @@ fn bin() -> Command {
 }
 
 fn gyroscan(dir: &Path, args: &[&str]) -> Output {
-    bin().current_dir(dir).args(args).output().unwrap()
+    let o = bin().current_dir(dir).args(args).output().unwrap();
+    stderr(&o);
+    o
 }
 
+/// stderr of a run, which must never show a panic, whatever the input.
 fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    let text = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!text.contains("panicked"), "gyroscan panicked: {text}");
+    text
 }
 
 /// 96 rings of 16 gyroscopes: a few seconds of work, one point per chunk when asked.
