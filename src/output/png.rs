@@ -129,6 +129,13 @@ fn edges(v: &[f64]) -> Vec<f64> {
     e
 }
 
+/// Whether plotters can draw the range [a, b]: finite, not astronomically large, and wide
+/// enough, relative to its values, for its tick marks.
+fn drawable(a: f64, b: f64) -> bool {
+    let m = a.abs().max(b.abs());
+    a.is_finite() && b.is_finite() && m < 1e300 && b - a > 1e-300 && b - a > 1e-9 * m
+}
+
 fn unique_sorted(mut v: Vec<f64>) -> Vec<f64> {
     v.sort_by(|a, b| a.total_cmp(b));
     v.dedup();
@@ -147,7 +154,14 @@ fn axis_value(path: &Path, column: &str, cell: &str) -> Result<f64, Error> {
             _ => Err(err(path, format!("`{cell}` in column coupling"))),
         };
     }
-    cell.parse().map_err(|_| err(path, format!("`{cell}` in column {column} is not a number")))
+    let v: f64 = cell
+        .parse()
+        .map_err(|_| err(path, format!("`{cell}` in column {column} is not a number")))?;
+    if !v.is_finite() {
+        return Err(err(path, format!("`{cell}` in column {column} is not a finite axis value")));
+    }
+    // −0 and 0 are one cell.
+    Ok(v + 0.0)
 }
 
 /// Draw `spec` from the long CSV `csv` into `png`.
@@ -207,8 +221,9 @@ pub fn render(csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> 
         if !lo.is_finite() {
             (lo, hi) = (0.0, 1.0);
         }
-        if hi == lo {
-            hi = lo + 1.0;
+        if !drawable(lo, hi) {
+            // One value (or values too close to tell apart): a unit-wide bar around it.
+            (lo, hi) = if lo.abs() < 1e300 { (lo - 0.5, lo + 0.5) } else { (0.0, 1.0) };
         }
     } else {
         if spec.log {
@@ -239,6 +254,12 @@ pub fn render(csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> 
 
     register_font();
     let (ex, ey) = (edges(&xs), edges(&ys));
+    if !ex.iter().chain(&ey).all(|v| v.is_finite())
+        || ex[0] == ex[ex.len() - 1]
+        || ey[0] == ey[ey.len() - 1]
+    {
+        return Err(err(csv, "the axis values span too wide or too narrow a range to draw"));
+    }
     let draw = |e: Box<dyn std::error::Error>| {
         Error::Backend(format!("cannot draw {}: {e}", png.display()))
     };
