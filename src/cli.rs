@@ -433,6 +433,11 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    if !args.quiet {
+        for w in backend.warnings() {
+            eprintln!("gyroscan: warning: {w}");
+        }
+    }
     crate::scan::finish(&out)?;
     if let Some((spec, path)) = &png {
         write_png(&out, spec, path)?;
@@ -460,6 +465,7 @@ fn scan(args: ScanArgs) -> Result<(), Error> {
         "seconds": outcome.seconds,
         "ring_steps_per_second": rate,
         "peak_rss_bytes": crate::scan::peak_rss_bytes(),
+        "warnings": backend.warnings(),
         "csv": out.display().to_string(),
         "csv_sha256": outcome.csv_sha256,
         "outputs": std::iter::once(out.display().to_string())

@@ -379,3 +379,58 @@ fn zero_noise_rows_on_the_gpu_equal_the_deterministic_scan() {
         assert!((ge.mean[k] / ce.mean[k] - 1.0).abs() < AMP_TOL, "{} {}", ge.mean[k], ce.mean[k]);
     }
 }
+
+/// A failing device (a buffer map that fails, injected): a single failure is retried and
+/// changes nothing; a lasting one keeps the finished chunks, retries once, and finishes on the
+/// CPU with the warnings in the manifest.
+#[test]
+fn device_faults_cost_time_not_results() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("g.toml"),
+        "[axes]\nlambda = { from = -0.9, to = -0.86, steps = 6 }\n\
+         [integration]\ntransient_periods = 200\nmeasure_periods = 20\nfloquet = false\n",
+    )
+    .unwrap();
+    let scan = |out: &str, backend: &str, fault: Option<&str>| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_gyroscan"));
+        c.current_dir(d).args(["scan", "--grid", "g.toml", "--out", out, "--backend", backend]);
+        c.args(["--chunk-points", "2"]);
+        if let Some(f) = fault {
+            c.env("GYROSCAN_INJECT_GPU_FAULT", f);
+        }
+        let o = c.output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success() && !err.contains("panicked"), "{err}");
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.join(out).with_extension("json")).unwrap(),
+        )
+        .unwrap();
+        let csv = std::fs::read_to_string(d.join(out)).unwrap();
+        (csv, m["warnings"].as_array().unwrap().clone(), err)
+    };
+    let (gpu_csv, none, _) = scan("gpu.csv", "gpu", None);
+    assert!(none.is_empty());
+    let (cpu_csv, _, _) = scan("cpu.csv", "cpu", None);
+
+    // Read-back 1 (the state of the first chunk) fails once: retried, the same bytes.
+    let (csv, warnings, err) = scan("once.csv", "gpu", Some("once:1"));
+    assert_eq!(csv, gpu_csv);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(err.contains("retrying this chunk on the GPU"), "{err}");
+
+    // From read-back 2 on every map fails: chunk 0 (points 0, 1) stays the GPU's, the rest is
+    // the CPU's.
+    let (csv, warnings, err) = scan("after.csv", "gpu", Some("after:2"));
+    assert!(err.contains("the rest of the scan runs on the CPU"), "{err}");
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    let (rows, g, c): (Vec<&str>, Vec<&str>, Vec<&str>) =
+        (csv.lines().collect(), gpu_csv.lines().collect(), cpu_csv.lines().collect());
+    assert_eq!(rows.len(), 7);
+    assert_eq!(rows[..3], g[..3]);
+    assert_eq!(rows[3..], c[3..]);
+}

@@ -87,6 +87,14 @@ impl Backend {
         }
     }
 
+    /// Device problems of this run (retries, the switch to the CPU), for the manifest.
+    pub fn warnings(&self) -> Vec<String> {
+        match self {
+            Backend::Gpu(g) => g.warnings(),
+            Backend::Cpu { .. } => Vec::new(),
+        }
+    }
+
     pub fn kind(&self) -> &'static str {
         match self {
             Backend::Cpu { .. } => "cpu",
@@ -131,8 +139,14 @@ impl Backend {
             if plan.floquet {
                 let threads = self.threads();
                 match self {
-                    Backend::Gpu(g) => add_floquet_gpu(g, grid, start, &mut chunk, threads)?,
-                    Backend::Cpu { .. } => add_floquet(grid, start, &mut chunk, threads)?,
+                    Backend::Gpu(g) if !g.has_failed() => {
+                        if let Err(e) = add_floquet_gpu(g, grid, start, &mut chunk, threads) {
+                            g.warn(format!("{e}; the Floquet pass of the rest runs on the CPU"));
+                            g.mark_failed();
+                            add_floquet(grid, start, &mut chunk, threads)?;
+                        }
+                    }
+                    _ => add_floquet(grid, start, &mut chunk, threads)?,
                 }
             }
             rows.extend(chunk);
@@ -155,9 +169,27 @@ impl Backend {
         models: &[crate::model::Physical],
         states: &[Vec<f64>],
     ) -> Result<Vec<Observables>, Error> {
+        let cpu = || cpu::CpuBackend.run_rings(plan, models, states, self.threads());
         match self {
             Backend::Cpu { threads } => cpu::CpuBackend.run_rings(plan, models, states, *threads),
-            Backend::Gpu(g) => g.run_rings(plan, models, states),
+            Backend::Gpu(g) if g.has_failed() => cpu(),
+            Backend::Gpu(g) => {
+                // A lost device, an out-of-memory error or a failed map: retry once, then finish
+                // on the CPU; rows already written stay as they are.
+                let first = match g.run_rings(plan, models, states) {
+                    Ok(rows) => return Ok(rows),
+                    Err(e) => e,
+                };
+                g.warn(format!("{first}; retrying this chunk on the GPU"));
+                match g.run_rings(plan, models, states) {
+                    Ok(rows) => Ok(rows),
+                    Err(second) => {
+                        g.warn(format!("{second}; the rest of the scan runs on the CPU (f64)"));
+                        g.mark_failed();
+                        cpu()
+                    }
+                }
+            }
         }
     }
 

@@ -100,6 +100,41 @@ pub struct GpuBackend {
     layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
     pipelines: Mutex<HashMap<ShaderKey, std::sync::Arc<Pipelines>>>,
+    /// Read-backs so far, and the fault `GYROSCAN_INJECT_GPU_FAULT` asks for (tests only).
+    read_backs: std::sync::atomic::AtomicUsize,
+    fault: Option<Fault>,
+    /// Set once the device failed twice: the rest of the run goes to the CPU.
+    failed: std::sync::atomic::AtomicBool,
+    /// What went wrong with the device, for stderr and the manifest.
+    warnings: Mutex<Vec<String>>,
+}
+
+/// An injected device fault: `GYROSCAN_INJECT_GPU_FAULT=once:K` fails read-back number K
+/// (counted from 0), `after:K` every read-back from number K on. For testing the recovery.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Fault {
+    Once(usize),
+    After(usize),
+}
+
+impl Fault {
+    fn from_env() -> Option<Fault> {
+        let v = std::env::var("GYROSCAN_INJECT_GPU_FAULT").ok()?;
+        let (mode, k) = v.split_once(':')?;
+        let k = k.parse().ok()?;
+        match mode {
+            "once" => Some(Fault::Once(k)),
+            "after" => Some(Fault::After(k)),
+            _ => None,
+        }
+    }
+
+    fn fires(self, call: usize) -> bool {
+        match self {
+            Fault::Once(k) => call == k,
+            Fault::After(k) => call >= k,
+        }
+    }
 }
 
 fn rank(t: wgpu::DeviceType) -> u8 {
@@ -217,7 +252,30 @@ impl GpuBackend {
             layout,
             pipeline_layout,
             pipelines: Mutex::new(HashMap::new()),
+            read_backs: std::sync::atomic::AtomicUsize::new(0),
+            fault: Fault::from_env(),
+            failed: std::sync::atomic::AtomicBool::new(false),
+            warnings: Mutex::new(Vec::new()),
         })
+    }
+
+    /// Record a device problem (printed by the caller, kept for the manifest).
+    pub fn warn(&self, message: String) {
+        self.warnings.lock().unwrap().push(message);
+    }
+
+    /// The device problems of this run so far.
+    pub fn warnings(&self) -> Vec<String> {
+        self.warnings.lock().unwrap().clone()
+    }
+
+    /// Whether the device failed for good (the rest goes to the CPU).
+    pub fn has_failed(&self) -> bool {
+        self.failed.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    pub fn mark_failed(&self) {
+        self.failed.store(true, std::sync::atomic::Ordering::Relaxed)
     }
 
     pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
@@ -646,6 +704,13 @@ impl GpuBackend {
     }
 
     fn read_back(&self, buffer: &wgpu::Buffer) -> Result<Vec<f32>, Error> {
+        let call = self.read_backs.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        if self.fault.is_some_and(|f| f.fires(call)) {
+            return Err(Error::Backend(format!(
+                "{}: buffer map failed (fault injected by GYROSCAN_INJECT_GPU_FAULT at read-back {call})",
+                self.info.name
+            )));
+        }
         let slice = buffer.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
