@@ -7,42 +7,20 @@ use gyroscan::grid::Grid;
 use gyroscan::output::png::{render, PlotSpec};
 use proptest::prelude::*;
 
-const KEYS: &[&str] = &[
-    "n",
-    "coupling",
-    "mass",
-    "masses",
-    "mass_spread",
-    "damping",
-    "stiffness",
-    "cubic",
-    "drive_frequency",
-    "A_d",
-    "lambda",
-    "Omega_z",
-    "noise_D",
-    "tau_c",
-    "lamda",
-    "steps_per_period",
-    "transient_periods",
-    "measure_periods",
-    "seed",
-    "perturbation",
-    "floquet",
-    "initial_conditions",
-    "sweep",
-    "windows",
-    "realizations",
-    "compare_uncoupled",
-    "x",
-    "vy",
-    "tolerance",
-    "from",
-    "to",
-    "steps",
-    "scale",
-];
-const SECTIONS: &[&str] = &["model", "axes", "integration", "initial", "boundary", "modle"];
+/// Every key the grid file knows, and two misspelt ones.
+fn keys() -> Vec<&'static str> {
+    use gyroscan::grid::{AXIS_KEYS, INITIAL_KEYS, INTEGRATION_KEYS, MODEL_KEYS};
+    let mut k: Vec<&str> = MODEL_KEYS.iter().chain(&INTEGRATION_KEYS).copied().collect();
+    k.extend(INITIAL_KEYS.iter().chain(&AXIS_KEYS).copied());
+    k.extend(["lamda", "tolerance"]);
+    k
+}
+
+fn sections() -> Vec<&'static str> {
+    let mut s = gyroscan::grid::SECTIONS.to_vec();
+    s.push("modle");
+    s
+}
 
 fn value() -> impl Strategy<Value = String> {
     let scalar = prop_oneof![
@@ -77,8 +55,8 @@ fn value() -> impl Strategy<Value = String> {
 fn grid_text() -> impl Strategy<Value = String> {
     prop::collection::vec(
         (
-            prop::sample::select(SECTIONS),
-            prop::collection::vec((prop::sample::select(KEYS), value()), 0..6),
+            prop::sample::select(sections()),
+            prop::collection::vec((prop::sample::select(keys()), value()), 0..6),
         ),
         0..4,
     )

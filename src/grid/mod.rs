@@ -6,7 +6,9 @@ mod parse;
 mod resolved;
 
 pub use param::Param;
-pub use parse::{MAX_AXIS_STEPS, MAX_N};
+pub use parse::{
+    AXIS_KEYS, INITIAL_KEYS, INTEGRATION_KEYS, MAX_AXIS_STEPS, MAX_N, MODEL_KEYS, SECTIONS,
+};
 
 use crate::error::GridError;
 use crate::integration::{InitialState, Integration};

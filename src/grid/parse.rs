@@ -13,8 +13,10 @@ pub const MAX_N: usize = 1024;
 /// Largest number of values of one axis.
 pub const MAX_AXIS_STEPS: u64 = 1_000_000;
 
-const SECTIONS: [&str; 5] = ["model", "axes", "integration", "initial", "boundary"];
-const MODEL_KEYS: [&str; 14] = [
+/// Keys the grid file accepts (see README, "Grid file").
+pub const SECTIONS: [&str; 5] = ["model", "axes", "integration", "initial", "boundary"];
+/// Keys the grid file accepts (see README, "Grid file").
+pub const MODEL_KEYS: [&str; 14] = [
     "n",
     "coupling",
     "mass",
@@ -30,7 +32,8 @@ const MODEL_KEYS: [&str; 14] = [
     "noise_D",
     "tau_c",
 ];
-const INTEGRATION_KEYS: [&str; 11] = [
+/// Keys the grid file accepts (see README, "Grid file").
+pub const INTEGRATION_KEYS: [&str; 11] = [
     "steps_per_period",
     "transient_periods",
     "measure_periods",
@@ -45,8 +48,10 @@ const INTEGRATION_KEYS: [&str; 11] = [
 ];
 /// Most measurement windows per run.
 pub const MAX_WINDOWS: u64 = 1000;
-const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
-const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
+/// Keys the grid file accepts (see README, "Grid file").
+pub const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
+/// Keys the grid file accepts (see README, "Grid file").
+pub const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
 
 type Result<T> = std::result::Result<T, GridError>;
 
