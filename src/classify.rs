@@ -99,6 +99,15 @@ pub fn wrap(d: f64) -> f64 {
     (d + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI
 }
 
+/// How many of `runs` fall in each class, in the order of [`Class::ALL`].
+pub fn class_counts(runs: &[Observables]) -> Vec<u32> {
+    let mut counts = vec![0; Class::ALL.len()];
+    for o in runs {
+        counts[Class::ALL.iter().position(|&c| c == classify(o)).expect("a class")] += 1;
+    }
+    counts
+}
+
 /// The class of a point (see [`Class`] and README for the rules).
 pub fn classify(o: &Observables) -> Class {
     if o.status == Status::Diverged {

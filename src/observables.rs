@@ -263,12 +263,7 @@ pub fn ensemble(runs: &[Observables]) -> Observables {
     let phases: Vec<f64> = ok.iter().flat_map(|o| o.window_phases.iter().copied()).collect();
     out.phase_drift = phase_spread(&phases);
     out.phase_jitter = pooled_jitter(&ok);
-    out.class_counts = vec![0; crate::classify::Class::ALL.len()];
-    for o in runs {
-        let class = crate::classify::classify(o);
-        out.class_counts[crate::classify::Class::ALL.iter().position(|&c| c == class).unwrap()] +=
-            1;
-    }
+    out.class_counts = crate::classify::class_counts(runs);
     out.ensemble =
         Some(Box::new(Ensemble { mean, std, ok: ok.len() as u32, total: runs.len() as u32 }));
     out

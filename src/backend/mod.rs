@@ -201,29 +201,17 @@ impl Backend {
         grid: &Grid,
         range: std::ops::Range<usize>,
     ) -> Result<Vec<Observables>, Error> {
-        let mut rows = self.run_once(grid, range.clone())?;
-        let starts = grid.integration.initial_conditions;
-        if starts > 1 {
-            use crate::classify::{classify, Class};
-            let count = |rows: &[Observables], counts: &mut [Vec<u32>]| {
-                for (o, c) in rows.iter().zip(counts.iter_mut()) {
-                    let k = Class::ALL.iter().position(|&x| x == classify(o)).unwrap();
-                    c[k] += 1;
-                }
-            };
-            let mut counts = vec![vec![0u32; Class::ALL.len()]; rows.len()];
-            count(&rows, &mut counts);
-            for r in 1..starts {
-                let mut g = grid.clone();
-                g.integration.seed = grid.integration.seed.wrapping_add(r as u64);
-                g.integration.floquet = false;
-                count(&self.run_once(&g, range.clone())?, &mut counts);
-            }
-            for (o, c) in rows.iter_mut().zip(counts) {
-                o.class_counts = c;
+        let plan = &grid.integration;
+        let mut runs: Vec<Vec<Observables>> = vec![Vec::new(); range.len()];
+        for r in 0..plan.initial_conditions.max(1) {
+            let mut g = grid.clone();
+            g.integration.seed = plan.seed.wrapping_add(r as u64);
+            g.integration.floquet = plan.floquet && r == 0;
+            for (p, o) in runs.iter_mut().zip(self.run_once(&g, range.clone())?) {
+                p.push(o);
             }
         }
-        Ok(rows)
+        Ok(runs.iter().map(|r| summarize(plan, r)).collect())
     }
 
     fn run_once(
@@ -278,7 +266,6 @@ pub fn runs_of(grid: &Grid, i: usize) -> Vec<(crate::model::Physical, Vec<f64>)>
 
 /// The row of one point from its runs, in the order of [`runs_of`].
 fn summarize(plan: &crate::integration::Integration, runs: &[Observables]) -> Observables {
-    use crate::classify::{classify, Class};
     let count = (plan.realizations.max(1) * plan.initial_conditions.max(1)) as usize;
     let (main, reference) = runs.split_at(count);
     let mut row = if plan.realizations > 1 {
@@ -286,10 +273,7 @@ fn summarize(plan: &crate::integration::Integration, runs: &[Observables]) -> Ob
     } else {
         let mut row = main[0].clone();
         if plan.initial_conditions > 1 {
-            row.class_counts = vec![0; Class::ALL.len()];
-            for o in main {
-                row.class_counts[Class::ALL.iter().position(|&c| c == classify(o)).unwrap()] += 1;
-            }
+            row.class_counts = crate::classify::class_counts(main);
         }
         row
     };

@@ -235,6 +235,8 @@ mod tests {
         assert!(err("[integration]\nrealizations = 2\ninitial_conditions = 2")
             .contains("`integration.realizations`"));
         assert!(err("[model]\nnoise_D = -1").contains("`model.noise_D`"));
+        assert!(err("[integration]\nsweep = \"up\"\ncompare_uncoupled = true")
+            .contains("`integration.compare_uncoupled`"));
         assert!(err("[model]\ntau_c = 0").contains("`model.tau_c`"));
         assert!(err("[model]\nA_d = nan").contains("finite"));
         assert!(err("[model\n").starts_with("TOML syntax error at line 1"));

@@ -515,6 +515,12 @@ fn parse_integration(t: &Table) -> Result<Integration> {
             "already gives every realization its own seeded start (seed + r); remove `initial_conditions`",
         ));
     }
+    if plan.compare_uncoupled && plan.sweep != crate::sweep::Sweep::None {
+        return Err(GridError::key(
+            "integration.compare_uncoupled",
+            "cannot be combined with `sweep` (a sweep is one continuation): remove one of them",
+        ));
+    }
     if plan.realizations > 1 && plan.sweep != crate::sweep::Sweep::None {
         return Err(GridError::key(
             "integration.realizations",
