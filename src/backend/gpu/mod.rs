@@ -107,6 +107,9 @@ pub struct GpuBackend {
     failed: std::sync::atomic::AtomicBool,
     /// What went wrong with the device, for stderr and the manifest.
     warnings: Mutex<Vec<String>>,
+    /// A device error no error scope caught (out of memory, a lost device): wgpu's default is
+    /// to panic; gyroscan records it and fails the chunk at its next read-back instead.
+    uncaptured: std::sync::Arc<Mutex<Option<String>>>,
 }
 
 /// An injected device fault: `GYROSCAN_INJECT_GPU_FAULT=once:K` fails read-back number K
@@ -244,7 +247,13 @@ impl GpuBackend {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
+        let uncaptured = std::sync::Arc::new(Mutex::new(None));
+        let slot = uncaptured.clone();
+        device.on_uncaptured_error(std::sync::Arc::new(move |e: wgpu::Error| {
+            slot.lock().unwrap().get_or_insert_with(|| e.to_string());
+        }));
         Ok(GpuBackend {
+            uncaptured,
             device,
             queue,
             info,
@@ -704,6 +713,9 @@ impl GpuBackend {
     }
 
     fn read_back(&self, buffer: &wgpu::Buffer) -> Result<Vec<f32>, Error> {
+        if let Some(e) = self.uncaptured.lock().unwrap().take() {
+            return Err(Error::Backend(format!("{}: device error: {e}", self.info.name)));
+        }
         let call = self.read_backs.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         if self.fault.is_some_and(|f| f.fires(call)) {
             return Err(Error::Backend(format!(
