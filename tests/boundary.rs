@@ -86,6 +86,10 @@ fn boundary_command_writes_the_locus_and_refuses_a_grid_without_lambda() {
             .current_dir(dir.path())
             .args(args)
             .output()
+            .map(|o| {
+                assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
+                o
+            })
             .unwrap()
     };
     let o = run(&["boundary", "--grid", "f.toml", "--along", "lambda"]);

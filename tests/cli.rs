@@ -142,6 +142,10 @@ fn without_an_adapter_auto_falls_back_to_the_cpu_and_gpu_fails() {
             .env("VK_ICD_FILENAMES", "/nonexistent.json")
             .env("VK_DRIVER_FILES", "/nonexistent.json")
             .output()
+            .map(|o| {
+                assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
+                o
+            })
             .unwrap()
     };
     let o = no_gpu(&["scan", "--grid", "small.toml", "--backend", "gpu", "--out", "g.csv"]);

@@ -186,6 +186,10 @@ fn scan_records_the_adapter_and_auto_skips_software_adapters() {
             .current_dir(dir.path())
             .args(args)
             .output()
+            .map(|o| {
+                assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
+                o
+            })
             .unwrap()
     };
     let o = run(&["scan", "--grid", "g.toml", "--backend", "gpu", "--out", "gpu.csv"]);

@@ -76,6 +76,7 @@ fn bad_plots_are_input_errors() {
         .args(["plot", "m.csv", "--x", "lambda", "--y", "A_d", "--z", "nope"])
         .output()
         .unwrap();
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
     assert_eq!(o.status.code(), Some(2));
     assert!(!dir.path().join("m.nope.png").exists());
     assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1, "nothing left behind");
@@ -108,7 +109,8 @@ fn scan_png_shows_the_boundary_where_the_csv_has_it() {
         ])
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && !err.contains("panicked"), "{err}");
     let text = fs::read_to_string(d.join("g.csv")).unwrap();
     let mut rdr = csv::Reader::from_reader(text.as_bytes());
     let h = rdr.headers().unwrap().clone();
