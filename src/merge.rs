@@ -114,11 +114,7 @@ pub fn merge(shards: &[PathBuf], out: &Path, quiet: bool) -> Result<(), Error> {
         )));
     }
 
-    let tmp = out.with_file_name(format!(
-        ".{}.merge{}",
-        out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-        std::process::id()
-    ));
+    let tmp = crate::output::temp_path(out);
     let io =
         |path: &Path, e| Error::Io { what: "cannot write", path: path.to_path_buf(), source: e };
     let result = (|| -> Result<(), Error> {
@@ -177,7 +173,7 @@ pub fn merge(shards: &[PathBuf], out: &Path, quiet: bool) -> Result<(), Error> {
             serde_json::json!(parts.iter().map(|p| p.manifest[key].clone()).collect::<Vec<_>>());
     }
     let mpath = Manifest::path_for(out);
-    let mtmp = mpath.with_file_name(format!(".merge-manifest{}", std::process::id()));
+    let mtmp = crate::output::temp_path(&mpath);
     std::fs::write(&mtmp, serde_json::to_string_pretty(&manifest).unwrap() + "\n")
         .map_err(|e| io(&mtmp, e))?;
     std::fs::rename(&tmp, out).map_err(|e| io(out, e))?;

@@ -117,7 +117,7 @@ impl Backend {
         range: std::ops::Range<usize>,
     ) -> Result<Vec<Observables>, Error> {
         if grid.integration.sweep != crate::sweep::Sweep::None {
-            return self.run_starts(grid, range);
+            return self.run_sweep(grid, range);
         }
         let plan = &grid.integration;
         let runs = crate::integration::runs_per_point(plan) as usize;
@@ -196,7 +196,7 @@ impl Backend {
     /// [`Backend::run`] of a sweep (one realization, on the CPU reference): with
     /// `initial_conditions = K > 1` the grid runs K times, start r with seed + r; the rows are
     /// those of start 0 with the class counts of all K.
-    fn run_starts(
+    fn run_sweep(
         &self,
         grid: &Grid,
         range: std::ops::Range<usize>,
@@ -287,6 +287,19 @@ fn summarize(plan: &crate::integration::Integration, runs: &[Observables]) -> Ob
     row
 }
 
+/// The indices of `keys` grouped by equal key, groups in order of first appearance, indices in
+/// order within a group: how the backends split rings by shader or lane kernel.
+pub fn groups<K: PartialEq>(keys: impl Iterator<Item = K>) -> Vec<(K, Vec<usize>)> {
+    let mut out: Vec<(K, Vec<usize>)> = Vec::new();
+    for (i, key) in keys.enumerate() {
+        match out.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, v)) => v.push(i),
+            None => out.push((key, vec![i])),
+        }
+    }
+    out
+}
+
 /// Realization `r` of a grid: seed + r for its initial perturbation, its mass draws and its
 /// noise; the Floquet multipliers only for realization 0.
 pub fn realization(grid: &Grid, r: u32) -> Grid {
@@ -331,12 +344,7 @@ pub fn gpu_multipliers(
 ) -> Result<Vec<crate::floquet::Floquet>, Error> {
     use rayon::prelude::*;
     let mut out = vec![None; models.len()];
-    let mut todo: Vec<usize> = (0..models.len()).collect();
-    while let Some(&first) = todo.first() {
-        let key = (models[first].n, models[first].coupling);
-        let (group, rest): (Vec<usize>, Vec<usize>) =
-            todo.iter().partition(|&&i| (models[i].n, models[i].coupling) == key);
-        todo = rest;
+    for (key, group) in groups(models.iter().map(|m| (m.n, m.coupling))) {
         let ms: Vec<_> = group.iter().map(|&i| models[i].clone()).collect();
         let ss: Vec<&[f64]> = group.iter().map(|&i| states[i]).collect();
         let dim = 4 * key.0;

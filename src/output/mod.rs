@@ -137,7 +137,7 @@ pub trait Output {
 }
 
 /// A temporary file next to `path`, renamed onto it by [`write_all`].
-fn temp_path(path: &Path) -> PathBuf {
+pub fn temp_path(path: &Path) -> PathBuf {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
 }

@@ -368,14 +368,9 @@ impl GpuBackend {
         models: &[Physical],
         states: &[Vec<f64>],
     ) -> Result<Vec<Observables>, Error> {
-        let mut groups: Vec<(ShaderKey, Vec<usize>)> = Vec::new();
-        for (i, m) in models.iter().enumerate() {
-            let key = (m.n, m.coupling, m.noise_d > 0.0);
-            match groups.iter_mut().find(|(k, _)| *k == key) {
-                Some((_, v)) => v.push(i),
-                None => groups.push((key, vec![i])),
-            }
-        }
+        let groups = super::groups(
+            models.iter().map(|m| -> ShaderKey { (m.n, m.coupling, m.noise_d > 0.0) }),
+        );
         let plan = pieces(integration);
         let slots = plan.iter().filter(|p| p.measure.is_some()).count();
         let mut out: Vec<Option<Observables>> = vec![None; models.len()];
