@@ -1,7 +1,8 @@
 //! `gyroscan boundary`: the Floquet locus of the pitchfork against simulation and the scan.
 
+mod common;
+
 use std::fs;
-use std::process::Command;
 
 use gyroscan::backend::cpu::CpuBackend;
 use gyroscan::boundary::{locate, locus};
@@ -81,17 +82,7 @@ fn boundary_command_writes_the_locus_and_refuses_a_grid_without_lambda() {
     )
     .unwrap();
     fs::write(dir.path().join("bad.toml"), "[axes]\nOmega_z = [0.0, 600.0]\n").unwrap();
-    let run = |args: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_gyroscan"))
-            .current_dir(dir.path())
-            .args(args)
-            .output()
-            .map(|o| {
-                assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
-                o
-            })
-            .unwrap()
-    };
+    let run = |args: &[&str]| common::gyroscan(dir.path(), args);
     let o = run(&["boundary", "--grid", "f.toml", "--along", "lambda"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = fs::read_to_string(dir.path().join("f.boundary.csv")).unwrap();

@@ -1,22 +1,11 @@
 //! The real `gyroscan` binary on small grids: outputs, determinism, and bad input.
 
+mod common;
+
 use std::fs;
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn gyroscan(dir: &Path, args: &[&str]) -> Output {
-    let o =
-        Command::new(env!("CARGO_BIN_EXE_gyroscan")).current_dir(dir).args(args).output().unwrap();
-    stderr(&o);
-    o
-}
-
-/// stderr of a run, which must never show a panic, whatever the input.
-fn stderr(o: &Output) -> String {
-    let text = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!text.contains("panicked"), "gyroscan panicked: {text}");
-    text
-}
+use common::{bin, gyroscan, run, stderr};
 
 /// 2 × 3 points around the critical coupling, short integration.
 const SMALL: &str = r#"
@@ -135,18 +124,12 @@ fn without_an_adapter_auto_falls_back_to_the_cpu_and_gpu_fails() {
     let dir = tempfile::tempdir().unwrap();
     fs::write(dir.path().join("small.toml"), SMALL).unwrap();
     let no_gpu = |args: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_gyroscan"))
+        run(bin()
             .current_dir(dir.path())
             .args(args)
             .env("WGPU_BACKEND", "vulkan")
             .env("VK_ICD_FILENAMES", "/nonexistent.json")
-            .env("VK_DRIVER_FILES", "/nonexistent.json")
-            .output()
-            .map(|o| {
-                assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
-                o
-            })
-            .unwrap()
+            .env("VK_DRIVER_FILES", "/nonexistent.json"))
     };
     let o = no_gpu(&["scan", "--grid", "small.toml", "--backend", "gpu", "--out", "g.csv"]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));

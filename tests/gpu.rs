@@ -2,6 +2,8 @@
 //! reference. Without an adapter these tests print why and pass, unless GYROSCAN_REQUIRE_GPU=1
 //! (set by .ci/run after installing lavapipe), where a missing adapter fails them.
 
+mod common;
+
 use gyroscan::backend::cpu::run_point;
 use gyroscan::backend::gpu::GpuBackend;
 use gyroscan::classify::{classify, pattern};
@@ -181,17 +183,7 @@ fn scan_records_the_adapter_and_auto_skips_software_adapters() {
         "[axes]\nlambda = [-0.9, -0.86]\n[integration]\ntransient_periods = 300\nmeasure_periods = 10\n",
     )
     .unwrap();
-    let run = |args: &[&str]| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_gyroscan"))
-            .current_dir(dir.path())
-            .args(args)
-            .output()
-            .map(|o| {
-                assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
-                o
-            })
-            .unwrap()
-    };
+    let run = |args: &[&str]| common::gyroscan(dir.path(), args);
     let o = run(&["scan", "--grid", "g.toml", "--backend", "gpu", "--out", "gpu.csv"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
@@ -401,15 +393,15 @@ fn device_faults_cost_time_not_results() {
     )
     .unwrap();
     let scan = |out: &str, backend: &str, fault: Option<&str>| {
-        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_gyroscan"));
+        let mut c = common::bin();
         c.current_dir(d).args(["scan", "--grid", "g.toml", "--out", out, "--backend", backend]);
         c.args(["--chunk-points", "2"]);
         if let Some(f) = fault {
             c.env("GYROSCAN_INJECT_GPU_FAULT", f);
         }
-        let o = c.output().unwrap();
-        let err = String::from_utf8_lossy(&o.stderr).into_owned();
-        assert!(o.status.success() && !err.contains("panicked"), "{err}");
+        let o = common::run(&mut c);
+        let err = common::stderr(&o);
+        assert!(o.status.success(), "{err}");
         let m: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(d.join(out).with_extension("json")).unwrap(),
         )

@@ -1,10 +1,12 @@
 //! `gyroscan plot` and `scan --png`: the picture shows every cell where the CSV puts it, in the
 //! colour of its value.
 
+mod common;
+
 use std::fs;
 use std::path::Path;
-use std::process::Command;
 
+use common::{gyroscan, stderr};
 use gyroscan::output::png::{category_color, render, viridis, PlotSpec, MISSING};
 
 fn pixel(png: &Path, (x, y): (i32, i32)) -> [u8; 3] {
@@ -71,12 +73,7 @@ fn bad_plots_are_input_errors() {
     fs::write(&csv, "A_d,lambda,class\n1,2,split\n").unwrap();
     let e = render(&csv, &spec("class", true), &png).unwrap_err();
     assert!(e.to_string().contains("--log needs a numeric column"), "{e}");
-    let o = Command::new(env!("CARGO_BIN_EXE_gyroscan"))
-        .current_dir(dir.path())
-        .args(["plot", "m.csv", "--x", "lambda", "--y", "A_d", "--z", "nope"])
-        .output()
-        .unwrap();
-    assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
+    let o = gyroscan(dir.path(), &["plot", "m.csv", "--x", "lambda", "--y", "A_d", "--z", "nope"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(!dir.path().join("m.nope.png").exists());
     assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1, "nothing left behind");
@@ -94,23 +91,11 @@ fn scan_png_shows_the_boundary_where_the_csv_has_it() {
          [integration]\ntransient_periods = 600\nmeasure_periods = 20\nfloquet = false\n",
     )
     .unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_gyroscan"))
-        .current_dir(d)
-        .args([
-            "scan",
-            "--grid",
-            "g.toml",
-            "--out",
-            "g.csv",
-            "--png",
-            "--backend",
-            "cpu",
-            "--quiet",
-        ])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success() && !err.contains("panicked"), "{err}");
+    let o = gyroscan(
+        d,
+        &["scan", "--grid", "g.toml", "--out", "g.csv", "--png", "--backend", "cpu", "--quiet"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
     let text = fs::read_to_string(d.join("g.csv")).unwrap();
     let mut rdr = csv::Reader::from_reader(text.as_bytes());
     let h = rdr.headers().unwrap().clone();

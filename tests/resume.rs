@@ -1,27 +1,13 @@
 //! Long scans that survive: chunked writing, `--resume` after `kill -9`, shards and `merge`,
 //! and `--manifest` reruns, all byte for byte against one uninterrupted scan.
 
+mod common;
+
 use std::fs;
-use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_gyroscan"))
-}
-
-fn gyroscan(dir: &Path, args: &[&str]) -> Output {
-    let o = bin().current_dir(dir).args(args).output().unwrap();
-    stderr(&o);
-    o
-}
-
-/// stderr of a run, which must never show a panic, whatever the input.
-fn stderr(o: &Output) -> String {
-    let text = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!text.contains("panicked"), "gyroscan panicked: {text}");
-    text
-}
+use common::{bin, gyroscan, stderr};
 
 /// 96 rings of 16 gyroscopes: a few seconds of work, one point per chunk when asked.
 const SLOW: &str = "[model]\nn = 16\n[axes]\nlambda = { from = -0.9, to = -0.3, steps = 96 }\n\

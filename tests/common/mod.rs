@@ -1,0 +1,28 @@
+//! What the integration tests that run the `gyroscan` binary share.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// The binary, to be given arguments (and environment) by the caller.
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gyroscan"))
+}
+
+/// stderr of a run, which must never show a panic, whatever the input.
+pub fn stderr(o: &Output) -> String {
+    let text = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!text.contains("panicked"), "gyroscan panicked: {text}");
+    text
+}
+
+/// Run `cmd` to the end; its stderr is checked for a panic.
+pub fn run(cmd: &mut Command) -> Output {
+    let o = cmd.output().unwrap();
+    stderr(&o);
+    o
+}
+
+/// `gyroscan ARGS` in `dir`.
+pub fn gyroscan(dir: &Path, args: &[&str]) -> Output {
+    run(bin().current_dir(dir).args(args))
+}
