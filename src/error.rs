@@ -7,13 +7,19 @@ use std::path::PathBuf;
 pub enum GridError {
     #[error("TOML syntax error at line {line}, column {column}: {message}")]
     Syntax { line: usize, column: usize, message: String },
-    #[error("`{key}`: {message}")]
-    Key { key: String, message: String },
+    /// `line` is the file line that sets the key, where the file has it
+    /// (a missing key has none).
+    #[error("`{key}`{}: {message}", at_line(*line))]
+    Key { key: String, line: Option<usize>, message: String },
+}
+
+fn at_line(line: Option<usize>) -> String {
+    line.map(|l| format!(" (line {l})")).unwrap_or_default()
 }
 
 impl GridError {
     pub fn key(key: impl Into<String>, message: impl Into<String>) -> Self {
-        GridError::Key { key: key.into(), message: message.into() }
+        GridError::Key { key: key.into(), line: None, message: message.into() }
     }
 }
 

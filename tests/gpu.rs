@@ -378,7 +378,8 @@ fn zero_noise_rows_on_the_gpu_equal_the_deterministic_scan() {
 
 /// A failing device (a buffer map that fails, injected): a single failure is retried and
 /// changes nothing; a lasting one keeps the finished chunks, retries once, and finishes on the
-/// CPU with the warnings in the manifest.
+/// CPU with the warnings in the manifest. An out-of-memory-like error and a lost device (the
+/// adapter is opened again) cost a retry, not results.
 #[test]
 fn device_faults_cost_time_not_results() {
     if gpu().is_none() {
@@ -429,4 +430,22 @@ fn device_faults_cost_time_not_results() {
     assert_eq!(rows.len(), 7);
     assert_eq!(rows[..3], g[..3]);
     assert_eq!(rows[3..], c[3..]);
+
+    // Before read-back 2 (the sums of the second chunk) the device is asked for a buffer it
+    // cannot hold: the error takes the uncaptured path of an out-of-memory error; retried, the
+    // same bytes.
+    let (csv, warnings, err) = scan("oom.csv", "gpu", Some("oom:2"));
+    assert_eq!(csv, gpu_csv);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].as_str().unwrap().contains("device error"), "{warnings:?}");
+    assert!(err.contains("retrying this chunk on the GPU"), "{err}");
+
+    // The device is destroyed before read-back 2: the adapter is opened again and the chunk
+    // retried on the new device, the same bytes.
+    let (csv, warnings, err) = scan("lost.csv", "gpu", Some("lost:2"));
+    assert_eq!(csv, gpu_csv);
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    assert!(warnings[0].as_str().unwrap().contains("device lost"), "{warnings:?}");
+    assert!(warnings[1].as_str().unwrap().contains("opened"), "{warnings:?}");
+    assert!(!err.contains("the rest of the scan runs on the CPU"), "{err}");
 }

@@ -181,7 +181,13 @@ impl Backend {
                     Err(e) => e,
                 };
                 g.warn(format!("{first}; retrying this chunk on the GPU"));
-                match g.run_rings(plan, models, states) {
+                let retry = g.recover().and_then(|reopened| {
+                    if let Some(r) = reopened {
+                        g.warn(r);
+                    }
+                    g.run_rings(plan, models, states)
+                });
+                match retry {
                     Ok(rows) => Ok(rows),
                     Err(second) => {
                         g.warn(format!("{second}; the rest of the scan runs on the CPU (f64)"));

@@ -215,7 +215,8 @@ mod tests {
         );
         assert!(err("[model]\nlamda = 1").contains("did you mean `lambda`?"));
         assert!(err("[model]\nomega_z = 1").contains("did you mean `Omega_z`?"));
-        assert!(err("[model]\nmass = -1e-9").contains("`model.mass`: must be a finite number > 0"));
+        assert!(err("[model]\nmass = -1e-9")
+            .contains("`model.mass` (line 2): must be a finite number > 0"));
         assert!(err("[model]\nn = 3\nmasses = [1e-9, 1e-9]").contains("`model.masses`"));
         assert!(err("[axes]\nA_d = { from = 0, to = 1, steps = 2, scale = \"log\" }")
             .contains("`axes.A_d.from`"));
@@ -226,9 +227,10 @@ mod tests {
             err("[integration]\nsteps_per_period = 2.5").contains("`integration.steps_per_period`")
         );
         assert!(err("[axes]\nmasses = [2, 3]").contains("cannot be swept"));
-        assert!(err("[axes]\nn = [2, 3.5]").contains("`axes.n[1]`: must be an integer from 2 to"));
+        assert!(err("[axes]\nn = [2, 3.5]")
+            .contains("`axes.n[1]` (line 2): must be an integer from 2 to"));
         assert!(err("[axes]\nn = { from = 2, to = 5, steps = 3 }")
-            .contains("`axes.n`: every ring size must be an integer"));
+            .contains("`axes.n` (line 2): every ring size must be an integer"));
         assert!(err("[axes]\ncoupling = [\"both\"]").contains("`axes.coupling[0]`"));
         assert!(err("[axes]\nn = [3, 4]\n[initial]\nx = [0, 0, 0]").contains("`initial`"));
         assert!(err("[integration]\nwindows = 300").contains("`integration.windows`"));
@@ -243,7 +245,7 @@ mod tests {
         assert!(err("[integration]\ninitial_conditions = 4\n[initial]\nx = [0, 0, 0]")
             .contains("`integration.initial_conditions`"));
         assert!(err("[integration]\nfloquet = 1")
-            .contains("`integration.floquet`: must be true or false"));
+            .contains("`integration.floquet` (line 2): must be true or false"));
         assert!(err("[boundary]\ntolerance = 0").contains("`boundary.tolerance`"));
         assert!(err("[integration]\nsweep = \"sideways\"").contains("`integration.sweep`"));
         assert!(err("[boundary]\ntolerence = 1e-6").contains("did you mean `tolerance`?"));

@@ -55,8 +55,18 @@ pub const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
 
 type Result<T> = std::result::Result<T, GridError>;
 
-/// Parse and validate a grid file.
+/// Parse and validate a grid file. A key error carries the line that sets the key.
 pub fn parse(text: &str) -> Result<Grid> {
+    parse_table(text).map_err(|e| match e {
+        GridError::Key { key, line: None, message } => {
+            let line = key_offset(text, &key).map(|o| line_of(text, o));
+            GridError::Key { key, line, message }
+        }
+        e => e,
+    })
+}
+
+fn parse_table(text: &str) -> Result<Grid> {
     let root: Table = text.parse().map_err(|e: toml::de::Error| syntax_error(text, &e))?;
     for key in root.keys() {
         if !SECTIONS.contains(&key.as_str()) {
@@ -134,9 +144,43 @@ pub fn parse(text: &str) -> Result<Grid> {
 fn syntax_error(text: &str, e: &toml::de::Error) -> GridError {
     let offset = e.span().map(|s| s.start).unwrap_or(0).min(text.len());
     let before = &text[..offset];
-    let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    GridError::Syntax { line, column, message: e.message().trim().replace('\n', " ") }
+    GridError::Syntax {
+        line: line_of(text, offset),
+        column,
+        message: e.message().trim().replace('\n', " "),
+    }
+}
+
+/// 1-based line of a byte offset.
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+/// Byte offset where the file sets the key `a.b[i].c`: the item of an array,
+/// else the key itself; `None` where the file does not have it.
+fn key_offset(text: &str, key: &str) -> Option<usize> {
+    use toml::de::{DeTable, DeValue};
+    let root = DeTable::parse(text).ok()?;
+    let mut value: &DeValue = &DeValue::Table(root.into_inner());
+    let mut offset = None;
+    for part in key.split('.') {
+        let (name, indices) = match part.find('[') {
+            Some(i) => (&part[..i], &part[i..]),
+            None => (part, ""),
+        };
+        let DeValue::Table(table) = value else { return None };
+        let (k, v) = table.get_key_value(name)?;
+        offset = Some(k.span().start);
+        value = v.get_ref();
+        for index in indices.split(['[', ']']).filter(|s| !s.is_empty()) {
+            let DeValue::Array(items) = value else { return None };
+            let item = items.get(index.parse::<usize>().ok()?)?;
+            offset = Some(item.span().start);
+            value = item.get_ref();
+        }
+    }
+    offset
 }
 
 fn type_name(v: &Value) -> &'static str {

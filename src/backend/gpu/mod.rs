@@ -9,7 +9,8 @@
 pub mod wgsl;
 
 use std::collections::HashMap;
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, RwLock};
 
 use crate::error::Error;
 use crate::grid::Grid;
@@ -93,31 +94,52 @@ type ShaderKey = (usize, Coupling, bool);
 
 /// A wgpu device ready to integrate rings.
 pub struct GpuBackend {
+    /// The `--adapter` choice, to open the same adapter again after a lost device.
+    adapter: Option<String>,
+    info: wgpu::AdapterInfo,
+    /// The open device; replaced by [`GpuBackend::recover`] when the device was lost.
+    context: RwLock<Arc<Context>>,
+    /// Read-backs so far (over every device opened), and the fault
+    /// `GYROSCAN_INJECT_GPU_FAULT` asks for (tests only).
+    read_backs: Arc<AtomicUsize>,
+    fault: Option<Fault>,
+    /// Set once the device failed twice: the rest of the run goes to the CPU.
+    failed: AtomicBool,
+    /// What went wrong with the device, for stderr and the manifest.
+    warnings: Mutex<Vec<String>>,
+}
+
+/// One opened device with its layouts and compiled pipelines.
+struct Context {
     device: wgpu::Device,
     queue: wgpu::Queue,
     info: wgpu::AdapterInfo,
     limits: wgpu::Limits,
     layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
-    pipelines: Mutex<HashMap<ShaderKey, std::sync::Arc<Pipelines>>>,
-    /// Read-backs so far, and the fault `GYROSCAN_INJECT_GPU_FAULT` asks for (tests only).
-    read_backs: std::sync::atomic::AtomicUsize,
+    pipelines: Mutex<HashMap<ShaderKey, Arc<Pipelines>>>,
+    read_backs: Arc<AtomicUsize>,
     fault: Option<Fault>,
-    /// Set once the device failed twice: the rest of the run goes to the CPU.
-    failed: std::sync::atomic::AtomicBool,
-    /// What went wrong with the device, for stderr and the manifest.
-    warnings: Mutex<Vec<String>>,
-    /// A device error no error scope caught (out of memory, a lost device): wgpu's default is
-    /// to panic; gyroscan records it and fails the chunk at its next read-back instead.
-    uncaptured: std::sync::Arc<Mutex<Option<String>>>,
+    /// A device error no error scope caught (out of memory, a validation error of a buffer):
+    /// wgpu's default is to panic; gyroscan records it and fails the chunk at its next
+    /// read-back instead.
+    uncaptured: Arc<Mutex<Option<String>>>,
+    /// Why the device was lost, once it was.
+    lost: Arc<Mutex<Option<String>>>,
 }
 
-/// An injected device fault: `GYROSCAN_INJECT_GPU_FAULT=once:K` fails read-back number K
-/// (counted from 0), `after:K` every read-back from number K on. For testing the recovery.
+/// An injected device fault, for testing the recovery (`GYROSCAN_INJECT_GPU_FAULT`; read-backs
+/// are counted from 0 over the whole run):
+/// - `once:K`: read-back number K fails to map; `after:K`: every one from K on;
+/// - `oom:K`: just before read-back K the device is asked for a buffer larger than it can
+///   hold, an error that takes the uncaptured-error path of a real out-of-memory error;
+/// - `lost:K`: the device is destroyed just before read-back K (a lost device).
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Fault {
     Once(usize),
     After(usize),
+    OutOfMemory(usize),
+    Lost(usize),
 }
 
 impl Fault {
@@ -128,14 +150,9 @@ impl Fault {
         match mode {
             "once" => Some(Fault::Once(k)),
             "after" => Some(Fault::After(k)),
+            "oom" => Some(Fault::OutOfMemory(k)),
+            "lost" => Some(Fault::Lost(k)),
             _ => None,
-        }
-    }
-
-    fn fires(self, call: usize) -> bool {
-        match self {
-            Fault::Once(k) => call == k,
-            Fault::After(k) => call >= k,
         }
     }
 }
@@ -159,6 +176,117 @@ impl GpuBackend {
     /// The best adapter that can run compute shaders (discrete GPU first, software last), or the
     /// first whose name contains `adapter` (case-insensitive). `WGPU_BACKEND` limits the APIs.
     pub fn new(adapter: Option<&str>) -> Result<GpuBackend, Error> {
+        let read_backs = Arc::new(AtomicUsize::new(0));
+        let fault = Fault::from_env();
+        let context = Context::open(adapter, read_backs.clone(), fault)?;
+        Ok(GpuBackend {
+            adapter: adapter.map(String::from),
+            info: context.info.clone(),
+            context: RwLock::new(Arc::new(context)),
+            read_backs,
+            fault,
+            failed: AtomicBool::new(false),
+            warnings: Mutex::new(Vec::new()),
+        })
+    }
+
+    fn context(&self) -> Arc<Context> {
+        self.context.read().unwrap().clone()
+    }
+
+    /// After a failure: if the device was lost, open the adapter again (the compiled pipelines
+    /// go with the old device). Says what it did, for the warnings.
+    pub fn recover(&self) -> Result<Option<String>, Error> {
+        let Some(why) = self.context().lost.lock().unwrap().clone() else { return Ok(None) };
+        let fresh = Context::open(self.adapter.as_deref(), self.read_backs.clone(), self.fault)?;
+        *self.context.write().unwrap() = Arc::new(fresh);
+        Ok(Some(format!("the device was lost ({why}); opened {} again", self.info.name)))
+    }
+
+    /// Record a device problem (printed by the caller, kept for the manifest).
+    pub fn warn(&self, message: String) {
+        self.warnings.lock().unwrap().push(message);
+    }
+
+    /// The device problems of this run so far.
+    pub fn warnings(&self) -> Vec<String> {
+        self.warnings.lock().unwrap().clone()
+    }
+
+    /// Whether the device failed for good (the rest goes to the CPU).
+    pub fn has_failed(&self) -> bool {
+        self.failed.load(Ordering::Relaxed)
+    }
+
+    pub fn mark_failed(&self) {
+        self.failed.store(true, Ordering::Relaxed)
+    }
+
+    pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
+        &self.info
+    }
+
+    pub fn describe(&self) -> String {
+        format!("gpu {} (f32)", describe_adapter(&self.info))
+    }
+
+    /// Observables of points `range` of `grid` (one run each, from the grid's start), in grid
+    /// order.
+    pub fn run(
+        &self,
+        grid: &Grid,
+        range: std::ops::Range<usize>,
+    ) -> Result<Vec<Observables>, Error> {
+        let models: Vec<Physical> = range.map(|i| grid.point(i).model).collect();
+        let states: Vec<Vec<f64>> = models
+            .iter()
+            .map(|m| initial_state(m, &grid.integration, grid.initial.as_ref()))
+            .collect();
+        self.run_rings(&grid.integration, &models, &states)
+    }
+
+    /// Integrate `models` from `states`, in order: the rings of each ring size, topology and
+    /// noise (one shader each) in batches, put back in order.
+    pub fn run_rings(
+        &self,
+        integration: &Integration,
+        models: &[Physical],
+        states: &[Vec<f64>],
+    ) -> Result<Vec<Observables>, Error> {
+        self.context().run_rings(integration, models, states)
+    }
+
+    /// Monodromy matrices (column-major, 4N × 4N, f32 arithmetic) of `models` (one ring size
+    /// and topology) over one drive period from their dimensionless `states` (at a period
+    /// start), one invocation per column. Keep in sync with `monodromy` in src/floquet.rs.
+    pub fn monodromies(
+        &self,
+        models: &[Physical],
+        integration: &Integration,
+        states: &[&[f64]],
+    ) -> Result<Vec<Vec<f32>>, Error> {
+        self.context().monodromies(models, integration, states)
+    }
+
+    /// The first `count` draws (step k = 0..count, gyroscope `j`) of the noise stream `key`, as
+    /// the shaders compute them: the two random words and their two normals (`rng_check` in
+    /// shaders/noise.wgsl), for comparing with [`crate::model::noise`].
+    pub fn noise_draws(
+        &self,
+        key: [u32; 2],
+        j: u32,
+        count: u32,
+    ) -> Result<Vec<([u32; 2], [f32; 2])>, Error> {
+        self.context().noise_draws(key, j, count)
+    }
+}
+
+impl Context {
+    fn open(
+        adapter: Option<&str>,
+        read_backs: Arc<AtomicUsize>,
+        fault: Option<Fault>,
+    ) -> Result<Context, Error> {
         let backends = wgpu::Backends::all().with_env();
         let instance = wgpu::Instance::new(
             wgpu::InstanceDescriptor {
@@ -247,13 +375,22 @@ impl GpuBackend {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let uncaptured = std::sync::Arc::new(Mutex::new(None));
+        let uncaptured = Arc::new(Mutex::new(None));
         let slot = uncaptured.clone();
-        device.on_uncaptured_error(std::sync::Arc::new(move |e: wgpu::Error| {
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
             slot.lock().unwrap().get_or_insert_with(|| e.to_string());
         }));
-        Ok(GpuBackend {
-            uncaptured,
+        let lost = Arc::new(Mutex::new(None));
+        let slot = lost.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            let why = if message.is_empty() {
+                format!("{reason:?}")
+            } else {
+                format!("{reason:?}: {message}")
+            };
+            slot.lock().unwrap().get_or_insert(why);
+        });
+        Ok(Context {
             device,
             queue,
             info,
@@ -261,41 +398,14 @@ impl GpuBackend {
             layout,
             pipeline_layout,
             pipelines: Mutex::new(HashMap::new()),
-            read_backs: std::sync::atomic::AtomicUsize::new(0),
-            fault: Fault::from_env(),
-            failed: std::sync::atomic::AtomicBool::new(false),
-            warnings: Mutex::new(Vec::new()),
+            read_backs,
+            fault,
+            uncaptured,
+            lost,
         })
     }
 
-    /// Record a device problem (printed by the caller, kept for the manifest).
-    pub fn warn(&self, message: String) {
-        self.warnings.lock().unwrap().push(message);
-    }
-
-    /// The device problems of this run so far.
-    pub fn warnings(&self) -> Vec<String> {
-        self.warnings.lock().unwrap().clone()
-    }
-
-    /// Whether the device failed for good (the rest goes to the CPU).
-    pub fn has_failed(&self) -> bool {
-        self.failed.load(std::sync::atomic::Ordering::Relaxed)
-    }
-
-    pub fn mark_failed(&self) {
-        self.failed.store(true, std::sync::atomic::Ordering::Relaxed)
-    }
-
-    pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
-        &self.info
-    }
-
-    pub fn describe(&self) -> String {
-        format!("gpu {} (f32)", describe_adapter(&self.info))
-    }
-
-    fn pipelines(&self, key: ShaderKey) -> Result<std::sync::Arc<Pipelines>, Error> {
+    fn pipelines(&self, key: ShaderKey) -> Result<Arc<Pipelines>, Error> {
         let (n, coupling, noisy) = key;
         let mut cache = self.pipelines.lock().unwrap();
         if let Some(p) = cache.get(&key) {
@@ -327,7 +437,7 @@ impl GpuBackend {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Backend(format!("ring shader for N = {n} does not compile: {e}")));
         }
-        let p = std::sync::Arc::new(p);
+        let p = Arc::new(p);
         cache.insert(key, p.clone());
         Ok(p)
     }
@@ -345,24 +455,7 @@ impl GpuBackend {
         (max / per_ring.max(1)).min(by_dispatch).min(MAX_BATCH).max(1)
     }
 
-    /// Observables of points `range` of `grid` (one run each, from the grid's start), in grid
-    /// order.
-    pub fn run(
-        &self,
-        grid: &Grid,
-        range: std::ops::Range<usize>,
-    ) -> Result<Vec<Observables>, Error> {
-        let models: Vec<Physical> = range.map(|i| grid.point(i).model).collect();
-        let states: Vec<Vec<f64>> = models
-            .iter()
-            .map(|m| initial_state(m, &grid.integration, grid.initial.as_ref()))
-            .collect();
-        self.run_rings(&grid.integration, &models, &states)
-    }
-
-    /// Integrate `models` from `states`, in order: the rings of each ring size, topology and
-    /// noise (one shader each) in batches, put back in order.
-    pub fn run_rings(
+    fn run_rings(
         &self,
         integration: &Integration,
         models: &[Physical],
@@ -512,10 +605,7 @@ impl GpuBackend {
             .collect())
     }
 
-    /// Monodromy matrices (column-major, 4N × 4N, f32 arithmetic) of `models` (one ring size
-    /// and topology) over one drive period from their dimensionless `states` (at a period
-    /// start), one invocation per column. Keep in sync with `monodromy` in src/floquet.rs.
-    pub fn monodromies(
+    fn monodromies(
         &self,
         models: &[Physical],
         integration: &Integration,
@@ -607,10 +697,7 @@ impl GpuBackend {
         Ok(m.chunks(dim * dim).map(|c| c.to_vec()).collect())
     }
 
-    /// The first `count` draws (step k = 0..count, gyroscope `j`) of the noise stream `key`, as
-    /// the shaders compute them: the two random words and their two normals (`rng_check` in
-    /// shaders/noise.wgsl), for comparing with [`crate::model::noise`].
-    pub fn noise_draws(
+    fn noise_draws(
         &self,
         key: [u32; 2],
         j: u32,
@@ -708,37 +795,60 @@ impl GpuBackend {
     }
 
     fn read_back(&self, buffer: &wgpu::Buffer) -> Result<Vec<f32>, Error> {
-        if let Some(e) = self.uncaptured.lock().unwrap().take() {
-            return Err(Error::Backend(format!("{}: device error: {e}", self.info.name)));
+        let call = self.read_backs.fetch_add(1, Ordering::Relaxed);
+        let name = &self.info.name;
+        match self.fault {
+            Some(Fault::Once(k)) if call == k => {
+                return Err(injected(name, "buffer map failed", call))
+            }
+            Some(Fault::After(k)) if call >= k => {
+                return Err(injected(name, "buffer map failed", call))
+            }
+            Some(Fault::OutOfMemory(k)) if call == k => {
+                drop(self.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("injected fault"),
+                    size: self.limits.max_buffer_size.saturating_add(1 << 20),
+                    usage: wgpu::BufferUsages::STORAGE,
+                    mapped_at_creation: false,
+                }));
+            }
+            Some(Fault::Lost(k)) if call == k => self.device.destroy(),
+            _ => {}
         }
-        let call = self.read_backs.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        if self.fault.is_some_and(|f| f.fires(call)) {
-            return Err(Error::Backend(format!(
-                "{}: buffer map failed (fault injected by GYROSCAN_INJECT_GPU_FAULT at read-back {call})",
-                self.info.name
-            )));
+        if let Some(e) = self.uncaptured.lock().unwrap().take() {
+            return Err(Error::Backend(format!("{name}: device error: {e}")));
+        }
+        if let Some(why) = self.lost.lock().unwrap().clone() {
+            return Err(Error::Backend(format!("{name}: device lost: {why}")));
         }
         let slice = buffer.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| {
-            Error::Backend(format!("{}: waiting for the GPU failed: {e}", self.info.name))
-        })?;
+        let failed = |what: &str, e: &dyn std::fmt::Display| match self.lost.lock().unwrap().clone()
+        {
+            Some(why) => Error::Backend(format!("{name}: device lost: {why}")),
+            None => Error::Backend(format!("{name}: {what}: {e}")),
+        };
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| failed("waiting for the GPU failed", &e))?;
         rx.recv()
-            .map_err(|e| Error::Backend(format!("{}: buffer map lost: {e}", self.info.name)))?
-            .map_err(|e| {
-                Error::Backend(format!("{}: cannot read results back: {e}", self.info.name))
-            })?;
-        let view = slice.get_mapped_range().map_err(|e| {
-            Error::Backend(format!("{}: cannot read results back: {e}", self.info.name))
-        })?;
+            .map_err(|e| failed("buffer map lost", &e))?
+            .map_err(|e| failed("cannot read results back", &e))?;
+        let view = slice.get_mapped_range().map_err(|e| failed("cannot read results back", &e))?;
         let data = bytemuck::cast_slice::<u8, f32>(&view).to_vec();
         drop(view);
         buffer.unmap();
         Ok(data)
     }
+}
+
+fn injected(adapter: &str, what: &str, call: usize) -> Error {
+    Error::Backend(format!(
+        "{adapter}: {what} (fault injected by GYROSCAN_INJECT_GPU_FAULT at read-back {call})"
+    ))
 }
 
 /// The f32 noise of a model's ring, as the host uploads it and the f32 mirror uses it.
