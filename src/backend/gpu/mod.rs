@@ -42,6 +42,9 @@ pub struct Chunk {
     pub _pad: u32,
 }
 
+/// One draw of a noise stream: the two random words and their two normals.
+pub type NoiseDraw = ([u32; 2], [f32; 2]);
+
 /// One dispatch of the run plan: `steps` steps from global step `start`; measuring chunks
 /// write their sums to slot `slot` and belong to measurement window `window`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -271,12 +274,7 @@ impl GpuBackend {
     /// The first `count` draws (step k = 0..count, gyroscope `j`) of the noise stream `key`, as
     /// the shaders compute them: the two random words and their two normals (`rng_check` in
     /// shaders/noise.wgsl), for comparing with [`crate::model::noise`].
-    pub fn noise_draws(
-        &self,
-        key: [u32; 2],
-        j: u32,
-        count: u32,
-    ) -> Result<Vec<([u32; 2], [f32; 2])>, Error> {
+    pub fn noise_draws(&self, key: [u32; 2], j: u32, count: u32) -> Result<Vec<NoiseDraw>, Error> {
         self.context().noise_draws(key, j, count)
     }
 }
@@ -697,12 +695,7 @@ impl Context {
         Ok(m.chunks(dim * dim).map(|c| c.to_vec()).collect())
     }
 
-    fn noise_draws(
-        &self,
-        key: [u32; 2],
-        j: u32,
-        count: u32,
-    ) -> Result<Vec<([u32; 2], [f32; 2])>, Error> {
+    fn noise_draws(&self, key: [u32; 2], j: u32, count: u32) -> Result<Vec<NoiseDraw>, Error> {
         let pipelines = self.pipelines((2, Coupling::Bidirectional, true))?;
         let pipeline = pipelines.rng_check.as_ref().expect("a noisy shader has rng_check");
         let chunk = Chunk { rings: count, ..bytemuck::Zeroable::zeroed() };
