@@ -15,6 +15,7 @@ pub mod merge;
 pub mod model;
 pub mod observables;
 pub mod output;
+pub mod response;
 pub mod scan;
 pub mod sweep;
 pub mod validate;

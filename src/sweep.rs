@@ -4,13 +4,13 @@
 //!
 //! Each point after the first also gets the seeded displacement of a fresh start added (a kick
 //! of `perturbation` · L): a synchronized ring is symmetric to the last bit and would otherwise
-//! stay synchronized where that state is unstable. Sweeps run on the CPU reference integrator
-//! (f64), the rows of the other axes in parallel, each row in sequence.
+//! stay synchronized where that state is unstable. Each row runs in sequence; the rows of the
+//! other axes run side by side, in one batch per step, on the CPU or the GPU.
 
-use rayon::prelude::*;
-
+use crate::backend::Backend;
+use crate::error::Error;
 use crate::grid::Grid;
-use crate::integration::{initial_state, integrate};
+use crate::integration::initial_state;
 use crate::model::Physical;
 use crate::observables::{Observables, Status};
 
@@ -50,40 +50,41 @@ fn rescale(state: &[f64], from: &Physical, to: &Physical) -> Vec<f64> {
         .collect()
 }
 
-/// Every point of `grid`, in grid order, each row of the last axis swept in `direction`.
-pub fn run(grid: &Grid, direction: Sweep) -> Vec<Observables> {
+/// Every point of `grid`, in grid order, each row of the last axis swept in `direction` on
+/// `backend`: step k of the sweep runs point k of every row in one batch (on the GPU when the
+/// backend is one), each from the final state of its row's previous point.
+pub fn run(backend: &Backend, grid: &Grid, direction: Sweep) -> Result<Vec<Observables>, Error> {
     let last = grid.axes.last().map_or(1, |a| a.steps);
     let rows = grid.len() / last;
-    let per_row: Vec<Vec<Observables>> = (0..rows)
-        .into_par_iter()
-        .map(|r| {
-            let order: Vec<usize> = match direction {
-                Sweep::Down => (0..last).rev().collect(),
-                _ => (0..last).collect(),
-            };
-            let mut out: Vec<Option<Observables>> = vec![None; last];
-            let mut carried: Option<(Physical, Vec<f64>)> = None;
-            for k in order {
-                let model = grid.point(r * last + k).model;
-                let seeded = initial_state(&model, &grid.integration, grid.initial.as_ref());
-                let start = match (&carried, direction) {
-                    // The carried state plus the seeded kick: a synchronized ring is symmetric
-                    // to the last bit and would stay so even where that is unstable.
-                    (Some((prev, state)), Sweep::Up | Sweep::Down) => {
-                        let kick = initial_state(&model, &grid.integration, None);
-                        rescale(state, prev, &model).iter().zip(&kick).map(|(a, b)| a + b).collect()
-                    }
-                    _ => seeded,
-                };
-                let o = integrate::<f64>(&model, &grid.integration, &start);
-                // A diverged point hands nothing on: the next starts afresh.
-                carried = (o.status == Status::Ok).then(|| (model, o.final_state.clone()));
-                out[k] = Some(o);
-            }
-            out.into_iter().map(Option::unwrap).collect()
-        })
-        .collect();
-    per_row.into_iter().flatten().collect()
+    let order: Vec<usize> = match direction {
+        Sweep::Down => (0..last).rev().collect(),
+        _ => (0..last).collect(),
+    };
+    let mut out: Vec<Option<Observables>> = vec![None; grid.len()];
+    let mut carried: Vec<Option<(Physical, Vec<f64>)>> = vec![None; rows];
+    for k in order {
+        let models: Vec<Physical> = (0..rows).map(|r| grid.point(r * last + k).model).collect();
+        let starts: Vec<Vec<f64>> = models
+            .iter()
+            .zip(&carried)
+            .map(|(model, carried)| match (carried, direction) {
+                // The carried state plus the seeded kick: a synchronized ring is symmetric to
+                // the last bit and would stay so even where that is unstable.
+                (Some((prev, state)), Sweep::Up | Sweep::Down) => {
+                    let kick = initial_state(model, &grid.integration, None);
+                    rescale(state, prev, model).iter().zip(&kick).map(|(a, b)| a + b).collect()
+                }
+                _ => initial_state(model, &grid.integration, grid.initial.as_ref()),
+            })
+            .collect();
+        let observed = backend.run_rings(&grid.integration, &models, &starts)?;
+        for (r, (o, model)) in observed.into_iter().zip(models).enumerate() {
+            // A diverged point hands nothing on: the next starts afresh.
+            carried[r] = (o.status == Status::Ok).then(|| (model, o.final_state.clone()));
+            out[r * last + k] = Some(o);
+        }
+    }
+    Ok(out.into_iter().map(|o| o.expect("every point is swept")).collect())
 }
 
 #[cfg(test)]

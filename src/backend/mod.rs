@@ -226,8 +226,7 @@ impl Backend {
         range: std::ops::Range<usize>,
     ) -> Result<Vec<Observables>, Error> {
         let threads = self.threads();
-        // Sweeps are sequential along a row: the CPU reference runs them.
-        let all = cpu::pool(threads)?.install(|| crate::sweep::run(grid, grid.integration.sweep));
+        let all = crate::sweep::run(self, grid, grid.integration.sweep)?;
         let mut rows = all[range.clone()].to_vec();
         if grid.integration.floquet {
             add_floquet(grid, range.start, &mut rows, threads)?;
