@@ -43,6 +43,51 @@ pub enum Command {
     Merge(MergeArgs),
     /// Draw one column of a scan's CSV over two axes as a PNG map.
     Plot(PlotArgs),
+    /// Frequency response of one gyroscope: every branch of the averaged equations (Appendix A)
+    /// along the grid's drive_frequency axis, with stability and saddle-nodes, and with
+    /// --sweeps the simulated up- and down-sweeps of w_d beside them.
+    Response(ResponseArgs),
+    /// Mean-value equilibria of the ring (eq. B2a): every real solution of
+    /// κ x_j + μ x_j³ − λ (x_{j+1} − 2 x_j + x_{j−1}) = 0, with its stability.
+    Equilibria(EquilibriaArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ResponseArgs {
+    /// Grid file (TOML) whose last axis is drive_frequency (rad/s); at most one other axis.
+    #[arg(long, value_name = "FILE")]
+    pub grid: PathBuf,
+    /// Output CSV [default: the grid file's name with .response.csv, in the current directory].
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    /// Also integrate an up- and a down-sweep of w_d (each point from the previous point's
+    /// final state) with the grid's [integration] settings.
+    #[arg(long)]
+    pub sweeps: bool,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+    /// Print nothing on stderr but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct EquilibriaArgs {
+    /// Ring size N.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(2..=8))]
+    pub n: u32,
+    /// κ: linear stiffness (N/m) [default: Table I].
+    #[arg(long, default_value_t = 2.6494, allow_hyphen_values = true)]
+    pub stiffness: f64,
+    /// μ: cubic stiffness (N/m³) [default: Table I].
+    #[arg(long, default_value_t = 2.933, allow_hyphen_values = true)]
+    pub cubic: f64,
+    /// λ: coupling (N/m).
+    #[arg(long, default_value_t = -0.883, allow_hyphen_values = true)]
+    pub lambda: f64,
+    /// Output CSV [default: stdout].
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -206,7 +251,83 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Command::Boundary(args) => boundary(args),
         Command::Merge(args) => crate::merge::merge(&args.shards, &args.out, args.quiet),
         Command::Plot(args) => plot(args),
+        Command::Response(args) => response(args),
+        Command::Equilibria(args) => equilibria(args),
     }
+}
+
+fn response(args: ResponseArgs) -> Result<(), Error> {
+    let (name, grid) = read_grid(Some(&args.grid))?;
+    crate::response::check(&grid).map_err(|(key, message)| Error::Grid {
+        path: name.clone(),
+        source: crate::error::GridError::key(key, message),
+    })?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = args.grid.file_stem().map(|s| s.to_string_lossy().into_owned());
+        PathBuf::from(format!("{}.response.csv", stem.unwrap_or_else(|| "grid".into())))
+    });
+    if same_file(&args.grid, &out) {
+        return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
+    }
+    let pending = Pending::open(&[&out])?;
+    let start = Instant::now();
+    let backend = if args.sweeps { Some(open_backend(&args.device, args.quiet)?) } else { None };
+    let table = crate::response::table(&grid, backend.as_ref())?;
+    let outputs: Vec<Box<dyn Output>> = vec![Box::new(LongCsv { path: out.clone() })];
+    pending.write_all(&outputs, &grid, &table)?;
+    if !args.quiet {
+        let count = |what: &str| table.rows.iter().filter(|r| r.iter().any(|c| c == what)).count();
+        eprintln!(
+            "gyroscan response: grid {name}: {} averaged points, {} saddle-nodes{}, {:.2} s",
+            count("averaged"),
+            count("saddle_node"),
+            match &backend {
+                Some(b) => format!(", sweeps on {}", b.describe()),
+                None => String::new(),
+            },
+            start.elapsed().as_secs_f64()
+        );
+        eprintln!("gyroscan: wrote {}", out.display());
+    }
+    Ok(())
+}
+
+fn equilibria(args: EquilibriaArgs) -> Result<(), Error> {
+    for (key, v) in
+        [("--stiffness", args.stiffness), ("--cubic", args.cubic), ("--lambda", args.lambda)]
+    {
+        if !v.is_finite() {
+            return Err(Error::Usage(format!("{key} must be a finite number, got {v}")));
+        }
+    }
+    if args.cubic == 0.0 {
+        return Err(Error::Usage(
+            "--cubic must not be 0 (the equilibria of a linear ring are a subspace)".into(),
+        ));
+    }
+    let n = args.n as usize;
+    let found = crate::equilibria::solve(n, args.stiffness, args.cubic, args.lambda);
+    let mut text = String::new();
+    let mut header: Vec<String> = (1..=n).map(|j| format!("x_{j}")).collect();
+    header.extend(["pattern", "unstable_directions", "stable"].map(String::from));
+    text.push_str(&header.join(","));
+    text.push('\n');
+    for e in &found {
+        let mut r: Vec<String> = e.x.iter().map(|&v| crate::output::cell(v)).collect();
+        r.extend([e.pattern(), e.unstable_directions.to_string(), e.stable().to_string()]);
+        text.push_str(&r.join(","));
+        text.push('\n');
+    }
+    match &args.out {
+        None => print!("{text}"),
+        Some(path) => {
+            let tmp = crate::output::temp_path(path);
+            std::fs::write(&tmp, &text)
+                .and_then(|_| std::fs::rename(&tmp, path))
+                .map_err(|source| Error::Io { what: "cannot write", path: path.clone(), source })?;
+        }
+    }
+    Ok(())
 }
 
 fn read_grid(path: Option<&Path>) -> Result<(String, Grid), Error> {

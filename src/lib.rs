@@ -7,6 +7,7 @@ pub mod backend;
 pub mod boundary;
 pub mod classify;
 pub mod cli;
+pub mod equilibria;
 pub mod error;
 pub mod floquet;
 pub mod grid;

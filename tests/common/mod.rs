@@ -26,3 +26,22 @@ pub fn run(cmd: &mut Command) -> Output {
 pub fn gyroscan(dir: &Path, args: &[&str]) -> Output {
     run(bin().current_dir(dir).args(args))
 }
+
+/// Whether a GPU adapter exists; without one the caller skips with a printed reason, unless
+/// `GYROSCAN_REQUIRE_GPU=1` (CI), where that is a failure.
+#[allow(dead_code)]
+pub fn gpu_available(what: &str) -> bool {
+    match gyroscan::backend::gpu::GpuBackend::new(None) {
+        Ok(g) => {
+            eprintln!("{what} on {}", g.describe());
+            true
+        }
+        Err(e) if std::env::var("GYROSCAN_REQUIRE_GPU").as_deref() == Ok("1") => {
+            panic!("GYROSCAN_REQUIRE_GPU=1 but no GPU adapter: {e}")
+        }
+        Err(e) => {
+            eprintln!("skipping {what}: {e}");
+            false
+        }
+    }
+}
