@@ -416,6 +416,37 @@ fn plot(args: PlotArgs) -> Result<(), Error> {
             out.display()
         )));
     }
+    let header: Vec<String> = ::csv::Reader::from_path(&args.csv)
+        .and_then(|mut r| r.headers().map(|h| h.iter().map(String::from).collect()))
+        .unwrap_or_default();
+    if crate::output::png::is_response(&header) {
+        // A response CSV: resonance curves of --y over drive_frequency.
+        let out =
+            args.out.clone().unwrap_or_else(|| args.csv.with_extension(format!("{}.png", args.y)));
+        if args.x != "drive_frequency" {
+            return Err(Error::Usage(format!(
+                "--x {}: a response CSV is drawn over drive_frequency",
+                args.x
+            )));
+        }
+        let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let tmp = out.with_file_name(format!(".{name}.tmp{}.png", std::process::id()));
+        let result = crate::output::png::render_response(&args.csv, &args.y, &tmp).and_then(|_| {
+            std::fs::rename(&tmp, &out).map_err(|source| Error::Io {
+                what: "cannot write",
+                path: out.clone(),
+                source,
+            })
+        });
+        if result.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        result?;
+        if !args.quiet {
+            eprintln!("gyroscan: wrote {}", out.display());
+        }
+        return Ok(());
+    }
     let spec = crate::output::png::PlotSpec {
         x: args.x,
         y: args.y,

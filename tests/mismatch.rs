@@ -51,5 +51,5 @@ fn spread_and_explicit_masses_exclude_each_other() {
         .to_string();
     assert!(err.contains("`model.masses`") && err.contains("mass_spread"), "{err}");
     let err = Grid::from_toml("[model]\nmass_spread = 1.5\n").unwrap_err().to_string();
-    assert!(err.contains("`model.mass_spread`: must be a number from 0 up to"), "{err}");
+    assert!(err.contains("`model.mass_spread` (line 2): must be a number from 0 up to"), "{err}");
 }

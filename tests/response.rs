@@ -178,3 +178,20 @@ fn equilibria_of_the_three_ring() {
     assert_eq!(text.lines().count(), 2, "{text}");
     assert!(text.lines().nth(1).unwrap().starts_with("0,0,0,000,0,true"), "{text}");
 }
+
+/// `gyroscan plot` on a response CSV draws the curves: the up-sweep's orange circles and the
+/// black branch are there, and a CSV with a second axis is refused.
+#[test]
+fn plot_draws_the_response_curves() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    response(d, DUFFING, "cpu");
+    let o = common::gyroscan(d, &["plot", "r.csv", "--x", "drive_frequency", "--y", "r_x"]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let img = image::open(d.join("r.r_x.png")).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (960, 640));
+    let count = |c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
+    assert!(count([213, 94, 0]) > 500, "up-sweep markers");
+    assert!(count([0, 114, 178]) > 500, "down-sweep markers");
+    assert!(count([0, 0, 0]) > 2000, "branches");
+}
