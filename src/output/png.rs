@@ -412,34 +412,6 @@ fn read_locus(path: &Path, spec: &PlotSpec) -> Result<Vec<(f64, f64)>, Error> {
     Ok(pts)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn viridis_runs_from_purple_to_yellow() {
-        assert_eq!(viridis(0.0), RGBColor(68, 1, 84));
-        assert_eq!(viridis(1.0), RGBColor(253, 231, 37));
-        assert_eq!(viridis(-3.0), viridis(0.0));
-    }
-
-    #[test]
-    fn cell_edges_are_midpoints() {
-        assert_eq!(edges(&[0.0, 1.0, 3.0]), vec![-0.5, 0.5, 2.0, 4.0]);
-        assert_eq!(edges(&[2.0]), vec![1.9, 2.1]);
-    }
-
-    #[test]
-    fn units_follow_the_columns() {
-        assert_eq!(unit("lambda"), "N/m");
-        assert_eq!(unit("amp_y_3"), "m");
-        assert_eq!(unit("phase_drift_ratio"), "");
-        assert_eq!(unit("sense_phase_std"), "rad");
-        assert_eq!(unit("sync_error"), "");
-        assert_eq!(unit("n"), "");
-    }
-}
-
 /// Whether a CSV header is that of `gyroscan response`.
 pub fn is_response(header: &[String]) -> bool {
     ["source", "branch", "kind", "stable"].iter().all(|c| header.iter().any(|h| h == c))
@@ -575,4 +547,32 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
         .map_err(|e| draw(&e))?;
     root.present().map_err(|e| draw(&e))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn viridis_runs_from_purple_to_yellow() {
+        assert_eq!(viridis(0.0), RGBColor(68, 1, 84));
+        assert_eq!(viridis(1.0), RGBColor(253, 231, 37));
+        assert_eq!(viridis(-3.0), viridis(0.0));
+    }
+
+    #[test]
+    fn cell_edges_are_midpoints() {
+        assert_eq!(edges(&[0.0, 1.0, 3.0]), vec![-0.5, 0.5, 2.0, 4.0]);
+        assert_eq!(edges(&[2.0]), vec![1.9, 2.1]);
+    }
+
+    #[test]
+    fn units_follow_the_columns() {
+        assert_eq!(unit("lambda"), "N/m");
+        assert_eq!(unit("amp_y_3"), "m");
+        assert_eq!(unit("phase_drift_ratio"), "");
+        assert_eq!(unit("sense_phase_std"), "rad");
+        assert_eq!(unit("sync_error"), "");
+        assert_eq!(unit("n"), "");
+    }
 }
