@@ -12,21 +12,7 @@ use gyroscan::integration::{initial_state, integrate};
 use gyroscan::observables::Status;
 use gyroscan::validate::{Report, AMP_TOL, MEAN_TOL, PHASE_TOL, SYNC_THRESHOLD};
 
-fn gpu() -> Option<GpuBackend> {
-    match GpuBackend::new(None) {
-        Ok(g) => {
-            eprintln!("GPU tests on {}", g.describe());
-            Some(g)
-        }
-        Err(e) if std::env::var("GYROSCAN_REQUIRE_GPU").as_deref() == Ok("1") => {
-            panic!("GYROSCAN_REQUIRE_GPU=1 but no GPU adapter: {e}")
-        }
-        Err(e) => {
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
-}
+use common::gpu;
 
 /// The shader is the Rust model's mirror: same f32 arithmetic, same results to round-off, even
 /// where f32 and f64 part ways (just below the critical coupling).

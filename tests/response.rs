@@ -121,7 +121,7 @@ fn cpu_sweeps_follow_the_averaged_branches_and_jump_at_the_saddle_nodes() {
 
 #[test]
 fn gpu_sweeps_follow_the_averaged_branches_and_jump_at_the_saddle_nodes() {
-    if !common::gpu_available("gpu sweeps") {
+    if common::gpu().is_none() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();

@@ -27,21 +27,21 @@ pub fn gyroscan(dir: &Path, args: &[&str]) -> Output {
     run(bin().current_dir(dir).args(args))
 }
 
-/// Whether a GPU adapter exists; without one the caller skips with a printed reason, unless
-/// `GYROSCAN_REQUIRE_GPU=1` (CI), where that is a failure.
+/// The GPU backend, or `None` with a printed reason where no adapter exists; with
+/// `GYROSCAN_REQUIRE_GPU=1` (CI) a missing adapter is a failure, never a skip.
 #[allow(dead_code)]
-pub fn gpu_available(what: &str) -> bool {
+pub fn gpu() -> Option<gyroscan::backend::gpu::GpuBackend> {
     match gyroscan::backend::gpu::GpuBackend::new(None) {
         Ok(g) => {
-            eprintln!("{what} on {}", g.describe());
-            true
+            eprintln!("GPU tests on {}", g.describe());
+            Some(g)
         }
         Err(e) if std::env::var("GYROSCAN_REQUIRE_GPU").as_deref() == Ok("1") => {
             panic!("GYROSCAN_REQUIRE_GPU=1 but no GPU adapter: {e}")
         }
         Err(e) => {
-            eprintln!("skipping {what}: {e}");
-            false
+            eprintln!("skipping GPU test: {e}");
+            None
         }
     }
 }
