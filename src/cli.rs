@@ -392,9 +392,15 @@ fn device_json(backend: &Backend) -> serde_json::Value {
 /// Render `spec` from `csv` to `png` through a temporary file, so that a failed drawing leaves
 /// nothing behind.
 fn write_png(csv: &Path, spec: &crate::output::png::PlotSpec, png: &Path) -> Result<(), Error> {
+    write_picture(png, |tmp| crate::output::png::render(csv, spec, tmp).map(|_| ()))
+}
+
+/// Draw with `render` into a temporary file beside `png` (its name ends in `.png`, from which
+/// plotters picks the encoder) and rename it onto `png`: nothing half drawn is left behind.
+fn write_picture(png: &Path, render: impl FnOnce(&Path) -> Result<(), Error>) -> Result<(), Error> {
     let name = png.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = png.with_file_name(format!(".{name}.tmp{}.png", std::process::id()));
-    let result = crate::output::png::render(csv, spec, &tmp).and_then(|_| {
+    let result = render(&tmp).and_then(|_| {
         std::fs::rename(&tmp, png).map_err(|source| Error::Io {
             what: "cannot write",
             path: png.to_path_buf(),
@@ -429,19 +435,7 @@ fn plot(args: PlotArgs) -> Result<(), Error> {
                 args.x
             )));
         }
-        let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let tmp = out.with_file_name(format!(".{name}.tmp{}.png", std::process::id()));
-        let result = crate::output::png::render_response(&args.csv, &args.y, &tmp).and_then(|_| {
-            std::fs::rename(&tmp, &out).map_err(|source| Error::Io {
-                what: "cannot write",
-                path: out.clone(),
-                source,
-            })
-        });
-        if result.is_err() {
-            let _ = std::fs::remove_file(&tmp);
-        }
-        result?;
+        write_picture(&out, |tmp| crate::output::png::render_response(&args.csv, &args.y, tmp))?;
         if !args.quiet {
             eprintln!("gyroscan: wrote {}", out.display());
         }
