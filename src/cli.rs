@@ -414,21 +414,21 @@ fn write_picture(png: &Path, render: impl FnOnce(&Path) -> Result<(), Error>) ->
 }
 
 fn plot(args: PlotArgs) -> Result<(), Error> {
-    let out =
-        args.out.clone().unwrap_or_else(|| args.csv.with_extension(format!("{}.png", args.z)));
+    // A response CSV is drawn as resonance curves of --y over drive_frequency, a scan's as a
+    // map of --z.
+    let header: Vec<String> = ::csv::Reader::from_path(&args.csv)
+        .and_then(|mut r| r.headers().map(|h| h.iter().map(String::from).collect()))
+        .unwrap_or_default();
+    let response = crate::output::png::is_response(&header);
+    let column = if response { &args.y } else { &args.z };
+    let out = args.out.clone().unwrap_or_else(|| args.csv.with_extension(format!("{column}.png")));
     if same_file(&args.csv, &out) {
         return Err(Error::Usage(format!(
             "--out {} is the CSV itself; choose another path",
             out.display()
         )));
     }
-    let header: Vec<String> = ::csv::Reader::from_path(&args.csv)
-        .and_then(|mut r| r.headers().map(|h| h.iter().map(String::from).collect()))
-        .unwrap_or_default();
-    if crate::output::png::is_response(&header) {
-        // A response CSV: resonance curves of --y over drive_frequency.
-        let out =
-            args.out.clone().unwrap_or_else(|| args.csv.with_extension(format!("{}.png", args.y)));
+    if response {
         if args.x != "drive_frequency" {
             return Err(Error::Usage(format!(
                 "--x {}: a response CSV is drawn over drive_frequency",
@@ -436,19 +436,16 @@ fn plot(args: PlotArgs) -> Result<(), Error> {
             )));
         }
         write_picture(&out, |tmp| crate::output::png::render_response(&args.csv, &args.y, tmp))?;
-        if !args.quiet {
-            eprintln!("gyroscan: wrote {}", out.display());
-        }
-        return Ok(());
+    } else {
+        let spec = crate::output::png::PlotSpec {
+            x: args.x,
+            y: args.y,
+            z: args.z,
+            log: args.log,
+            boundary: args.boundary,
+        };
+        write_png(&args.csv, &spec, &out)?;
     }
-    let spec = crate::output::png::PlotSpec {
-        x: args.x,
-        y: args.y,
-        z: args.z,
-        log: args.log,
-        boundary: args.boundary,
-    };
-    write_png(&args.csv, &spec, &out)?;
     if !args.quiet {
         eprintln!("gyroscan: wrote {}", out.display());
     }
