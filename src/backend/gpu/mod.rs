@@ -99,13 +99,10 @@ type ShaderKey = (usize, Coupling, bool);
 pub struct GpuBackend {
     /// The `--adapter` choice, to open the same adapter again after a lost device.
     adapter: Option<String>,
+    /// The adapter's info (a device opened again is on the same adapter).
     info: wgpu::AdapterInfo,
     /// The open device; replaced by [`GpuBackend::recover`] when the device was lost.
     context: RwLock<Arc<Context>>,
-    /// Read-backs so far (over every device opened), and the fault
-    /// `GYROSCAN_INJECT_GPU_FAULT` asks for (tests only).
-    read_backs: Arc<AtomicUsize>,
-    fault: Option<Fault>,
     /// Set once the device failed twice: the rest of the run goes to the CPU.
     failed: AtomicBool,
     /// What went wrong with the device, for stderr and the manifest.
@@ -121,6 +118,8 @@ struct Context {
     layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
     pipelines: Mutex<HashMap<ShaderKey, Arc<Pipelines>>>,
+    /// Read-backs so far, shared by every device opened for this backend, and the fault
+    /// `GYROSCAN_INJECT_GPU_FAULT` asks for (tests only).
     read_backs: Arc<AtomicUsize>,
     fault: Option<Fault>,
     /// A device error no error scope caught (out of memory, a validation error of a buffer):
@@ -179,15 +178,11 @@ impl GpuBackend {
     /// The best adapter that can run compute shaders (discrete GPU first, software last), or the
     /// first whose name contains `adapter` (case-insensitive). `WGPU_BACKEND` limits the APIs.
     pub fn new(adapter: Option<&str>) -> Result<GpuBackend, Error> {
-        let read_backs = Arc::new(AtomicUsize::new(0));
-        let fault = Fault::from_env();
-        let context = Context::open(adapter, read_backs.clone(), fault)?;
+        let context = Context::open(adapter, Arc::new(AtomicUsize::new(0)), Fault::from_env())?;
         Ok(GpuBackend {
             adapter: adapter.map(String::from),
             info: context.info.clone(),
             context: RwLock::new(Arc::new(context)),
-            read_backs,
-            fault,
             failed: AtomicBool::new(false),
             warnings: Mutex::new(Vec::new()),
         })
@@ -200,8 +195,9 @@ impl GpuBackend {
     /// After a failure: if the device was lost, open the adapter again (the compiled pipelines
     /// go with the old device). Says what it did, for the warnings.
     pub fn recover(&self) -> Result<Option<String>, Error> {
-        let Some(why) = self.context().lost.lock().unwrap().clone() else { return Ok(None) };
-        let fresh = Context::open(self.adapter.as_deref(), self.read_backs.clone(), self.fault)?;
+        let old = self.context();
+        let Some(why) = old.lost.lock().unwrap().clone() else { return Ok(None) };
+        let fresh = Context::open(self.adapter.as_deref(), old.read_backs.clone(), old.fault)?;
         *self.context.write().unwrap() = Arc::new(fresh);
         Ok(Some(format!("the device was lost ({why}); opened {} again", self.info.name)))
     }
