@@ -84,8 +84,20 @@ pub fn check(grid: &Grid) -> Result<(), (String, String)> {
             "the sweeps start from the seeded start: remove [initial]".into(),
         ));
     }
-    if b.a_d == 0.0 || b.damping <= 0.0 {
-        return Err(("model.A_d".into(), "the response needs A_d != 0 and damping > 0".into()));
+    // The scaled equations divide by A_d and by c: every value the grid gives them must be
+    // nonzero, the fixed ones and those of a second axis.
+    for i in 0..grid.len() {
+        let m = grid.point(i).model;
+        for (key, bad) in [("A_d", m.a_d == 0.0), ("damping", m.damping <= 0.0)] {
+            if bad {
+                let section =
+                    if swept.iter().any(|a| a.param.key() == key) { "axes" } else { "model" };
+                return Err((
+                    format!("{section}.{key}"),
+                    "the averaged response needs A_d != 0 and damping > 0".into(),
+                ));
+            }
+        }
     }
     Ok(())
 }

@@ -137,6 +137,8 @@ fn response_refuses_grids_it_cannot_answer() {
             "[model]\nmass_spread = 0.1\n[axes]\ndrive_frequency = [5.1e4, 5.2e4]\n",
             "`model.mass_spread`",
         ),
+        ("[model]\ndamping = 0.0\n[axes]\ndrive_frequency = [5.1e4, 5.2e4]\n", "`model.damping`"),
+        ("[axes]\nA_d = [0.0, 1e-3]\ndrive_frequency = [5.1e4, 5.2e4]\n", "`axes.A_d`"),
     ];
     for (grid, key) in cases {
         let dir = tempfile::tempdir().unwrap();
