@@ -6,7 +6,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use gyroscan::backend::gpu::GpuBackend;
-use gyroscan::cli::bench_grid;
+use gyroscan::bench::bench_grid;
+use gyroscan::evaluate::single_runs;
 
 fn bench(c: &mut Criterion) {
     let gpu = match GpuBackend::new(None) {
@@ -20,11 +21,11 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     for n in [3, 8] {
         let grid = bench_grid(n, 4096, 100);
-        let ring_steps = gyroscan::integration::ring_steps(&grid.integration, grid.len());
+        let ring_steps = gyroscan::plan::ring_steps(&grid.plan, grid.len());
         group.throughput(Throughput::Elements(ring_steps as u64));
-        gpu.run(&grid, 0..64).unwrap();
+        single_runs(&gpu, &grid, 0..64).unwrap();
         group.bench_function(format!("N={n} {}", gpu.adapter_info().name), |b| {
-            b.iter(|| gpu.run(&grid, 0..grid.len()).unwrap())
+            b.iter(|| single_runs(&gpu, &grid, 0..grid.len()).unwrap())
         });
     }
     group.finish();

@@ -7,10 +7,15 @@
 //! in floating point, also where the orbit is unstable); each bisection step then costs one
 //! period of the variational equations around it.
 
-use crate::floquet::{self, Floquet, Kind};
+use crate::backend::cpu::CpuBackend;
+use crate::backend::Integrator;
+use crate::error::{Error, GridError};
+use crate::floquet::{Floquet, Kind};
 use crate::grid::{Axis, Grid, Param};
-use crate::integration::{integrate, InitialState, Integration};
-use crate::model::Physical;
+use crate::integrate::integrate;
+use crate::model::{Coupling, Physical};
+use crate::output::{cell, Table};
+use crate::plan::{InitialState, Plan};
 
 /// One row of the locus.
 #[derive(Clone, Debug, PartialEq)]
@@ -29,12 +34,12 @@ pub struct Crossing {
 }
 
 /// The synchronized orbit of `model`: its state at a period start after the transient.
-pub fn synchronized_orbit(model: &Physical, plan: &Integration) -> Vec<f64> {
+pub fn synchronized_orbit(model: &Physical, plan: &Plan) -> Vec<f64> {
     let n = model.n;
     let rest =
         InitialState { x: vec![0.0; n], vx: vec![0.0; n], y: vec![0.0; n], vy: vec![0.0; n] };
-    let s0 = crate::integration::initial_state(model, plan, Some(&rest));
-    let settle = Integration { measure_periods: 2, ..plan.clone() };
+    let s0 = crate::plan::initial_state(model, plan, Some(&rest));
+    let settle = Plan { measure_periods: 2, ..plan.clone() };
     integrate::<f64>(model, &settle, &s0).final_state
 }
 
@@ -46,41 +51,27 @@ pub fn sigma_max(n: usize) -> f64 {
         .fold(0.0, f64::max)
 }
 
-fn mean_square_x(model: &Physical, plan: &Integration, orbit: &[f64]) -> f64 {
-    let g = Integration { transient_periods: 0, measure_periods: 2, ..plan.clone() };
+fn mean_square_x(model: &Physical, plan: &Plan, orbit: &[f64]) -> f64 {
+    let g = Plan { transient_periods: 0, measure_periods: 2, ..plan.clone() };
     let o = integrate::<f64>(model, &g, orbit);
     // RMS² of x_1 = mean² + amp²/2 for a sinusoid; use the lock-in values of the orbit.
     o.mean_x[0].powi(2) + o.amp_x[0].powi(2) / 2.0
-}
-
-/// Leading multipliers of many rings at once, each around the orbit through its state.
-pub type Multipliers<'a> =
-    dyn Fn(&[Physical], &[&[f64]]) -> Result<Vec<Floquet>, String> + Sync + 'a;
-
-/// The CPU evaluator: f64 monodromy matrices, rings in parallel.
-pub fn cpu_multipliers(
-    plan: &Integration,
-) -> impl Fn(&[Physical], &[&[f64]]) -> Result<Vec<Floquet>, String> + Sync + '_ {
-    move |models, states| {
-        use rayon::prelude::*;
-        Ok(models.par_iter().zip(states).map(|(m, s)| floquet::floquet(m, plan, s)).collect())
-    }
 }
 
 /// Bisect λ in [lo, hi] for every model (each with every other parameter set) at once: all
 /// rows take the same steps, so each step is one batch for `eval`.
 pub fn locate_all(
     models: &[Physical],
-    plan: &Integration,
+    plan: &Plan,
     lo: f64,
     hi: f64,
     tol: f64,
-    eval: &Multipliers,
-) -> Result<Vec<Crossing>, String> {
+    integrator: &dyn Integrator,
+) -> Result<Vec<Crossing>, Error> {
     use rayon::prelude::*;
     let orbits: Vec<Vec<f64>> = models.par_iter().map(|m| synchronized_orbit(m, plan)).collect();
     let rows = models.len();
-    let at = |lambdas: &[f64]| -> Result<Vec<Floquet>, String> {
+    let at = |lambdas: &[f64]| -> Result<Vec<Floquet>, Error> {
         let ms: Vec<Physical> = models
             .iter()
             .zip(lambdas)
@@ -89,7 +80,7 @@ pub fn locate_all(
         let zeros = vec![0.0; 4 * models.first().map_or(0, |m| m.n)];
         let states: Vec<&[f64]> =
             orbits.iter().map(|o| if o.is_empty() { &zeros[..] } else { &o[..] }).collect();
-        eval(&ms, &states)
+        integrator.multipliers(plan, &ms, &states)
     };
     let unstable = |f: &Floquet| f.max_abs > 1.0;
     let (mut a, mut b) = (vec![lo; rows], vec![hi; rows]);
@@ -119,7 +110,7 @@ pub fn locate_all(
         .map(|r| {
             let model = &models[r];
             let linear_estimate = match (model.coupling, orbits[r].is_empty()) {
-                (crate::model::Coupling::Bidirectional, false) => {
+                (Coupling::Bidirectional, false) => {
                     let ms = mean_square_x(model, plan, &orbits[r]);
                     -(model.stiffness + 3.0 * model.cubic * ms) / sigma_max(model.n)
                 }
@@ -147,29 +138,35 @@ pub fn locate_all(
 }
 
 /// Bisect λ in [lo, hi] for one row on the CPU (`model` has every other parameter set).
-pub fn locate(model: &Physical, plan: &Integration, lo: f64, hi: f64, tol: f64) -> Crossing {
-    let eval = cpu_multipliers(plan);
-    locate_all(std::slice::from_ref(model), plan, lo, hi, tol, &eval)
-        .expect("the CPU evaluator does not fail")
+pub fn locate(model: &Physical, plan: &Plan, lo: f64, hi: f64, tol: f64) -> Crossing {
+    let cpu = CpuBackend::new(rayon::current_num_threads()).expect("a CPU thread pool");
+    locate_all(std::slice::from_ref(model), plan, lo, hi, tol, &cpu)
+        .expect("the CPU backend does not fail")
         .remove(0)
 }
 
 /// λ_c for every combination of the axes other than `lambda` (whose range brackets the search),
-/// to the grid's `[boundary] tolerance`, multipliers from `eval`.
+/// to the grid's `[boundary] tolerance`, multipliers from `integrator`. A grid without a
+/// `lambda` axis, or with unequal gyroscopes, is refused with the key at fault.
 pub fn locus<'g>(
     grid: &'g Grid,
-    eval: &Multipliers,
-) -> Result<(Vec<&'g Axis>, Vec<Crossing>), String> {
+    integrator: &dyn Integrator,
+) -> Result<(Vec<&'g Axis>, Vec<Crossing>), BoundaryError> {
     let tol = grid.boundary_tolerance;
     let Some(lam) = grid.axes.iter().position(|a| a.param == Param::Lambda) else {
-        return Err("--along lambda: the grid has no `lambda` axis to bracket the search".into());
+        return Err(BoundaryError::Grid(GridError::key(
+            "axes",
+            "the grid has no `lambda` axis to bracket the search",
+        )));
     };
     let spread =
         grid.base.mass_spread != 0.0 || grid.axes.iter().any(|a| a.param == Param::MassSpread);
     if grid.base.masses.is_some() || spread {
-        return Err("the synchronized orbit exists only for identical gyroscopes: \
-                    remove `masses` and `mass_spread`"
-            .into());
+        let key = if grid.base.masses.is_some() { "model.masses" } else { "model.mass_spread" };
+        return Err(BoundaryError::Grid(GridError::key(
+            key,
+            "the synchronized orbit exists only for identical gyroscopes: remove `masses` and `mass_spread`",
+        )));
     }
     let axis = &grid.axes[lam];
     let (lo, hi) = (axis.from.min(axis.to), axis.from.max(axis.to));
@@ -190,9 +187,39 @@ pub fn locus<'g>(
         coords_all.push(coords);
         models.push(model);
     }
-    let crossings = locate_all(&models, &grid.integration, lo, hi, tol, eval)?;
+    let crossings =
+        locate_all(&models, &grid.plan, lo, hi, tol, integrator).map_err(BoundaryError::Device)?;
     Ok((
         others,
         crossings.into_iter().zip(coords_all).map(|(c, coords)| Crossing { coords, ..c }).collect(),
     ))
+}
+
+/// Why [`locus`] gave no locus: the grid cannot have one, or the device failed.
+#[derive(Debug)]
+pub enum BoundaryError {
+    Grid(GridError),
+    Device(Error),
+}
+
+/// The CSV of `gyroscan boundary`: the other axes, then lambda_c, bracket_width,
+/// multiplier_kind, lambda_c_linear_estimate.
+pub fn table(others: &[&Axis], rows: &[Crossing]) -> Table {
+    let mut header: Vec<String> = others.iter().map(|a| a.param.key().to_string()).collect();
+    header.extend(
+        ["lambda_c", "bracket_width", "multiplier_kind", "lambda_c_linear_estimate"]
+            .map(String::from),
+    );
+    let rows = rows
+        .iter()
+        .map(|c| {
+            let mut r: Vec<String> = c.coords.iter().map(|&v| cell(v)).collect();
+            r.push(cell(c.lambda_c));
+            r.push(cell(c.bracket_width));
+            r.push(c.kind.map_or("none", |k| k.name()).to_string());
+            r.push(cell(c.linear_estimate));
+            r
+        })
+        .collect();
+    Table { header, rows }
 }

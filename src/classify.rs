@@ -6,7 +6,7 @@
 //! two tiny numbers, so that the f32 round-off floor of the GPU (sync errors of order 1e-5 near
 //! the critical coupling) cannot flip a class.
 
-use crate::observables::{pairs, Observables, Status};
+use crate::observables::{pairs, wrap, Observables, Status};
 
 /// Relative RMS distance under which two gyroscopes have the same waveform.
 pub const SAME_WAVEFORM: f64 = 1e-2;
@@ -91,12 +91,6 @@ fn letter(i: usize) -> char {
     } else {
         '*'
     }
-}
-
-/// A phase difference brought into [−π, π).
-pub fn wrap(d: f64) -> f64 {
-    let tau = 2.0 * std::f64::consts::PI;
-    (d + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI
 }
 
 /// How many of `runs` fall in each class, in the order of [`Class::ALL`].

@@ -14,6 +14,8 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
+use crate::output::{cell, Table};
+
 type Cx = Complex<f64>;
 
 /// One real equilibrium.
@@ -210,6 +212,22 @@ fn track(
         }
     }
     x.iter().all(|z| z.re.is_finite() && z.im.is_finite()).then(|| x.iter().copied().collect())
+}
+
+/// The CSV of `gyroscan equilibria` for a ring of `n`: x_1 … x_n, pattern,
+/// unstable_directions, stable.
+pub fn table(n: usize, found: &[Equilibrium]) -> Table {
+    let mut header: Vec<String> = (1..=n).map(|j| format!("x_{j}")).collect();
+    header.extend(["pattern", "unstable_directions", "stable"].map(String::from));
+    let rows = found
+        .iter()
+        .map(|e| {
+            let mut r: Vec<String> = e.x.iter().map(|&v| cell(v)).collect();
+            r.extend([e.pattern(), e.unstable_directions.to_string(), e.stable().to_string()]);
+            r
+        })
+        .collect();
+    Table { header, rows }
 }
 
 #[cfg(test)]

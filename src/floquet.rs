@@ -9,9 +9,9 @@
 
 use nalgebra::DMatrix;
 
-use crate::integration::{step, Integration};
 use crate::model::ring::{ring_jvp, ring_rhs};
 use crate::model::{DriveTable, Physical, RingParams};
+use crate::plan::{step, Plan};
 
 /// What the leading multiplier is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -53,7 +53,7 @@ pub const REAL_TOL_F32: f64 = 1e-3;
 
 /// Monodromy matrix over one drive period of the ring `phys`, starting from the dimensionless
 /// state `state` at a period start (drive phase 0).
-pub fn monodromy(phys: &Physical, plan: &Integration, state: &[f64]) -> DMatrix<f64> {
+pub fn monodromy(phys: &Physical, plan: &Plan, state: &[f64]) -> DMatrix<f64> {
     let ring: RingParams<f64> = phys.ring();
     let dim = 4 * phys.n;
     let h = step(&ring, plan);
@@ -149,7 +149,7 @@ pub fn leading_within(m: DMatrix<f64>, real_tol: f64) -> Floquet {
 }
 
 /// Floquet analysis of the orbit through `state` (dimensionless, at a period start).
-pub fn floquet(phys: &Physical, plan: &Integration, state: &[f64]) -> Floquet {
+pub fn floquet(phys: &Physical, plan: &Plan, state: &[f64]) -> Floquet {
     leading(monodromy(phys, plan, state))
 }
 
@@ -171,7 +171,7 @@ mod tests {
     #[test]
     fn linear_damped_multipliers_match_the_closed_form() {
         let p = Physical { cubic: 0.0, lambda: 0.0, omega_z: 0.0, ..Physical::default() };
-        let plan = Integration::default();
+        let plan = Plan::default();
         let f = floquet(&p, &plan, &vec![0.0; 12]);
         let ring: RingParams<f64> = p.ring();
         let period = 2.0 * std::f64::consts::PI / ring.drive_frequency;
@@ -186,8 +186,8 @@ mod tests {
     fn monodromy_predicts_a_perturbed_orbit() {
         use crate::model::Rk4;
         let p = Physical::default();
-        let plan = Integration::default();
-        let mut s0 = crate::integration::initial_state(&p, &plan, None);
+        let plan = Plan::default();
+        let mut s0 = crate::plan::initial_state(&p, &plan, None);
         s0[1] = 0.3;
         s0[3] = -0.2;
         let m = monodromy(&p, &plan, &s0);

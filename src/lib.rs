@@ -4,19 +4,21 @@
 //! → writers (CSV).
 
 pub mod backend;
+pub mod bench;
 pub mod boundary;
 pub mod classify;
 pub mod cli;
 pub mod equilibria;
 pub mod error;
+pub mod evaluate;
 pub mod floquet;
 pub mod grid;
-pub mod integration;
+pub mod integrate;
 pub mod merge;
 pub mod model;
 pub mod observables;
 pub mod output;
+pub mod plan;
 pub mod response;
 pub mod scan;
-pub mod sweep;
 pub mod validate;

@@ -5,8 +5,8 @@
 //! window): `settle` compares their first half with their second half, `phase_drift` the phase
 //! of the summed sense output between them; the whole-window observables come from their sum.
 
-use crate::classify::wrap;
-use crate::model::Scales;
+use crate::floquet::Floquet;
+use crate::model::{Real, Scales};
 
 /// Running sums of one measurement window (dimensionless state, f64).
 #[derive(Clone, Debug, PartialEq)]
@@ -51,7 +51,7 @@ impl Sums {
     }
 
     /// Compare the state `now` (`[X, X', Y, Y']`) with `then`, one drive period earlier.
-    pub fn add_period<T: crate::model::Real>(&mut self, now: &[T], then: &[T]) {
+    pub fn add_period<T: Real>(&mut self, now: &[T], then: &[T]) {
         let n = self.n;
         for i in (0..n).chain(2 * n..3 * n) {
             self.period_diff = self.period_diff.max((now[i].to_f64() - then[i].to_f64()).abs());
@@ -136,7 +136,7 @@ pub struct Observables {
     pub pair_distance: Vec<f64>,
     /// Leading Floquet multiplier of the orbit at the end of the window (see
     /// [`crate::floquet`]), when computed.
-    pub floquet: Option<crate::floquet::Floquet>,
+    pub floquet: Option<Floquet>,
     /// Dimensionless state `[X, X', Y, Y']` at the end of the window (a period start); empty
     /// for a diverged point.
     pub final_state: Vec<f64>,
@@ -171,6 +171,12 @@ pub struct Ensemble {
     /// Realizations that stayed bounded (the statistics are over these).
     pub ok: u32,
     pub total: u32,
+}
+
+/// A phase difference brought into [−π, π).
+pub fn wrap(d: f64) -> f64 {
+    let tau = 2.0 * std::f64::consts::PI;
+    (d + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI
 }
 
 /// Circular mean of phases (radians); NaN for none.
@@ -237,8 +243,8 @@ impl Observables {
 /// Statistics of the realizations `runs` of one point (the same model but for the seed): the
 /// mean and standard deviation (n − 1) of every numeric observable over the bounded ones,
 /// phases on the circle (circular mean, RMS deviation from it); `phase_drift` from the window
-/// phases of all of them; the class counts of all of them. Other fields are those of
-/// realization 0.
+/// phases of all of them. Other fields are those of realization 0 (the class counts are the
+/// caller's, [`crate::classify::class_counts`]).
 pub fn ensemble(runs: &[Observables]) -> Observables {
     let ok: Vec<&Observables> = runs.iter().filter(|o| o.status == Status::Ok).collect();
     let mut out = runs[0].clone();
@@ -263,7 +269,6 @@ pub fn ensemble(runs: &[Observables]) -> Observables {
     let phases: Vec<f64> = ok.iter().flat_map(|o| o.window_phases.iter().copied()).collect();
     out.phase_drift = phase_spread(&phases);
     out.phase_jitter = pooled_jitter(&ok);
-    out.class_counts = crate::classify::class_counts(runs);
     out.ensemble =
         Some(Box::new(Ensemble { mean, std, ok: ok.len() as u32, total: runs.len() as u32 }));
     out

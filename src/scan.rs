@@ -15,12 +15,13 @@ use std::time::Instant;
 
 use sha2::{Digest, Sha256};
 
-use crate::backend::Backend;
+use crate::backend::{Device, Integrator};
 use crate::error::Error;
 use crate::grid::Grid;
-use crate::integration::ring_steps;
 use crate::observables::Status;
+use crate::output::manifest::{DeviceRecord, Manifest, RandomDraws, ShardRecord};
 use crate::output::Table;
+use crate::plan::{ring_steps, Sweep};
 
 /// `--shard i/n`: part `index` (0-based) of `count` contiguous parts of the grid.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,15 +107,12 @@ pub fn partial_meta_path(out: &Path) -> PathBuf {
 
 /// Points per chunk: about `target` ring-steps of work each (a few seconds on the CPU), or
 /// `forced`.
-pub fn chunk_points(grid: &Grid, backend: &Backend, forced: Option<usize>) -> usize {
+pub fn chunk_points(grid: &Grid, device: &Device, forced: Option<usize>) -> usize {
     if let Some(k) = forced {
         return k.max(1);
     }
-    let target = match backend {
-        Backend::Gpu(g) if g.adapter_info().device_type != wgpu::DeviceType::Cpu => 2e10,
-        _ => 5e8,
-    };
-    let per_point = ring_steps(&grid.integration, 1).max(1.0);
+    let target = if device.is_hardware_gpu() { 2e10 } else { 5e8 };
+    let per_point = ring_steps(&grid.plan, 1).max(1.0);
     // At most 2^16 points in memory (about 1 kB of observables each, N = 3).
     ((target / per_point) as usize).clamp(1, MAX_CHUNK_POINTS)
 }
@@ -141,13 +139,13 @@ pub const MAX_SECONDS: f64 = 86_400.0;
 /// on the 2-core development machine (CPU f64 lanes: 8e7 per thread; the scalar path of noisy
 /// rings: 4e6 per thread; lavapipe: 1e8 in all) and, for a hardware GPU, an assumed 5e9 (not
 /// measured here).
-pub fn estimate(grid: &Grid, points: usize, backend: &Backend) -> (f64, f64) {
-    let gyro_steps = ring_steps(&grid.integration, points) * grid.max_n() as f64;
-    let rate = match backend {
-        Backend::Cpu { threads } if grid.has_noise() => 4e6 * *threads as f64,
-        Backend::Cpu { threads } => 8e7 * *threads as f64,
-        Backend::Gpu(g) if g.adapter_info().device_type == wgpu::DeviceType::Cpu => 1e8,
-        Backend::Gpu(_) => 5e9,
+pub fn estimate(grid: &Grid, points: usize, device: &Device) -> (f64, f64) {
+    let gyro_steps = ring_steps(&grid.plan, points) * grid.max_n() as f64;
+    let rate = match device {
+        Device::Cpu { threads } if grid.has_noise() => 4e6 * *threads as f64,
+        Device::Cpu { threads } => 8e7 * *threads as f64,
+        Device::Gpu(_) if !device.is_hardware_gpu() => 1e8,
+        Device::Gpu(_) => 5e9,
     };
     (gyro_steps / rate, rate)
 }
@@ -173,6 +171,54 @@ pub struct Outcome {
     pub seconds: f64,
     /// The complete CSV's SHA-256.
     pub csv_sha256: String,
+    /// Where the CSV goes, and the points per chunk it was computed in.
+    pub csv: PathBuf,
+    pub chunk_points: usize,
+}
+
+impl Outcome {
+    /// The manifest of this finished scan of `shard` of `grid` (file name `name`) on
+    /// `integrator`, which also wrote `outputs` beside the CSV.
+    pub fn manifest(
+        &self,
+        name: &str,
+        grid: &Grid,
+        shard: Shard,
+        integrator: &dyn Integrator,
+        outputs: Vec<String>,
+    ) -> Manifest {
+        let range = shard.range(grid.len());
+        Manifest {
+            gyroscan: env!("CARGO_PKG_VERSION").into(),
+            grid: name.into(),
+            grid_toml: grid.resolved_toml(),
+            grid_sha256: fingerprint(grid),
+            shard: ShardRecord {
+                index: shard.index,
+                count: shard.count,
+                points: [range.start, range.end],
+            },
+            points: self.points,
+            n: grid.max_n(),
+            diverged: self.diverged,
+            backend: DeviceRecord::from(&integrator.device()),
+            sweep: grid.plan.sweep.name().into(),
+            seed: grid.plan.seed,
+            realizations: grid.plan.realizations,
+            random_draws: RandomDraws::of(grid),
+            resumed_rows: self.resumed_rows,
+            chunk_points: self.chunk_points,
+            ring_steps: self.ring_steps,
+            seconds: self.seconds,
+            ring_steps_per_second: self.ring_steps / self.seconds.max(1e-9),
+            peak_rss_bytes: peak_rss_bytes(),
+            warnings: integrator.warnings(),
+            csv: self.csv.display().to_string(),
+            csv_sha256: self.csv_sha256.clone(),
+            outputs: std::iter::once(self.csv.display().to_string()).chain(outputs).collect(),
+            shards: Vec::new(),
+        }
+    }
 }
 
 /// The partial CSV, opened for appending after its last complete row; how many rows it holds.
@@ -262,7 +308,7 @@ fn open_partial(
 /// done after every chunk.
 pub fn run(
     grid: &Grid,
-    backend: &Backend,
+    integrator: &dyn Integrator,
     shard: Shard,
     out: &Path,
     resume: bool,
@@ -284,15 +330,14 @@ pub fn run(
     let path = partial_path(out);
     let io = |e| Error::Io { what: "cannot write", path: path.clone(), source: e };
     // A sweep continues along its rows: it runs as one chunk.
-    let chunk =
-        if grid.integration.sweep == crate::sweep::Sweep::None { chunk } else { range.len() };
+    let per_chunk = if grid.plan.sweep == Sweep::None { chunk } else { range.len() };
     let start = Instant::now();
     let (mut diverged, mut computed) = (0, 0usize);
     let mut at = range.start + done.min(range.len());
     progress(at - range.start, range.len(), 0.0);
     while at < range.end {
-        let end = range.end.min(at + chunk);
-        let rows = backend.run(grid, at..end)?;
+        let end = range.end.min(at + per_chunk);
+        let rows = crate::evaluate::points(integrator, grid, at..end)?;
         diverged += rows.iter().filter(|o| o.status != Status::Ok).count();
         {
             let mut w = ::csv::Writer::from_writer(std::io::BufWriter::new(&mut file));
@@ -305,11 +350,7 @@ pub fn run(
         computed += end - at;
         at = end;
         let secs = start.elapsed().as_secs_f64();
-        progress(
-            at - range.start,
-            range.len(),
-            ring_steps(&grid.integration, computed) / secs.max(1e-9),
-        );
+        progress(at - range.start, range.len(), ring_steps(&grid.plan, computed) / secs.max(1e-9));
     }
     file.sync_all().map_err(io)?;
     drop(file);
@@ -319,9 +360,11 @@ pub fn run(
         points: range.len(),
         resumed_rows: done,
         diverged,
-        ring_steps: ring_steps(&grid.integration, computed),
+        ring_steps: ring_steps(&grid.plan, computed),
         seconds,
         csv_sha256,
+        csv: out.to_path_buf(),
+        chunk_points: chunk,
     })
 }
 

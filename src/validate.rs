@@ -1,8 +1,47 @@
 //! GPU (f32) against the CPU reference (f64) on the same points: the largest deviation of each
 //! observable and pass/fail against the tolerances documented in README.
 
-use crate::classify::wrap;
-use crate::observables::{Observables, Status};
+use crate::backend::gpu::GpuBackend;
+use crate::error::Error;
+use crate::evaluate::{reference_point, single_runs};
+use crate::grid::Grid;
+use crate::observables::{wrap, Observables, Status};
+
+/// Largest sample `validate` takes by default.
+pub const DEFAULT_SAMPLE: usize = 4096;
+
+/// `k` grid indices spread evenly over `0..len` (all of them when k ≥ len).
+pub fn sample(len: usize, k: usize) -> Vec<usize> {
+    if k >= len {
+        return (0..len).collect();
+    }
+    (0..k).map(|i| i * len / k).collect()
+}
+
+/// Points `index` of `grid` (one run each, from the grid's start) on `gpu` and on the scalar
+/// f64 reference (on `threads` threads), compared. Contiguous runs of the sample go to the GPU
+/// as one batch each.
+pub fn compare_backends(
+    grid: &Grid,
+    gpu: &GpuBackend,
+    threads: usize,
+    index: &[usize],
+) -> Result<Report, Error> {
+    use rayon::prelude::*;
+    let mut gpu_rows = Vec::with_capacity(index.len());
+    let mut i = 0;
+    while i < index.len() {
+        let mut j = i + 1;
+        while j < index.len() && index[j] == index[j - 1] + 1 {
+            j += 1;
+        }
+        gpu_rows.extend(single_runs(gpu, grid, index[i]..index[j - 1] + 1)?);
+        i = j;
+    }
+    let cpu_rows: Vec<Observables> = crate::backend::cpu::pool(threads)?
+        .install(|| index.par_iter().map(|&i| reference_point(grid, i)).collect());
+    Ok(Report::compare(&cpu_rows, &gpu_rows, index))
+}
 
 /// Amplitudes: |Δamp_j| / max_k amp_k (same axis, same point).
 pub const AMP_TOL: f64 = 1e-4;

@@ -9,15 +9,15 @@ use gyroscan::boundary::{locate, locus};
 use gyroscan::classify::{classify, Class};
 use gyroscan::floquet::Kind;
 use gyroscan::grid::Grid;
-use gyroscan::integration::Integration;
 use gyroscan::model::{Coupling, Physical};
+use gyroscan::plan::Plan;
 
 /// N = 3, A_d = 1e-3, Ω_z = 308: the multiplier that crosses is real and positive (a
 /// pitchfork), at the λ_c the simulation finds (−0.8836538 with a 3000-period transient,
 /// tests/physics.rs) and the transverse-stiffness estimate predicts.
 #[test]
 fn floquet_critical_coupling_matches_simulation_and_estimate() {
-    let c = locate(&Physical::default(), &Integration::default(), -0.885, -0.882, 1e-8);
+    let c = locate(&Physical::default(), &Plan::default(), -0.885, -0.882, 1e-8);
     assert_eq!(c.kind, Some(Kind::RealPositive));
     assert!((c.lambda_c - -0.8836538).abs() < 1e-5, "λ_c = {}", c.lambda_c);
     assert!(
@@ -36,7 +36,7 @@ fn unidirectional_ring_loses_synchronization_to_a_torus() {
     let p = Physical { coupling: Coupling::Unidirectional, omega_z: 0.0, ..Physical::default() };
     let w0 = (p.stiffness / p.mass).sqrt();
     let lambda_f = p.damping * w0 / (2.0 * std::f64::consts::PI / 3.0).sin();
-    let c = locate(&p, &Integration::default(), 0.0, 0.1, 1e-7);
+    let c = locate(&p, &Plan::default(), 0.0, 0.1, 1e-7);
     assert_eq!(c.kind, Some(Kind::Complex));
     assert!((c.lambda_c / lambda_f - 1.0).abs() < 0.1, "λ_c = {}, λ_f = {lambda_f}", c.lambda_c);
 }
@@ -50,9 +50,9 @@ fn locus_agrees_with_the_class_boundary_of_the_scan() {
          [integration]\nfloquet = false\n[boundary]\ntolerance = 1e-7\n",
     )
     .unwrap();
-    let eval = gyroscan::boundary::cpu_multipliers(&grid.integration);
-    let (_, rows) = locus(&grid, &eval).unwrap();
-    let scan = CpuBackend.run(&grid, 0..grid.len(), 2).unwrap();
+    let cpu = CpuBackend::new(2).unwrap();
+    let (_, rows) = locus(&grid, &cpu).unwrap();
+    let scan = gyroscan::evaluate::single_runs(&cpu, &grid, 0..grid.len()).unwrap();
     let steps = grid.axes[1].steps;
     let mut checked = 0;
     for (r, crossing) in rows.iter().enumerate() {

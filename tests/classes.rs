@@ -1,7 +1,7 @@
 //! Solution classes (Table II of the paper) on real runs of the CPU reference.
 
-use gyroscan::backend::cpu::run_point;
 use gyroscan::classify::{classify, pattern, Class};
+use gyroscan::evaluate::reference_point as run_point;
 use gyroscan::grid::Grid;
 use gyroscan::observables::Observables;
 
@@ -74,14 +74,13 @@ fn fluttering_unidirectional_ring_is_unlocked() {
 /// λ = −0.89, each into an (a, a, b) pattern, and every start synchronizes at λ = −0.87).
 #[test]
 fn seeded_starts_give_the_fraction_of_each_class() {
-    use gyroscan::backend::Backend;
     let text = |k: u32| {
         format!("[axes]\nlambda = [-0.89, -0.87]\n[integration]\ninitial_conditions = {k}\n")
     };
-    let cpu = Backend::Cpu { threads: 2 };
+    let cpu = gyroscan::backend::cpu::CpuBackend::new(2).unwrap();
     let many = Grid::from_toml(&text(8)).unwrap();
-    let rows = cpu.run(&many, 0..2).unwrap();
-    let one = cpu.run(&Grid::from_toml(&text(1)).unwrap(), 0..2).unwrap();
+    let rows = gyroscan::evaluate::points(&cpu, &many, 0..2).unwrap();
+    let one = gyroscan::evaluate::points(&cpu, &Grid::from_toml(&text(1)).unwrap(), 0..2).unwrap();
     let split = Class::ALL.iter().position(|&c| c == Class::Split).unwrap();
     let sync = Class::ALL.iter().position(|&c| c == Class::Synchronized).unwrap();
     assert_eq!(rows[0].class_counts[split], 8, "{:?}", rows[0].class_counts);

@@ -1,9 +1,8 @@
 //! Points that blow up (a negative cubic stiffness driven hard) are frozen and flagged with the
 //! period at which they were caught; their neighbours in the same batch are untouched.
 
-use gyroscan::backend::cpu::run_point;
 use gyroscan::backend::gpu::GpuBackend;
-use gyroscan::backend::Backend;
+use gyroscan::evaluate::reference_point as run_point;
 use gyroscan::grid::Grid;
 use gyroscan::observables::Status;
 
@@ -14,7 +13,12 @@ const MIXED: &str = "[model]\ncubic = -2000.0\nlambda = 0.5\n\
 #[test]
 fn diverging_points_are_flagged_with_their_period_on_the_cpu() {
     let grid = Grid::from_toml(MIXED).unwrap();
-    let rows = Backend::Cpu { threads: 2 }.run(&grid, 0..5).unwrap();
+    let rows = gyroscan::evaluate::points(
+        &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+        &grid,
+        0..5,
+    )
+    .unwrap();
     let status: Vec<Status> = rows.iter().map(|o| o.status).collect();
     use Status::{Diverged, Ok};
     assert_eq!(status, [Ok, Diverged, Ok, Diverged, Ok]);
@@ -44,8 +48,13 @@ fn diverging_points_are_flagged_on_the_gpu_too() {
     let grid = Grid::from_toml(MIXED).unwrap();
     // Through Backend::run, so with the Floquet pass on the GPU (whose f32 monodromy of a
     // violent orbit may overflow: that once hung the eigenvalue solver).
-    let g = Backend::Gpu(Box::new(gpu)).run(&grid, 0..5).unwrap();
-    let c = Backend::Cpu { threads: 2 }.run(&grid, 0..5).unwrap();
+    let g = gyroscan::evaluate::points(&gpu, &grid, 0..5).unwrap();
+    let c = gyroscan::evaluate::points(
+        &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+        &grid,
+        0..5,
+    )
+    .unwrap();
     for i in 0..5 {
         assert_eq!(g[i].status, c[i].status, "point {i}");
         if let (Some(pg), Some(pc)) = (g[i].diverged_period, c[i].diverged_period) {

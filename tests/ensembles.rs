@@ -1,7 +1,6 @@
 //! Realizations, colored noise and phase drift (eq. 8): what a row of a robustness scan means.
 
-use gyroscan::backend::cpu::run_point;
-use gyroscan::backend::Backend;
+use gyroscan::evaluate::reference_point as run_point;
 use gyroscan::grid::Grid;
 use gyroscan::observables::{phase_spread, Observables};
 
@@ -10,7 +9,8 @@ fn grid(body: &str) -> Grid {
 }
 
 fn cpu(g: &Grid) -> Vec<Observables> {
-    Backend::Cpu { threads: 2 }.run(g, 0..g.len()).unwrap()
+    gyroscan::evaluate::points(&gyroscan::backend::cpu::CpuBackend::new(2).unwrap(), g, 0..g.len())
+        .unwrap()
 }
 
 const SHORT: &str = "transient_periods = 200\nmeasure_periods = 40\nwindows = 4\n";
@@ -59,8 +59,9 @@ fn realizations_are_the_runs_with_seed_plus_r() {
     assert!(row.phase_jitter < row.phase_drift, "the mass draws add to the temporal spread");
     // The masses of realization r are those of the grid with seed 5 + r.
     let g = grid(&body(6, ""));
-    let r1 = gyroscan::backend::realization(&grid(&body(5, "realizations = 3\n")), 1);
-    assert_eq!(r1.point(0).model.mass_of(2), g.point(0).model.mass_of(2));
+    let runs = gyroscan::evaluate::runs_of(&grid(&body(5, "realizations = 3\n")), 0);
+    assert_eq!(runs.len(), 3);
+    assert_eq!(runs[1].0.mass_of(2), g.point(0).model.mass_of(2));
 }
 
 /// `compare_uncoupled` is the same realizations at λ = 0, and at λ = 0 the ratio is 1.

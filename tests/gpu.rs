@@ -4,12 +4,13 @@
 
 mod common;
 
-use gyroscan::backend::cpu::run_point;
 use gyroscan::backend::gpu::GpuBackend;
 use gyroscan::classify::{classify, pattern};
+use gyroscan::evaluate::reference_point as run_point;
 use gyroscan::grid::{Grid, DEFAULT_GRID};
-use gyroscan::integration::{initial_state, integrate};
+use gyroscan::integrate::integrate;
 use gyroscan::observables::Status;
+use gyroscan::plan::initial_state;
 use gyroscan::validate::{Report, AMP_TOL, MEAN_TOL, PHASE_TOL, SYNC_THRESHOLD};
 
 use common::gpu;
@@ -25,11 +26,11 @@ fn gpu_rows_equal_the_rust_f32_mirror() {
              [integration]\ntransient_periods = 300\nmeasure_periods = 20\n"
         ))
         .unwrap();
-        let rows = gpu.run(&grid, 0..grid.len()).unwrap();
+        let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
         for (i, g) in rows.iter().enumerate() {
             let m = grid.point(i).model;
-            let s0 = initial_state(&m, &grid.integration, None);
-            let f = integrate::<f32>(&m, &grid.integration, &s0);
+            let s0 = initial_state(&m, &grid.plan, None);
+            let f = integrate::<f32>(&m, &grid.plan, &s0);
             let scale = f.amp_x.iter().cloned().fold(0.0, f64::max);
             for j in 0..4 {
                 for (a, b) in
@@ -51,7 +52,7 @@ fn example_map_agrees_with_the_cpu_reference() {
     let Some(gpu) = gpu() else { return };
     let grid = Grid::from_toml(DEFAULT_GRID).unwrap();
     let index: Vec<usize> = (0..grid.len()).step_by(3).collect();
-    let g_all = gpu.run(&grid, 0..grid.len()).unwrap();
+    let g_all = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
     let cpu: Vec<_> = index.iter().map(|&i| run_point(&grid, i)).collect();
     let g: Vec<_> = index.iter().map(|&i| g_all[i].clone()).collect();
     let r = Report::compare(&cpu, &g, &index);
@@ -102,7 +103,7 @@ fn example_map_agrees_with_the_cpu_reference() {
 fn figs_5_and_6_on_the_gpu() {
     let Some(gpu) = gpu() else { return };
     let grid = Grid::from_toml("[axes]\nlambda = [-0.884, -0.883]\n").unwrap();
-    let rows = gpu.run(&grid, 0..2).unwrap();
+    let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..2).unwrap();
     assert!(rows[0].sync_error > 0.1, "λ = −0.884: {}", rows[0].sync_error);
     assert!(rows[1].sync_error < SYNC_THRESHOLD, "λ = −0.883: {}", rows[1].sync_error);
     let c = run_point(&grid, 1);
@@ -122,7 +123,7 @@ fn diverging_point_does_not_spoil_the_batch() {
          [integration]\ntransient_periods = 200\nmeasure_periods = 20\n",
     )
     .unwrap();
-    let rows = gpu.run(&grid, 0..3).unwrap();
+    let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..3).unwrap();
     assert_eq!(
         rows.iter().map(|o| o.status).collect::<Vec<_>>(),
         [Status::Ok, Status::Diverged, Status::Ok]
@@ -141,9 +142,9 @@ fn ranges_give_the_same_rows_as_one_run() {
         "[axes]\nlambda = { from = -0.9, to = -0.8, steps = 7 }\n[integration]\ntransient_periods = 100\nmeasure_periods = 10\n",
     )
     .unwrap();
-    let whole = gpu.run(&grid, 0..7).unwrap();
-    let mut parts = gpu.run(&grid, 0..3).unwrap();
-    parts.extend(gpu.run(&grid, 3..7).unwrap());
+    let whole = gyroscan::evaluate::single_runs(&gpu, &grid, 0..7).unwrap();
+    let mut parts = gyroscan::evaluate::single_runs(&gpu, &grid, 0..3).unwrap();
+    parts.extend(gyroscan::evaluate::single_runs(&gpu, &grid, 3..7).unwrap());
     assert_eq!(whole, parts);
 }
 
@@ -198,19 +199,23 @@ fn scan_records_the_adapter_and_auto_skips_software_adapters() {
 /// monodromy matrix of the CPU, and through it the leading multipliers of a map.
 #[test]
 fn gpu_monodromy_matches_the_cpu() {
-    use gyroscan::backend::Backend;
     use gyroscan::floquet::monodromy;
     let Some(gpu) = gpu() else { return };
     let grid = Grid::from_toml(
         "[axes]\nlambda = [-0.89, -0.8835, -0.5]\n[integration]\ntransient_periods = 600\nmeasure_periods = 10\n",
     )
     .unwrap();
-    let rows = Backend::Cpu { threads: 2 }.run(&grid, 0..3).unwrap();
+    let rows = gyroscan::evaluate::points(
+        &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+        &grid,
+        0..3,
+    )
+    .unwrap();
     let states: Vec<&[f64]> = rows.iter().map(|o| &o.final_state[..]).collect();
     let models: Vec<_> = (0..3).map(|i| grid.point(i).model).collect();
-    let m = gpu.monodromies(&models, &grid.integration, &states).unwrap();
+    let m = gpu.monodromies(&models, &grid.plan, &states).unwrap();
     for i in 0..3 {
-        let c = monodromy(&grid.point(i).model, &grid.integration, &rows[i].final_state);
+        let c = monodromy(&grid.point(i).model, &grid.plan, &rows[i].final_state);
         let scale = c.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         for (k, v) in c.iter().enumerate() {
             assert!(
@@ -220,11 +225,15 @@ fn gpu_monodromy_matches_the_cpu() {
             );
         }
     }
-    let g = Backend::Gpu(Box::new(gpu));
     let grid = Grid::from_toml(DEFAULT_GRID).unwrap();
     let (gr, cr) = (
-        g.run(&grid, 0..grid.len()).unwrap(),
-        Backend::Cpu { threads: 2 }.run(&grid, 0..grid.len()).unwrap(),
+        gyroscan::evaluate::points(&gpu, &grid, 0..grid.len()).unwrap(),
+        gyroscan::evaluate::points(
+            &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+            &grid,
+            0..grid.len(),
+        )
+        .unwrap(),
     );
     let mut same_kind = 0;
     for (a, b) in gr.iter().zip(&cr) {
@@ -239,19 +248,15 @@ fn gpu_monodromy_matches_the_cpu() {
 /// within the bisection tolerance, the same (real, positive) crossing multiplier.
 #[test]
 fn boundary_on_the_gpu_matches_the_cpu() {
-    use gyroscan::backend::gpu_multipliers;
-    use gyroscan::boundary::{cpu_multipliers, locus};
+    use gyroscan::backend::cpu::CpuBackend;
+    use gyroscan::boundary::locus;
     let Some(gpu) = gpu() else { return };
     let grid = Grid::from_toml(
         "[axes]\nA_d = [1e-4, 1e-3, 2e-3]\nlambda = [-0.90, -0.86]\n[boundary]\ntolerance = 1e-7\n",
     )
     .unwrap();
-    let cpu_eval = cpu_multipliers(&grid.integration);
-    let gpu_eval = |m: &[gyroscan::model::Physical], s: &[&[f64]]| {
-        gpu_multipliers(&gpu, m, &grid.integration, s).map_err(|e| e.to_string())
-    };
-    let (_, c) = locus(&grid, &cpu_eval).unwrap();
-    let (_, g) = locus(&grid, &gpu_eval).unwrap();
+    let (_, c) = locus(&grid, &CpuBackend::new(2).unwrap()).unwrap();
+    let (_, g) = locus(&grid, &gpu).unwrap();
     for (a, b) in c.iter().zip(&g) {
         assert!((a.lambda_c - b.lambda_c).abs() < 3e-7, "{} vs {}", a.lambda_c, b.lambda_c);
         assert_eq!(a.kind, b.kind);
@@ -273,7 +278,7 @@ fn mismatched_masses_agree_with_the_cpu() {
         let grid =
             Grid::from_toml(&format!("[model]\nn = 5\n{masses}\n[axes]\nlambda = {lambdas}\n"))
                 .unwrap();
-        let g = gpu.run(&grid, 0..4).unwrap();
+        let g = gyroscan::evaluate::single_runs(&gpu, &grid, 0..4).unwrap();
         let c: Vec<_> = (0..4).map(|i| run_point(&grid, i)).collect();
         let r = Report::compare(&c, &g, &[0, 1, 2, 3]);
         assert!(r.passed(), "{masses}: {}", r.render());
@@ -311,11 +316,11 @@ fn noisy_rings_on_the_gpu_follow_the_cpu_paths() {
          [integration]\ntransient_periods = 300\nmeasure_periods = 40\nwindows = 4\nfloquet = false\n",
     )
     .unwrap();
-    let rows = gpu.run(&grid, 0..grid.len()).unwrap();
+    let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
     for (i, g) in rows.iter().enumerate() {
         let m = grid.point(i).model;
-        let s0 = initial_state(&m, &grid.integration, None);
-        let f = integrate::<f32>(&m, &grid.integration, &s0);
+        let s0 = initial_state(&m, &grid.plan, None);
+        let f = integrate::<f32>(&m, &grid.plan, &s0);
         let c = run_point(&grid, i);
         let scale = f.amp_y.iter().cloned().fold(0.0, f64::max);
         for j in 0..3 {
@@ -333,15 +338,16 @@ fn noisy_rings_on_the_gpu_follow_the_cpu_paths() {
 /// (they run the noiseless shader), and realizations batch with the other points.
 #[test]
 fn zero_noise_rows_on_the_gpu_equal_the_deterministic_scan() {
-    use gyroscan::backend::Backend;
     let Some(gpu) = gpu() else { return };
-    let gpu = Backend::Gpu(Box::new(gpu));
     let short = "[integration]\ntransient_periods = 200\nmeasure_periods = 20\nfloquet = false\n";
     let noisy =
         Grid::from_toml(&format!("[axes]\nnoise_D = [0, 1e-14]\nlambda = [-0.9, -0.7]\n{short}"))
             .unwrap();
     let plain = Grid::from_toml(&format!("[axes]\nlambda = [-0.9, -0.7]\n{short}")).unwrap();
-    let (a, b) = (gpu.run(&noisy, 0..4).unwrap(), gpu.run(&plain, 0..2).unwrap());
+    let (a, b) = (
+        gyroscan::evaluate::points(&gpu, &noisy, 0..4).unwrap(),
+        gyroscan::evaluate::points(&gpu, &plain, 0..2).unwrap(),
+    );
     assert_eq!(a[0], b[0]);
     assert_eq!(a[1], b[1]);
     assert_ne!(a[2].amp_y, b[0].amp_y);
@@ -349,8 +355,13 @@ fn zero_noise_rows_on_the_gpu_equal_the_deterministic_scan() {
         "[model]\nmass_spread = 0.1\n[axes]\nlambda = [-0.9, -0.7]\n{short}realizations = 3\n"
     ))
     .unwrap();
-    let rows = gpu.run(&many, 0..2).unwrap();
-    let cpu = Backend::Cpu { threads: 2 }.run(&many, 0..2).unwrap();
+    let rows = gyroscan::evaluate::points(&gpu, &many, 0..2).unwrap();
+    let cpu = gyroscan::evaluate::points(
+        &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+        &many,
+        0..2,
+    )
+    .unwrap();
     for (g, c) in rows.iter().zip(&cpu) {
         let (ge, ce) = (g.ensemble.as_ref().unwrap(), c.ensemble.as_ref().unwrap());
         assert_eq!((ge.ok, ge.total), (3, 3));
@@ -434,4 +445,70 @@ fn device_faults_cost_time_not_results() {
     assert!(warnings[0].as_str().unwrap().contains("device lost"), "{warnings:?}");
     assert!(warnings[1].as_str().unwrap().contains("opened"), "{warnings:?}");
     assert!(!err.contains("the rest of the scan runs on the CPU"), "{err}");
+}
+
+/// `gyroscan boundary` on a failing device gets scan's retry and CPU fallback, and a device
+/// failure is never reported as a bad grid: one failed read-back is retried (the GPU's bytes);
+/// a device that fails from the start finishes on the CPU, with the CPU's bytes and a warning.
+#[test]
+fn boundary_retries_a_failing_device_and_falls_back_to_the_cpu() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("b.toml"),
+        "[axes]\nA_d = [1e-4, 1e-3]\nlambda = [-0.90, -0.86]\n[boundary]\ntolerance = 1e-5\n",
+    )
+    .unwrap();
+    let boundary = |out: &str, backend: &str, fault: Option<&str>| {
+        let mut c = common::bin();
+        c.current_dir(d).args(["boundary", "--grid", "b.toml", "--along", "lambda"]);
+        c.args(["--out", out, "--backend", backend]);
+        if let Some(f) = fault {
+            c.env("GYROSCAN_INJECT_GPU_FAULT", f);
+        }
+        let o = common::run(&mut c);
+        let err = common::stderr(&o);
+        assert_eq!(o.status.code(), Some(0), "{backend} {fault:?}: {err}");
+        (std::fs::read_to_string(d.join(out)).unwrap(), err)
+    };
+    let (gpu_csv, err) = boundary("gpu.csv", "gpu", None);
+    assert!(!err.contains("warning"), "{err}");
+    let (cpu_csv, _) = boundary("cpu.csv", "cpu", None);
+
+    let (csv, err) = boundary("once.csv", "gpu", Some("once:0"));
+    assert_eq!(csv, gpu_csv);
+    assert!(err.contains("retrying this chunk on the GPU"), "{err}");
+
+    let (csv, err) = boundary("after.csv", "gpu", Some("after:0"));
+    assert_eq!(csv, cpu_csv);
+    assert!(err.contains("the rest of the scan runs on the CPU"), "{err}");
+}
+
+/// A sweep says on stderr the device that computes it: the GPU when it runs on the GPU (it
+/// used to name the CPU reference whatever the backend).
+#[test]
+fn a_sweep_names_the_device_it_runs_on() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("s.toml"),
+        "[axes]\nlambda = [-0.9, -0.88]\n[integration]\ntransient_periods = 50\n\
+         measure_periods = 4\nsweep = \"up\"\n",
+    )
+    .unwrap();
+    let o = common::gyroscan(d, &["scan", "--grid", "s.toml", "--backend", "gpu"]);
+    let err = common::stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let line = err.lines().find(|l| l.contains("ring-steps, on")).expect("the start line");
+    assert!(line.contains("on gpu ") && line.contains("sweep up along the last axis"), "{line}");
+    assert!(!line.contains("cpu"), "{line}");
+    let o = common::gyroscan(d, &["scan", "--grid", "s.toml", "--out", "c.csv", "--backend", "cpu"]);
+    let err = common::stderr(&o);
+    assert!(err.contains("on cpu (f64 reference integrator"), "{err}");
 }

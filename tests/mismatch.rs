@@ -1,6 +1,6 @@
 //! Mass mismatch (eq. 8): seeded draws m_j = m (1 + s u_j) and what they do to the ring.
 
-use gyroscan::backend::cpu::run_point;
+use gyroscan::evaluate::reference_point as run_point;
 use gyroscan::grid::Grid;
 use gyroscan::model::Physical;
 

@@ -1,10 +1,11 @@
 //! Physics of the ring against closed forms and the paper (CPU reference integrator, f64).
 
-use gyroscan::integration::{initial_state, integrate, Integration};
+use gyroscan::integrate::integrate;
 use gyroscan::model::{Coupling, Physical};
 use gyroscan::observables::{Observables, Status};
+use gyroscan::plan::{initial_state, Plan};
 
-fn run(phys: &Physical, plan: &Integration) -> Observables {
+fn run(phys: &Physical, plan: &Plan) -> Observables {
     let s0 = initial_state(phys, plan, None);
     let o = integrate::<f64>(phys, plan, &s0);
     assert_eq!(o.status, Status::Ok);
@@ -47,8 +48,8 @@ fn uncoupled_linear() -> Physical {
     Physical { cubic: 0.0, lambda: 0.0, omega_z: 0.0, ..Physical::default() }
 }
 
-fn plan(steps_per_period: u32) -> Integration {
-    Integration { steps_per_period, transient_periods: 1500, ..Integration::default() }
+fn plan(steps_per_period: u32) -> Plan {
+    Plan { steps_per_period, transient_periods: 1500, ..Plan::default() }
 }
 
 #[test]
@@ -89,7 +90,7 @@ fn rk4_error_falls_sixteenfold_when_the_step_halves() {
 }
 
 fn fig(lambda: f64) -> Observables {
-    run(&Physical { lambda, ..Physical::default() }, &Integration::default())
+    run(&Physical { lambda, ..Physical::default() }, &Plan::default())
 }
 
 /// Paper, Fig. 6: N = 3, A_d = 1e-3, Ω_z = 308, λ = −0.883 is synchronized.
@@ -146,7 +147,7 @@ fn synchronized_state_does_not_depend_on_coupling() {
         (0.01, Coupling::Unidirectional),
         (-0.01, Coupling::Unidirectional),
     ] {
-        let o = run(&Physical { lambda, coupling, ..Physical::default() }, &Integration::default());
+        let o = run(&Physical { lambda, coupling, ..Physical::default() }, &Plan::default());
         assert!(o.sync_error < 1e-9, "{coupling:?} λ = {lambda}: sync {}", o.sync_error);
         for j in 0..3 {
             assert!((o.amp_x[j] / base.amp_x[j] - 1.0).abs() < 1e-9, "amp {}", o.amp_x[j]);
@@ -162,7 +163,7 @@ fn explicit_equal_masses_are_the_nominal_mass_and_unequal_masses_desynchronize()
     let nominal = fig(-0.5);
     let equal = run(
         &Physical { masses: Some(vec![1e-9; 3]), lambda: -0.5, ..Physical::default() },
-        &Integration::default(),
+        &Plan::default(),
     );
     assert_eq!(nominal.amp_x, equal.amp_x);
     let mixed = run(
@@ -171,7 +172,7 @@ fn explicit_equal_masses_are_the_nominal_mass_and_unequal_masses_desynchronize()
             lambda: -0.5,
             ..Physical::default()
         },
-        &Integration::default(),
+        &Plan::default(),
     );
     assert!(mixed.sync_error > 1e-3 && mixed.sync_error.is_finite(), "{}", mixed.sync_error);
 }
@@ -180,7 +181,7 @@ fn explicit_equal_masses_are_the_nominal_mass_and_unequal_masses_desynchronize()
 #[test]
 fn f32_integration_tracks_f64() {
     let p = Physical { lambda: -0.5, ..Physical::default() };
-    let plan = Integration::default();
+    let plan = Plan::default();
     let s0 = initial_state(&p, &plan, None);
     let a = integrate::<f64>(&p, &plan, &s0);
     let b = integrate::<f32>(&p, &plan, &s0);
@@ -195,7 +196,7 @@ fn f32_integration_tracks_f64() {
 fn runaway_point_is_flagged_not_fatal() {
     // Softening cubic and a large drive: the well is escaped and the state runs off.
     let p = Physical { cubic: -2000.0, a_d: 2e-2, lambda: 0.5, ..Physical::default() };
-    let plan = Integration::default();
+    let plan = Plan::default();
     let o = integrate::<f64>(&p, &plan, &initial_state(&p, &plan, None));
     assert_eq!(o.status, Status::Diverged);
     assert!(o.sync_error.is_nan());
@@ -218,7 +219,7 @@ fn unidirectional_ring_flutters_above_the_damping_threshold() {
             coupling: Coupling::Unidirectional,
             ..Physical::default()
         };
-        run(&phys, &Integration { transient_periods, ..Integration::default() }).sync_error
+        run(&phys, &Plan { transient_periods, ..Plan::default() }).sync_error
     };
     for factor in [0.8, -0.8] {
         assert!(sync(factor, 2000) < 0.1 * sync(factor, 1000), "{factor} λ_f should be stable");
@@ -233,7 +234,7 @@ fn unidirectional_ring_flutters_above_the_damping_threshold() {
 /// default perturbed start buckles.
 #[test]
 fn symmetric_start_stays_synchronized_where_that_state_is_unstable() {
-    use gyroscan::backend::cpu::run_point;
+    use gyroscan::evaluate::reference_point as run_point;
     use gyroscan::grid::Grid;
     let symmetric = Grid::from_toml("[model]\nlambda = -0.884\n[initial]\nx = [0.0, 0.0, 0.0]\n");
     let perturbed = Grid::from_toml("[model]\nlambda = -0.884\n");

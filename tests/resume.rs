@@ -45,6 +45,11 @@ fn killed_scan_resumes_to_the_same_bytes() {
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(!d.join("k.csv").exists(), "a killed scan must not leave its final CSV");
+    // Nothing but the unfinished scan's own two files: no temporary output or manifest.
+    let mut left: Vec<String> =
+        fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    left.sort();
+    assert_eq!(left, [".k.csv.partial", ".k.csv.partial.json", "slow.toml"]);
     let kept = fs::read_to_string(&partial).unwrap().lines().count() - 1;
     assert!(kept < 96, "killed after {kept} rows");
 

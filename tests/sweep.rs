@@ -1,6 +1,5 @@
 //! Continuation sweeps: hysteresis where there is bistability, none at the ring's pitchfork.
 
-use gyroscan::backend::Backend;
 use gyroscan::classify::classify;
 use gyroscan::grid::Grid;
 use gyroscan::observables::Observables;
@@ -10,7 +9,12 @@ fn sweep(body: &str, direction: &str) -> Vec<Observables> {
         "{body}\n[integration]\nsweep = \"{direction}\"\nfloquet = false\n"
     ))
     .unwrap();
-    Backend::Cpu { threads: 2 }.run(&grid, 0..grid.len()).unwrap()
+    gyroscan::evaluate::points(
+        &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+        &grid,
+        0..grid.len(),
+    )
+    .unwrap()
 }
 
 /// A strongly stiffening gyroscope (μ = 200, the ring synchronized by λ = 0.5, no rotation)

@@ -1,49 +1,43 @@
-//! The CPU reference backend: every point integrated in f64, points spread over all cores in
-//! groups of [`LANES`] rings per kernel call (see [`super::lanes`]). Results come back in grid
-//! order, the same bytes whatever the number of threads.
+//! The CPU reference backend: every ring integrated in f64, rings spread over `threads` cores
+//! in groups of [`LANES`] rings per kernel call (see [`super::lanes`]). Results come back in
+//! the order given, the same bytes whatever the number of threads.
 
 use rayon::prelude::*;
 
 use super::lanes::{integrate_lanes, LANES};
+use super::{Device, Integrator};
 use crate::error::Error;
-use crate::grid::Grid;
-use crate::integration::{initial_state, integrate, Integration};
+use crate::floquet::{self, Floquet};
 use crate::model::Physical;
 use crate::observables::Observables;
+use crate::plan::Plan;
 
-pub struct CpuBackend;
+pub struct CpuBackend {
+    threads: usize,
+    pool: rayon::ThreadPool,
+}
 
 impl CpuBackend {
-    pub fn describe(&self, threads: usize) -> String {
-        format!("cpu (f64 reference integrator, {threads} threads)")
+    /// The CPU backend on `threads` worker threads.
+    pub fn new(threads: usize) -> Result<CpuBackend, Error> {
+        Ok(CpuBackend { threads, pool: pool(threads)? })
     }
 
-    /// Observables of points `range` of `grid` (one run each, from the grid's start), in grid
-    /// order, on `threads` threads.
-    pub fn run(
-        &self,
-        grid: &Grid,
-        range: std::ops::Range<usize>,
-        threads: usize,
-    ) -> Result<Vec<Observables>, Error> {
-        let models: Vec<_> = range.map(|i| grid.point(i).model).collect();
-        let states: Vec<_> = models
-            .iter()
-            .map(|m| initial_state(m, &grid.integration, grid.initial.as_ref()))
-            .collect();
-        self.run_rings(&grid.integration, &models, &states, threads)
+    /// Run `work` on this backend's threads (what its parallel iterators then use).
+    pub fn install<R: Send>(&self, work: impl FnOnce() -> R + Send) -> R {
+        self.pool.install(work)
     }
+}
 
-    /// Integrate `models` from `states`, in order: groups of up to [`LANES`] consecutive rings
-    /// of one ring size and topology per kernel call, the groups spread over `threads` threads.
-    pub fn run_rings(
+impl Integrator for CpuBackend {
+    /// Groups of up to [`LANES`] consecutive rings of one ring size and topology per kernel
+    /// call, the groups spread over the threads.
+    fn run_rings(
         &self,
-        plan: &Integration,
+        plan: &Plan,
         models: &[Physical],
         states: &[Vec<f64>],
-        threads: usize,
     ) -> Result<Vec<Observables>, Error> {
-        let pool = pool(threads)?;
         let mut starts: Vec<usize> = Vec::new();
         for (i, m) in models.iter().enumerate() {
             let same = i > 0 && (m.n, m.coupling) == (models[i - 1].n, models[i - 1].coupling);
@@ -52,7 +46,7 @@ impl CpuBackend {
             }
         }
         let ends: Vec<usize> = starts.iter().skip(1).copied().chain([models.len()]).collect();
-        let groups: Vec<Vec<Observables>> = pool.install(|| {
+        let groups: Vec<Vec<Observables>> = self.pool.install(|| {
             starts
                 .into_par_iter()
                 .zip(ends)
@@ -61,20 +55,32 @@ impl CpuBackend {
         });
         Ok(groups.into_iter().flatten().collect())
     }
+
+    /// f64 monodromy matrices, rings in parallel.
+    fn multipliers(
+        &self,
+        plan: &Plan,
+        models: &[Physical],
+        states: &[&[f64]],
+    ) -> Result<Vec<Floquet>, Error> {
+        Ok(self.pool.install(|| {
+            models.par_iter().zip(states).map(|(m, s)| floquet::floquet(m, plan, s)).collect()
+        }))
+    }
+
+    fn describe(&self) -> String {
+        format!("cpu (f64 reference integrator, {} threads)", self.threads)
+    }
+
+    fn device(&self) -> Device {
+        Device::Cpu { threads: self.threads }
+    }
 }
 
-/// A pool of `threads` worker threads for one command.
+/// A pool of `threads` worker threads.
 pub fn pool(threads: usize) -> Result<rayon::ThreadPool, Error> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .map_err(|e| Error::Backend(format!("cannot start {threads} CPU threads: {e}")))
-}
-
-/// Integrate point `i` of `grid` on the CPU in f64 with the scalar reference integrator (the
-/// same numbers as [`CpuBackend::run`], one ring at a time).
-pub fn run_point(grid: &Grid, i: usize) -> Observables {
-    let model = grid.point(i).model;
-    let s0 = initial_state(&model, &grid.integration, grid.initial.as_ref());
-    integrate::<f64>(&model, &grid.integration, &s0)
 }

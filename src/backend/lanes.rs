@@ -3,13 +3,13 @@
 //! chosen at run time).
 //!
 //! Every lane performs exactly the operations of the scalar reference
-//! ([`crate::integration::integrate`] with [`crate::model::ring::ring_rhs`] and
+//! ([`crate::integrate::integrate`] with [`crate::model::ring::ring_rhs`] and
 //! [`crate::model::Rk4`]) in the same order, and Rust never contracts a multiply and an add into
 //! an FMA on its own, so each lane's result is bit-for-bit the scalar one (a test checks this).
 
-use crate::integration::{lock_in_table, step, window_start, Integration, DIVERGENCE_BOUND};
 use crate::model::{Coupling, DriveTable, Physical, RingParams};
 use crate::observables::{self, Observables, Sums};
+use crate::plan::{lock_in_table, step, window_start, Plan, DIVERGENCE_BOUND};
 
 /// Rings per kernel call: one AVX-512 register of f64.
 pub const LANES: usize = 8;
@@ -33,7 +33,7 @@ struct LaneParams<const N: usize> {
 type State<const N: usize> = [[Lane; N]; 4];
 
 impl<const N: usize> LaneParams<N> {
-    fn new(models: &[Physical], plan: &Integration) -> Self {
+    fn new(models: &[Physical], plan: &Plan) -> Self {
         let rings: Vec<RingParams<f64>> = models.iter().map(|m| m.ring()).collect();
         let per = |f: &dyn Fn(&RingParams<f64>, usize) -> f64| -> [Lane; N] {
             std::array::from_fn(|j| std::array::from_fn(|l| f(&rings[l], j)))
@@ -207,11 +207,7 @@ pub fn has_kernel(n: usize) -> bool {
 
 /// Integrate up to [`LANES`] rings of the same size and topology from their dimensionless
 /// initial states; returns one [`Observables`] per model.
-pub fn integrate_lanes(
-    models: &[Physical],
-    plan: &Integration,
-    states: &[Vec<f64>],
-) -> Vec<Observables> {
+pub fn integrate_lanes(models: &[Physical], plan: &Plan, states: &[Vec<f64>]) -> Vec<Observables> {
     macro_rules! dispatch {
         ($($n:literal)*) => {
             match models[0].n {
@@ -224,16 +220,12 @@ pub fn integrate_lanes(
     if models.iter().all(|m| m.noise_d == 0.0) {
         dispatch!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
     }
-    models
-        .iter()
-        .zip(states)
-        .map(|(m, s)| crate::integration::integrate::<f64>(m, plan, s))
-        .collect()
+    models.iter().zip(states).map(|(m, s)| crate::integrate::integrate::<f64>(m, plan, s)).collect()
 }
 
 fn by_target<const N: usize>(
     models: &[Physical],
-    plan: &Integration,
+    plan: &Plan,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
     #[cfg(target_arch = "x86_64")]
@@ -254,7 +246,7 @@ fn by_target<const N: usize>(
 #[target_feature(enable = "avx512f")]
 unsafe fn integrate_avx512<const N: usize>(
     models: &[Physical],
-    plan: &Integration,
+    plan: &Plan,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
     integrate_generic::<N>(models, plan, states)
@@ -264,7 +256,7 @@ unsafe fn integrate_avx512<const N: usize>(
 #[target_feature(enable = "avx2")]
 unsafe fn integrate_avx2<const N: usize>(
     models: &[Physical],
-    plan: &Integration,
+    plan: &Plan,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
     integrate_generic::<N>(models, plan, states)
@@ -274,7 +266,7 @@ unsafe fn integrate_avx2<const N: usize>(
 #[inline(always)]
 fn integrate_generic<const N: usize>(
     models: &[Physical],
-    plan: &Integration,
+    plan: &Plan,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
     let used = models.len();
@@ -336,14 +328,14 @@ fn integrate_generic<const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::integration::{initial_state, integrate};
+    use crate::integrate::integrate;
+    use crate::plan::initial_state;
 
     /// Each lane is the scalar reference bit for bit, including a partly filled call, a
     /// diverging lane among healthy ones and a unidirectional ring.
     #[test]
     fn lanes_equal_the_scalar_reference_exactly() {
-        let plan =
-            Integration { transient_periods: 30, measure_periods: 6, ..Integration::default() };
+        let plan = Plan { transient_periods: 30, measure_periods: 6, ..Plan::default() };
         for (coupling, lambdas) in [
             (Coupling::Bidirectional, vec![-0.9, -0.884, -0.883, 0.5, -0.7, -0.1, 0.2, -0.3]),
             (Coupling::Unidirectional, vec![0.01, -0.5, 0.3]),
@@ -375,8 +367,7 @@ mod tests {
     /// The smallest and largest compiled kernels, and a size that falls back to the scalar path.
     #[test]
     fn every_ring_size_matches_the_scalar_reference() {
-        let plan =
-            Integration { transient_periods: 5, measure_periods: 2, ..Integration::default() };
+        let plan = Plan { transient_periods: 5, measure_periods: 2, ..Plan::default() };
         for n in [2, 16, 17] {
             assert_eq!(has_kernel(n), n <= 16);
             let models: Vec<Physical> = [-0.5, -0.7, 0.3]

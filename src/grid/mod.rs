@@ -11,8 +11,8 @@ pub use parse::{
 };
 
 use crate::error::GridError;
-use crate::integration::{InitialState, Integration};
 use crate::model::Physical;
+use crate::plan::{InitialState, Plan};
 
 /// The grid of `examples/adlambda.toml`, run by `gyroscan scan` without `--grid`.
 pub const DEFAULT_GRID: &str = include_str!("../../examples/adlambda.toml");
@@ -67,7 +67,7 @@ pub struct Grid {
     /// Model with every fixed parameter set; swept ones hold their [model] default.
     pub base: Physical,
     pub axes: Vec<Axis>,
-    pub integration: Integration,
+    pub plan: Plan,
     pub initial: Option<InitialState>,
     /// `[boundary] tolerance`: bracket width in λ at which `gyroscan boundary` stops.
     pub boundary_tolerance: f64,
@@ -97,7 +97,7 @@ impl Grid {
                 format!("the grid has {total} points; at most {MAX_POINTS} are allowed per scan"),
             ));
         }
-        let plan = &grid.integration;
+        let plan = &grid.plan;
         let steps = (plan.transient_periods + plan.measure_periods)
             .saturating_mul(plan.steps_per_period as u64);
         if grid.has_noise() && steps >= u32::MAX as u64 {
@@ -189,7 +189,7 @@ mod tests {
         assert_eq!((p.n, p.coupling), (8, crate::model::Coupling::Unidirectional));
         assert_eq!(g.point(1).model.coupling, crate::model::Coupling::Unidirectional);
         assert_eq!(g.point(1).model.n, 3);
-        assert_eq!(Param::Coupling.format(1.0), "unidirectional");
+        assert_eq!(crate::output::axis_cell(Param::Coupling, 1.0), "unidirectional");
     }
 
     #[test]

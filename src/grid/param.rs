@@ -90,12 +90,9 @@ impl Param {
         }
     }
 
-    /// A value as the CSV writes it: the topology's name for `coupling`, else the number.
-    pub fn format(self, v: f64) -> String {
-        match self {
-            Param::Coupling => Coupling::ALL[v as usize].name().to_string(),
-            _ => crate::output::cell(v),
-        }
+    /// The topology an axis value of `coupling` stands for (its index in [`Coupling::ALL`]).
+    pub fn coupling_of(v: f64) -> Coupling {
+        Coupling::ALL[v as usize]
     }
 
     pub fn from_key(key: &str) -> Option<Param> {

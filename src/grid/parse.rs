@@ -5,8 +5,8 @@ use toml::{Table, Value};
 use super::param::Param;
 use super::{Axis, Grid, Scale};
 use crate::error::GridError;
-use crate::integration::{InitialState, Integration};
 use crate::model::{Coupling, Physical};
+use crate::plan::{InitialState, Plan};
 
 /// Largest ring the grid accepts.
 pub const MAX_N: usize = 1024;
@@ -93,7 +93,7 @@ fn parse_table(text: &str) -> Result<Grid> {
     let integration = parse_integration(integration_table)?;
     base.mass_seed = integration.seed;
     let swept = |p: Param| axes.iter().any(|a| a.param == p && a.steps > 1);
-    if (swept(Param::N) || swept(Param::Coupling)) && integration.sweep != crate::sweep::Sweep::None
+    if (swept(Param::N) || swept(Param::Coupling)) && integration.sweep != crate::plan::Sweep::None
     {
         return Err(GridError::key(
             "integration.sweep",
@@ -138,7 +138,7 @@ fn parse_table(text: &str) -> Result<Grid> {
             ));
         }
     }
-    Ok(Grid { base, axes, integration, initial, boundary_tolerance })
+    Ok(Grid { base, axes, plan: integration, initial, boundary_tolerance })
 }
 
 fn syntax_error(text: &str, e: &toml::de::Error) -> GridError {
@@ -470,13 +470,13 @@ fn parse_axis(param: Param, name: &str, v: &Value) -> Result<Axis> {
     }
 }
 
-fn parse_integration(t: &Table) -> Result<Integration> {
+fn parse_integration(t: &Table) -> Result<Plan> {
     for key in t.keys() {
         if !INTEGRATION_KEYS.contains(&key.as_str()) {
             return Err(unknown_key("integration", key, &INTEGRATION_KEYS));
         }
     }
-    let mut plan = Integration::default();
+    let mut plan = Plan::default();
     let int = |key: &str, min: u64, max: u64| -> Result<Option<u64>> {
         t.get(key).map(|v| integer(&path("integration", key), v, min, max)).transpose()
     };
@@ -507,7 +507,7 @@ fn parse_integration(t: &Table) -> Result<Integration> {
         plan.initial_conditions = v as u32;
     }
     if let Some(v) = t.get("sweep") {
-        use crate::sweep::Sweep;
+        use crate::plan::Sweep;
         plan.sweep = match v.as_str() {
             Some("none") => Sweep::None,
             Some("up") => Sweep::Up,
@@ -559,13 +559,13 @@ fn parse_integration(t: &Table) -> Result<Integration> {
             "already gives every realization its own seeded start (seed + r); remove `initial_conditions`",
         ));
     }
-    if plan.compare_uncoupled && plan.sweep != crate::sweep::Sweep::None {
+    if plan.compare_uncoupled && plan.sweep != crate::plan::Sweep::None {
         return Err(GridError::key(
             "integration.compare_uncoupled",
             "cannot be combined with `sweep` (a sweep is one continuation): remove one of them",
         ));
     }
-    if plan.realizations > 1 && plan.sweep != crate::sweep::Sweep::None {
+    if plan.realizations > 1 && plan.sweep != crate::plan::Sweep::None {
         return Err(GridError::key(
             "integration.realizations",
             "cannot be combined with `sweep` (a sweep is one continuation): remove one of them",

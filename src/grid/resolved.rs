@@ -51,8 +51,11 @@ impl Grid {
         for a in &self.axes {
             let value = match (&a.scale, a.param) {
                 (_, Param::Coupling) => {
-                    let names: Vec<String> =
-                        a.values().iter().map(|&v| format!("\"{}\"", a.param.format(v))).collect();
+                    let names: Vec<String> = a
+                        .values()
+                        .iter()
+                        .map(|&v| format!("\"{}\"", Param::coupling_of(v).name()))
+                        .collect();
                     format!("[{}]", names.join(", "))
                 }
                 (Scale::List(v), _) => floats(v),
@@ -73,7 +76,7 @@ impl Grid {
             };
             writeln!(w, "{} = {value}", a.param.key()).unwrap();
         }
-        let p = &self.integration;
+        let p = &self.plan;
         writeln!(w, "\n[integration]").unwrap();
         writeln!(w, "steps_per_period = {}", p.steps_per_period).unwrap();
         writeln!(w, "transient_periods = {}", p.transient_periods).unwrap();

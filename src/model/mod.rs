@@ -2,6 +2,7 @@
 
 pub mod noise;
 pub mod params;
+pub mod random;
 pub mod real;
 pub mod ring;
 pub mod rk4;

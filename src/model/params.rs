@@ -173,7 +173,7 @@ impl Physical {
 /// u_j in [−1, 1) of the mass draw of gyroscope j: its own stream of the counter-based
 /// generator, apart from the initial perturbation's.
 pub fn mass_draw(seed: u64, j: usize) -> f64 {
-    crate::integration::uniform(seed ^ 0x6D61_7373_6573_0000, j as u64)
+    super::random::uniform(seed ^ 0x6D61_7373_6573_0000, j as u64)
 }
 
 /// Time and length scales of the dimensionless form.

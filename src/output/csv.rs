@@ -19,13 +19,18 @@ impl Output for LongCsv {
     }
 
     fn write(&self, _grid: &Grid, table: &Table, w: &mut dyn Write) -> std::io::Result<()> {
-        let mut csv = ::csv::Writer::from_writer(w);
-        csv.write_record(&table.header)?;
-        for row in &table.rows {
-            csv.write_record(row)?;
-        }
-        csv.flush()
+        write_table(table, w)
     }
+}
+
+/// `table` as CSV, header first.
+pub fn write_table(table: &Table, w: &mut dyn Write) -> std::io::Result<()> {
+    let mut csv = ::csv::Writer::from_writer(w);
+    csv.write_record(&table.header)?;
+    for row in &table.rows {
+        csv.write_record(row)?;
+    }
+    csv.flush()
 }
 
 /// Matrix of column `column` over the two axes with more than one value: first row the second
@@ -74,11 +79,11 @@ impl Output for HeatmapCsv {
         let col = table.header.iter().position(|h| *h == self.column).expect("checked in new");
         let mut csv = ::csv::Writer::from_writer(w);
         let mut first = vec![format!("{}\\{}", ra.param.key(), ca.param.key())];
-        first.extend(ca.values().into_iter().map(|v| ca.param.format(v)));
+        first.extend(ca.values().into_iter().map(|v| super::axis_cell(ca.param, v)));
         csv.write_record(&first)?;
         // Every other axis has one value, so point (i, j) is row i * ca.steps + j.
         for (i, v) in ra.values().into_iter().enumerate() {
-            let mut rec = vec![ra.param.format(v)];
+            let mut rec = vec![super::axis_cell(ra.param, v)];
             rec.extend((0..ca.steps).map(|j| table.rows[i * ca.steps + j][col].clone()));
             csv.write_record(&rec)?;
         }

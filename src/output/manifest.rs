@@ -1,15 +1,146 @@
 //! The JSON manifest beside each CSV: what was computed, how, on which device, and how long it
-//! took.
+//! took. One typed [`Manifest`] for a scan, a shard and a merge (a merged manifest is a scan's,
+//! with the runs of its shards in `shards`), read and written here only.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use super::{Output, Table};
-use crate::grid::Grid;
+use serde::{Deserialize, Serialize};
 
+use super::{atomic, Output, Table};
+use crate::backend::Device;
+use crate::error::Error;
+use crate::grid::Grid;
+use crate::model::params::mass_draw;
+
+/// What a scan (or a merge of shards) computed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
-    pub path: PathBuf,
-    pub value: serde_json::Value,
+    /// The gyroscan version that wrote it.
+    pub gyroscan: String,
+    /// The grid file's name as given.
+    pub grid: String,
+    /// The resolved grid, every default written out: `scan --manifest` runs it again.
+    pub grid_toml: String,
+    pub grid_sha256: String,
+    pub shard: ShardRecord,
+    pub points: usize,
+    /// The largest ring size.
+    pub n: usize,
+    pub diverged: usize,
+    pub backend: DeviceRecord,
+    pub sweep: String,
+    pub seed: u64,
+    pub realizations: u32,
+    pub random_draws: RandomDraws,
+    /// Rows kept from an unfinished run by `--resume`.
+    pub resumed_rows: usize,
+    pub chunk_points: usize,
+    /// Ring-steps computed by this run (not those resumed).
+    pub ring_steps: f64,
+    pub seconds: f64,
+    pub ring_steps_per_second: f64,
+    /// Peak resident memory (Linux), the largest over the shards of a merge.
+    pub peak_rss_bytes: Option<u64>,
+    /// Device problems (retries, the switch to the CPU).
+    pub warnings: Vec<String>,
+    pub csv: String,
+    pub csv_sha256: String,
+    pub outputs: Vec<String>,
+    /// For a merged manifest: the run of each shard, in grid order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub shards: Vec<ShardRun>,
+}
+
+/// `--shard i/n` and the points it covers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardRecord {
+    pub index: usize,
+    pub count: usize,
+    pub points: [usize; 2],
+}
+
+/// The device a run computed on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DeviceRecord {
+    pub kind: String,
+    pub precision: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threads: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adapter: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub api: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub device_type: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub driver: Option<String>,
+}
+
+impl From<&Device> for DeviceRecord {
+    fn from(d: &Device) -> DeviceRecord {
+        match d {
+            Device::Cpu { threads } => DeviceRecord {
+                kind: "cpu".into(),
+                precision: "f64".into(),
+                threads: Some(*threads),
+                adapter: None,
+                api: None,
+                device_type: None,
+                driver: None,
+            },
+            Device::Gpu(info) => DeviceRecord {
+                kind: "gpu".into(),
+                precision: "f32".into(),
+                threads: None,
+                adapter: Some(info.name.clone()),
+                api: Some(format!("{:?}", info.backend)),
+                device_type: Some(format!("{:?}", info.device_type)),
+                driver: Some(format!("{} {}", info.driver, info.driver_info)),
+            },
+        }
+    }
+}
+
+/// How every random number of the scan can be drawn again (README, "Realizations and noise"),
+/// with the mass draws u_j of each realization listed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RandomDraws {
+    pub realization_seed: String,
+    pub masses: String,
+    pub mass_u: Vec<Vec<f64>>,
+    pub noise: String,
+}
+
+impl RandomDraws {
+    pub fn of(grid: &Grid) -> RandomDraws {
+        let n = grid.max_n();
+        let mass_u = (0..grid.plan.realizations.max(1))
+            .map(|r| {
+                let seed = grid.plan.realization_seed(r);
+                (0..n).map(|j| mass_draw(seed, j)).collect()
+            })
+            .collect();
+        RandomDraws {
+            realization_seed: "seed + r for realization r = 0..realizations-1".into(),
+            masses: "m_j = mass * (1 + mass_spread * u_j), u_j = mass_u[r][j]".into(),
+            mass_u,
+            noise: "Threefry-2x32-20; ring key = threefry((point lo, point hi), (seed_r lo, seed_r hi ^ 0x6e6f6973)), point = row index; draw of step k, gyroscope j = threefry((k, j), key) -> Box-Muller".into(),
+        }
+    }
+}
+
+/// One shard's run, in a merged manifest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShardRun {
+    pub csv: String,
+    pub shard: ShardRecord,
+    pub backend: DeviceRecord,
+    pub resumed_rows: usize,
+    pub ring_steps: f64,
+    pub seconds: f64,
+    pub ring_steps_per_second: f64,
+    pub warnings: Vec<String>,
 }
 
 impl Manifest {
@@ -17,15 +148,78 @@ impl Manifest {
     pub fn path_for(long_path: &Path) -> PathBuf {
         long_path.with_extension("json")
     }
+
+    /// The manifest at `path`; the error says what is wrong with the file.
+    pub fn read(path: &Path) -> Result<Manifest, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read it ({e})"))?;
+        let value: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| format!("not JSON ({e})"))?;
+        serde_json::from_value(value)
+            .map_err(|e| format!("not the manifest of a gyroscan scan ({e})"))
+    }
+
+    /// The manifest of the whole grid from the manifests of its shards (in grid order), whose
+    /// CSVs were joined into `csv` with checksum `csv_sha256`: the first shard's record with
+    /// the totals of all, and each shard's run in `shards`.
+    pub fn merged(parts: &[(PathBuf, Manifest)], csv: &Path, csv_sha256: String) -> Manifest {
+        let first = &parts[0].1;
+        let points = parts.last().map_or(0, |p| p.1.shard.points[1]);
+        let sum = |f: fn(&Manifest) -> f64| parts.iter().map(|p| f(&p.1)).sum::<f64>();
+        let (ring_steps, seconds) = (sum(|m| m.ring_steps), sum(|m| m.seconds));
+        Manifest {
+            shard: ShardRecord { index: 0, count: 1, points: [0, points] },
+            points,
+            diverged: parts.iter().map(|p| p.1.diverged).sum(),
+            resumed_rows: parts.iter().map(|p| p.1.resumed_rows).sum(),
+            ring_steps,
+            seconds,
+            ring_steps_per_second: ring_steps / seconds.max(1e-9),
+            peak_rss_bytes: parts.iter().filter_map(|p| p.1.peak_rss_bytes).max(),
+            warnings: parts.iter().flat_map(|p| p.1.warnings.iter().cloned()).collect(),
+            csv: csv.display().to_string(),
+            csv_sha256,
+            outputs: vec![csv.display().to_string()],
+            shards: parts
+                .iter()
+                .map(|(path, m)| ShardRun {
+                    csv: path.display().to_string(),
+                    shard: m.shard,
+                    backend: m.backend.clone(),
+                    resumed_rows: m.resumed_rows,
+                    ring_steps: m.ring_steps,
+                    seconds: m.seconds,
+                    ring_steps_per_second: m.ring_steps_per_second,
+                    warnings: m.warnings.clone(),
+                })
+                .collect(),
+            ..first.clone()
+        }
+    }
+
+    /// Pretty JSON and a newline.
+    pub fn write_to(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        serde_json::to_writer_pretty(&mut *w, self)?;
+        writeln!(w)
+    }
+
+    /// Write it to `path` atomically.
+    pub fn write(&self, path: &Path) -> Result<(), Error> {
+        atomic::write_file(path, |w| self.write_to(w))
+    }
 }
 
-impl Output for Manifest {
+/// A manifest as one of a scan's outputs, written with its heatmaps.
+pub struct ManifestFile {
+    pub path: PathBuf,
+    pub manifest: Manifest,
+}
+
+impl Output for ManifestFile {
     fn path(&self) -> &Path {
         &self.path
     }
 
     fn write(&self, _grid: &Grid, _table: &Table, w: &mut dyn Write) -> std::io::Result<()> {
-        serde_json::to_writer_pretty(&mut *w, &self.value)?;
-        writeln!(w)
+        self.manifest.write_to(w)
     }
 }

@@ -1,17 +1,17 @@
-//! Writers of scan results. Every format renders the same table of cells (see [`Table`]) and
-//! sits behind [`Output`]; [`write_all`] writes all outputs of a scan atomically.
+//! Writers of results. Every format renders the same table of cells (see [`Table`]) and sits
+//! behind [`Output`]; [`write_all`] writes all outputs of a command atomically ([`atomic`]).
 
+pub mod atomic;
 pub mod csv;
 pub mod manifest;
 pub mod png;
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::io::Write;
+use std::path::Path;
 
 use crate::classify::{classify, pattern, Class};
 use crate::error::Error;
-use crate::grid::Grid;
+use crate::grid::{Grid, Param};
 use crate::observables::{Observables, Status};
 
 /// A scan's results as text cells: one row per grid point, in grid order.
@@ -23,7 +23,7 @@ pub struct Table {
 /// Column names of a grid's long CSV.
 pub fn columns(grid: &Grid) -> Vec<String> {
     let n = grid.max_n();
-    let plan = &grid.integration;
+    let plan = &grid.plan;
     let mut h: Vec<String> = grid.axes.iter().map(|a| a.param.key().to_string()).collect();
     let numeric = Observables::numeric_names(n);
     h.extend(numeric.iter().cloned());
@@ -72,6 +72,14 @@ pub fn cell(v: f64) -> String {
     }
 }
 
+/// An axis value as the CSV writes it: the topology's name for `coupling`, else [`cell`].
+pub fn axis_cell(param: Param, v: f64) -> String {
+    match param {
+        Param::Coupling => Param::coupling_of(v).name().to_string(),
+        _ => cell(v),
+    }
+}
+
 impl Table {
     /// The rows of `results` (points 0.. of `grid`). With several realizations the numeric
     /// columns hold their mean, the `_std` columns their standard deviation, and `status`,
@@ -91,7 +99,7 @@ impl Table {
 pub fn row(grid: &Grid, i: usize, o: &Observables) -> Vec<String> {
     let max_n = grid.max_n();
     let mut r: Vec<String> =
-        grid.axes.iter().zip(grid.point(i).coords).map(|(a, v)| a.param.format(v)).collect();
+        grid.axes.iter().zip(grid.point(i).coords).map(|(a, v)| axis_cell(a.param, v)).collect();
     let numeric: Vec<f64> = match &o.ensemble {
         Some(e) => e.mean.clone(),
         None => o.numeric().into_iter().map(|(x, _)| x).collect(),
@@ -136,66 +144,16 @@ pub trait Output {
     fn write(&self, grid: &Grid, table: &Table, w: &mut dyn Write) -> std::io::Result<()>;
 }
 
-/// A temporary file next to `path`, renamed onto it by [`write_all`].
-pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
+/// Check before any work that every one of `paths` can be written (creating nothing).
+pub fn check_paths(paths: &[&Path]) -> Result<(), Error> {
+    paths.iter().try_for_each(|p| atomic::check_writable(p))
 }
 
-/// Files opened before a scan starts, so that an unwritable path fails before any work.
-pub struct Pending {
-    files: Vec<(PathBuf, PathBuf, File)>,
-}
-
-impl Pending {
-    pub fn open(paths: &[&Path]) -> Result<Pending, Error> {
-        let mut files = Vec::new();
-        for &path in paths {
-            let tmp = temp_path(path);
-            match File::create(&tmp) {
-                Ok(f) => files.push((path.to_path_buf(), tmp, f)),
-                Err(source) => {
-                    drop(Pending { files });
-                    return Err(Error::Usage(format!(
-                        "cannot write output {}: {source}; choose another --out",
-                        path.display()
-                    )));
-                }
-            }
-        }
-        Ok(Pending { files })
+/// Write every output of `table` atomically, as one [`atomic::Staged`] set: all or none.
+pub fn write_all(outputs: &[Box<dyn Output>], grid: &Grid, table: &Table) -> Result<(), Error> {
+    let mut staged = atomic::Staged::new();
+    for o in outputs {
+        staged.write(o.path(), |w| o.write(grid, table, w))?;
     }
-
-    /// Write every output (in the order of the paths given to [`Pending::open`]) to its
-    /// temporary file, then rename them all into place.
-    pub fn write_all(
-        mut self,
-        outputs: &[Box<dyn Output>],
-        grid: &Grid,
-        table: &Table,
-    ) -> Result<(), Error> {
-        let io = |path: &Path, source| Error::Io {
-            what: "cannot write",
-            path: path.to_path_buf(),
-            source,
-        };
-        for (o, (_, tmp, file)) in outputs.iter().zip(&self.files) {
-            let mut w = BufWriter::new(file);
-            o.write(grid, table, &mut w).and_then(|_| w.flush()).map_err(|e| io(tmp, e))?;
-            file.sync_all().map_err(|e| io(tmp, e))?;
-        }
-        for (path, tmp, _) in std::mem::take(&mut self.files) {
-            std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
-        }
-        Ok(())
-    }
-}
-
-impl Drop for Pending {
-    /// Remove temporary files left behind by a failed scan.
-    fn drop(&mut self) {
-        for (_, tmp, _) in &self.files {
-            let _ = std::fs::remove_file(tmp);
-        }
-    }
+    staged.commit()
 }

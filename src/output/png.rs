@@ -164,6 +164,18 @@ fn axis_value(path: &Path, column: &str, cell: &str) -> Result<f64, Error> {
     Ok(v + 0.0)
 }
 
+/// Draw with `render` into the temporary file of `png` (its name ends in `.png`, from which
+/// plotters picks the encoder) and rename it into place: nothing half drawn is left behind.
+pub fn write_picture(
+    png: &Path,
+    render: impl FnOnce(&Path) -> Result<(), Error>,
+) -> Result<(), Error> {
+    let mut staged = super::atomic::Staged::new();
+    let tmp = staged.temp_for(png);
+    render(&tmp)?;
+    staged.commit()
+}
+
 /// Draw `spec` from the long CSV `csv` into `png`.
 pub fn render(csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> {
     let mut rdr = ::csv::Reader::from_path(csv).map_err(|e| err(csv, e))?;

@@ -31,6 +31,7 @@ pub fn gyroscan(dir: &Path, args: &[&str]) -> Output {
 /// `GYROSCAN_REQUIRE_GPU=1` (CI) a missing adapter is a failure, never a skip.
 #[allow(dead_code)]
 pub fn gpu() -> Option<gyroscan::backend::gpu::GpuBackend> {
+    use gyroscan::backend::Integrator;
     match gyroscan::backend::gpu::GpuBackend::new(None) {
         Ok(g) => {
             eprintln!("GPU tests on {}", g.describe());

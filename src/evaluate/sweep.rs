@@ -5,34 +5,40 @@
 //! Each point after the first also gets the seeded displacement of a fresh start added (a kick
 //! of `perturbation` · L): a synchronized ring is symmetric to the last bit and would otherwise
 //! stay synchronized where that state is unstable. Each row runs in sequence; the rows of the
-//! other axes run side by side, in one batch per step, on the CPU or the GPU.
+//! other axes run side by side, in one batch per step, on whatever backend is given.
 
-use crate::backend::Backend;
+use std::ops::Range;
+
+use super::{add_floquet, summarize};
+use crate::backend::Integrator;
 use crate::error::Error;
 use crate::grid::Grid;
-use crate::integration::initial_state;
 use crate::model::Physical;
 use crate::observables::{Observables, Status};
+use crate::plan::{initial_state, Plan, Sweep};
 
-/// `[integration] sweep`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Sweep {
-    /// Every point from the seeded start.
-    None,
-    /// Along the last axis from its first value to its last.
-    Up,
-    /// Along the last axis from its last value to its first.
-    Down,
-}
-
-impl Sweep {
-    pub fn name(self) -> &'static str {
-        match self {
-            Sweep::None => "none",
-            Sweep::Up => "up",
-            Sweep::Down => "down",
+/// [`super::points`] of a sweep (one realization): with `initial_conditions = K > 1` the grid
+/// is swept K times, start r from [`Plan::start_seed`]`(0, r)`; the rows are those of start 0
+/// with the class counts of all K, and the Floquet multipliers of start 0's orbits.
+pub fn points(
+    integrator: &dyn Integrator,
+    grid: &Grid,
+    range: Range<usize>,
+) -> Result<Vec<Observables>, Error> {
+    let plan = &grid.plan;
+    let mut runs: Vec<Vec<Observables>> = vec![Vec::new(); range.len()];
+    for r in 0..plan.initial_conditions.max(1) {
+        let start = Plan { seed: plan.start_seed(0, r), ..plan.clone() };
+        let all = run(integrator, grid, &start)?;
+        let mut rows = all[range.clone()].to_vec();
+        if plan.floquet && r == 0 {
+            add_floquet(integrator, grid, range.start, &mut rows)?;
+        }
+        for (p, o) in runs.iter_mut().zip(rows) {
+            p.push(o);
         }
     }
+    Ok(runs.iter().map(|r| summarize(plan, r)).collect())
 }
 
 /// The dimensionless state of `from` expressed in the scales of `to` (x = X L, v = V L w0).
@@ -50,10 +56,15 @@ fn rescale(state: &[f64], from: &Physical, to: &Physical) -> Vec<f64> {
         .collect()
 }
 
-/// Every point of `grid`, in grid order, each row of the last axis swept in `direction` on
-/// `backend`: step k of the sweep runs point k of every row in one batch (on the GPU when the
-/// backend is one), each from the final state of its row's previous point.
-pub fn run(backend: &Backend, grid: &Grid, direction: Sweep) -> Result<Vec<Observables>, Error> {
+/// Every point of `grid`, in grid order, each row of the last axis swept in the grid's
+/// direction with the seeds of `plan`: step k of the sweep runs point k of every row in one
+/// batch, each from the final state of its row's previous point.
+pub fn run(
+    integrator: &dyn Integrator,
+    grid: &Grid,
+    plan: &Plan,
+) -> Result<Vec<Observables>, Error> {
+    let direction = plan.sweep;
     let last = grid.axes.last().map_or(1, |a| a.steps);
     let rows = grid.len() / last;
     let order: Vec<usize> = match direction {
@@ -71,13 +82,13 @@ pub fn run(backend: &Backend, grid: &Grid, direction: Sweep) -> Result<Vec<Obser
                 // The carried state plus the seeded kick: a synchronized ring is symmetric to
                 // the last bit and would stay so even where that is unstable.
                 (Some((prev, state)), Sweep::Up | Sweep::Down) => {
-                    let kick = initial_state(model, &grid.integration, None);
+                    let kick = initial_state(model, plan, None);
                     rescale(state, prev, model).iter().zip(&kick).map(|(a, b)| a + b).collect()
                 }
-                _ => initial_state(model, &grid.integration, grid.initial.as_ref()),
+                _ => initial_state(model, plan, grid.initial.as_ref()),
             })
             .collect();
-        let observed = backend.run_rings(&grid.integration, &models, &starts)?;
+        let observed = integrator.run_rings(plan, &models, &starts)?;
         for (r, (o, model)) in observed.into_iter().zip(models).enumerate() {
             // A diverged point hands nothing on: the next starts afresh.
             carried[r] = (o.status == Status::Ok).then(|| (model, o.final_state.clone()));

@@ -1,0 +1,235 @@
+//! One opened device: adapter choice, device, bind-group layout and the compiled pipelines
+//! (one set per ring size, topology and noise), built once and reused by every batch.
+
+use std::collections::HashMap;
+use std::sync::atomic::AtomicUsize;
+use std::sync::{Arc, Mutex};
+
+use crate::error::Error;
+use crate::model::Coupling;
+
+use super::fault::Fault;
+use super::layout::{Chunk, MAX_BATCH, WORKGROUP};
+use super::wgsl;
+
+pub(super) struct Pipelines {
+    pub(super) transient: wgpu::ComputePipeline,
+    pub(super) measure: wgpu::ComputePipeline,
+    pub(super) variational: wgpu::ComputePipeline,
+    /// The noise generator alone, for the tests (noisy shaders only).
+    pub(super) rng_check: Option<wgpu::ComputePipeline>,
+}
+
+/// What selects a shader: ring size, topology, noise.
+pub(super) type ShaderKey = (usize, Coupling, bool);
+
+/// One opened device with its layouts and compiled pipelines.
+pub(super) struct Context {
+    pub(super) device: wgpu::Device,
+    pub(super) queue: wgpu::Queue,
+    pub(super) info: wgpu::AdapterInfo,
+    pub(super) limits: wgpu::Limits,
+    pub(super) layout: wgpu::BindGroupLayout,
+    pub(super) pipeline_layout: wgpu::PipelineLayout,
+    pub(super) pipelines: Mutex<HashMap<ShaderKey, Arc<Pipelines>>>,
+    /// Read-backs so far, shared by every device opened for this backend, and the fault
+    /// `GYROSCAN_INJECT_GPU_FAULT` asks for (tests only).
+    pub(super) read_backs: Arc<AtomicUsize>,
+    pub(super) fault: Option<Fault>,
+    /// A device error no error scope caught (out of memory, a validation error of a buffer):
+    /// wgpu's default is to panic; gyroscan records it and fails the chunk at its next
+    /// read-back instead.
+    pub(super) uncaptured: Arc<Mutex<Option<String>>>,
+    /// Why the device was lost, once it was.
+    pub(super) lost: Arc<Mutex<Option<String>>>,
+}
+
+fn rank(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    }
+}
+
+/// "NAME (API, device type)" of an adapter.
+pub fn describe_adapter(info: &wgpu::AdapterInfo) -> String {
+    format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type)
+}
+
+impl Context {
+    pub(super) fn open(
+        adapter: Option<&str>,
+        read_backs: Arc<AtomicUsize>,
+        fault: Option<Fault>,
+    ) -> Result<Context, Error> {
+        let backends = wgpu::Backends::all().with_env();
+        let instance = wgpu::Instance::new(
+            wgpu::InstanceDescriptor {
+                backends,
+                ..wgpu::InstanceDescriptor::new_without_display_handle()
+            }
+            .with_env(),
+        );
+        let mut adapters: Vec<wgpu::Adapter> =
+            pollster::block_on(instance.enumerate_adapters(backends))
+                .into_iter()
+                .filter(|a| {
+                    a.get_downlevel_capabilities()
+                        .flags
+                        .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
+                })
+                .collect();
+        if adapters.is_empty() {
+            return Err(Error::Backend(
+                "no GPU adapter with compute shaders found (on Linux without a GPU, install Mesa's \
+                 lavapipe: apt-get install mesa-vulkan-drivers libvulkan1)"
+                    .into(),
+            ));
+        }
+        adapters.sort_by_key(|a| rank(a.get_info().device_type));
+        let chosen = match adapter {
+            None => adapters.swap_remove(0),
+            Some(want) => {
+                let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
+                let i = names.iter().position(|n| n.to_lowercase().contains(&want.to_lowercase()));
+                match i {
+                    Some(i) => adapters.swap_remove(i),
+                    None => {
+                        return Err(Error::Usage(format!(
+                            "--adapter {want}: no adapter's name contains it; adapters here: {}",
+                            names.join(", ")
+                        )))
+                    }
+                }
+            }
+        };
+        let info = chosen.get_info();
+        let limits = chosen.limits();
+        let (device, queue) = pollster::block_on(chosen.request_device(&wgpu::DeviceDescriptor {
+            label: Some("gyroscan"),
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .map_err(|e| Error::Backend(format!("{}: cannot open the device: {e}", info.name)))?;
+
+        let storage = |binding, read_only| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let layout =
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("ring"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::COMPUTE,
+                        ty: wgpu::BindingType::Buffer {
+                            ty: wgpu::BufferBindingType::Uniform,
+                            has_dynamic_offset: true,
+                            min_binding_size: wgpu::BufferSize::new(
+                                std::mem::size_of::<Chunk>() as u64
+                            ),
+                        },
+                        count: None,
+                    },
+                    storage(1, true),
+                    storage(2, false),
+                    storage(3, true),
+                    storage(4, false),
+                    storage(5, true),
+                ],
+            });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("ring"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let uncaptured = Arc::new(Mutex::new(None));
+        let slot = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            slot.lock().unwrap().get_or_insert_with(|| e.to_string());
+        }));
+        let lost = Arc::new(Mutex::new(None));
+        let slot = lost.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            let why = if message.is_empty() {
+                format!("{reason:?}")
+            } else {
+                format!("{reason:?}: {message}")
+            };
+            slot.lock().unwrap().get_or_insert(why);
+        });
+        Ok(Context {
+            device,
+            queue,
+            info,
+            limits,
+            layout,
+            pipeline_layout,
+            pipelines: Mutex::new(HashMap::new()),
+            read_backs,
+            fault,
+            uncaptured,
+            lost,
+        })
+    }
+
+    pub(super) fn pipelines(&self, key: ShaderKey) -> Result<Arc<Pipelines>, Error> {
+        let (n, coupling, noisy) = key;
+        let mut cache = self.pipelines.lock().unwrap();
+        if let Some(p) = cache.get(&key) {
+            return Ok(p.clone());
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        // Naga's bounds clamps stay on: dropping them (create_shader_module_trusted) made no
+        // measurable difference on lavapipe (1.0-1.2e8 ring-steps/s either way, N = 3).
+        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("ring.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(wgsl::generate(n, coupling, noisy).into()),
+        });
+        let make = |entry: &str| {
+            self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&self.pipeline_layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let p = Pipelines {
+            transient: make("transient"),
+            measure: make("measure"),
+            variational: make("variational"),
+            rng_check: noisy.then(|| make("rng_check")),
+        };
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Backend(format!("ring shader for N = {n} does not compile: {e}")));
+        }
+        let p = Arc::new(p);
+        cache.insert(key, p.clone());
+        Ok(p)
+    }
+
+    /// Largest number of rings per submission that the device's buffer limits allow.
+    pub(super) fn batch_size(&self, n: usize, slots: usize) -> usize {
+        let per_ring = 4
+            * (slots * wgsl::sums_len(n))
+                .max(wgsl::params_len(n, true))
+                .max(wgsl::state_len(n, true));
+        let max =
+            self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
+        let by_dispatch =
+            self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize;
+        (max / per_ring.max(1)).min(by_dispatch).min(MAX_BATCH).max(1)
+    }
+}

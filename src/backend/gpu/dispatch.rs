@@ -1,0 +1,408 @@
+//! The work on an opened device: upload, dispatch, read back. Every batch of rings, every
+//! monodromy batch and the noise check go through the helpers at the end of this file.
+
+use std::sync::atomic::Ordering;
+
+use crate::error::Error;
+use crate::model::{Coupling, Physical};
+use crate::observables::{self, Observables, Sums};
+use crate::plan::{Plan, DIVERGENCE_BOUND};
+
+use super::context::{Context, Pipelines, ShaderKey};
+use super::fault::{injected, Fault};
+use super::layout::{
+    add_partial, drive_values, pack_params, ring_noise, Chunk, NoiseDraw, MAX_BATCH, WORKGROUP,
+};
+use super::schedule::{pieces, Piece};
+use super::wgsl;
+
+impl Context {
+    pub(super) fn run_rings(
+        &self,
+        plan: &Plan,
+        models: &[Physical],
+        states: &[Vec<f64>],
+    ) -> Result<Vec<Observables>, Error> {
+        let groups = crate::backend::groups(
+            models.iter().map(|m| -> ShaderKey { (m.n, m.coupling, m.noise_d > 0.0) }),
+        );
+        let schedule = pieces(plan);
+        let slots = schedule.iter().filter(|p| p.measure.is_some()).count();
+        let mut out: Vec<Option<Observables>> = vec![None; models.len()];
+        for (key, index) in groups {
+            let pipelines = self.pipelines(key)?;
+            let batch = self.batch_size(key.0, slots);
+            for part in index.chunks(batch) {
+                let ms: Vec<Physical> = part.iter().map(|&i| models[i].clone()).collect();
+                let ss: Vec<&[f64]> = part.iter().map(|&i| &states[i][..]).collect();
+                let rows = self.run_batch(plan, &ms, &ss, &pipelines, &schedule, slots)?;
+                for (&i, o) in part.iter().zip(rows) {
+                    out[i] = Some(o);
+                }
+            }
+        }
+        Ok(out.into_iter().map(|o| o.expect("every ring is in one group")).collect())
+    }
+
+    fn run_batch(
+        &self,
+        plan: &Plan,
+        models: &[Physical],
+        states: &[&[f64]],
+        pipelines: &Pipelines,
+        schedule: &[Piece],
+        slots: usize,
+    ) -> Result<Vec<Observables>, Error> {
+        let n = models[0].n;
+        let rings = models.len();
+        let p = plan.steps_per_period as u64;
+        let noisy = pipelines.rng_check.is_some();
+        let (sl, ul) = (wgsl::state_len(n, noisy), wgsl::sums_len(n));
+
+        let params = pack_params(models, plan, noisy);
+        let mut state = vec![0f32; rings * sl];
+        let mut keys = vec![0u32; 2 * rings];
+        let mut scales = Vec::with_capacity(rings);
+        for (r, model) in models.iter().enumerate() {
+            for (d, v) in state[r * sl..r * sl + 4 * n].iter_mut().zip(states[r]) {
+                *d = *v as f32;
+            }
+            if let Some(noise) = ring_noise(model, plan) {
+                state[r * sl + 4 * n + 1..r * sl + 5 * n + 1].copy_from_slice(&noise.start(n));
+                keys[2 * r..2 * r + 2].copy_from_slice(&noise.key);
+            }
+            scales.push(model.scales());
+        }
+        let drive = drive_values(plan);
+
+        let align = self.limits.min_uniform_buffer_offset_alignment.max(32) as usize;
+        let mut uniforms = vec![0u8; align * schedule.len()];
+        for (k, piece) in schedule.iter().enumerate() {
+            let c = Chunk {
+                rings: rings as u32,
+                steps: piece.steps as u32,
+                phase0: (piece.start % p) as u32,
+                steps_per_period: p as u32,
+                bound: DIVERGENCE_BOUND as f32,
+                slot: piece.measure.map_or(0, |m| m.0),
+                step0: piece.start as u32,
+                _pad: 0,
+            };
+            uniforms[k * align..k * align + std::mem::size_of::<Chunk>()]
+                .copy_from_slice(bytemuck::bytes_of(&c));
+        }
+
+        let dev = &self.device;
+        let init = |label, contents: &[u8], usage| self.upload(label, contents, usage);
+        let storage = wgpu::BufferUsages::STORAGE;
+        let copy_src = wgpu::BufferUsages::COPY_SRC;
+        let uniform_buf = init("chunks", &uniforms, wgpu::BufferUsages::UNIFORM);
+        let params_buf = init("params", bytemuck::cast_slice(&params), storage);
+        let state_buf = init("state", bytemuck::cast_slice(&state), storage | copy_src);
+        let drive_buf = init("drive", bytemuck::cast_slice(&drive), storage);
+        let keys_buf = init("keys", bytemuck::cast_slice(&keys), storage);
+        let sums_bytes = (slots.max(1) * rings * ul * 4) as u64;
+        let sums_buf = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("sums"),
+            size: sums_bytes,
+            usage: storage | copy_src,
+            mapped_at_creation: false,
+        });
+        let state_bytes = (rings * sl * 4) as u64;
+        let sums_read = self.readback_buffer("sums readback", sums_bytes);
+        let state_read = self.readback_buffer("state readback", state_bytes);
+
+        let bind = self.bind_group([
+            &uniform_buf,
+            &params_buf,
+            &state_buf,
+            &drive_buf,
+            &sums_buf,
+            &keys_buf,
+        ]);
+
+        let mut encoder =
+            dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scan") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("ring chunks"),
+                timestamp_writes: None,
+            });
+            let groups = (rings as u32).div_ceil(WORKGROUP);
+            for (k, piece) in schedule.iter().enumerate() {
+                let pipeline =
+                    if piece.measure.is_some() { &pipelines.measure } else { &pipelines.transient };
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, &bind, &[(k * align) as u32]);
+                pass.dispatch_workgroups(groups, 1, 1);
+            }
+        }
+        encoder.copy_buffer_to_buffer(&sums_buf, 0, &sums_read, 0, sums_bytes);
+        encoder.copy_buffer_to_buffer(&state_buf, 0, &state_read, 0, state_bytes);
+        let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+        self.queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
+        }
+        let sums = self.read_back(&sums_read)?;
+        let state = self.read_back(&state_read)?;
+
+        let counts: Vec<u64> =
+            schedule.iter().filter(|p| p.measure.is_some()).map(|p| p.steps).collect();
+        let windows: Vec<usize> = schedule.iter().filter_map(|p| p.measure.map(|m| m.1)).collect();
+        Ok((0..rings)
+            .map(|r| {
+                let flag = state[r * sl + 4 * n];
+                if flag != 0.0 {
+                    return observables::diverged(n, flag as u64);
+                }
+                let mut per_window = vec![Sums::new(n); plan.windows as usize];
+                for slot in 0..slots {
+                    let o = (slot * rings + r) * ul;
+                    add_partial(&mut per_window[windows[slot]], &sums[o..o + ul], counts[slot]);
+                }
+                let end = state[r * sl..r * sl + 4 * n].iter().map(|&v| v as f64).collect();
+                observables::finish(&per_window, &scales[r], end)
+            })
+            .collect())
+    }
+
+    pub(super) fn monodromies(
+        &self,
+        models: &[Physical],
+        plan: &Plan,
+        states: &[&[f64]],
+    ) -> Result<Vec<Vec<f32>>, Error> {
+        let Some(first) = models.first() else { return Ok(Vec::new()) };
+        let dim = 4 * first.n;
+        let pipelines = self.pipelines((first.n, first.coupling, false))?;
+        let max =
+            self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
+        let by_dispatch =
+            self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize / dim;
+        let batch = (max / (4 * dim * dim)).min(by_dispatch).min(MAX_BATCH).max(1);
+        let mut out = Vec::with_capacity(models.len());
+        for (m, s) in models.chunks(batch).zip(states.chunks(batch)) {
+            out.extend(self.monodromy_batch(m, plan, s, &pipelines.variational)?);
+        }
+        Ok(out)
+    }
+
+    fn monodromy_batch(
+        &self,
+        models: &[Physical],
+        plan: &Plan,
+        states: &[&[f64]],
+        pipeline: &wgpu::ComputePipeline,
+    ) -> Result<Vec<Vec<f32>>, Error> {
+        let n = models[0].n;
+        let (dim, sl, rings) = (4 * n, wgsl::state_len(n, false), models.len());
+        let mut state = vec![0f32; rings * sl];
+        for (r, s) in states.iter().enumerate() {
+            for (d, v) in state[r * sl..r * sl + dim].iter_mut().zip(s.iter()) {
+                *d = *v as f32;
+            }
+        }
+        let chunk = Chunk {
+            rings: rings as u32,
+            steps: plan.steps_per_period,
+            phase0: 0,
+            steps_per_period: plan.steps_per_period,
+            bound: DIVERGENCE_BOUND as f32,
+            slot: 0,
+            step0: 0,
+            _pad: 0,
+        };
+        let dev = &self.device;
+        let init = |label, contents: &[u8], usage| self.upload(label, contents, usage);
+        let storage = wgpu::BufferUsages::STORAGE;
+        let uniform_buf = init("chunk", bytemuck::bytes_of(&chunk), wgpu::BufferUsages::UNIFORM);
+        let params_buf =
+            init("params", bytemuck::cast_slice(&pack_params(models, plan, false)), storage);
+        let state_buf = init("state", bytemuck::cast_slice(&state), storage);
+        let drive_buf = init("drive", bytemuck::cast_slice(&drive_values(plan)), storage);
+        let bytes = (rings * dim * dim * 4) as u64;
+        let out_buf = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("monodromy"),
+            size: bytes,
+            usage: storage | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let read = self.readback_buffer("monodromy readback", bytes);
+        let keys_buf = init("keys", bytemuck::cast_slice(&[0u32; 2]), storage);
+        let bind = self.bind_group([
+            &uniform_buf,
+            &params_buf,
+            &state_buf,
+            &drive_buf,
+            &out_buf,
+            &keys_buf,
+        ]);
+        let mut encoder =
+            dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("floquet") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("variational"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &bind, &[0]);
+            pass.dispatch_workgroups(((rings * dim) as u32).div_ceil(WORKGROUP), 1, 1);
+        }
+        encoder.copy_buffer_to_buffer(&out_buf, 0, &read, 0, bytes);
+        let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+        self.queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
+        }
+        let m = self.read_back(&read)?;
+        Ok(m.chunks(dim * dim).map(|c| c.to_vec()).collect())
+    }
+
+    pub(super) fn noise_draws(
+        &self,
+        key: [u32; 2],
+        j: u32,
+        count: u32,
+    ) -> Result<Vec<NoiseDraw>, Error> {
+        let pipelines = self.pipelines((2, Coupling::Bidirectional, true))?;
+        let pipeline = pipelines.rng_check.as_ref().expect("a noisy shader has rng_check");
+        let chunk = Chunk { rings: count, ..bytemuck::Zeroable::zeroed() };
+        let storage = wgpu::BufferUsages::STORAGE;
+        let uniform_buf =
+            self.upload("chunk", bytemuck::bytes_of(&chunk), wgpu::BufferUsages::UNIFORM);
+        let dummy = self.upload("unused", &[0u8; 16], storage);
+        let state_buf = self.upload("unused state", &[0u8; 16], storage);
+        let keys_buf = self.upload("keys", bytemuck::cast_slice(&[key[0], key[1], j, 0]), storage);
+        let bytes = (6 * count.max(1) as usize * 4) as u64;
+        let out_buf = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("draws"),
+            size: bytes,
+            usage: storage | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let read = self.readback_buffer("draws readback", bytes);
+        let bind = self.bind_group([&uniform_buf, &dummy, &state_buf, &dummy, &out_buf, &keys_buf]);
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("rng") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("rng_check"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &bind, &[0]);
+            pass.dispatch_workgroups(count.div_ceil(WORKGROUP), 1, 1);
+        }
+        encoder.copy_buffer_to_buffer(&out_buf, 0, &read, 0, bytes);
+        self.queue.submit([encoder.finish()]);
+        let v = self.read_back(&read)?;
+        let word = |lo: f32, hi: f32| lo as u32 | (hi as u32) << 16;
+        Ok(v.chunks(6)
+            .take(count as usize)
+            .map(|c| ([word(c[0], c[1]), word(c[2], c[3])], [c[4], c[5]]))
+            .collect())
+    }
+
+    /// A buffer holding `contents`.
+    fn upload(&self, label: &str, contents: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        use wgpu::util::DeviceExt;
+        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents,
+            usage,
+        })
+    }
+
+    /// A mappable buffer to copy results into for [`GpuBackend::read_back`].
+    fn readback_buffer(&self, label: &str, size: u64) -> wgpu::Buffer {
+        self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// The bind group of `[uniform, params, state, drive, sums, keys]` (bindings 0 to 5).
+    fn bind_group(&self, buffers: [&wgpu::Buffer; 6]) -> wgpu::BindGroup {
+        let [uniform, params, state, drive, sums, keys] = buffers;
+        fn entry(
+            binding: u32,
+            buffer: &wgpu::Buffer,
+            size: Option<wgpu::BufferSize>,
+        ) -> wgpu::BindGroupEntry<'_> {
+            wgpu::BindGroupEntry {
+                binding,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer,
+                    offset: 0,
+                    size,
+                }),
+            }
+        }
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("ring"),
+            layout: &self.layout,
+            entries: &[
+                entry(0, uniform, wgpu::BufferSize::new(std::mem::size_of::<Chunk>() as u64)),
+                entry(1, params, None),
+                entry(2, state, None),
+                entry(3, drive, None),
+                entry(4, sums, None),
+                entry(5, keys, None),
+            ],
+        })
+    }
+
+    fn read_back(&self, buffer: &wgpu::Buffer) -> Result<Vec<f32>, Error> {
+        let call = self.read_backs.fetch_add(1, Ordering::Relaxed);
+        let name = &self.info.name;
+        match self.fault {
+            Some(Fault::Once(k)) if call == k => {
+                return Err(injected(name, "buffer map failed", call))
+            }
+            Some(Fault::After(k)) if call >= k => {
+                return Err(injected(name, "buffer map failed", call))
+            }
+            Some(Fault::OutOfMemory(k)) if call == k => {
+                drop(self.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("injected fault"),
+                    size: self.limits.max_buffer_size.saturating_add(1 << 20),
+                    usage: wgpu::BufferUsages::STORAGE,
+                    mapped_at_creation: false,
+                }));
+            }
+            Some(Fault::Lost(k)) if call == k => self.device.destroy(),
+            _ => {}
+        }
+        if let Some(e) = self.uncaptured.lock().unwrap().take() {
+            return Err(Error::Backend(format!("{name}: device error: {e}")));
+        }
+        if let Some(why) = self.lost.lock().unwrap().clone() {
+            return Err(Error::Backend(format!("{name}: device lost: {why}")));
+        }
+        let slice = buffer.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        let failed = |what: &str, e: &dyn std::fmt::Display| match self.lost.lock().unwrap().clone()
+        {
+            Some(why) => Error::Backend(format!("{name}: device lost: {why}")),
+            None => Error::Backend(format!("{name}: {what}: {e}")),
+        };
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| failed("waiting for the GPU failed", &e))?;
+        rx.recv()
+            .map_err(|e| failed("buffer map lost", &e))?
+            .map_err(|e| failed("cannot read results back", &e))?;
+        let view = slice.get_mapped_range().map_err(|e| failed("cannot read results back", &e))?;
+        let data = bytemuck::cast_slice::<u8, f32>(&view).to_vec();
+        drop(view);
+        buffer.unmap();
+        Ok(data)
+    }
+}

@@ -1,0 +1,45 @@
+//! The fixed workload of `gyroscan bench` and the criterion benchmarks: rings with λ across
+//! the critical coupling, timed through the same pipeline a scan uses ([`crate::evaluate`]).
+
+use std::time::Instant;
+
+use crate::backend::Integrator;
+use crate::error::Error;
+use crate::grid::Grid;
+use crate::plan::ring_steps;
+
+/// The workload: `rings` couplings across the critical one for rings of `n`, `periods` drive
+/// periods of 64 steps (half transient, half measured), no Floquet pass.
+pub fn bench_grid(n: usize, rings: u64, periods: u64) -> Grid {
+    Grid::from_toml(&format!(
+        "[model]\nn = {n}\n[axes]\nlambda = {{ from = -0.90, to = -0.86, steps = {rings} }}\n\
+         [integration]\ntransient_periods = {}\nmeasure_periods = {}\nfloquet = false\n",
+        periods - periods / 2,
+        periods / 2
+    ))
+    .expect("the bench grid is valid")
+}
+
+/// One timed run of the workload.
+pub struct Timing {
+    pub ring_steps: f64,
+    pub seconds: f64,
+}
+
+impl Timing {
+    pub fn rate(&self) -> f64 {
+        self.ring_steps / self.seconds
+    }
+}
+
+/// Time the whole of `grid` on `integrator`, after one warm-up on its first 64 points (shader
+/// compilation, thread start).
+pub fn time(integrator: &dyn Integrator, grid: &Grid) -> Result<Timing, Error> {
+    crate::evaluate::points(integrator, grid, 0..grid.len().min(64))?;
+    let start = Instant::now();
+    crate::evaluate::points(integrator, grid, 0..grid.len())?;
+    Ok(Timing {
+        ring_steps: ring_steps(&grid.plan, grid.len()),
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}

@@ -1,0 +1,330 @@
+//! The command line: clap's argument types, and one file per command that turns its
+//! arguments into one library call and a summary line. No domain work happens here.
+
+mod bench;
+mod boundary;
+mod equilibria;
+mod plot;
+mod response;
+mod scan;
+mod validate;
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::backend::{self, Choice, Integrator};
+use crate::error::Error;
+use crate::grid::{Grid, DEFAULT_GRID};
+use crate::scan::Shard;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "gyroscan",
+    version,
+    about = "Maps where a ring of coupled vibratory gyroscopes synchronizes"
+)]
+#[command(
+    after_help = "Exit codes: 0 success, 1 runtime failure, 2 bad input (grid file or arguments)."
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Integrate one ring per grid point and write one CSV row per point.
+    Scan(ScanArgs),
+    /// Run grid points on the GPU (f32) and on the CPU reference (f64) and compare.
+    Validate(ValidateArgs),
+    /// Ring-steps per second of each available backend for N = 3 and N = 8.
+    Bench(BenchArgs),
+    /// Locate the critical coupling λ_c of the synchronized state for every combination of the
+    /// other axes (bisection on its leading Floquet multiplier).
+    Boundary(BoundaryArgs),
+    /// Join the CSVs of `scan --shard i/n` runs into the CSV of the whole grid.
+    Merge(MergeArgs),
+    /// Draw one column of a scan's CSV over two axes as a PNG map.
+    Plot(PlotArgs),
+    /// Frequency response of one gyroscope: every branch of the averaged equations (Appendix A)
+    /// along the grid's drive_frequency axis, with stability and saddle-nodes, and with
+    /// --sweeps the simulated up- and down-sweeps of w_d beside them.
+    Response(ResponseArgs),
+    /// Mean-value equilibria of the ring (eq. B2a): every real solution of
+    /// κ x_j + μ x_j³ − λ (x_{j+1} − 2 x_j + x_{j−1}) = 0, with its stability.
+    Equilibria(EquilibriaArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ResponseArgs {
+    /// Grid file (TOML) whose last axis is drive_frequency (rad/s); at most one other axis.
+    #[arg(long, value_name = "FILE")]
+    pub grid: PathBuf,
+    /// Output CSV [default: the grid file's name with .response.csv, in the current directory].
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    /// Also integrate an up- and a down-sweep of w_d (each point from the previous point's
+    /// final state) with the grid's [integration] settings.
+    #[arg(long)]
+    pub sweeps: bool,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+    /// Print nothing on stderr but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct EquilibriaArgs {
+    /// Ring size N.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(2..=8))]
+    pub n: u32,
+    /// κ: linear stiffness (N/m) [default: Table I].
+    #[arg(long, default_value_t = 2.6494, allow_hyphen_values = true)]
+    pub stiffness: f64,
+    /// μ: cubic stiffness (N/m³) [default: Table I].
+    #[arg(long, default_value_t = 2.933, allow_hyphen_values = true)]
+    pub cubic: f64,
+    /// λ: coupling (N/m).
+    #[arg(long, default_value_t = -0.883, allow_hyphen_values = true)]
+    pub lambda: f64,
+    /// Output CSV [default: stdout].
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct PlotArgs {
+    /// The long CSV of a scan (or a merge).
+    #[arg(value_name = "FILE.csv")]
+    pub csv: PathBuf,
+    /// Column on the horizontal axis.
+    #[arg(long, value_name = "COLUMN")]
+    pub x: String,
+    /// Column on the vertical axis.
+    #[arg(long, value_name = "COLUMN")]
+    pub y: String,
+    /// Column to colour by: numeric (colour bar) or categorical such as `class` (legend).
+    #[arg(long, value_name = "COLUMN", default_value = "class")]
+    pub z: String,
+    /// Colour by log10 of z.
+    #[arg(long)]
+    pub log: bool,
+    /// A `gyroscan boundary` CSV whose λ_c locus is drawn on the map.
+    #[arg(long, value_name = "FILE.csv")]
+    pub boundary: Option<PathBuf>,
+    /// The PNG [default: FILE.Z.png beside the CSV].
+    #[arg(long, value_name = "FILE.png")]
+    pub out: Option<PathBuf>,
+    /// Print nothing on stderr but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct BoundaryArgs {
+    /// Grid file (TOML) with a `lambda` axis bracketing the search.
+    #[arg(long, value_name = "FILE")]
+    pub grid: PathBuf,
+    /// The parameter to locate (only `lambda` today).
+    #[arg(long, value_name = "KEY", value_parser = ["lambda"])]
+    pub along: String,
+    /// Output CSV [default: the grid file's name with .boundary.csv, in the current directory].
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+    /// Print nothing on stderr but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Where to integrate: `--backend`, `--adapter`, `--threads`.
+#[derive(Args, Debug)]
+pub struct DeviceArgs {
+    /// Where to integrate.
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    pub backend: BackendArg,
+    #[command(flatten)]
+    pub adapter: AdapterArgs,
+}
+
+/// `--adapter` and `--threads`: which GPU adapter, how many CPU threads.
+#[derive(Args, Debug)]
+pub struct AdapterArgs {
+    /// Pick the GPU adapter whose name contains NAME (case-insensitive).
+    #[arg(long, value_name = "NAME")]
+    pub adapter: Option<String>,
+    /// CPU threads [default: all cores].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=4096))]
+    pub threads: Option<u32>,
+}
+
+/// `--backend` on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BackendArg {
+    /// A hardware GPU adapter when one exists, otherwise the CPU (a software adapter such as
+    /// lavapipe only when named by --adapter).
+    Auto,
+    /// The f64 CPU reference integrator, on all cores.
+    Cpu,
+    /// WGSL compute shaders through wgpu (f32); an error when no adapter exists.
+    Gpu,
+}
+
+impl AdapterArgs {
+    /// `--threads`, all cores without it.
+    pub fn threads(&self) -> usize {
+        self.threads.map(|t| t as usize).unwrap_or_else(rayon::current_num_threads)
+    }
+}
+
+impl DeviceArgs {
+    /// The backend these arguments ask for; says on stderr (unless `quiet`) when `auto` took
+    /// the CPU and why.
+    pub fn open(&self, quiet: bool) -> Result<Box<dyn Integrator>, Error> {
+        let choice = match self.backend {
+            BackendArg::Auto => Choice::Auto,
+            BackendArg::Cpu => Choice::Cpu,
+            BackendArg::Gpu => Choice::Gpu,
+        };
+        let sel = backend::select(choice, self.adapter.adapter.as_deref(), self.adapter.threads())?;
+        if let (Some(why), false) = (&sel.fallback, quiet) {
+            eprintln!("gyroscan: {why}; computing on the CPU");
+        }
+        Ok(sel.integrator)
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct ScanArgs {
+    /// Grid file (TOML); without it, the embedded default grid (examples/adlambda.toml).
+    #[arg(long, value_name = "FILE", conflicts_with = "manifest")]
+    pub grid: Option<PathBuf>,
+    /// Run the grid recorded in this manifest (of an earlier scan) again.
+    #[arg(long, value_name = "FILE.json")]
+    pub manifest: Option<PathBuf>,
+    /// Output CSV [default: the grid file's name with .csv, in the current directory; with
+    /// --manifest, its name with .rerun.csv]; a JSON manifest goes beside it (same name, .json).
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+    /// Also write the matrix CSV of observable Z over a 2-axis grid (repeatable).
+    #[arg(long, value_name = "Z")]
+    pub heatmap: Vec<String>,
+    /// Finish the unfinished scan of the same grid into the same --out, keeping its rows.
+    #[arg(long)]
+    pub resume: bool,
+    /// Compute part I of N contiguous parts of the grid (0 <= I < N); join them with
+    /// `gyroscan merge`.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<Shard>,
+    /// Points per chunk written to disk [default: about 5e8 ring-steps of work, 2e10 on a
+    /// hardware GPU].
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    pub chunk_points: Option<u64>,
+    /// Also draw the map of `class` over the grid's two axes to FILE.png (beside the CSV).
+    #[arg(long)]
+    pub png: bool,
+    /// Run even a grid estimated at more than a day of work on this device.
+    #[arg(long)]
+    pub force: bool,
+    /// Print nothing on stderr but errors (and no progress bar).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// Shard CSVs of one grid (each with its manifest beside it), in any order.
+    #[arg(required = true, value_name = "SHARD.csv")]
+    pub shards: Vec<PathBuf>,
+    /// The merged CSV; its manifest goes beside it.
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: PathBuf,
+    /// Print nothing on stderr but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ValidateArgs {
+    /// Grid file (TOML); without it, the embedded default grid.
+    #[arg(long, value_name = "FILE")]
+    pub grid: Option<PathBuf>,
+    /// Number of points to compare, evenly spread over the grid [default: all, at most 4096].
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    pub sample: Option<u64>,
+    #[command(flatten)]
+    pub adapter: AdapterArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Rings per batch of the fixed workload.
+    #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u64).range(64..=16_777_216))]
+    pub rings: u64,
+    /// Drive periods per ring (half transient, half measured).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(2..=100_000))]
+    pub periods: u64,
+    #[command(flatten)]
+    pub adapter: AdapterArgs,
+    /// Skip the CPU backend.
+    #[arg(long)]
+    pub no_cpu: bool,
+}
+
+/// Run a parsed command line.
+pub fn run(cli: Cli) -> Result<(), Error> {
+    match cli.command {
+        Command::Scan(args) => scan::run(args),
+        Command::Validate(args) => validate::run(args),
+        Command::Bench(args) => bench::run(args),
+        Command::Boundary(args) => boundary::run(args),
+        Command::Merge(args) => {
+            let merged = crate::merge::merge(&args.shards, &args.out)?;
+            if !args.quiet {
+                eprintln!(
+                    "gyroscan: merged {} shards, {} points: wrote {} and {}",
+                    merged.shards,
+                    merged.points,
+                    args.out.display(),
+                    merged.manifest.display()
+                );
+            }
+            Ok(())
+        }
+        Command::Plot(args) => plot::run(args),
+        Command::Response(args) => response::run(args),
+        Command::Equilibria(args) => equilibria::run(args),
+    }
+}
+
+/// The grid file at `path` (the embedded default without one), with its name for messages.
+fn read_grid(path: Option<&Path>) -> Result<(String, Grid), Error> {
+    let (name, text) = match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| Error::Usage(format!("cannot read grid file {}: {e}", p.display())))?;
+            (p.display().to_string(), text)
+        }
+        None => {
+            ("(embedded default: examples/adlambda.toml)".to_string(), DEFAULT_GRID.to_string())
+        }
+    };
+    let grid =
+        Grid::from_toml(&text).map_err(|source| Error::Grid { path: name.clone(), source })?;
+    Ok((name, grid))
+}
+
+/// The default output of a command on a grid file: its name with `suffix` (`.csv`,
+/// `.boundary.csv`, …) in the current directory; `adlambda` for the embedded default grid.
+fn default_out(grid: Option<&Path>, suffix: &str) -> PathBuf {
+    let stem = grid
+        .and_then(|g| g.file_stem())
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "adlambda".to_string());
+    PathBuf::from(format!("{stem}{suffix}"))
+}

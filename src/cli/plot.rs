@@ -1,0 +1,40 @@
+//! `gyroscan plot`: a scan's CSV as a map, or a response CSV as resonance curves.
+
+use super::PlotArgs;
+use crate::error::Error;
+use crate::output::atomic::same_file;
+use crate::output::png::{self, write_picture, PlotSpec};
+
+pub fn run(args: PlotArgs) -> Result<(), Error> {
+    // A response CSV is drawn as resonance curves of --y over drive_frequency, a scan's as a
+    // map of --z.
+    let header: Vec<String> = ::csv::Reader::from_path(&args.csv)
+        .and_then(|mut r| r.headers().map(|h| h.iter().map(String::from).collect()))
+        .unwrap_or_default();
+    let response = png::is_response(&header);
+    let column = if response { &args.y } else { &args.z };
+    let out = args.out.clone().unwrap_or_else(|| args.csv.with_extension(format!("{column}.png")));
+    if same_file(&args.csv, &out) {
+        return Err(Error::Usage(format!(
+            "--out {} is the CSV itself; choose another path",
+            out.display()
+        )));
+    }
+    if response {
+        if args.x != "drive_frequency" {
+            return Err(Error::Usage(format!(
+                "--x {}: a response CSV is drawn over drive_frequency",
+                args.x
+            )));
+        }
+        write_picture(&out, |tmp| png::render_response(&args.csv, &args.y, tmp))?;
+    } else {
+        let spec =
+            PlotSpec { x: args.x, y: args.y, z: args.z, log: args.log, boundary: args.boundary };
+        write_picture(&out, |tmp| png::render(&args.csv, &spec, tmp).map(|_| ()))?;
+    }
+    if !args.quiet {
+        eprintln!("gyroscan: wrote {}", out.display());
+    }
+    Ok(())
+}

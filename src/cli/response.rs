@@ -1,0 +1,48 @@
+//! `gyroscan response`: the averaged branches of one gyroscope, and with `--sweeps` the
+//! simulated sweeps beside them.
+
+use std::time::Instant;
+
+use super::{default_out, read_grid, ResponseArgs};
+use crate::error::{Error, GridError};
+use crate::output::atomic::same_file;
+use crate::output::csv::LongCsv;
+use crate::output::{check_paths, write_all, Output};
+
+pub fn run(args: ResponseArgs) -> Result<(), Error> {
+    let (name, grid) = read_grid(Some(&args.grid))?;
+    crate::response::check(&grid).map_err(|(key, message)| Error::Grid {
+        path: name.clone(),
+        source: GridError::key(key, message),
+    })?;
+    let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".response.csv"));
+    if same_file(&args.grid, &out) {
+        return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
+    }
+    check_paths(&[&out])?;
+    let start = Instant::now();
+    let backend = if args.sweeps { Some(args.device.open(args.quiet)?) } else { None };
+    let table = crate::response::table(&grid, backend.as_deref())?;
+    let outputs: Vec<Box<dyn Output>> = vec![Box::new(LongCsv { path: out.clone() })];
+    write_all(&outputs, &grid, &table)?;
+    if !args.quiet {
+        if let Some(b) = &backend {
+            for w in b.warnings() {
+                eprintln!("gyroscan: warning: {w}");
+            }
+        }
+        let count = |what: &str| table.rows.iter().filter(|r| r.iter().any(|c| c == what)).count();
+        eprintln!(
+            "gyroscan response: grid {name}: {} averaged points, {} saddle-nodes{}, {:.2} s",
+            count("averaged"),
+            count("saddle_node"),
+            match &backend {
+                Some(b) => format!(", sweeps on {}", b.describe()),
+                None => String::new(),
+            },
+            start.elapsed().as_secs_f64()
+        );
+        eprintln!("gyroscan: wrote {}", out.display());
+    }
+    Ok(())
+}

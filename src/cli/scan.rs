@@ -1,0 +1,209 @@
+//! `gyroscan scan`: a grid (or the grid of a manifest) into its CSV, heatmaps, picture and
+//! manifest.
+
+use std::path::Path;
+
+use super::{default_out, read_grid, ScanArgs};
+use crate::error::Error;
+use crate::grid::{Grid, Param};
+use crate::output::atomic::same_file;
+use crate::output::csv::HeatmapCsv;
+use crate::output::manifest::{Manifest, ManifestFile};
+use crate::output::png::{self, write_picture, PlotSpec};
+use crate::output::{check_paths, write_all, Output};
+use crate::plan::{ring_steps, Sweep};
+use crate::scan::Shard;
+
+pub fn run(args: ScanArgs) -> Result<(), Error> {
+    let (name, grid) = match &args.manifest {
+        Some(m) => read_manifest(m)?,
+        None => read_grid(args.grid.as_deref())?,
+    };
+    let out = match (&args.out, &args.manifest) {
+        (Some(o), _) => o.clone(),
+        (None, Some(m)) => m.with_extension("rerun.csv"),
+        (None, None) => default_out(args.grid.as_deref(), ".csv"),
+    };
+    let manifest_path = Manifest::path_for(&out);
+    for input in args.grid.iter().chain(&args.manifest) {
+        if same_file(input, &out) || same_file(input, &manifest_path) {
+            return Err(Error::Usage(format!(
+                "--out {} would overwrite the input {}; choose another output path",
+                out.display(),
+                input.display()
+            )));
+        }
+    }
+    let shard = args.shard.unwrap_or(Shard::WHOLE);
+    if shard.count > 1 && grid.plan.sweep != Sweep::None {
+        return Err(Error::Usage(
+            "--shard: a sweep continues along whole rows of the grid and cannot be sharded; run it whole".into(),
+        ));
+    }
+    if shard.count > 1 && !args.heatmap.is_empty() {
+        return Err(Error::Usage(
+            "--heatmap needs the whole grid: drop it from the shards (merge them first)".into(),
+        ));
+    }
+    let picture = match args.png {
+        true if shard.count > 1 => {
+            return Err(Error::Usage("--png needs the whole grid: drop it from the shards".into()))
+        }
+        true => Some((class_map(&grid)?, out.with_extension("png"))),
+        false => None,
+    };
+    let mut outputs: Vec<Box<dyn Output>> = Vec::new();
+    for z in &args.heatmap {
+        outputs.push(Box::new(HeatmapCsv::new(&out, &grid, z)?));
+    }
+    let mut paths: Vec<&Path> = outputs.iter().map(|o| o.path()).collect();
+    paths.push(&out);
+    paths.push(&manifest_path);
+    if let Some((_, p)) = &picture {
+        paths.push(p);
+    }
+    check_paths(&paths)?;
+    let backend = args.device.open(args.quiet)?;
+
+    let range = shard.range(grid.len());
+    let points = range.len();
+    let steps = ring_steps(&grid.plan, points);
+    let part = if shard.count > 1 {
+        format!(" (shard {shard}: points {}..{} of {})", range.start, range.end, grid.len())
+    } else {
+        String::new()
+    };
+    let on = crate::evaluate::describe(backend.as_ref(), &grid);
+    if !args.quiet {
+        eprintln!(
+            "gyroscan: grid {name}: {points} points{part}, N = {}, {steps:.3e} ring-steps, on {on}",
+            ring_sizes(&grid),
+        );
+    }
+    let device = backend.device();
+    let (seconds, rate) = crate::scan::estimate(&grid, points, &device);
+    if seconds > crate::scan::MAX_SECONDS && !args.force {
+        return Err(Error::Usage(format!(
+            "grid {name}: {points} points, {steps:.2e} ring-steps of N <= {}, about {} on {on} \
+             (at a rough {rate:.0e} gyroscope-steps/s) and {} MB of memory at most: more than a \
+             day; shrink the grid or pass --force",
+            grid.max_n(),
+            crate::scan::duration(seconds),
+            crate::scan::MEMORY_BOUND_MB,
+        )));
+    }
+    let chunk = crate::scan::chunk_points(&grid, &device, args.chunk_points.map(|k| k as usize));
+    let bar = progress_bar(points, args.quiet);
+    let mut report = |done: usize, _total: usize, rate: f64| {
+        if let Some(b) = &bar {
+            b.set_position(done as u64);
+            if rate > 0.0 {
+                b.set_message(format!("{rate:.2e} ring-steps/s"));
+            }
+        }
+    };
+    let outcome =
+        crate::scan::run(&grid, backend.as_ref(), shard, &out, args.resume, chunk, &mut report)?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    if !args.quiet {
+        for w in backend.warnings() {
+            eprintln!("gyroscan: warning: {w}");
+        }
+    }
+    crate::scan::finish(&out)?;
+    if let Some((spec, path)) = &picture {
+        write_picture(path, |tmp| png::render(&out, spec, tmp).map(|_| ()))?;
+    }
+    let table = crate::scan::read_columns(&out, &args.heatmap)?;
+    let written: Vec<String> = picture
+        .iter()
+        .map(|(_, p)| p.display().to_string())
+        .chain(outputs.iter().map(|o| o.path().display().to_string()))
+        .collect();
+    let manifest = outcome.manifest(&name, &grid, shard, backend.as_ref(), written);
+    outputs.push(Box::new(ManifestFile { path: manifest_path, manifest }));
+    write_all(&outputs, &grid, &table)?;
+    if !args.quiet {
+        let resumed = match outcome.resumed_rows {
+            0 => String::new(),
+            k => format!(", {k} rows kept from the unfinished run"),
+        };
+        eprintln!(
+            "gyroscan: {points} points in {:.2} s ({:.3e} ring-steps/s), {} diverged{resumed}",
+            outcome.seconds,
+            outcome.ring_steps / outcome.seconds.max(1e-9),
+            outcome.diverged
+        );
+        eprintln!("gyroscan: wrote {}", out.display());
+        if let Some((_, p)) = &picture {
+            eprintln!("gyroscan: wrote {}", p.display());
+        }
+        for o in &outputs {
+            eprintln!("gyroscan: wrote {}", o.path().display());
+        }
+    }
+    Ok(())
+}
+
+/// The grid recorded in a scan manifest.
+fn read_manifest(path: &Path) -> Result<(String, Grid), Error> {
+    let name = path.display().to_string();
+    let manifest =
+        Manifest::read(path).map_err(|e| Error::Usage(format!("manifest {name}: {e}")))?;
+    let grid = Grid::from_toml(&manifest.grid_toml)
+        .map_err(|source| Error::Grid { path: format!("{name} (grid_toml)"), source })?;
+    Ok((name, grid))
+}
+
+/// The map `scan --png` draws: `class` over the grid's two axes of more than one value.
+fn class_map(grid: &Grid) -> Result<PlotSpec, Error> {
+    let swept: Vec<&str> =
+        grid.axes.iter().filter(|a| a.steps > 1).map(|a| a.param.key()).collect();
+    match swept[..] {
+        [y, x] => Ok(PlotSpec {
+            x: x.to_string(),
+            y: y.to_string(),
+            z: "class".to_string(),
+            log: false,
+            boundary: None,
+        }),
+        _ => Err(Error::Usage(format!(
+            "--png draws a map over two axes; this grid sweeps {} (use `gyroscan plot` on the CSV)",
+            swept.len()
+        ))),
+    }
+}
+
+/// A progress bar on stderr when it is a terminal (points done, ETA, ring-steps/s).
+fn progress_bar(points: usize, quiet: bool) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(points as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} points, {elapsed} elapsed, ETA {eta}, {msg}",
+        )
+        .expect("a valid template"),
+    );
+    Some(bar)
+}
+
+/// "3" or "3..8": the ring sizes of a grid.
+fn ring_sizes(grid: &Grid) -> String {
+    let small = grid
+        .axes
+        .iter()
+        .filter(|a| a.param == Param::N)
+        .flat_map(|a| a.values())
+        .map(|v| v as usize)
+        .min()
+        .unwrap_or(grid.base.n);
+    match grid.max_n() {
+        big if big == small => big.to_string(),
+        big => format!("{small}..{big}"),
+    }
+}

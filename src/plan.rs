@@ -1,0 +1,178 @@
+//! The run plan of every ring of a grid (`[integration]`): steps per period, transient,
+//! measurement windows, runs per point and their seeds, sweeps, and the seeded initial state.
+
+use crate::model::random::uniform;
+use crate::model::{Physical, Real, RingParams};
+
+/// How long and how finely each ring is integrated, and how it starts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// RK4 steps per drive period (the step is 2π / (w_d · steps_per_period)).
+    pub steps_per_period: u32,
+    /// Drive periods integrated and discarded before measuring.
+    pub transient_periods: u64,
+    /// Drive periods over which the observables are measured (cut into `windows`).
+    pub measure_periods: u64,
+    /// Seed of the initial perturbation.
+    pub seed: u64,
+    /// Size of the seeded random initial displacement, as a fraction of the length scale
+    /// L = |A_d| / (c w0) (see README).
+    pub perturbation: f64,
+    /// Whether to compute the Floquet multipliers of every point's final orbit.
+    pub floquet: bool,
+    /// Seeded starts per point (start r uses seed + r); the row reports start 0 and the
+    /// fraction of starts ending in each class.
+    pub initial_conditions: u32,
+    /// Continuation along the last axis (see [`crate::evaluate::sweep`]).
+    pub sweep: Sweep,
+    /// Equal windows the measurement is cut into (by whole periods, see [`window_start`]): the
+    /// summed sense output's phase in each feeds `phase_drift`; `settle` compares the first
+    /// and the second half of them.
+    pub windows: u32,
+    /// Realizations per point: realization r is the run with seed + r (its own initial
+    /// perturbation, mass draws and noise); the row reports their mean and standard deviation.
+    pub realizations: u32,
+    /// Also integrate every realization uncoupled (λ = 0, same masses, noise and start) for
+    /// `phase_drift_uncoupled` and `phase_drift_ratio`.
+    pub compare_uncoupled: bool,
+}
+
+impl Plan {
+    /// Seed of realization `r`: its mass draws and noise (seed + r).
+    pub fn realization_seed(&self, r: u32) -> u64 {
+        self.seed.wrapping_add(r as u64)
+    }
+
+    /// Seed of the initial perturbation of start `s` of realization `r` (seed + r + s).
+    pub fn start_seed(&self, r: u32, s: u32) -> u64 {
+        self.realization_seed(r).wrapping_add(s as u64)
+    }
+}
+
+impl Default for Plan {
+    fn default() -> Self {
+        Plan {
+            steps_per_period: 64,
+            transient_periods: 1000,
+            measure_periods: 100,
+            seed: 1,
+            perturbation: 1e-4,
+            floquet: true,
+            initial_conditions: 1,
+            sweep: Sweep::None,
+            windows: 2,
+            realizations: 1,
+            compare_uncoupled: false,
+        }
+    }
+}
+
+/// Explicit initial state in SI units: displacement (m) and velocity (m/s) of each axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InitialState {
+    pub x: Vec<f64>,
+    pub vx: Vec<f64>,
+    pub y: Vec<f64>,
+    pub vy: Vec<f64>,
+}
+
+/// |X| or |Y| (dimensionless, in units of L) beyond which a ring counts as diverged.
+pub const DIVERGENCE_BOUND: f64 = 1e6;
+
+/// Dimensionless initial state `[X, X', Y, Y']` of a ring: the explicit state when given,
+/// otherwise rest plus a seeded random displacement of every X_j and Y_j (no symmetry left).
+pub fn initial_state(phys: &Physical, plan: &Plan, explicit: Option<&InitialState>) -> Vec<f64> {
+    seeded_state(phys, plan, plan.seed, explicit)
+}
+
+/// [`initial_state`] with the perturbation drawn from `seed` instead of the plan's.
+pub fn seeded_state(
+    phys: &Physical,
+    plan: &Plan,
+    seed: u64,
+    explicit: Option<&InitialState>,
+) -> Vec<f64> {
+    let n = phys.n;
+    let sc = phys.scales();
+    let mut s = vec![0.0; 4 * n];
+    match explicit {
+        Some(init) => {
+            for j in 0..n {
+                s[j] = init.x[j] / sc.length;
+                s[n + j] = init.vx[j] / (sc.length * sc.w0);
+                s[2 * n + j] = init.y[j] / sc.length;
+                s[3 * n + j] = init.vy[j] / (sc.length * sc.w0);
+            }
+        }
+        None => {
+            for j in 0..n {
+                s[j] = plan.perturbation * uniform(seed, 2 * j as u64);
+                s[2 * n + j] = plan.perturbation * uniform(seed, 2 * j as u64 + 1);
+            }
+        }
+    }
+    s
+}
+
+pub fn out_of_bounds<T: Real>(s: &[T]) -> bool {
+    let bound = T::from_f64(DIVERGENCE_BOUND);
+    s.iter().any(|v| !v.is_finite() || v.abs() > bound)
+}
+
+/// (sin θ_k, cos θ_k) of the drive phase θ_k = 2π k / P at the start of step k of a period,
+/// for the lock-in sums.
+pub fn lock_in_table(steps_per_period: u32) -> Vec<(f64, f64)> {
+    let p = steps_per_period as f64;
+    (0..steps_per_period)
+        .map(|k| {
+            let th = 2.0 * std::f64::consts::PI * k as f64 / p;
+            (th.sin(), th.cos())
+        })
+        .collect()
+}
+
+/// First measurement period of window `w` (w = windows gives the end of the window).
+pub fn window_start(plan: &Plan, w: u64) -> u64 {
+    w * plan.measure_periods / plan.windows as u64
+}
+
+/// Runs of each point: every realization and seeded start, and the uncoupled reference.
+pub fn runs_per_point(plan: &Plan) -> u64 {
+    let r = plan.realizations.max(1) as u64;
+    r * plan.initial_conditions.max(1) as u64 + if plan.compare_uncoupled { r } else { 0 }
+}
+
+/// The number of ring-steps (one ring advanced one RK4 step) of `points` points of a plan,
+/// over all their runs.
+pub fn ring_steps(plan: &Plan, points: usize) -> f64 {
+    points as f64
+        * runs_per_point(plan) as f64
+        * (plan.transient_periods + plan.measure_periods) as f64
+        * plan.steps_per_period as f64
+}
+
+/// The dimensionless RK4 step: one drive period 2π/ν split into `steps_per_period` steps.
+pub fn step<T: Real>(ring: &RingParams<T>, plan: &Plan) -> f64 {
+    2.0 * std::f64::consts::PI / (ring.drive_frequency * plan.steps_per_period as f64)
+}
+
+/// `[integration] sweep`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sweep {
+    /// Every point from the seeded start.
+    None,
+    /// Along the last axis from its first value to its last.
+    Up,
+    /// Along the last axis from its last value to its first.
+    Down,
+}
+
+impl Sweep {
+    pub fn name(self) -> &'static str {
+        match self {
+            Sweep::None => "none",
+            Sweep::Up => "up",
+            Sweep::Down => "down",
+        }
+    }
+}
