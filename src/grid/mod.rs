@@ -3,12 +3,12 @@
 
 pub mod param;
 mod parse;
+mod plan_keys;
 mod resolved;
 
 pub use param::Param;
-pub use parse::{
-    AXIS_KEYS, INITIAL_KEYS, INTEGRATION_KEYS, MAX_AXIS_STEPS, MAX_N, MODEL_KEYS, SECTIONS,
-};
+pub use parse::{AXIS_KEYS, INITIAL_KEYS, MAX_AXIS_STEPS, MAX_N, MODEL_KEYS, SECTIONS};
+pub use plan_keys::{INTEGRATION_KEYS, MAX_WINDOWS, PLAN_KEYS};
 
 use crate::error::GridError;
 use crate::model::Physical;

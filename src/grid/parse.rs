@@ -3,10 +3,11 @@
 use toml::{Table, Value};
 
 use super::param::Param;
+use super::plan_keys::parse_integration;
 use super::{Axis, Grid, Scale};
 use crate::error::GridError;
 use crate::model::{Coupling, Physical};
-use crate::plan::{InitialState, Plan};
+use crate::plan::InitialState;
 
 /// Largest ring the grid accepts.
 pub const MAX_N: usize = 1024;
@@ -33,27 +34,11 @@ pub const MODEL_KEYS: [&str; 14] = [
     "tau_c",
 ];
 /// Keys the grid file accepts (see README, "Grid file").
-pub const INTEGRATION_KEYS: [&str; 11] = [
-    "steps_per_period",
-    "transient_periods",
-    "measure_periods",
-    "seed",
-    "perturbation",
-    "floquet",
-    "initial_conditions",
-    "sweep",
-    "windows",
-    "realizations",
-    "compare_uncoupled",
-];
-/// Most measurement windows per run.
-pub const MAX_WINDOWS: u64 = 1000;
-/// Keys the grid file accepts (see README, "Grid file").
 pub const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
 /// Keys the grid file accepts (see README, "Grid file").
 pub const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
 
-type Result<T> = std::result::Result<T, GridError>;
+pub(super) type Result<T> = std::result::Result<T, GridError>;
 
 /// Parse and validate a grid file. A key error carries the line that sets the key.
 pub fn parse(text: &str) -> Result<Grid> {
@@ -183,7 +168,7 @@ fn key_offset(text: &str, key: &str) -> Option<usize> {
     offset
 }
 
-fn type_name(v: &Value) -> &'static str {
+pub(super) fn type_name(v: &Value) -> &'static str {
     match v {
         Value::String(_) => "a string",
         Value::Integer(_) => "an integer",
@@ -195,7 +180,7 @@ fn type_name(v: &Value) -> &'static str {
     }
 }
 
-fn path(section: &str, key: &str) -> String {
+pub(super) fn path(section: &str, key: &str) -> String {
     if section.is_empty() {
         key.to_string()
     } else {
@@ -219,7 +204,7 @@ fn distance(a: &str, b: &str) -> usize {
     row[b.len()]
 }
 
-fn unknown_key(section: &str, key: &str, allowed: &[&str]) -> GridError {
+pub(super) fn unknown_key(section: &str, key: &str, allowed: &[&str]) -> GridError {
     let best = allowed
         .iter()
         .map(|a| (distance(&key.to_lowercase(), &a.to_lowercase()), a))
@@ -236,7 +221,7 @@ fn unknown_key(section: &str, key: &str, allowed: &[&str]) -> GridError {
     )
 }
 
-fn number(key: &str, v: &Value) -> Result<f64> {
+pub(super) fn number(key: &str, v: &Value) -> Result<f64> {
     let x = match v {
         Value::Float(f) => *f,
         Value::Integer(i) => *i as f64,
@@ -251,7 +236,7 @@ fn number(key: &str, v: &Value) -> Result<f64> {
     }
 }
 
-fn integer(key: &str, v: &Value, min: u64, max: u64) -> Result<u64> {
+pub(super) fn integer(key: &str, v: &Value, min: u64, max: u64) -> Result<u64> {
     let i = match v {
         Value::Integer(i) => *i,
         other => {
@@ -468,110 +453,6 @@ fn parse_axis(param: Param, name: &str, v: &Value) -> Result<Axis> {
             ),
         )),
     }
-}
-
-fn parse_integration(t: &Table) -> Result<Plan> {
-    for key in t.keys() {
-        if !INTEGRATION_KEYS.contains(&key.as_str()) {
-            return Err(unknown_key("integration", key, &INTEGRATION_KEYS));
-        }
-    }
-    let mut plan = Plan::default();
-    let int = |key: &str, min: u64, max: u64| -> Result<Option<u64>> {
-        t.get(key).map(|v| integer(&path("integration", key), v, min, max)).transpose()
-    };
-    if let Some(v) = int("steps_per_period", 4, 100_000)? {
-        plan.steps_per_period = v as u32;
-    }
-    if let Some(v) = int("transient_periods", 0, 1_000_000_000)? {
-        plan.transient_periods = v;
-    }
-    if let Some(v) = int("measure_periods", 2, 1_000_000_000)? {
-        plan.measure_periods = v;
-    }
-    if let Some(v) = int("seed", 0, i64::MAX as u64)? {
-        plan.seed = v;
-    }
-    if let Some(v) = t.get("perturbation") {
-        let key = "integration.perturbation";
-        let x = number(key, v)?;
-        if x < 0.0 {
-            return Err(GridError::key(
-                key,
-                format!("must be >= 0 (a fraction of the length scale), got {x}"),
-            ));
-        }
-        plan.perturbation = x;
-    }
-    if let Some(v) = int("initial_conditions", 1, 1024)? {
-        plan.initial_conditions = v as u32;
-    }
-    if let Some(v) = t.get("sweep") {
-        use crate::plan::Sweep;
-        plan.sweep = match v.as_str() {
-            Some("none") => Sweep::None,
-            Some("up") => Sweep::Up,
-            Some("down") => Sweep::Down,
-            _ => {
-                return Err(GridError::key(
-                    "integration.sweep",
-                    format!("must be \"none\", \"up\" or \"down\" (along the last axis), got {v}"),
-                ))
-            }
-        };
-    }
-    let boolean = |key: &str| -> Result<Option<bool>> {
-        t.get(key)
-            .map(|v| {
-                v.as_bool().ok_or_else(|| {
-                    GridError::key(
-                        path("integration", key),
-                        format!("must be true or false, got {}", type_name(v)),
-                    )
-                })
-            })
-            .transpose()
-    };
-    if let Some(v) = boolean("floquet")? {
-        plan.floquet = v;
-    }
-    if let Some(v) = boolean("compare_uncoupled")? {
-        plan.compare_uncoupled = v;
-    }
-    if let Some(v) = int("windows", 2, MAX_WINDOWS)? {
-        if v > plan.measure_periods {
-            return Err(GridError::key(
-                "integration.windows",
-                format!(
-                    "cuts measure_periods = {} into {v} windows; at most one window per period: lower `windows` or raise `measure_periods`",
-                    plan.measure_periods
-                ),
-            ));
-        }
-        plan.windows = v as u32;
-    }
-    if let Some(v) = int("realizations", 1, 100_000)? {
-        plan.realizations = v as u32;
-    }
-    if plan.realizations > 1 && plan.initial_conditions > 1 {
-        return Err(GridError::key(
-            "integration.realizations",
-            "already gives every realization its own seeded start (seed + r); remove `initial_conditions`",
-        ));
-    }
-    if plan.compare_uncoupled && plan.sweep != crate::plan::Sweep::None {
-        return Err(GridError::key(
-            "integration.compare_uncoupled",
-            "cannot be combined with `sweep` (a sweep is one continuation): remove one of them",
-        ));
-    }
-    if plan.realizations > 1 && plan.sweep != crate::plan::Sweep::None {
-        return Err(GridError::key(
-            "integration.realizations",
-            "cannot be combined with `sweep` (a sweep is one continuation): remove one of them",
-        ));
-    }
-    Ok(plan)
 }
 
 fn parse_initial(t: &Table, n: usize) -> Result<InitialState> {

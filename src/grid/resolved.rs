@@ -7,7 +7,7 @@ use std::fmt::Write;
 use super::{Grid, Param, Scale};
 
 /// A float as TOML reads it back to the same f64 (Rust's shortest round-trip form).
-fn float(v: f64) -> String {
+pub(super) fn float(v: f64) -> String {
     let s = format!("{v:?}");
     if s.contains(['.', 'e', 'E']) || s.contains("inf") || s.contains("NaN") {
         s
@@ -76,21 +76,7 @@ impl Grid {
             };
             writeln!(w, "{} = {value}", a.param.key()).unwrap();
         }
-        let p = &self.plan;
-        writeln!(w, "\n[integration]").unwrap();
-        writeln!(w, "steps_per_period = {}", p.steps_per_period).unwrap();
-        writeln!(w, "transient_periods = {}", p.transient_periods).unwrap();
-        writeln!(w, "measure_periods = {}", p.measure_periods).unwrap();
-        writeln!(w, "seed = {}", p.seed).unwrap();
-        if self.initial.is_none() {
-            writeln!(w, "perturbation = {}", float(p.perturbation)).unwrap();
-        }
-        writeln!(w, "floquet = {}", p.floquet).unwrap();
-        writeln!(w, "initial_conditions = {}", p.initial_conditions).unwrap();
-        writeln!(w, "sweep = \"{}\"", p.sweep.name()).unwrap();
-        writeln!(w, "windows = {}", p.windows).unwrap();
-        writeln!(w, "realizations = {}", p.realizations).unwrap();
-        writeln!(w, "compare_uncoupled = {}", p.compare_uncoupled).unwrap();
+        super::plan_keys::write_integration(&self.plan, self.initial.is_some(), w);
         if let Some(init) = &self.initial {
             writeln!(w, "\n[initial]").unwrap();
             for (key, v) in [("x", &init.x), ("vx", &init.vx), ("y", &init.y), ("vy", &init.vy)] {
