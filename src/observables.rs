@@ -203,40 +203,128 @@ pub fn pooled_jitter(runs: &[&Observables]) -> f64 {
     (sq / runs.len() as f64).sqrt()
 }
 
+/// Where a numeric observable lives in [`Observables`].
+#[derive(Clone, Copy)]
+pub enum Field {
+    /// One value per gyroscope (CSV columns `NAME_1` … `NAME_N`).
+    PerGyroscope(fn(&Observables) -> &[f64]),
+    /// One value per ring.
+    Ring(fn(&Observables) -> f64),
+}
+
+/// One numeric observable: the CSV column(s), the unit, whether it is a phase (averaged on the
+/// circle over realizations), and its field.
+pub struct Quantity {
+    pub name: &'static str,
+    pub unit: &'static str,
+    pub phase: bool,
+    pub field: Field,
+}
+
+/// The numeric observables, in CSV column order: what the rows, the `_std` columns, the
+/// statistics over realizations and the pictures' units are derived from.
+pub const NUMERIC: [Quantity; 10] = [
+    Quantity { name: "mean_x", unit: "m", phase: false, field: Field::PerGyroscope(|o| &o.mean_x) },
+    Quantity { name: "amp_x", unit: "m", phase: false, field: Field::PerGyroscope(|o| &o.amp_x) },
+    Quantity {
+        name: "phase_x",
+        unit: "rad",
+        phase: true,
+        field: Field::PerGyroscope(|o| &o.phase_x),
+    },
+    Quantity { name: "amp_y", unit: "m", phase: false, field: Field::PerGyroscope(|o| &o.amp_y) },
+    Quantity {
+        name: "phase_y",
+        unit: "rad",
+        phase: true,
+        field: Field::PerGyroscope(|o| &o.phase_y),
+    },
+    Quantity { name: "sync_error", unit: "", phase: false, field: Field::Ring(|o| o.sync_error) },
+    Quantity {
+        name: "sense_amplitude",
+        unit: "m",
+        phase: false,
+        field: Field::Ring(|o| o.sense_amplitude),
+    },
+    Quantity {
+        name: "sense_phase",
+        unit: "rad",
+        phase: true,
+        field: Field::Ring(|o| o.sense_phase),
+    },
+    Quantity { name: "settle", unit: "", phase: false, field: Field::Ring(|o| o.settle) },
+    Quantity {
+        name: "period_error",
+        unit: "",
+        phase: false,
+        field: Field::Ring(|o| o.period_error),
+    },
+];
+
+/// The numeric observable whose CSV column is `column` (`amp_y_3`, `sync_error`).
+pub fn quantity(column: &str) -> Option<&'static Quantity> {
+    NUMERIC.iter().find(|q| match q.field {
+        Field::Ring(_) => column == q.name,
+        Field::PerGyroscope(_) => column
+            .strip_prefix(q.name)
+            .and_then(|rest| rest.strip_prefix('_'))
+            .is_some_and(|j| !j.is_empty() && j.bytes().all(|b| b.is_ascii_digit())),
+    })
+}
+
 impl Observables {
     /// Names of [`Observables::numeric`] for a ring of `n` (CSV column names).
     pub fn numeric_names(n: usize) -> Vec<String> {
         let mut h = Vec::new();
-        for name in ["mean_x", "amp_x", "phase_x", "amp_y", "phase_y"] {
-            h.extend((1..=n).map(|j| format!("{name}_{j}")));
+        for q in &NUMERIC {
+            match q.field {
+                Field::PerGyroscope(_) => h.extend((1..=n).map(|j| format!("{}_{j}", q.name))),
+                Field::Ring(_) => h.push(q.name.to_string()),
+            }
         }
-        h.extend(
-            ["sync_error", "sense_amplitude", "sense_phase", "settle", "period_error"]
-                .map(String::from),
-        );
         h
     }
 
     /// The real-valued observables in column order, each with whether it is a phase.
     pub fn numeric(&self) -> Vec<(f64, bool)> {
         let mut v = Vec::new();
-        for (field, is_phase) in [
-            (&self.mean_x, false),
-            (&self.amp_x, false),
-            (&self.phase_x, true),
-            (&self.amp_y, false),
-            (&self.phase_y, true),
-        ] {
-            v.extend(field.iter().map(|&x| (x, is_phase)));
+        for q in &NUMERIC {
+            match q.field {
+                Field::PerGyroscope(get) => v.extend(get(self).iter().map(|&x| (x, q.phase))),
+                Field::Ring(get) => v.push((get(self), q.phase)),
+            }
         }
-        v.extend([
-            (self.sync_error, false),
-            (self.sense_amplitude, false),
-            (self.sense_phase, true),
-            (self.settle, false),
-            (self.period_error, false),
-        ]);
         v
+    }
+
+    /// Nothing computed: every number NaN for a ring of `n`, every list and option empty,
+    /// status diverged. The base of [`finish`] and [`diverged`].
+    pub fn nan(n: usize) -> Observables {
+        let nan = vec![f64::NAN; n];
+        Observables {
+            mean_x: nan.clone(),
+            amp_x: nan.clone(),
+            phase_x: nan.clone(),
+            amp_y: nan.clone(),
+            phase_y: nan,
+            sync_error: f64::NAN,
+            sense_amplitude: f64::NAN,
+            sense_phase: f64::NAN,
+            settle: f64::NAN,
+            period_error: f64::NAN,
+            pair_distance: vec![f64::NAN; n * (n - 1) / 2],
+            floquet: None,
+            final_state: Vec::new(),
+            class_counts: Vec::new(),
+            window_phases: Vec::new(),
+            phase_drift: f64::NAN,
+            phase_jitter: f64::NAN,
+            phase_drift_uncoupled: None,
+            phase_jitter_uncoupled: None,
+            ensemble: None,
+            diverged_period: None,
+            status: Status::Diverged,
+        }
     }
 }
 
@@ -371,48 +459,19 @@ pub fn finish(windows: &[Sums], scales: &Scales, final_state: Vec<f64>) -> Obser
         settle,
         period_error: relative(first.period_diff.max(second.period_diff)),
         pair_distance: whole.pair_rms.iter().map(|&d| relative(d)).collect(),
-        floquet: None,
         final_state,
-        class_counts: Vec::new(),
         phase_drift: phase_spread(&window_phases),
         phase_jitter: phase_spread(&window_phases),
         window_phases,
-        phase_drift_uncoupled: None,
-        phase_jitter_uncoupled: None,
-        ensemble: None,
-        diverged_period: None,
         status: Status::Ok,
+        ..Observables::nan(n)
     }
 }
 
 /// Observables of a point whose state diverged, found so after `period` drive periods: NaN
 /// everywhere but the status and the period.
 pub fn diverged(n: usize, period: u64) -> Observables {
-    let nan = vec![f64::NAN; n];
-    Observables {
-        mean_x: nan.clone(),
-        amp_x: nan.clone(),
-        phase_x: nan.clone(),
-        amp_y: nan.clone(),
-        phase_y: nan,
-        sync_error: f64::NAN,
-        sense_amplitude: f64::NAN,
-        sense_phase: f64::NAN,
-        settle: f64::NAN,
-        period_error: f64::NAN,
-        pair_distance: vec![f64::NAN; n * (n - 1) / 2],
-        floquet: None,
-        final_state: Vec::new(),
-        class_counts: Vec::new(),
-        window_phases: Vec::new(),
-        phase_drift: f64::NAN,
-        phase_jitter: f64::NAN,
-        phase_drift_uncoupled: None,
-        phase_jitter_uncoupled: None,
-        ensemble: None,
-        diverged_period: Some(period),
-        status: Status::Diverged,
-    }
+    Observables { diverged_period: Some(period), ..Observables::nan(n) }
 }
 
 #[cfg(test)]

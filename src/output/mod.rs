@@ -12,7 +12,7 @@ use std::path::Path;
 use crate::classify::{classify, pattern, Class};
 use crate::error::Error;
 use crate::grid::{Grid, Param};
-use crate::observables::{Observables, Status};
+use crate::observables::{Field, Observables, Status, NUMERIC};
 
 /// A scan's results as text cells: one row per grid point, in grid order.
 pub struct Table {
@@ -125,14 +125,23 @@ pub fn row(grid: &Grid, i: usize, o: &Observables) -> Vec<String> {
 }
 
 /// Cells of [`Observables::numeric`] values of a ring of `n` in the columns of rings up to
-/// `max_n`: the five per-gyroscope blocks padded with empty cells for j > n.
+/// `max_n`: the per-gyroscope blocks of [`NUMERIC`] padded with empty cells for j > n.
 fn padded(values: &[f64], n: usize, max_n: usize) -> Vec<String> {
-    let mut out = Vec::with_capacity(values.len() + 5 * (max_n - n));
-    for block in 0..5 {
-        out.extend(values[block * n..(block + 1) * n].iter().map(|&x| cell(x)));
-        out.extend(std::iter::repeat_n(String::new(), max_n - n));
+    let mut out = Vec::with_capacity(values.len() + NUMERIC.len() * (max_n - n));
+    let mut at = 0;
+    for q in &NUMERIC {
+        match q.field {
+            Field::PerGyroscope(_) => {
+                out.extend(values[at..at + n].iter().map(|&x| cell(x)));
+                out.extend(std::iter::repeat_n(String::new(), max_n - n));
+                at += n;
+            }
+            Field::Ring(_) => {
+                out.push(cell(values[at]));
+                at += 1;
+            }
+        }
     }
-    out.extend(values[5 * n..].iter().map(|&x| cell(x)));
     out
 }
 

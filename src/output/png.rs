@@ -101,13 +101,14 @@ pub fn unit(column: &str) -> &'static str {
         };
     }
     let base = column.trim_end_matches("_std");
-    if base.starts_with("phase") || base == "sense_phase" {
-        return if base.ends_with("ratio") { "" } else { "rad" };
+    if let Some(q) = crate::observables::quantity(base) {
+        return q.unit;
     }
-    if base.starts_with("mean_x") || base.starts_with("amp_") || base == "sense_amplitude" {
-        return "m";
+    // phase_drift, phase_jitter and their uncoupled values (rad), and their ratios.
+    match base.starts_with("phase") && !base.ends_with("ratio") {
+        true => "rad",
+        false => "",
     }
-    ""
 }
 
 fn label(column: &str) -> String {
