@@ -20,6 +20,13 @@ const STATE: u32 = {{STATE}}u;
 // Floats per ring and chunk in `sums`, laid out as `Sums`: x, x2, x_sin, x_cos, y_sin, y_cos
 // (N each), then diff2 for every pair j < k, then period_diff.
 const SUMS: u32 = {{SUMS}}u;
+// Offsets into a ring's slices, from `Layout` in src/backend/gpu/layout.rs (which also gives
+// the unrolled per-gyroscope indices below): the Coriolis factor and the step h in `params`,
+// the divergence flag in `state`, period_diff in `sums`.
+const P_CORIOLIS: u32 = {{P_CORIOLIS}}u;
+const P_STEP: u32 = {{P_STEP}}u;
+const S_FLAG: u32 = {{S_FLAG}}u;
+const U_PERIOD: u32 = {{U_PERIOD}}u;
 
 // Keep in sync with `Chunk` in src/backend/gpu/mod.rs.
 struct Chunk {
@@ -115,8 +122,8 @@ fn rk4_step(s: Ring, h: f32, d0: f32, d1: f32, d2: f32, w0: Noise, w1: Noise, w2
 fn load_params(r: u32) {
     let p = r * PARAMS;
 {{LOAD_PARAMS}}
-    coriolis = params[p + 5u * N];
-    ring_h = params[p + 5u * N + 1u];
+    coriolis = params[p + P_CORIOLIS];
+    ring_h = params[p + P_STEP];
 {{NOISE_PARAMS}}
 }
 
@@ -143,7 +150,7 @@ fn store_state(r: u32, s: Ring) {
 {{CHECK_STATE}}
     // The flag records the drive periods integrated by the end of this chunk (at least 1).
     if bad {
-        state[b + 4u * N] = f32((chunk.step0 + chunk.steps + chunk.steps_per_period - 1u) / chunk.steps_per_period);
+        state[b + S_FLAG] = f32((chunk.step0 + chunk.steps + chunk.steps_per_period - 1u) / chunk.steps_per_period);
     }
 }
 
@@ -154,7 +161,7 @@ fn next_phase(i: u32, period: u32) -> u32 {
 @compute @workgroup_size(64)
 fn transient(@builtin(global_invocation_id) id: vec3<u32>) {
     let r = id.x;
-    if r >= chunk.rings || state[r * STATE + 4u * N] != 0.0 {
+    if r >= chunk.rings || state[r * STATE + S_FLAG] != 0.0 {
         return;
     }
     load_params(r);
@@ -178,7 +185,7 @@ fn transient(@builtin(global_invocation_id) id: vec3<u32>) {
 @compute @workgroup_size(64)
 fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
     let r = id.x;
-    if r >= chunk.rings || state[r * STATE + 4u * N] != 0.0 {
+    if r >= chunk.rings || state[r * STATE + S_FLAG] != 0.0 {
         return;
     }
     load_params(r);
@@ -215,7 +222,7 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
 {{NOISE_STORE}}
     let o = (chunk.slot * chunk.rings + r) * SUMS;
 {{ACC_STORE}}
-    sums[o + SUMS - 1u] = period_diff;
+    sums[o + U_PERIOD] = period_diff;
 }
 
 // One column of the monodromy matrix: invocation (r, c) integrates ring r's orbit over one

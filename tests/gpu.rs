@@ -508,7 +508,8 @@ fn a_sweep_names_the_device_it_runs_on() {
     let line = err.lines().find(|l| l.contains("ring-steps, on")).expect("the start line");
     assert!(line.contains("on gpu ") && line.contains("sweep up along the last axis"), "{line}");
     assert!(!line.contains("cpu"), "{line}");
-    let o = common::gyroscan(d, &["scan", "--grid", "s.toml", "--out", "c.csv", "--backend", "cpu"]);
+    let o =
+        common::gyroscan(d, &["scan", "--grid", "s.toml", "--out", "c.csv", "--backend", "cpu"]);
     let err = common::stderr(&o);
     assert!(err.contains("on cpu (f64 reference integrator"), "{err}");
 }

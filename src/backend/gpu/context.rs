@@ -9,7 +9,7 @@ use crate::error::Error;
 use crate::model::Coupling;
 
 use super::fault::Fault;
-use super::layout::{Chunk, MAX_BATCH, WORKGROUP};
+use super::layout::{Chunk, Layout, MAX_BATCH, WORKGROUP};
 use super::wgsl;
 
 pub(super) struct Pipelines {
@@ -223,9 +223,9 @@ impl Context {
     /// Largest number of rings per submission that the device's buffer limits allow.
     pub(super) fn batch_size(&self, n: usize, slots: usize) -> usize {
         let per_ring = 4
-            * (slots * wgsl::sums_len(n))
-                .max(wgsl::params_len(n, true))
-                .max(wgsl::state_len(n, true));
+            * (slots * Layout::new(n, true).sums_len())
+                .max(Layout::new(n, true).params_len())
+                .max(Layout::new(n, true).state_len());
         let max =
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
         let by_dispatch =

@@ -11,10 +11,10 @@ use crate::plan::{Plan, DIVERGENCE_BOUND};
 use super::context::{Context, Pipelines, ShaderKey};
 use super::fault::{injected, Fault};
 use super::layout::{
-    add_partial, drive_values, pack_params, ring_noise, Chunk, NoiseDraw, MAX_BATCH, WORKGROUP,
+    add_partial, drive_values, pack_params, ring_noise, Chunk, Layout, NoiseDraw, MAX_BATCH,
+    WORKGROUP,
 };
 use super::schedule::{pieces, Piece};
-use super::wgsl;
 
 impl Context {
     pub(super) fn run_rings(
@@ -57,7 +57,8 @@ impl Context {
         let rings = models.len();
         let p = plan.steps_per_period as u64;
         let noisy = pipelines.rng_check.is_some();
-        let (sl, ul) = (wgsl::state_len(n, noisy), wgsl::sums_len(n));
+        let at = Layout::new(n, noisy);
+        let (sl, ul) = (at.state_len(), at.sums_len());
 
         let params = pack_params(models, plan, noisy);
         let mut state = vec![0f32; rings * sl];
@@ -68,7 +69,8 @@ impl Context {
                 *d = *v as f32;
             }
             if let Some(noise) = ring_noise(model, plan) {
-                state[r * sl + 4 * n + 1..r * sl + 5 * n + 1].copy_from_slice(&noise.start(n));
+                state[r * sl + at.ou_state(0)..r * sl + at.ou_state(n)]
+                    .copy_from_slice(&noise.start(n));
                 keys[2 * r..2 * r + 2].copy_from_slice(&noise.key);
             }
             scales.push(model.scales());
@@ -152,7 +154,7 @@ impl Context {
         let windows: Vec<usize> = schedule.iter().filter_map(|p| p.measure.map(|m| m.1)).collect();
         Ok((0..rings)
             .map(|r| {
-                let flag = state[r * sl + 4 * n];
+                let flag = state[r * sl + at.diverged_flag()];
                 if flag != 0.0 {
                     return observables::diverged(n, flag as u64);
                 }
@@ -196,7 +198,7 @@ impl Context {
         pipeline: &wgpu::ComputePipeline,
     ) -> Result<Vec<Vec<f32>>, Error> {
         let n = models[0].n;
-        let (dim, sl, rings) = (4 * n, wgsl::state_len(n, false), models.len());
+        let (dim, sl, rings) = (4 * n, Layout::new(n, false).state_len(), models.len());
         let mut state = vec![0f32; rings * sl];
         for (r, s) in states.iter().enumerate() {
             for (d, v) in state[r * sl..r * sl + dim].iter_mut().zip(s.iter()) {

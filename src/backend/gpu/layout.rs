@@ -1,11 +1,97 @@
 //! What the host uploads and reads back, laid out as shaders/ring.wgsl reads and writes it:
 //! the dispatch uniforms, the packed ring parameters, the drive table and the partial sums.
+//! Every offset into a ring's slice of the `params`, `state` and `sums` buffers is declared
+//! once, in [`Layout`]: the packer and unpacker here index through it, and the shader
+//! generator emits its offsets as the shader's `const`s and unrolled indices.
 
 use crate::model::{DriveTable, Noise, Physical, RingParams};
 use crate::observables::Sums;
 use crate::plan::{lock_in_table, step, Plan};
 
-use super::wgsl;
+/// The running sums of one gyroscope, in the order a ring's slice of `sums` holds them (N of
+/// each), then `diff2` of every pair, then `period_diff`. Keep in sync with `Sums`.
+pub const SUMS_PER_GYROSCOPE: [&str; 6] = ["x", "x2", "x_sin", "x_cos", "y_sin", "y_cos"];
+
+/// Offsets (in f32s) into one ring's slice of the buffers, for rings of `n` gyroscopes with or
+/// without noise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Layout {
+    pub n: usize,
+    pub noisy: bool,
+}
+
+impl Layout {
+    pub fn new(n: usize, noisy: bool) -> Layout {
+        Layout { n, noisy }
+    }
+
+    // `params`: c_j = (γ, k, β, f) (4 each), l_j, the Coriolis factor, the step h, then with
+    // noise q_j, the OU half-step decay and kick; padded to a multiple of 4.
+
+    /// c_j: damping, stiffness, cubic, force.
+    pub fn coefficients(self, j: usize) -> usize {
+        4 * j
+    }
+    pub fn lambda(self, j: usize) -> usize {
+        4 * self.n + j
+    }
+    pub fn coriolis(self) -> usize {
+        5 * self.n
+    }
+    pub fn step(self) -> usize {
+        5 * self.n + 1
+    }
+    pub fn noise_gain(self, j: usize) -> usize {
+        5 * self.n + 2 + j
+    }
+    pub fn ou_decay(self) -> usize {
+        6 * self.n + 2
+    }
+    pub fn ou_kick(self) -> usize {
+        6 * self.n + 3
+    }
+    /// Floats per ring in `params`.
+    pub fn params_len(self) -> usize {
+        let used = if self.noisy { self.ou_kick() + 1 } else { self.step() + 1 };
+        used.div_ceil(4) * 4
+    }
+
+    // `state`: [X, X', Y, Y'] (4N), the divergence flag (0: running, else the period it was
+    // found at), then with noise the OU state z_j.
+
+    pub fn diverged_flag(self) -> usize {
+        4 * self.n
+    }
+    pub fn ou_state(self, j: usize) -> usize {
+        4 * self.n + 1 + j
+    }
+    /// Floats per ring in `state`.
+    pub fn state_len(self) -> usize {
+        if self.noisy {
+            self.ou_state(self.n)
+        } else {
+            self.diverged_flag() + 1
+        }
+    }
+
+    // `sums`, per ring and measuring chunk.
+
+    /// Sum `field` (an index into [`SUMS_PER_GYROSCOPE`]) of gyroscope j.
+    pub fn sum(self, field: usize, j: usize) -> usize {
+        field * self.n + j
+    }
+    /// Σ (X_j − X_k)² of pair `p` (in the order of [`crate::observables::pairs`]).
+    pub fn diff2(self, p: usize) -> usize {
+        SUMS_PER_GYROSCOPE.len() * self.n + p
+    }
+    pub fn period_diff(self) -> usize {
+        self.diff2(self.n * (self.n - 1) / 2)
+    }
+    /// Floats per ring and chunk in `sums`.
+    pub fn sums_len(self) -> usize {
+        self.period_diff() + 1
+    }
+}
 
 /// Invocations per workgroup; keep in sync with `@workgroup_size` in shaders/ring.wgsl.
 pub(super) const WORKGROUP: u32 = 64;
@@ -36,29 +122,31 @@ pub(super) fn ring_noise(model: &Physical, plan: &Plan) -> Option<Noise<f32>> {
     model.noise(&ring, step(&ring, plan))
 }
 
-/// Parameters of `models` as the shader reads them (see `wgsl::params_len`).
+/// Parameters of `models` as the shader reads them (see [`Layout`]).
 pub(super) fn pack_params(models: &[Physical], plan: &Plan, noisy: bool) -> Vec<f32> {
     let n = models.first().map_or(2, |m| m.n);
-    let pl = wgsl::params_len(n, noisy);
+    let at = Layout::new(n, noisy);
+    let pl = at.params_len();
     let mut params = vec![0f32; models.len() * pl];
     for (r, model) in models.iter().enumerate() {
         let ring: RingParams<f32> = model.ring();
         let dst = &mut params[r * pl..(r + 1) * pl];
         for j in 0..n {
-            dst[4 * j..4 * j + 4].copy_from_slice(&[
+            let c = at.coefficients(j);
+            dst[c..c + 4].copy_from_slice(&[
                 ring.damping[j],
                 ring.stiffness[j],
                 ring.cubic[j],
                 ring.force[j],
             ]);
-            dst[4 * n + j] = ring.lambda[j];
+            dst[at.lambda(j)] = ring.lambda[j];
         }
-        dst[5 * n] = ring.coriolis;
-        dst[5 * n + 1] = step(&ring, plan) as f32;
+        dst[at.coriolis()] = ring.coriolis;
+        dst[at.step()] = step(&ring, plan) as f32;
         if let Some(noise) = ring_noise(model, plan).filter(|_| noisy) {
-            dst[5 * n + 2..6 * n + 2].copy_from_slice(&noise.gain);
-            dst[6 * n + 2] = noise.decay;
-            dst[6 * n + 3] = noise.kick;
+            dst[at.noise_gain(0)..at.noise_gain(n)].copy_from_slice(&noise.gain);
+            dst[at.ou_decay()] = noise.decay;
+            dst[at.ou_kick()] = noise.kick;
         }
     }
     params
@@ -72,21 +160,20 @@ pub(super) fn drive_values(plan: &Plan) -> Vec<f32> {
     drive
 }
 
-/// Add one chunk's partial sums (laid out as in shaders/ring.wgsl) to a window's f64 sums.
+/// Add one chunk's partial sums (laid out as [`Layout`] says) to a window's f64 sums.
 pub(super) fn add_partial(s: &mut Sums, part: &[f32], count: u64) {
-    let n = s.n;
+    let at = Layout::new(s.n, false);
     s.count += count;
     for (k, field) in [&mut s.x, &mut s.x2, &mut s.x_sin, &mut s.x_cos, &mut s.y_sin, &mut s.y_cos]
         .into_iter()
         .enumerate()
     {
-        for j in 0..n {
-            field[j] += part[k * n + j] as f64;
+        for (j, v) in field.iter_mut().enumerate() {
+            *v += part[at.sum(k, j)] as f64;
         }
     }
-    let pairs = s.diff2.len();
-    for (d, v) in s.diff2.iter_mut().zip(&part[6 * n..6 * n + pairs]) {
-        *d += *v as f64;
+    for (p, d) in s.diff2.iter_mut().enumerate() {
+        *d += part[at.diff2(p)] as f64;
     }
-    s.period_diff = s.period_diff.max(part[6 * n + pairs] as f64);
+    s.period_diff = s.period_diff.max(part[at.period_diff()] as f64);
 }

@@ -3,28 +3,13 @@
 
 use std::fmt::Write;
 
+use super::layout::{Layout, SUMS_PER_GYROSCOPE};
 use crate::model::Coupling;
 
 /// The template; see its header.
 pub const TEMPLATE: &str = include_str!("../../../shaders/ring.wgsl");
 /// The random numbers of the noise, appended to the template for a noisy ring.
 pub const NOISE: &str = include_str!("../../../shaders/noise.wgsl");
-
-/// Floats per ring in the params buffer: c_j (4N), l_j (N), coriolis, the step h, then with
-/// noise q_j (N), the OU decay and kick; padded to a multiple of 4.
-pub fn params_len(n: usize, noisy: bool) -> usize {
-    (5 * n + 2 + if noisy { n + 2 } else { 0 }).div_ceil(4) * 4
-}
-
-/// Floats per ring in the state buffer: 4N, the divergence flag, then with noise z_j (N).
-pub fn state_len(n: usize, noisy: bool) -> usize {
-    4 * n + 1 + if noisy { n } else { 0 }
-}
-
-/// Floats per ring and chunk in the sums buffer (the fields of `Sums`).
-pub fn sums_len(n: usize) -> usize {
-    6 * n + n * (n - 1) / 2 + 1
-}
 
 /// The pairs j < k, in the order of `Sums::diff2`.
 fn pairs(n: usize) -> Vec<(usize, usize)> {
@@ -54,10 +39,15 @@ pub fn generate(n: usize, coupling: Coupling, noisy: bool) -> String {
 }
 
 fn expand_inline(line: &str, n: usize, noisy: bool) -> String {
+    let at = Layout::new(n, noisy);
     line.replace("{{N}}", &n.to_string())
-        .replace("{{PARAMS}}", &params_len(n, noisy).to_string())
-        .replace("{{STATE}}", &state_len(n, noisy).to_string())
-        .replace("{{SUMS}}", &sums_len(n).to_string())
+        .replace("{{PARAMS}}", &at.params_len().to_string())
+        .replace("{{STATE}}", &at.state_len().to_string())
+        .replace("{{SUMS}}", &at.sums_len().to_string())
+        .replace("{{P_CORIOLIS}}", &at.coriolis().to_string())
+        .replace("{{P_STEP}}", &at.step().to_string())
+        .replace("{{S_FLAG}}", &at.diverged_flag().to_string())
+        .replace("{{U_PERIOD}}", &at.period_diff().to_string())
 }
 
 /// The `{{NOISE_*}}` blocks: the OU state z_j and its forcing q_j z_j, drawn as in
@@ -72,14 +62,17 @@ fn noise_block(part: &str, n: usize, noisy: bool) -> String {
         let terms: Vec<String> = (0..n).map(|j| format!("q{j} * {z}{j}")).collect();
         format!("Noise({})", terms.join(", "))
     };
-    let z_at = |j: usize| format!("state[r * STATE + 4u * N + 1u + {j}u]");
+    let at = Layout::new(n, noisy);
+    let z_at = |j: usize| format!("state[r * STATE + {}u]", at.ou_state(j));
     match (part, noisy) {
         ("FIELDS", _) => each(w, &|j| format!("    w{j}: f32,")),
         ("PARAMS", true) => {
-            each(w, &|j| format!("    q{j} = params[p + 5u * N + {}u];", 2 + j));
+            each(w, &|j| format!("    q{j} = params[p + {}u];", at.noise_gain(j)));
             writeln!(
                 w,
-                "    ou_decay = params[p + 6u * N + 2u];\n    ou_kick = params[p + 6u * N + 3u];"
+                "    ou_decay = params[p + {}u];\n    ou_kick = params[p + {}u];",
+                at.ou_decay(),
+                at.ou_kick()
             )
             .unwrap();
         }
@@ -117,6 +110,7 @@ fn noise_block(part: &str, n: usize, noisy: bool) -> String {
 
 /// The unrolled lines of one `{{NAME}}` block, each gyroscope j (or pair) on its own line.
 fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
+    let at = Layout::new(n, noisy);
     let mut s = String::new();
     let w = &mut s;
     let prev = |j: usize| (j + n - 1) % n;
@@ -185,14 +179,14 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
             .unwrap()
         }),
         "LOAD_PARAMS" => (0..n).for_each(|j| {
-            let c = 4 * j;
+            let c = at.coefficients(j);
             writeln!(
                 w,
                 "    c{j} = vec4<f32>(params[p + {c}u], params[p + {}u], params[p + {}u], params[p + {}u]);\n    l{j} = params[p + {}u];",
                 c + 1,
                 c + 2,
                 c + 3,
-                4 * n + j
+                at.lambda(j)
             )
             .unwrap()
         }),
@@ -243,17 +237,17 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
             }
         }
         "ACC_STORE" => {
+            // The accumulators of SUMS_PER_GYROSCOPE, in its order.
+            let acc = ["ax{j}.x", "ax{j}.y", "ax{j}.z", "ax{j}.w", "ay{j}.x", "ay{j}.y"];
+            const _: () = assert!(SUMS_PER_GYROSCOPE.len() == 6);
             (0..n).for_each(|j| {
-                for (field, v) in ["ax{j}.x", "ax{j}.y", "ax{j}.z", "ax{j}.w", "ay{j}.x", "ay{j}.y"]
-                    .iter()
-                    .enumerate()
-                {
+                for (field, v) in acc.iter().enumerate() {
                     let v = v.replace("{j}", &j.to_string());
-                    writeln!(w, "    sums[o + {}u] = {v};", field * n + j).unwrap();
+                    writeln!(w, "    sums[o + {}u] = {v};", at.sum(field, j)).unwrap();
                 }
             });
             for (p, (j, k)) in pairs(n).into_iter().enumerate() {
-                writeln!(w, "    sums[o + {}u] = d{j}_{k};", 6 * n + p).unwrap();
+                writeln!(w, "    sums[o + {}u] = d{j}_{k};", at.diff2(p)).unwrap();
             }
         }
         "PERIOD_DECL" => (0..n).for_each(|j| {
