@@ -107,7 +107,7 @@ pub fn classify(o: &Observables) -> Class {
     if o.status == Status::Diverged {
         return Class::Diverged;
     }
-    if !(o.period_error <= UNLOCKED) {
+    if o.period_error.is_nan() || o.period_error > UNLOCKED {
         return Class::Unlocked;
     }
     let n = o.mean_x.len();
@@ -131,7 +131,7 @@ pub fn classify(o: &Observables) -> Class {
         }
     }
     let in_phase = o.phase_x.iter().all(|&ph| wrap(ph - o.phase_x[0]).abs() <= WAVE_TOL);
-    if n % 2 == 0 && p == "ab".repeat(n / 2) {
+    if n.is_multiple_of(2) && p == "ab".repeat(n / 2) {
         let alternating = (0..n).all(|j| close(o.mean_x[j], -o.mean_x[(j + 1) % n]));
         if alternating && !close(o.mean_x[0], 0.0) {
             return Class::StandingWave;

@@ -172,7 +172,7 @@ mod tests {
     fn linear_damped_multipliers_match_the_closed_form() {
         let p = Physical { cubic: 0.0, lambda: 0.0, omega_z: 0.0, ..Physical::default() };
         let plan = Plan::default();
-        let f = floquet(&p, &plan, &vec![0.0; 12]);
+        let f = floquet(&p, &plan, &[0.0; 12]);
         let ring: RingParams<f64> = p.ring();
         let period = 2.0 * std::f64::consts::PI / ring.drive_frequency;
         let expect = (-ring.damping[0] * period / 2.0).exp();

@@ -90,7 +90,7 @@ proptest! {
     #[test]
     fn grid_parser_never_panics_on_grid_like_files(text in grid_text()) {
         if let Ok(g) = Grid::from_toml(&text) {
-            prop_assert!(g.len() >= 1);
+            prop_assert!(!g.is_empty());
             let p = g.point(g.len() - 1);
             prop_assert_eq!(p.model.n >= 2, true);
             // What the manifest records reads back as the same grid.

@@ -7,6 +7,11 @@
 //! [`crate::model::Rk4`]) in the same order, and Rust never contracts a multiply and an add into
 //! an FMA on its own, so each lane's result is bit-for-bit the scalar one (a test checks this).
 
+#![expect(
+    clippy::needless_range_loop,
+    reason = "indexed loops, comparable to the scalar reference and the shader they mirror"
+)]
+
 use crate::model::{Coupling, DriveTable, Physical, RingParams};
 use crate::observables::{self, Observables, Sums};
 use crate::plan::{lock_in_table, step, window_start, Plan, DIVERGENCE_BOUND};

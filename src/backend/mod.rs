@@ -53,7 +53,7 @@ pub enum Device {
     /// The f64 reference integrator on `threads` threads.
     Cpu { threads: usize },
     /// A wgpu adapter (f32).
-    Gpu(wgpu::AdapterInfo),
+    Gpu(Box<wgpu::AdapterInfo>),
 }
 
 impl Device {

@@ -30,8 +30,8 @@ impl Coupling {
 /// One ring in SI units: eq. (2) with the per-gyroscope masses of eq. (8).
 ///
 /// For gyroscope j (indices mod N):
-/// $$ m_j \ddot x_j + c\dot x_j + \kappa x_j + \mu x_j^3 = A_d \sin w_d t + 2 m_j\Omega_z \dot y_j
-///    + \mathrm{coupling}_j $$
+/// $$ m_j \ddot x_j + c\dot x_j + \kappa x_j + \mu x_j^3 = A_d \sin w_d t + 2 m_j\Omega_z \dot y_j +
+///    \mathrm{coupling}_j $$
 /// $$ m_j \ddot y_j + c\dot y_j + \kappa y_j + \mu y_j^3 = -2 m_j\Omega_z \dot x_j + \eta_j(t) $$
 /// $$ \dot\eta_j = -\eta_j/\tau_c + (\sqrt{2D}/\tau_c)\,\xi_j(t) $$
 /// with η_j independent Ornstein–Uhlenbeck noises, ⟨η_j(t) η_j(s)⟩ = (D/τ_c) e^{−|t−s|/τ_c}.
@@ -110,7 +110,7 @@ impl Physical {
     /// Reference mass for the time scale: `mass`, or the mean of the gyroscopes' masses.
     pub fn reference_mass(&self) -> f64 {
         match (&self.masses, self.mass_spread) {
-            (None, s) if s == 0.0 => self.mass,
+            (None, 0.0) => self.mass,
             _ => (0..self.n).map(|j| self.mass_of(j)).sum::<f64>() / self.n as f64,
         }
     }

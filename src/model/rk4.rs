@@ -1,6 +1,11 @@
 //! Classical fixed-step RK4 over the ring, with the drive read from a table (never from a time
 //! accumulated in floating point).
 
+#![expect(
+    clippy::needless_range_loop,
+    reason = "indexed loops, comparable to the stages of shaders/ring.wgsl"
+)]
+
 use super::params::RingParams;
 use super::real::Real;
 use super::ring::ring_rhs;

@@ -230,6 +230,6 @@ impl Context {
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
         let by_dispatch =
             self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize;
-        (max / per_ring.max(1)).min(by_dispatch).min(MAX_BATCH).max(1)
+        (max / per_ring.max(1)).min(by_dispatch).clamp(1, MAX_BATCH)
     }
 }

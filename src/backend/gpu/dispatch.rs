@@ -182,7 +182,7 @@ impl Context {
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
         let by_dispatch =
             self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize / dim;
-        let batch = (max / (4 * dim * dim)).min(by_dispatch).min(MAX_BATCH).max(1);
+        let batch = (max / (4 * dim * dim)).min(by_dispatch).clamp(1, MAX_BATCH);
         let mut out = Vec::with_capacity(models.len());
         for (m, s) in models.chunks(batch).zip(states.chunks(batch)) {
             out.extend(self.monodromy_batch(m, plan, s, &pipelines.variational)?);

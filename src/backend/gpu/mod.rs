@@ -138,6 +138,6 @@ impl Integrator for GpuBackend {
     }
 
     fn device(&self) -> Device {
-        Device::Gpu(self.info.clone())
+        Device::Gpu(Box::new(self.info.clone()))
     }
 }
