@@ -196,4 +196,17 @@ fn plot_draws_the_response_curves() {
     assert!(count([213, 94, 0]) > 500, "up-sweep markers");
     assert!(count([0, 114, 178]) > 500, "down-sweep markers");
     assert!(count([0, 0, 0]) > 2000, "branches");
+
+    fs::write(
+        d.join("two.toml"),
+        "[model]\ncubic = 200.0\n[axes]\nA_d = [5e-4, 1e-3]\n\
+         drive_frequency = { from = 5.0e4, to = 5.3e4, steps = 31 }\n",
+    )
+    .unwrap();
+    let o = common::gyroscan(d, &["response", "--grid", "two.toml", "--out", "two.csv"]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let o = common::gyroscan(d, &["plot", "two.csv", "--x", "drive_frequency", "--y", "r_x"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(common::stderr(&o).contains("this one has `A_d`"), "{}", common::stderr(&o));
+    assert!(!d.join("two.r_x.png").exists());
 }

@@ -5,6 +5,7 @@ pub mod atomic;
 pub mod csv;
 pub mod manifest;
 pub mod png;
+pub mod response_csv;
 
 use std::io::Write;
 use std::path::Path;

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 
+use super::response_csv as rc;
 use crate::error::Error;
 use crate::grid::Param;
 
@@ -427,7 +428,7 @@ fn read_locus(path: &Path, spec: &PlotSpec) -> Result<Vec<(f64, f64)>, Error> {
 
 /// Whether a CSV header is that of `gyroscan response`.
 pub fn is_response(header: &[String]) -> bool {
-    ["source", "branch", "kind", "stable"].iter().all(|c| header.iter().any(|h| h == c))
+    rc::second_axis(header).is_some()
 }
 
 /// A `gyroscan response` CSV as resonance curves of column `y` (`r_x`, `r_y`, `theta_x` or
@@ -444,16 +445,19 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
             .position(|h| h == name)
             .ok_or_else(|| err(csv, format!("no column `{name}`; columns: {}", header.join(", "))))
     };
-    if header.len() != 10 {
-        return Err(err(csv, "draws a response without a second axis; plot one value at a time"));
+    if let Some(Some(axis)) = rc::second_axis(&header) {
+        return Err(err(
+            csv,
+            format!("draws a response without a second axis, this one has `{axis}`; plot one value at a time"),
+        ));
     }
     let (cs, cw, cb, ck, cy, cst) = (
-        col("source")?,
-        col("drive_frequency")?,
-        col("branch")?,
-        col("kind")?,
+        col(rc::SOURCE)?,
+        col(rc::DRIVE_FREQUENCY)?,
+        col(rc::BRANCH)?,
+        col(rc::KIND)?,
         col(y)?,
-        col("stable")?,
+        col(rc::STABLE)?,
     );
     // (source, branch, kind, w, y, stable)
     let mut rows: Vec<(String, String, String, f64, f64, bool)> = Vec::new();
@@ -493,9 +497,9 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
         .map_err(|e| draw(&e))?;
     chart
         .configure_mesh()
-        .x_desc(label("drive_frequency"))
+        .x_desc(label(rc::DRIVE_FREQUENCY))
         .y_desc(match y {
-            "r_x" | "r_y" => format!("{y} (m)"),
+            rc::R_X | rc::R_Y => format!("{y} (m)"),
             _ => format!("{y} (rad)"),
         })
         .label_style(("sans-serif", 15))
@@ -504,7 +508,7 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
     // Averaged branches, cut into runs of one stability.
     let mut runs: Vec<(bool, Vec<(f64, f64)>)> = Vec::new();
     let mut last_branch = String::new();
-    for r in rows.iter().filter(|r| r.0 == "averaged" && r.2 == "point") {
+    for r in rows.iter().filter(|r| r.0 == rc::AVERAGED && r.2 == rc::POINT) {
         let continues = r.1 == last_branch && runs.last().is_some_and(|run| run.0 == r.5);
         if !continues {
             let mut points = Vec::new();
@@ -528,7 +532,7 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
         }
     }
     let saddles = finite()
-        .filter(|r| r.2 == "saddle_node")
+        .filter(|r| r.2 == rc::SADDLE_NODE)
         .map(|r| Circle::new((r.3, r.4), 4, BLACK.filled()));
     chart.draw_series(saddles).map_err(|e| draw(&e))?;
     let up = RGBColor(213, 94, 0);
@@ -536,7 +540,7 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
     chart
         .draw_series(
             finite()
-                .filter(|r| r.0 == "sweep_up")
+                .filter(|r| r.0 == rc::SWEEP_UP)
                 .map(|r| Circle::new((r.3, r.4), 5, up.stroke_width(2))),
         )
         .map_err(|e| draw(&e))?
@@ -545,7 +549,7 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
     chart
         .draw_series(
             finite()
-                .filter(|r| r.0 == "sweep_down")
+                .filter(|r| r.0 == rc::SWEEP_DOWN)
                 .map(|r| Cross::new((r.3, r.4), 4, down.stroke_width(2))),
         )
         .map_err(|e| draw(&e))?

@@ -31,6 +31,7 @@ use crate::backend::Integrator;
 use crate::error::Error;
 use crate::grid::{Grid, Param};
 use crate::observables::Status;
+use crate::output::response_csv as rc;
 use crate::output::{cell, Table};
 use crate::plan::Sweep;
 
@@ -117,24 +118,7 @@ pub fn table(grid: &Grid, backend: Option<&dyn Integrator>) -> Result<Table, Err
         w_values.iter().cloned().fold(f64::MAX, f64::min),
         w_values.iter().cloned().fold(f64::MIN, f64::max),
     );
-    let mut header: Vec<String> = vec!["source".into()];
-    if let Some(a) = second {
-        header.push(a.param.key().into());
-    }
-    header.extend(
-        [
-            "drive_frequency",
-            "branch",
-            "kind",
-            "r_x",
-            "r_y",
-            "theta_x",
-            "theta_y",
-            "stable",
-            "status",
-        ]
-        .map(String::from),
-    );
+    let header = rc::header(second.map(|a| a.param.key()));
     let mut rows = Vec::new();
     let values = second.map_or(vec![f64::NAN], |a| a.values());
     for &v in &values {
@@ -147,13 +131,13 @@ pub fn table(grid: &Grid, backend: Option<&dyn Integrator>) -> Result<Table, Err
             let kinds = branch
                 .points
                 .iter()
-                .map(|p| (p, "point"))
-                .chain(branch.saddle_nodes.iter().map(|p| (p, "saddle_node")));
+                .map(|p| (p, rc::POINT))
+                .chain(branch.saddle_nodes.iter().map(|p| (p, rc::SADDLE_NODE)));
             for (p, kind) in kinds {
                 if p.w_d < lo || p.w_d > hi {
                     continue;
                 }
-                let mut r = vec!["averaged".to_string()];
+                let mut r = vec![rc::AVERAGED.to_string()];
                 if second.is_some() {
                     r.push(cell(v));
                 }
@@ -182,7 +166,8 @@ pub fn table(grid: &Grid, backend: Option<&dyn Integrator>) -> Result<Table, Err
             let observed = crate::evaluate::points(backend, &g, 0..g.len())?;
             for (i, o) in observed.iter().enumerate() {
                 let point = g.point(i);
-                let mut r = vec![format!("sweep_{}", direction.name())];
+                let source = if direction == Sweep::Up { rc::SWEEP_UP } else { rc::SWEEP_DOWN };
+                let mut r = vec![source.to_string()];
                 if let Some(a) = second {
                     r.push(cell(a.param.get(&point.model)));
                 }
@@ -190,7 +175,7 @@ pub fn table(grid: &Grid, backend: Option<&dyn Integrator>) -> Result<Table, Err
                 r.extend([
                     cell(point.model.drive_frequency),
                     String::new(),
-                    "point".to_string(),
+                    rc::POINT.to_string(),
                     cell(o.amp_x[0]),
                     cell(o.amp_y[0]),
                     cell(o.phase_x[0]),
