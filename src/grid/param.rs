@@ -54,7 +54,7 @@ impl Param {
     ];
 
     /// Key in the grid file and column name in the CSV.
-    pub fn key(self) -> &'static str {
+    pub const fn key(self) -> &'static str {
         match self {
             Param::N => "n",
             Param::Coupling => "coupling",

@@ -16,23 +16,17 @@ pub const MAX_AXIS_STEPS: u64 = 1_000_000;
 
 /// Keys the grid file accepts (see README, "Grid file").
 pub const SECTIONS: [&str; 5] = ["model", "axes", "integration", "initial", "boundary"];
-/// Keys the grid file accepts (see README, "Grid file").
-pub const MODEL_KEYS: [&str; 14] = [
-    "n",
-    "coupling",
-    "mass",
-    "masses",
-    "mass_spread",
-    "damping",
-    "stiffness",
-    "cubic",
-    "drive_frequency",
-    "A_d",
-    "lambda",
-    "Omega_z",
-    "noise_D",
-    "tau_c",
-];
+/// Keys the grid file accepts in `[model]`: every [`Param`], and `masses` (one mass per
+/// gyroscope, instead of `mass` and `mass_spread`).
+pub const MODEL_KEYS: [&str; Param::ALL.len() + 1] = {
+    let mut out = ["masses"; Param::ALL.len() + 1];
+    let mut i = 0;
+    while i < Param::ALL.len() {
+        out[i] = Param::ALL[i].key();
+        i += 1;
+    }
+    out
+};
 /// Keys the grid file accepts (see README, "Grid file").
 pub const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
 /// Keys the grid file accepts (see README, "Grid file").

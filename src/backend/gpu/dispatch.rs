@@ -16,6 +16,9 @@ use super::layout::{
 };
 use super::schedule::{pieces, Piece};
 
+/// One dispatch of a pass: pipeline, offset into the uniform buffer, workgroups.
+type Dispatch<'a> = (&'a wgpu::ComputePipeline, u32, u32);
+
 impl Context {
     pub(super) fn run_rings(
         &self,
@@ -111,8 +114,6 @@ impl Context {
             mapped_at_creation: false,
         });
         let state_bytes = (rings * sl * 4) as u64;
-        let sums_read = self.readback_buffer("sums readback", sums_bytes);
-        let state_read = self.readback_buffer("state readback", state_bytes);
 
         let bind = self.bind_group([
             &uniform_buf,
@@ -123,31 +124,22 @@ impl Context {
             &keys_buf,
         ]);
 
-        let mut encoder =
-            dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scan") });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("ring chunks"),
-                timestamp_writes: None,
-            });
-            let groups = (rings as u32).div_ceil(WORKGROUP);
-            for (k, piece) in schedule.iter().enumerate() {
+        let groups = (rings as u32).div_ceil(WORKGROUP);
+        let dispatches: Vec<Dispatch> = schedule
+            .iter()
+            .enumerate()
+            .map(|(k, piece)| {
                 let pipeline =
                     if piece.measure.is_some() { &pipelines.measure } else { &pipelines.transient };
-                pass.set_pipeline(pipeline);
-                pass.set_bind_group(0, &bind, &[(k * align) as u32]);
-                pass.dispatch_workgroups(groups, 1, 1);
-            }
-        }
-        encoder.copy_buffer_to_buffer(&sums_buf, 0, &sums_read, 0, sums_bytes);
-        encoder.copy_buffer_to_buffer(&state_buf, 0, &state_read, 0, state_bytes);
-        let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
-        self.queue.submit([encoder.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
-        }
-        let sums = self.read_back(&sums_read)?;
-        let state = self.read_back(&state_read)?;
+                (pipeline, (k * align) as u32, groups)
+            })
+            .collect();
+        let [sums, state] = self.submit(
+            "ring chunks",
+            &bind,
+            &dispatches,
+            [(&sums_buf, sums_bytes), (&state_buf, state_bytes)],
+        )?;
 
         let counts: Vec<u64> =
             schedule.iter().filter(|p| p.measure.is_some()).map(|p| p.steps).collect();
@@ -230,7 +222,6 @@ impl Context {
             usage: storage | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
-        let read = self.readback_buffer("monodromy readback", bytes);
         let keys_buf = init("keys", bytemuck::cast_slice(&[0u32; 2]), storage);
         let bind = self.bind_group([
             &uniform_buf,
@@ -240,24 +231,9 @@ impl Context {
             &out_buf,
             &keys_buf,
         ]);
-        let mut encoder =
-            dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("floquet") });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("variational"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &bind, &[0]);
-            pass.dispatch_workgroups(((rings * dim) as u32).div_ceil(WORKGROUP), 1, 1);
-        }
-        encoder.copy_buffer_to_buffer(&out_buf, 0, &read, 0, bytes);
-        let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
-        self.queue.submit([encoder.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
-        }
-        let m = self.read_back(&read)?;
+        let groups = ((rings * dim) as u32).div_ceil(WORKGROUP);
+        let [m] =
+            self.submit("variational", &bind, &[(pipeline, 0, groups)], [(&out_buf, bytes)])?;
         Ok(m.chunks(dim * dim).map(|c| c.to_vec()).collect())
     }
 
@@ -283,28 +259,55 @@ impl Context {
             usage: storage | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
-        let read = self.readback_buffer("draws readback", bytes);
         let bind = self.bind_group([&uniform_buf, &dummy, &state_buf, &dummy, &out_buf, &keys_buf]);
-        let mut encoder = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("rng") });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("rng_check"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &bind, &[0]);
-            pass.dispatch_workgroups(count.div_ceil(WORKGROUP), 1, 1);
-        }
-        encoder.copy_buffer_to_buffer(&out_buf, 0, &read, 0, bytes);
-        self.queue.submit([encoder.finish()]);
-        let v = self.read_back(&read)?;
+        let groups = count.div_ceil(WORKGROUP);
+        let [v] = self.submit("rng_check", &bind, &[(pipeline, 0, groups)], [(&out_buf, bytes)])?;
         let word = |lo: f32, hi: f32| lo as u32 | (hi as u32) << 16;
         Ok(v.chunks(6)
             .take(count as usize)
             .map(|c| ([word(c[0], c[1]), word(c[2], c[3])], [c[4], c[5]]))
             .collect())
+    }
+
+    /// The one encode-submit-read-back sequence: `dispatches` (pipeline, offset into the
+    /// uniform buffer, workgroups) over `bind` in one compute pass, then the first `size` bytes
+    /// of each of `outputs` copied to a mappable buffer and read back, in order. A submission
+    /// the device rejects is an error, and so is a failed read-back ([`Context::read_back`]).
+    fn submit<const K: usize>(
+        &self,
+        label: &str,
+        bind: &wgpu::BindGroup,
+        dispatches: &[Dispatch],
+        outputs: [(&wgpu::Buffer, u64); K],
+    ) -> Result<[Vec<f32>; K], Error> {
+        let reads = outputs.map(|(_, size)| self.readback_buffer(label, size));
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(label),
+                timestamp_writes: None,
+            });
+            for &(pipeline, offset, groups) in dispatches {
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, bind, &[offset]);
+                pass.dispatch_workgroups(groups, 1, 1);
+            }
+        }
+        for ((source, size), read) in outputs.iter().zip(&reads) {
+            encoder.copy_buffer_to_buffer(source, 0, read, 0, *size);
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        self.queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
+        }
+        let mut out: [Vec<f32>; K] = std::array::from_fn(|_| Vec::new());
+        for (o, read) in out.iter_mut().zip(&reads) {
+            *o = self.read_back(read)?;
+        }
+        Ok(out)
     }
 
     /// A buffer holding `contents`.
