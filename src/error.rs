@@ -38,13 +38,40 @@ pub enum Error {
     /// The requested backend cannot run here: exit code 1.
     #[error("{0}")]
     Backend(String),
+    /// No GPU adapter's name contains the one asked for: exit code 2.
+    #[error("no GPU adapter's name contains `{want}`; adapters here: {}", adapters.join(", "))]
+    NoSuchAdapter { want: String, adapters: Vec<String> },
+    /// The output of a scan has an unfinished scan beside it that this run cannot take over:
+    /// exit code 2.
+    #[error("{0}")]
+    Unfinished(Unfinished),
+}
+
+/// Why a scan will not write over, or continue, the partial CSV beside its output.
+#[derive(Debug, thiserror::Error)]
+pub enum Unfinished {
+    /// One is there, and this run was not asked to resume it.
+    #[error("an unfinished scan of {} is at {}: resume it, or delete that file to start again", out.display(), partial.display())]
+    Exists { out: PathBuf, partial: PathBuf },
+    /// Resuming, but the record of what it belongs to is missing or unreadable.
+    #[error("{} is missing or unreadable, so {} cannot be trusted; delete it to start again", record.display(), partial.display())]
+    NoRecord { record: PathBuf, partial: PathBuf },
+    /// Resuming, but it was written for another grid or shard.
+    #[error("{} was written for another grid or shard ({recorded} against {expected}); delete it or run the grid it belongs to", partial.display())]
+    Foreign { partial: PathBuf, recorded: String, expected: String },
+    /// Resuming, but it does not start with this scan's header.
+    #[error("{} does not start with this scan's header; delete it to start again", partial.display())]
+    Header { partial: PathBuf },
 }
 
 impl Error {
     /// Process exit code: 2 for bad input, 1 for a runtime failure.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Error::Grid { .. } | Error::Usage(_) => 2,
+            Error::Grid { .. }
+            | Error::Usage(_)
+            | Error::NoSuchAdapter { .. }
+            | Error::Unfinished(_) => 2,
             Error::Io { .. } | Error::Backend(_) => 1,
         }
     }

@@ -53,7 +53,7 @@ pub fn merge(shards: &[PathBuf], out: &Path) -> Result<Merged, Error> {
     let usage = |m: String| Error::Usage(format!("merge: {m}"));
     if let Some(s) = shards.iter().find(|s| same_file(s, out)) {
         return Err(usage(format!(
-            "--out {} is the shard {}; choose another path",
+            "the output {} is the shard {}; choose another path",
             out.display(),
             s.display()
         )));

@@ -16,7 +16,7 @@ use std::time::Instant;
 use sha2::{Digest, Sha256};
 
 use crate::backend::{Device, Integrator};
-use crate::error::Error;
+use crate::error::{Error, Unfinished};
 use crate::grid::Grid;
 use crate::observables::Status;
 use crate::output::manifest::{DeviceRecord, Manifest, RandomDraws, ShardRecord};
@@ -229,32 +229,28 @@ fn open_partial(
     resume: bool,
 ) -> Result<(File, usize), Error> {
     let (path, meta_path) = (partial_path(out), partial_meta_path(out));
-    let usage = |msg: String| Error::Usage(msg);
     if path.exists() && !resume {
-        return Err(usage(format!(
-            "an unfinished scan of {} is at {}: pass --resume to finish it, or delete that file to start again",
-            out.display(),
-            path.display()
-        )));
+        return Err(Error::Unfinished(Unfinished::Exists {
+            out: out.to_path_buf(),
+            partial: path.clone(),
+        }));
     }
     if resume && path.exists() {
         let recorded: serde_json::Value = std::fs::read_to_string(&meta_path)
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
             .ok_or_else(|| {
-                usage(format!(
-                    "--resume: {} is missing or unreadable, so {} cannot be trusted; delete it to start again",
-                    meta_path.display(),
-                    path.display()
-                ))
+                Error::Unfinished(Unfinished::NoRecord {
+                    record: meta_path.clone(),
+                    partial: path.clone(),
+                })
             })?;
         if recorded != *meta {
-            return Err(usage(format!(
-                "--resume: {} was written for another grid or shard ({} against {}); delete it or run the grid it belongs to",
-                path.display(),
-                recorded,
-                meta
-            )));
+            return Err(Error::Unfinished(Unfinished::Foreign {
+                partial: path.clone(),
+                recorded: recorded.to_string(),
+                expected: meta.to_string(),
+            }));
         }
         let mut f = OpenOptions::new()
             .read(true)
@@ -284,19 +280,14 @@ fn open_partial(
         }
         drop(reader);
         if first.as_deref() != Some(header) {
-            return Err(usage(format!(
-                "--resume: {} does not start with this scan's header; delete it to start again",
-                path.display()
-            )));
+            return Err(Error::Unfinished(Unfinished::Header { partial: path.clone() }));
         }
         f.set_len(kept)
             .and_then(|_| f.seek(std::io::SeekFrom::End(0)).map(|_| ()))
             .map_err(|e| Error::Io { what: "cannot truncate", path: path.clone(), source: e })?;
         return Ok((f, lines - 1));
     }
-    let io = |p: &Path, e| {
-        Error::Usage(format!("cannot write output {}: {e}; choose another --out", p.display()))
-    };
+    let io = |p: &Path, e| Error::Usage(format!("cannot write output {}: {e}", p.display()));
     std::fs::write(&meta_path, serde_json::to_string_pretty(meta).unwrap() + "\n")
         .map_err(|e| io(&meta_path, e))?;
     let mut f = File::create(&path).map_err(|e| io(&path, e))?;

@@ -155,8 +155,18 @@ fn unknown_adapter_name_is_an_input_error_listing_the_adapters() {
         GpuBackend::new(Some("no-such-gpu-anywhere")).err().expect("no adapter has that name");
     assert_eq!(err.exit_code(), 2);
     let msg = err.to_string();
-    assert!(msg.contains("--adapter no-such-gpu-anywhere"), "{msg}");
+    assert!(msg.contains("`no-such-gpu-anywhere`"), "{msg}");
     assert!(msg.contains(&gpu.adapter_info().name), "{msg}");
+    // The command line names the flag that chose it.
+    let dir = tempfile::tempdir().unwrap();
+    let o = common::gyroscan(
+        dir.path(),
+        &["scan", "--backend", "gpu", "--adapter", "no-such-gpu-anywhere", "--out", "x.csv"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let err = common::stderr(&o);
+    assert!(err.contains("--adapter no-such-gpu-anywhere: no adapter's name contains it"), "{err}");
+    assert!(err.contains(&gpu.adapter_info().name), "{err}");
 }
 
 /// The binary on the GPU: `--backend gpu` computes there and records the adapter in the

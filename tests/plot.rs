@@ -72,7 +72,7 @@ fn bad_plots_are_input_errors() {
     assert!(e.to_string().contains("no column `nope`"), "{e}");
     fs::write(&csv, "A_d,lambda,class\n1,2,split\n").unwrap();
     let e = render(&csv, &spec("class", true), &png).unwrap_err();
-    assert!(e.to_string().contains("--log needs a numeric column"), "{e}");
+    assert!(e.to_string().contains("log colouring needs a numeric column"), "{e}");
     let o = gyroscan(dir.path(), &["plot", "m.csv", "--x", "lambda", "--y", "A_d", "--z", "nope"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(!dir.path().join("m.nope.png").exists());

@@ -85,7 +85,16 @@ pub enum Choice {
 /// An opened backend and, when `auto` chose the CPU, why the GPU is not used.
 pub struct Selection {
     pub integrator: Box<dyn Integrator>,
-    pub fallback: Option<String>,
+    pub fallback: Option<Passed>,
+}
+
+/// Why `auto` passed over the GPU.
+pub enum Passed {
+    /// The only adapter is a software rasterizer (lavapipe, WARP), described: on the same
+    /// cores as the CPU backend, slower and in f32 (README, "Speed").
+    Software(String),
+    /// No adapter could be opened.
+    NoAdapter(Error),
 }
 
 /// Open the backend `choice` asks for: the CPU on `threads` threads, or the GPU adapter whose
@@ -98,22 +107,21 @@ pub fn select(choice: Choice, adapter: Option<&str>, threads: usize) -> Result<S
     };
     match choice {
         Choice::Cpu => Ok(Selection { integrator: cpu()?, fallback: None }),
-        Choice::Gpu => Ok(Selection { integrator: gpu(gpu::GpuBackend::new(adapter)?)?, fallback: None }),
+        Choice::Gpu => {
+            Ok(Selection { integrator: gpu(gpu::GpuBackend::new(adapter)?)?, fallback: None })
+        }
         Choice::Auto => match gpu::GpuBackend::new(adapter) {
-            // A software rasterizer (lavapipe, WARP) runs on the same cores as the CPU backend,
-            // slower and in f32 (README, "Speed"): auto takes it only when named.
+            // A software rasterizer runs on the same cores as the CPU backend, slower and in
+            // f32: auto takes it only when named.
             Ok(g) if g.adapter_info().device_type == wgpu::DeviceType::Cpu && adapter.is_none() => {
                 Ok(Selection {
                     integrator: cpu()?,
-                    fallback: Some(format!(
-                        "the only GPU adapter is the software one {} (slower here than the CPU backend, and f32; --backend gpu uses it)",
-                        gpu::describe_adapter(g.adapter_info())
-                    )),
+                    fallback: Some(Passed::Software(gpu::describe_adapter(g.adapter_info()))),
                 })
             }
             Ok(g) => Ok(Selection { integrator: gpu(g)?, fallback: None }),
             Err(e) if adapter.is_some() => Err(e),
-            Err(e) => Ok(Selection { integrator: cpu()?, fallback: Some(e.to_string()) }),
+            Err(e) => Ok(Selection { integrator: cpu()?, fallback: Some(Passed::NoAdapter(e)) }),
         },
     }
 }

@@ -2,7 +2,6 @@
 
 use super::BenchArgs;
 use crate::backend::cpu::CpuBackend;
-use crate::backend::gpu::GpuBackend;
 use crate::backend::Integrator;
 use crate::bench::{bench_grid, time};
 use crate::error::Error;
@@ -12,7 +11,7 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     if !args.no_cpu {
         backends.push(Box::new(CpuBackend::new(args.adapter.threads())?));
     }
-    match GpuBackend::new(args.adapter.adapter.as_deref()) {
+    match args.adapter.open_gpu() {
         Ok(g) => backends.push(Box::new(g)),
         Err(e) => println!("gpu: not benchmarked: {e}"),
     }

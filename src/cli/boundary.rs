@@ -2,12 +2,12 @@
 
 use std::time::Instant;
 
-use super::{default_out, read_grid, BoundaryArgs};
+use super::{check_outputs, default_out, read_grid, BoundaryArgs};
 use crate::boundary::{locus, BoundaryError};
 use crate::error::Error;
 use crate::output::atomic::same_file;
 use crate::output::csv::LongCsv;
-use crate::output::{check_paths, write_all, Output};
+use crate::output::{write_all, Output};
 
 pub fn run(args: BoundaryArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(Some(&args.grid))?;
@@ -15,7 +15,7 @@ pub fn run(args: BoundaryArgs) -> Result<(), Error> {
     if same_file(&args.grid, &out) {
         return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
     }
-    check_paths(&[&out])?;
+    check_outputs(&[&out])?;
     let backend = args.device.open(args.quiet)?;
     let start = Instant::now();
     let (others, rows) = crate::backend::cpu::pool(args.device.adapter.threads())?

@@ -13,9 +13,12 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Parser, Subcommand};
 
-use crate::backend::{self, Choice, Integrator};
-use crate::error::Error;
+use crate::backend::gpu::GpuBackend;
+use crate::backend::{self, Choice, Integrator, Passed};
+use crate::error::{Error, Unfinished};
 use crate::grid::{Grid, DEFAULT_GRID};
+use crate::output::atomic::same_file;
+use crate::output::check_paths;
 use crate::scan::Shard;
 
 #[derive(Parser, Debug)]
@@ -189,12 +192,54 @@ impl DeviceArgs {
             BackendArg::Cpu => Choice::Cpu,
             BackendArg::Gpu => Choice::Gpu,
         };
-        let sel = backend::select(choice, self.adapter.adapter.as_deref(), self.adapter.threads())?;
-        if let (Some(why), false) = (&sel.fallback, quiet) {
-            eprintln!("gyroscan: {why}; computing on the CPU");
+        let sel = backend::select(choice, self.adapter.adapter.as_deref(), self.adapter.threads())
+            .map_err(flags)?;
+        match (&sel.fallback, quiet) {
+            (Some(Passed::Software(adapter)), false) => eprintln!(
+                "gyroscan: the only GPU adapter is the software one {adapter} (slower here than the CPU backend, and f32; --backend gpu uses it); computing on the CPU"
+            ),
+            (Some(Passed::NoAdapter(why)), false) => {
+                eprintln!("gyroscan: {why}; computing on the CPU")
+            }
+            _ => {}
         }
         Ok(sel.integrator)
     }
+}
+
+impl AdapterArgs {
+    /// The GPU backend on the `--adapter` asked for (the best adapter without one).
+    pub fn open_gpu(&self) -> Result<GpuBackend, Error> {
+        GpuBackend::new(self.adapter.as_deref()).map_err(flags)
+    }
+}
+
+/// A library error in the words of the command line: the flag that chose the value at fault
+/// (the library names values, not flags).
+fn flags(e: Error) -> Error {
+    match e {
+        Error::NoSuchAdapter { want, adapters } => Error::Usage(format!(
+            "--adapter {want}: no adapter's name contains it; adapters here: {}",
+            adapters.join(", ")
+        )),
+        Error::Unfinished(u) => Error::Usage(match u {
+            Unfinished::Exists { out, partial } => format!(
+                "an unfinished scan of {} is at {}: pass --resume to finish it, or delete that file to start again",
+                out.display(),
+                partial.display()
+            ),
+            other => format!("--resume: {other}"),
+        }),
+        e => e,
+    }
+}
+
+/// [`check_paths`] of the outputs, which `--out` names.
+fn check_outputs(paths: &[&Path]) -> Result<(), Error> {
+    check_paths(paths).map_err(|e| match e {
+        Error::Usage(m) => Error::Usage(format!("{m}; choose another --out")),
+        e => e,
+    })
 }
 
 #[derive(Args, Debug)]
@@ -284,6 +329,15 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Command::Bench(args) => bench::run(args),
         Command::Boundary(args) => boundary::run(args),
         Command::Merge(args) => {
+            if let Some(s) = args.shards.iter().find(|s| same_file(s, &args.out)) {
+                return Err(Error::Usage(format!(
+                    "merge: --out {} is the shard {}; choose another path",
+                    args.out.display(),
+                    s.display()
+                )));
+            }
+            let manifest = crate::output::manifest::Manifest::path_for(&args.out);
+            check_outputs(&[&args.out, &manifest])?;
             let merged = crate::merge::merge(&args.shards, &args.out)?;
             if !args.quiet {
                 eprintln!(

@@ -3,11 +3,11 @@
 
 use std::time::Instant;
 
-use super::{default_out, read_grid, ResponseArgs};
+use super::{check_outputs, default_out, read_grid, ResponseArgs};
 use crate::error::{Error, GridError};
 use crate::output::atomic::same_file;
 use crate::output::csv::LongCsv;
-use crate::output::{check_paths, write_all, Output};
+use crate::output::{write_all, Output};
 
 pub fn run(args: ResponseArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(Some(&args.grid))?;
@@ -19,7 +19,7 @@ pub fn run(args: ResponseArgs) -> Result<(), Error> {
     if same_file(&args.grid, &out) {
         return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
     }
-    check_paths(&[&out])?;
+    check_outputs(&[&out])?;
     let start = Instant::now();
     let backend = if args.sweeps { Some(args.device.open(args.quiet)?) } else { None };
     let table = crate::response::table(&grid, backend.as_deref())?;

@@ -3,14 +3,14 @@
 
 use std::path::Path;
 
-use super::{default_out, read_grid, ScanArgs};
+use super::{check_outputs, default_out, read_grid, ScanArgs};
 use crate::error::Error;
 use crate::grid::{Grid, Param};
 use crate::output::atomic::same_file;
 use crate::output::csv::HeatmapCsv;
 use crate::output::manifest::{Manifest, ManifestFile};
 use crate::output::png::{self, write_picture, PlotSpec};
-use crate::output::{check_paths, write_all, Output};
+use crate::output::{write_all, Output};
 use crate::plan::{ring_steps, Sweep};
 use crate::scan::Shard;
 
@@ -54,7 +54,11 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     };
     let mut outputs: Vec<Box<dyn Output>> = Vec::new();
     for z in &args.heatmap {
-        outputs.push(Box::new(HeatmapCsv::new(&out, &grid, z)?));
+        let heatmap = HeatmapCsv::new(&out, &grid, z).map_err(|e| match e {
+            Error::Usage(m) => Error::Usage(format!("--heatmap {z}: {m}")),
+            e => e,
+        })?;
+        outputs.push(Box::new(heatmap));
     }
     let mut paths: Vec<&Path> = outputs.iter().map(|o| o.path()).collect();
     paths.push(&out);
@@ -62,7 +66,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     if let Some((_, p)) = &picture {
         paths.push(p);
     }
-    check_paths(&paths)?;
+    check_outputs(&paths)?;
     let backend = args.device.open(args.quiet)?;
 
     let range = shard.range(grid.len());
@@ -103,7 +107,8 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
         }
     };
     let outcome =
-        crate::scan::run(&grid, backend.as_ref(), shard, &out, args.resume, chunk, &mut report)?;
+        crate::scan::run(&grid, backend.as_ref(), shard, &out, args.resume, chunk, &mut report)
+            .map_err(super::flags)?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }

@@ -1,7 +1,6 @@
 //! `gyroscan validate`: grid points on the GPU (f32) against the CPU reference (f64).
 
 use super::{read_grid, ValidateArgs};
-use crate::backend::gpu::GpuBackend;
 use crate::backend::Integrator;
 use crate::error::Error;
 use crate::validate::{compare_backends, sample, DEFAULT_SAMPLE};
@@ -10,7 +9,7 @@ pub fn run(args: ValidateArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(args.grid.as_deref())?;
     let k = args.sample.map(|k| k as usize).unwrap_or(DEFAULT_SAMPLE);
     let index = sample(grid.len(), k);
-    let gpu = GpuBackend::new(args.adapter.adapter.as_deref())?;
+    let gpu = args.adapter.open_gpu()?;
     eprintln!(
         "gyroscan validate: grid {name}: {} of {} points on {} against the cpu (f64)",
         index.len(),

@@ -34,9 +34,8 @@ fn io_error(path: &Path, source: std::io::Error) -> Error {
 /// Check, before any work, that `path` can be written: a directory that exists and takes a
 /// new file, and `path` not a directory. Leaves nothing behind.
 pub fn check_writable(path: &Path) -> Result<(), Error> {
-    let refuse = |why: String| {
-        Error::Usage(format!("cannot write output {}: {why}; choose another --out", path.display()))
-    };
+    let refuse =
+        |why: String| Error::Usage(format!("cannot write output {}: {why}", path.display()));
     if path.is_dir() {
         return Err(refuse("it is a directory".into()));
     }

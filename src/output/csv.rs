@@ -50,7 +50,7 @@ impl HeatmapCsv {
         let swept: Vec<usize> = (0..grid.axes.len()).filter(|&k| grid.axes[k].steps > 1).collect();
         if swept.len() != 2 {
             return Err(Error::Usage(format!(
-                "--heatmap {column}: needs a grid with exactly 2 axes of more than one value, this one has {}",
+                "a heatmap needs a grid with exactly 2 axes of more than one value, this one has {}",
                 swept.len()
             )));
         }
@@ -58,7 +58,7 @@ impl HeatmapCsv {
         if is_axis || !header.iter().any(|h| h == column) {
             let choices: Vec<&str> = header[grid.axes.len()..].iter().map(String::as_str).collect();
             return Err(Error::Usage(format!(
-                "--heatmap {column}: not an observable column; choose one of {}",
+                "`{column}` is not an observable column; choose one of {}",
                 choices.join(", ")
             )));
         }

@@ -241,7 +241,10 @@ pub fn render(csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> 
         }
     } else {
         if spec.log {
-            return Err(err(csv, format!("--log needs a numeric column; `{}` is not", spec.z)));
+            return Err(err(
+                csv,
+                format!("log colouring needs a numeric column; `{}` is not", spec.z),
+            ));
         }
         for c in &cells {
             let k = categories.len();
@@ -390,7 +393,7 @@ pub fn render(csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> 
 
 /// The (x, y) points of the λ_c locus in a boundary CSV, sorted along the other axis.
 fn read_locus(path: &Path, spec: &PlotSpec) -> Result<Vec<(f64, f64)>, Error> {
-    let bad = |m: String| Error::Usage(format!("plot --boundary {}: {m}", path.display()));
+    let bad = |m: String| Error::Usage(format!("plot: the boundary CSV {}: {m}", path.display()));
     let mut rdr = ::csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
     let header: Vec<String> =
         rdr.headers().map_err(|e| bad(e.to_string()))?.iter().map(String::from).collect();
@@ -401,9 +404,7 @@ fn read_locus(path: &Path, spec: &PlotSpec) -> Result<Vec<(f64, f64)>, Error> {
         ("lambda", y) => (y.to_string(), true),
         (x, "lambda") => (x.to_string(), false),
         _ => {
-            return Err(bad(
-                "the locus is drawn on maps with a `lambda` axis (--x or --y lambda)".into()
-            ))
+            return Err(bad("the locus is drawn on maps with `lambda` on one of their axes".into()))
         }
     };
     let oc = find(&other).ok_or_else(|| bad(format!("no column `{other}`")))?;

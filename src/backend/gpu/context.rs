@@ -98,10 +98,10 @@ impl Context {
                 match i {
                     Some(i) => adapters.swap_remove(i),
                     None => {
-                        return Err(Error::Usage(format!(
-                            "--adapter {want}: no adapter's name contains it; adapters here: {}",
-                            names.join(", ")
-                        )))
+                        return Err(Error::NoSuchAdapter {
+                            want: want.to_string(),
+                            adapters: names,
+                        })
                     }
                 }
             }
