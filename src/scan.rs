@@ -20,7 +20,6 @@ use crate::error::{Error, Unfinished};
 use crate::grid::Grid;
 use crate::observables::Status;
 use crate::output::manifest::{DeviceRecord, Manifest, RandomDraws, ShardRecord};
-use crate::output::Table;
 use crate::plan::{ring_steps, Sweep};
 
 /// `--shard i/n`: part `index` (0-based) of `count` contiguous parts of the grid.
@@ -369,21 +368,6 @@ pub fn finish(out: &Path) -> Result<(), Error> {
     })?;
     let _ = std::fs::remove_file(partial_meta_path(out));
     Ok(())
-}
-
-/// Columns `names` of the finished CSV at `path`, as a table for the heatmap writers.
-pub fn read_columns(path: &Path, names: &[String]) -> Result<Table, Error> {
-    let io = |e: ::csv::Error| Error::Backend(format!("cannot read back {}: {e}", path.display()));
-    let mut rdr = ::csv::Reader::from_path(path).map_err(io)?;
-    let header = rdr.headers().map_err(io)?.clone();
-    let index: Vec<usize> =
-        names.iter().map(|n| header.iter().position(|h| h == n).expect("checked")).collect();
-    let mut rows = Vec::new();
-    for rec in rdr.records() {
-        let rec = rec.map_err(io)?;
-        rows.push(index.iter().map(|&k| rec[k].to_string()).collect());
-    }
-    Ok(Table { header: names.to_vec(), rows })
 }
 
 #[cfg(test)]

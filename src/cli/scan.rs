@@ -121,7 +121,8 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     if let Some((spec, path)) = &picture {
         write_picture(path, |tmp| png::render(&out, spec, tmp).map(|_| ()))?;
     }
-    let table = crate::scan::read_columns(&out, &args.heatmap)?;
+    let table = crate::output::csv::read_columns(&out, &args.heatmap)
+        .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", out.display())))?;
     let written: Vec<String> = picture
         .iter()
         .map(|(_, p)| p.display().to_string())

@@ -23,6 +23,27 @@ impl Output for LongCsv {
     }
 }
 
+/// Columns `names` of the CSV at `path`, as a table (only those cells are kept in memory).
+pub fn read_columns(path: &Path, names: &[String]) -> Result<Table, String> {
+    let mut rdr = ::csv::Reader::from_path(path).map_err(|e| e.to_string())?;
+    let header = rdr.headers().map_err(|e| e.to_string())?.clone();
+    let index = names
+        .iter()
+        .map(|n| {
+            header.iter().position(|h| h == n).ok_or_else(|| {
+                let all: Vec<&str> = header.iter().collect();
+                format!("no column `{n}`; columns: {}", all.join(", "))
+            })
+        })
+        .collect::<Result<Vec<usize>, String>>()?;
+    let mut rows = Vec::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| e.to_string())?;
+        rows.push(index.iter().map(|&k| rec[k].to_string()).collect());
+    }
+    Ok(Table { header: names.to_vec(), rows })
+}
+
 /// `table` as CSV, header first.
 pub fn write_table(table: &Table, w: &mut dyn Write) -> std::io::Result<()> {
     let mut csv = ::csv::Writer::from_writer(w);

@@ -1,0 +1,316 @@
+//! A scan's long CSV as a map: one observable over two axes as coloured cells, a colour bar
+//! or a legend, the λ_c locus on top if asked. [`Map`] prepares the cells from a table;
+//! [`draw`] draws them.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use super::{
+    axis_value, category_color, drawable, edges, err, label, register_font, unique_sorted, viridis,
+    Layout, PlotSpec, HEIGHT, MISSING, WIDTH,
+};
+use crate::error::Error;
+use crate::output::csv::read_columns;
+use crate::output::Table;
+
+/// Draw `spec` from the long CSV `csv` into `png`: its x, y and z columns read into a table,
+/// then [`render_table`].
+pub fn render(csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> {
+    let names = [spec.x.clone(), spec.y.clone(), spec.z.clone()];
+    let table = read_columns(csv, &names).map_err(|e| err(csv, e))?;
+    render_table(&table, csv, spec, png)
+}
+
+/// Draw `spec` from `table` (its columns `spec.x`, `spec.y` and `spec.z`; `source` names it in
+/// messages) into `png`.
+pub fn render_table(
+    table: &Table,
+    source: &Path,
+    spec: &PlotSpec,
+    png: &Path,
+) -> Result<Layout, Error> {
+    let map = Map::new(table, source, spec)?;
+    draw(&map, source, spec, png)
+}
+
+/// The cells of a map and how they are coloured, before any drawing.
+struct Map {
+    /// (x, y, z cell) of every row.
+    cells: Vec<(f64, f64, String)>,
+    /// The sorted distinct x and y values.
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    /// Whether z is numeric (a colour bar from `lo` to `hi`) or categorical (`legend`).
+    numeric: bool,
+    lo: f64,
+    hi: f64,
+    legend: Vec<(String, RGBColor)>,
+}
+
+impl Map {
+    fn new(table: &Table, csv: &Path, spec: &PlotSpec) -> Result<Map, Error> {
+        let col = |name: &str| {
+            table.header.iter().position(|h| h == name).ok_or_else(|| {
+                err(csv, format!("no column `{name}`; columns: {}", table.header.join(", ")))
+            })
+        };
+        let (cx, cy, cz) = (col(&spec.x)?, col(&spec.y)?, col(&spec.z)?);
+        let mut cells: Vec<(f64, f64, String)> = Vec::with_capacity(table.rows.len());
+        for rec in &table.rows {
+            cells.push((
+                axis_value(csv, &spec.x, &rec[cx])?,
+                axis_value(csv, &spec.y, &rec[cy])?,
+                rec[cz].to_string(),
+            ));
+        }
+        if cells.is_empty() {
+            return Err(err(csv, "no rows"));
+        }
+        let xs = unique_sorted(cells.iter().map(|c| c.0).collect());
+        let ys = unique_sorted(cells.iter().map(|c| c.1).collect());
+        if cells.len() != xs.len() * ys.len() {
+            return Err(err(
+            csv,
+            format!(
+                "{} rows for {} × {} cells of ({}, {}): plot a grid whose other axes hold one value each",
+                cells.len(),
+                xs.len(),
+                ys.len(),
+                spec.x,
+                spec.y
+            ),
+        ));
+        }
+        let numeric = cells.iter().all(|c| c.2.is_empty() || c.2.parse::<f64>().is_ok());
+        let value = |s: &str| value(s, spec.log);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut categories: BTreeMap<String, usize> = BTreeMap::new();
+        if numeric {
+            for c in &cells {
+                if let Some(v) = value(&c.2) {
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
+            }
+            if !lo.is_finite() {
+                (lo, hi) = (0.0, 1.0);
+            }
+            if !drawable(lo, hi) {
+                // One value (or values too close to tell apart): a unit-wide bar around it.
+                (lo, hi) = if lo.abs() < 1e300 { (lo - 0.5, lo + 0.5) } else { (0.0, 1.0) };
+            }
+        } else {
+            if spec.log {
+                return Err(err(
+                    csv,
+                    format!("log colouring needs a numeric column; `{}` is not", spec.z),
+                ));
+            }
+            for c in &cells {
+                let k = categories.len();
+                categories.entry(c.2.clone()).or_insert(k);
+            }
+        }
+        // Categories in the order of the classes where they are classes.
+        let order = |name: &str| {
+            crate::classify::Class::ALL.iter().position(|c| c.name() == name).unwrap_or(usize::MAX)
+        };
+        let mut legend: Vec<(String, RGBColor)> =
+            categories.keys().cloned().map(|n| (n, BLACK)).collect();
+        legend.sort_by_key(|(n, _)| (order(n), n.clone()));
+        for (k, (n, c)) in legend.iter_mut().enumerate() {
+            *c = category_color(n, k);
+        }
+        Ok(Map { cells, xs, ys, numeric, lo, hi, legend })
+    }
+
+    /// The colour of a z cell.
+    fn color_of(&self, s: &str, log: bool) -> RGBColor {
+        if self.numeric {
+            value(s, log).map_or(MISSING, |v| viridis((v - self.lo) / (self.hi - self.lo)))
+        } else {
+            self.legend.iter().find(|(n, _)| n == s).map_or(MISSING, |(_, c)| *c)
+        }
+    }
+}
+
+/// A numeric z cell as coloured: log10 of it on a log scale (none for v ≤ 0), none if not
+/// finite.
+fn value(s: &str, log: bool) -> Option<f64> {
+    let v: f64 = s.parse().ok()?;
+    let v = if log { (v > 0.0).then(|| v.log10())? } else { v };
+    v.is_finite().then_some(v)
+}
+
+/// Draw `map` into `png`: the cells, the axes, the locus if asked, the colour bar or legend.
+fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> {
+    let (xs, ys) = (&map.xs, &map.ys);
+    register_font();
+    let (ex, ey) = (edges(xs), edges(ys));
+    if !ex.iter().chain(&ey).all(|v| v.is_finite())
+        || ex[0] == ex[ex.len() - 1]
+        || ey[0] == ey[ey.len() - 1]
+    {
+        return Err(err(csv, "the axis values span too wide or too narrow a range to draw"));
+    }
+    let draw = |e: Box<dyn std::error::Error>| {
+        Error::Backend(format!("cannot draw {}: {e}", png.display()))
+    };
+    let root = BitMapBackend::new(png, (WIDTH, HEIGHT)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw(e.into()))?;
+    let (area, side) = root.split_horizontally(WIDTH - 170);
+    let caption = format!("{} over {} and {}", spec.z, spec.x, spec.y);
+    let mut chart = ChartBuilder::on(&area)
+        .caption(caption, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(48)
+        .y_label_area_size(78)
+        .build_cartesian_2d(ex[0]..ex[ex.len() - 1], ey[0]..ey[ey.len() - 1])
+        .map_err(|e| draw(e.into()))?;
+    let index =
+        |v: &[f64], x: f64| v.binary_search_by(|p| p.total_cmp(&x)).expect("a value of the axis");
+    let mut grid_colors = vec![vec![MISSING; xs.len()]; ys.len()];
+    for c in &map.cells {
+        grid_colors[index(ys, c.1)][index(xs, c.0)] = map.color_of(&c.2, spec.log);
+    }
+    chart
+        .draw_series((0..ys.len()).flat_map(|iy| {
+            let (ex, ey, g) = (&ex, &ey, &grid_colors);
+            (0..xs.len()).map(move |ix| {
+                Rectangle::new([(ex[ix], ey[iy]), (ex[ix + 1], ey[iy + 1])], g[iy][ix].filled())
+            })
+        }))
+        .map_err(|e| draw(e.into()))?;
+    let fmt = |v: &f64| {
+        let a = v.abs();
+        if a != 0.0 && !(1e-3..1e4).contains(&a) {
+            format!("{v:.2e}")
+        } else {
+            format!("{v:.4}").trim_end_matches('0').trim_end_matches('.').to_string()
+        }
+    };
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(label(&spec.x))
+        .y_desc(label(&spec.y))
+        .x_label_formatter(&fmt)
+        .y_label_formatter(&fmt)
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(|e| draw(e.into()))?;
+    if let Some(b) = &spec.boundary {
+        let locus = read_locus(b, spec)?;
+        chart
+            .draw_series(LineSeries::new(locus.iter().copied(), WHITE.stroke_width(4)))
+            .map_err(|e| draw(e.into()))?
+            .label("λ_c (gyroscan boundary)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RED.stroke_width(2)));
+        chart
+            .draw_series(LineSeries::new(locus.iter().copied(), RED.stroke_width(2)))
+            .map_err(|e| draw(e.into()))?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(|e| draw(e.into()))?;
+    }
+    let centers = (0..ys.len())
+        .map(|iy| {
+            (0..xs.len())
+                .map(|ix| {
+                    chart.backend_coord(&((ex[ix] + ex[ix + 1]) / 2.0, (ey[iy] + ey[iy + 1]) / 2.0))
+                })
+                .collect()
+        })
+        .collect();
+
+    draw_scale(&side.margin(40, 60, 8, 8), map, spec, &fmt).map_err(draw)?;
+    root.present().map_err(|e| draw(e.into()))?;
+    Ok(Layout { xs: xs.clone(), ys: ys.clone(), centers, legend: map.legend.clone() })
+}
+
+/// The colour bar of a numeric map, or the legend of a categorical one, in `side`.
+fn draw_scale(
+    side: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    map: &Map,
+    spec: &PlotSpec,
+    fmt: &dyn Fn(&f64) -> String,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let (lo, hi) = (map.lo, map.hi);
+    let zlabel = if spec.log { format!("log10 {}", label(&spec.z)) } else { label(&spec.z) };
+    if map.numeric {
+        let mut bar = ChartBuilder::on(side)
+            .y_label_area_size(60)
+            .caption(zlabel, ("sans-serif", 14))
+            .build_cartesian_2d(0.0..1.0, lo..hi)
+            .map_err(|e| -> Box<dyn std::error::Error> { e.into() })?;
+        let steps = 200;
+        bar.draw_series((0..steps).map(|k| {
+            let (a, b) = (
+                lo + (hi - lo) * k as f64 / steps as f64,
+                lo + (hi - lo) * (k + 1) as f64 / steps as f64,
+            );
+            Rectangle::new([(0.0, a), (1.0, b)], viridis((k as f64 + 0.5) / steps as f64).filled())
+        }))
+        .map_err(|e| -> Box<dyn std::error::Error> { e.into() })?;
+        bar.configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .y_label_formatter(&fmt)
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(|e| -> Box<dyn std::error::Error> { e.into() })?;
+    } else {
+        for (k, (name, c)) in map.legend.iter().enumerate() {
+            let y = 10 + 26 * k as i32;
+            side.draw(&Rectangle::new([(0, y), (18, y + 18)], c.filled()))
+                .map_err(|e| -> Box<dyn std::error::Error> { e.into() })?;
+            side.draw(&Text::new(name.clone(), (26, y + 2), ("sans-serif", 15)))
+                .map_err(|e| -> Box<dyn std::error::Error> { e.into() })?;
+        }
+    }
+    Ok(())
+}
+
+/// The (x, y) points of the λ_c locus in a boundary CSV, sorted along the other axis.
+fn read_locus(path: &Path, spec: &PlotSpec) -> Result<Vec<(f64, f64)>, Error> {
+    let bad = |m: String| Error::Usage(format!("plot: the boundary CSV {}: {m}", path.display()));
+    let mut rdr = ::csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
+    let header: Vec<String> =
+        rdr.headers().map_err(|e| bad(e.to_string()))?.iter().map(String::from).collect();
+    let find = |n: &str| header.iter().position(|h| h == n);
+    let lc = find("lambda_c")
+        .ok_or_else(|| bad("no column `lambda_c`: is it a `gyroscan boundary` CSV?".into()))?;
+    let (other, lambda_is_x) = match (spec.x.as_str(), spec.y.as_str()) {
+        ("lambda", y) => (y.to_string(), true),
+        (x, "lambda") => (x.to_string(), false),
+        _ => {
+            return Err(bad("the locus is drawn on maps with `lambda` on one of their axes".into()))
+        }
+    };
+    let oc = find(&other).ok_or_else(|| bad(format!("no column `{other}`")))?;
+    let mut pts = Vec::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| bad(e.to_string()))?;
+        let (l, o): (f64, f64) = match (rec[lc].parse(), rec[oc].parse()) {
+            (Ok(l), Ok(o)) => (l, o),
+            _ => continue,
+        };
+        if l.is_finite() {
+            pts.push(if lambda_is_x { (l, o) } else { (o, l) });
+        }
+    }
+    if lambda_is_x {
+        pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+    } else {
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    Ok(pts)
+}

@@ -1,0 +1,149 @@
+//! A `gyroscan response` CSV drawn as resonance curves.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use super::{drawable, err, label, register_font, HEIGHT, WIDTH};
+use crate::error::Error;
+use crate::output::response_csv as rc;
+
+/// Whether a CSV header is that of `gyroscan response`.
+pub fn is_response(header: &[String]) -> bool {
+    rc::second_axis(header).is_some()
+}
+
+/// A `gyroscan response` CSV as resonance curves of column `y` (`r_x`, `r_y`, `theta_x` or
+/// `theta_y`) over `drive_frequency`: averaged branches solid where stable and dashed where
+/// not, saddle-nodes as black dots, the up-sweep as red circles and the down-sweep as blue
+/// crosses. Needs a CSV without a second axis.
+pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
+    let mut rdr = ::csv::Reader::from_path(csv).map_err(|e| err(csv, e))?;
+    let header: Vec<String> =
+        rdr.headers().map_err(|e| err(csv, e))?.iter().map(String::from).collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| err(csv, format!("no column `{name}`; columns: {}", header.join(", "))))
+    };
+    if let Some(Some(axis)) = rc::second_axis(&header) {
+        return Err(err(
+            csv,
+            format!("draws a response without a second axis, this one has `{axis}`; plot one value at a time"),
+        ));
+    }
+    let (cs, cw, cb, ck, cy, cst) = (
+        col(rc::SOURCE)?,
+        col(rc::DRIVE_FREQUENCY)?,
+        col(rc::BRANCH)?,
+        col(rc::KIND)?,
+        col(y)?,
+        col(rc::STABLE)?,
+    );
+    // (source, branch, kind, w, y, stable)
+    let mut rows: Vec<(String, String, String, f64, f64, bool)> = Vec::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| err(csv, e))?;
+        let num = |i: usize| rec[i].parse::<f64>().unwrap_or(f64::NAN);
+        rows.push((
+            rec[cs].to_string(),
+            rec[cb].to_string(),
+            rec[ck].to_string(),
+            num(cw),
+            num(cy),
+            &rec[cst] == "true",
+        ));
+    }
+    let finite = || rows.iter().filter(|r| r.3.is_finite() && r.4.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for r in finite() {
+        (x0, x1, y0, y1) = (x0.min(r.3), x1.max(r.3), y0.min(r.4), y1.max(r.4));
+    }
+    if !drawable(x0, x1) || !drawable(y0.min(0.0), y1) {
+        return Err(err(csv, "no finite points to draw"));
+    }
+    let y0 = if y.starts_with("r_") { 0.0 } else { y0 };
+    let pad = 0.05 * (y1 - y0);
+    register_font();
+    let root = BitMapBackend::new(png, (WIDTH, HEIGHT)).into_drawing_area();
+    let draw = |e: &dyn std::fmt::Display| err(png, e);
+    root.fill(&WHITE).map_err(|e| draw(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .margin(20)
+        .margin_right(45)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .caption(format!("{y} over drive_frequency"), ("sans-serif", 22))
+        .build_cartesian_2d(x0..x1, (y0 - if y0 == 0.0 { 0.0 } else { pad })..(y1 + pad))
+        .map_err(|e| draw(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc(label(rc::DRIVE_FREQUENCY))
+        .y_desc(match y {
+            rc::R_X | rc::R_Y => format!("{y} (m)"),
+            _ => format!("{y} (rad)"),
+        })
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|e| draw(&e))?;
+    // Averaged branches, cut into runs of one stability.
+    let mut runs: Vec<(bool, Vec<(f64, f64)>)> = Vec::new();
+    let mut last_branch = String::new();
+    for r in rows.iter().filter(|r| r.0 == rc::AVERAGED && r.2 == rc::POINT) {
+        let continues = r.1 == last_branch && runs.last().is_some_and(|run| run.0 == r.5);
+        if !continues {
+            let mut points = Vec::new();
+            // Join the new run to the end of the previous one of the same branch.
+            if r.1 == last_branch {
+                if let Some(p) = runs.last().and_then(|run| run.1.last()) {
+                    points.push(*p);
+                }
+            }
+            runs.push((r.5, points));
+        }
+        runs.last_mut().unwrap().1.push((r.3, r.4));
+        last_branch = r.1.clone();
+    }
+    let line = BLACK.stroke_width(2);
+    for (stable, points) in runs {
+        if stable {
+            chart.draw_series(LineSeries::new(points, line)).map_err(|e| draw(&e))?;
+        } else {
+            chart.draw_series(DashedLineSeries::new(points, 6, 5, line)).map_err(|e| draw(&e))?;
+        }
+    }
+    let saddles = finite()
+        .filter(|r| r.2 == rc::SADDLE_NODE)
+        .map(|r| Circle::new((r.3, r.4), 4, BLACK.filled()));
+    chart.draw_series(saddles).map_err(|e| draw(&e))?;
+    let up = RGBColor(213, 94, 0);
+    let down = RGBColor(0, 114, 178);
+    chart
+        .draw_series(
+            finite()
+                .filter(|r| r.0 == rc::SWEEP_UP)
+                .map(|r| Circle::new((r.3, r.4), 5, up.stroke_width(2))),
+        )
+        .map_err(|e| draw(&e))?
+        .label("sweep up")
+        .legend(move |(x, y)| Circle::new((x, y), 5, up.stroke_width(2)));
+    chart
+        .draw_series(
+            finite()
+                .filter(|r| r.0 == rc::SWEEP_DOWN)
+                .map(|r| Cross::new((r.3, r.4), 4, down.stroke_width(2))),
+        )
+        .map_err(|e| draw(&e))?
+        .label("sweep down")
+        .legend(move |(x, y)| Cross::new((x, y), 4, down.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .map_err(|e| draw(&e))?;
+    root.present().map_err(|e| draw(&e))?;
+    Ok(())
+}
