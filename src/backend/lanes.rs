@@ -13,7 +13,7 @@
 )]
 
 use crate::model::{Coupling, DriveTable, Physical, RingParams};
-use crate::observables::{self, Observables, Sums};
+use crate::observables::{self, terms, Observables, Sums, PER_GYROSCOPE};
 use crate::plan::{lock_in_table, step, window_start, Plan, DIVERGENCE_BOUND};
 
 /// Rings per kernel call: one AVX-512 register of f64.
@@ -123,18 +123,23 @@ fn rk4_step<const N: usize>(
     }
 }
 
-/// Running sums of every lane: x, x2, x_sin, x_cos, y_sin, y_cos, and the pair sums in the
-/// upper triangle of `diff2`. Keep in sync with `Sums::add`.
+/// Running sums of every lane: those of [`PER_GYROSCOPE`] (`v[k][j][l]`), and the pair sums
+/// in the upper triangle of `diff2`. Keep in sync with `Sums::add`.
 struct LaneSums<const N: usize> {
     count: u64,
-    v: [[Lane; N]; 6],
+    v: [[Lane; N]; PER_GYROSCOPE.len()],
     diff2: [[Lane; N]; N],
     period_diff: Lane,
 }
 
 impl<const N: usize> LaneSums<N> {
     fn new() -> Self {
-        LaneSums { count: 0, v: [[ZERO; N]; 6], diff2: [[ZERO; N]; N], period_diff: ZERO }
+        LaneSums {
+            count: 0,
+            v: [[ZERO; N]; PER_GYROSCOPE.len()],
+            diff2: [[ZERO; N]; N],
+            period_diff: ZERO,
+        }
     }
 
     /// Keep in sync with `Sums::add_period`.
@@ -155,12 +160,10 @@ impl<const N: usize> LaneSums<N> {
         let (x, y) = (&s[0], &s[2]);
         for j in 0..N {
             for l in 0..LANES {
-                self.v[0][j][l] += x[j][l];
-                self.v[1][j][l] += x[j][l] * x[j][l];
-                self.v[2][j][l] += x[j][l] * sin;
-                self.v[3][j][l] += x[j][l] * cos;
-                self.v[4][j][l] += y[j][l] * sin;
-                self.v[5][j][l] += y[j][l] * cos;
+                let t = terms(x[j][l], y[j][l], sin, cos);
+                for k in 0..PER_GYROSCOPE.len() {
+                    self.v[k][j][l] += t[k];
+                }
             }
         }
         for j in 0..N {
@@ -179,12 +182,7 @@ impl<const N: usize> LaneSums<N> {
         Sums {
             n: N,
             count: self.count,
-            x: field(0),
-            x2: field(1),
-            x_sin: field(2),
-            x_cos: field(3),
-            y_sin: field(4),
-            y_cos: field(5),
+            per: std::array::from_fn(field),
             diff2: crate::observables::pairs(N).map(|(j, k)| self.diff2[j][k][l]).collect(),
             period_diff: self.period_diff[l],
         }

@@ -5,12 +5,8 @@
 //! generator emits its offsets as the shader's `const`s and unrolled indices.
 
 use crate::model::{DriveTable, Noise, Physical, RingParams};
-use crate::observables::Sums;
+use crate::observables::{Sums, PER_GYROSCOPE};
 use crate::plan::{lock_in_table, step, Plan};
-
-/// The running sums of one gyroscope, in the order a ring's slice of `sums` holds them (N of
-/// each), then `diff2` of every pair, then `period_diff`. Keep in sync with `Sums`.
-pub const SUMS_PER_GYROSCOPE: [&str; 6] = ["x", "x2", "x_sin", "x_cos", "y_sin", "y_cos"];
 
 /// Offsets (in f32s) into one ring's slice of the buffers, for rings of `n` gyroscopes with or
 /// without noise.
@@ -76,13 +72,14 @@ impl Layout {
 
     // `sums`, per ring and measuring chunk.
 
-    /// Sum `field` (an index into [`SUMS_PER_GYROSCOPE`]) of gyroscope j.
+    /// Sum `field` (an index into [`PER_GYROSCOPE`]) of gyroscope j; a ring's slice holds N of
+    /// each of them, then `diff2` of every pair, then `period_diff`.
     pub fn sum(self, field: usize, j: usize) -> usize {
         field * self.n + j
     }
     /// Σ (X_j − X_k)² of pair `p` (in the order of [`crate::observables::pairs`]).
     pub fn diff2(self, p: usize) -> usize {
-        SUMS_PER_GYROSCOPE.len() * self.n + p
+        PER_GYROSCOPE.len() * self.n + p
     }
     pub fn period_diff(self) -> usize {
         self.diff2(self.n * (self.n - 1) / 2)
@@ -164,10 +161,7 @@ pub(super) fn drive_values(plan: &Plan) -> Vec<f32> {
 pub(super) fn add_partial(s: &mut Sums, part: &[f32], count: u64) {
     let at = Layout::new(s.n, false);
     s.count += count;
-    for (k, field) in [&mut s.x, &mut s.x2, &mut s.x_sin, &mut s.x_cos, &mut s.y_sin, &mut s.y_cos]
-        .into_iter()
-        .enumerate()
-    {
+    for (k, field) in s.per.iter_mut().enumerate() {
         for (j, v) in field.iter_mut().enumerate() {
             *v += part[at.sum(k, j)] as f64;
         }

@@ -3,13 +3,25 @@
 
 use std::fmt::Write;
 
-use super::layout::{Layout, SUMS_PER_GYROSCOPE};
+use super::layout::Layout;
 use crate::model::Coupling;
+use crate::observables::{PER_GYROSCOPE, WGSL};
 
 /// The template; see its header.
 pub const TEMPLATE: &str = include_str!("../../../shaders/ring.wgsl");
 /// The random numbers of the noise, appended to the template for a noisy ring.
 pub const NOISE: &str = include_str!("../../../shaders/noise.wgsl");
+
+/// The per-gyroscope running sums in groups of at most four, one accumulator each.
+fn acc_groups() -> impl Iterator<Item = std::ops::Range<usize>> {
+    let k = PER_GYROSCOPE.len();
+    (0..k.div_ceil(4)).map(move |g| 4 * g..(4 * g + 4).min(k))
+}
+
+/// The WGSL type of an accumulator of `width` sums.
+fn vector(width: usize) -> &'static str {
+    ["f32", "vec2<f32>", "vec3<f32>", "vec4<f32>"][width - 1]
+}
 
 /// The pairs j < k, in the order of `Sums::diff2`.
 fn pairs(n: usize) -> Vec<(usize, usize)> {
@@ -216,20 +228,28 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
         }),
         "ACC_DECL" => {
             (0..n).for_each(|j| {
-                writeln!(w, "    var ax{j} = vec4<f32>();\n    var ay{j} = vec2<f32>();").unwrap()
+                for (g, group) in acc_groups().enumerate() {
+                    writeln!(w, "    var acc{j}_{g} = {}();", vector(group.len())).unwrap();
+                }
             });
             for (j, k) in pairs(n) {
                 writeln!(w, "    var d{j}_{k} = 0.0;").unwrap();
             }
         }
         "ACC_ADD" => {
-            // Keep in sync with `Sums::add` in src/observables.rs.
+            // The sums of PER_GYROSCOPE (src/observables/sums.rs), four to an accumulator.
             (0..n).for_each(|j| {
-                writeln!(
-                    w,
-                    "        ax{j} += vec4<f32>(s.g{j}.x, s.g{j}.x * s.g{j}.x, s.g{j}.x * sn, s.g{j}.x * cs);\n        ay{j} += vec2<f32>(s.g{j}.z * sn, s.g{j}.z * cs);"
-                )
-                .unwrap()
+                for (g, group) in acc_groups().enumerate() {
+                    let terms: Vec<String> = group
+                        .map(|k| {
+                            WGSL[k]
+                                .replace("{x}", &format!("s.g{j}.x"))
+                                .replace("{y}", &format!("s.g{j}.z"))
+                        })
+                        .collect();
+                    let v = vector(terms.len());
+                    writeln!(w, "        acc{j}_{g} += {v}({});", terms.join(", ")).unwrap();
+                }
             });
             for (j, k) in pairs(n) {
                 writeln!(w, "        let e{j}_{k} = s.g{j}.x - s.g{k}.x;\n        d{j}_{k} += e{j}_{k} * e{j}_{k};")
@@ -237,13 +257,13 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
             }
         }
         "ACC_STORE" => {
-            // The accumulators of SUMS_PER_GYROSCOPE, in its order.
-            let acc = ["ax{j}.x", "ax{j}.y", "ax{j}.z", "ax{j}.w", "ay{j}.x", "ay{j}.y"];
-            const _: () = assert!(SUMS_PER_GYROSCOPE.len() == 6);
             (0..n).for_each(|j| {
-                for (field, v) in acc.iter().enumerate() {
-                    let v = v.replace("{j}", &j.to_string());
-                    writeln!(w, "    sums[o + {}u] = {v};", at.sum(field, j)).unwrap();
+                for (g, group) in acc_groups().enumerate() {
+                    let width = group.len();
+                    for (i, k) in group.enumerate() {
+                        let part = if width == 1 { String::new() } else { format!(".{}", &"xyzw"[i..i + 1]) };
+                        writeln!(w, "    sums[o + {}u] = acc{j}_{g}{part};", at.sum(k, j)).unwrap();
+                    }
                 }
             });
             for (p, (j, k)) in pairs(n).into_iter().enumerate() {

@@ -5,99 +5,12 @@
 //! window): `settle` compares their first half with their second half, `phase_drift` the phase
 //! of the summed sense output between them; the whole-window observables come from their sum.
 
+mod sums;
+
+pub use sums::{pairs, terms, Sum, Sums, PER_GYROSCOPE, WGSL};
+
 use crate::floquet::Floquet;
-use crate::model::{Real, Scales};
-
-/// Running sums of one measurement window (dimensionless state, f64).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Sums {
-    pub n: usize,
-    /// Number of samples.
-    pub count: u64,
-    /// Σ X_j, Σ X_j², Σ X_j sin θ, Σ X_j cos θ, Σ Y_j sin θ, Σ Y_j cos θ (θ = drive phase).
-    pub x: Vec<f64>,
-    pub x2: Vec<f64>,
-    pub x_sin: Vec<f64>,
-    pub x_cos: Vec<f64>,
-    pub y_sin: Vec<f64>,
-    pub y_cos: Vec<f64>,
-    /// Σ (X_j − X_k)² for every pair j < k, in the order of [`pairs`].
-    pub diff2: Vec<f64>,
-    /// Largest change of any X_j or Y_j over one drive period, between consecutive period
-    /// starts (0 for a motion periodic at the drive period).
-    pub period_diff: f64,
-}
-
-/// The pairs j < k in the order `Sums::diff2` stores them.
-pub fn pairs(n: usize) -> impl Iterator<Item = (usize, usize)> {
-    (0..n).flat_map(move |j| (j + 1..n).map(move |k| (j, k)))
-}
-
-impl Sums {
-    pub fn new(n: usize) -> Self {
-        let z = vec![0.0; n];
-        Sums {
-            n,
-            count: 0,
-            x: z.clone(),
-            x2: z.clone(),
-            x_sin: z.clone(),
-            x_cos: z.clone(),
-            y_sin: z.clone(),
-            y_cos: z,
-            diff2: vec![0.0; n * (n - 1) / 2],
-            period_diff: 0.0,
-        }
-    }
-
-    /// Compare the state `now` (`[X, X', Y, Y']`) with `then`, one drive period earlier.
-    pub fn add_period<T: Real>(&mut self, now: &[T], then: &[T]) {
-        let n = self.n;
-        for i in (0..n).chain(2 * n..3 * n) {
-            self.period_diff = self.period_diff.max((now[i].to_f64() - then[i].to_f64()).abs());
-        }
-    }
-
-    /// Add one sample: drive axes `x`, sense axes `y`, drive phase sin θ and cos θ.
-    #[inline]
-    pub fn add(&mut self, x: &[f64], y: &[f64], sin: f64, cos: f64) {
-        let n = self.n;
-        self.count += 1;
-        for j in 0..n {
-            self.x[j] += x[j];
-            self.x2[j] += x[j] * x[j];
-            self.x_sin[j] += x[j] * sin;
-            self.x_cos[j] += x[j] * cos;
-            self.y_sin[j] += y[j] * sin;
-            self.y_cos[j] += y[j] * cos;
-        }
-        let mut p = 0;
-        for j in 0..n {
-            for k in j + 1..n {
-                let d = x[j] - x[k];
-                self.diff2[p] += d * d;
-                p += 1;
-            }
-        }
-    }
-
-    /// Element-wise sum of two halves.
-    pub fn merged(&self, other: &Sums) -> Sums {
-        let add = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p + q).collect::<Vec<_>>();
-        Sums {
-            n: self.n,
-            count: self.count + other.count,
-            x: add(&self.x, &other.x),
-            x2: add(&self.x2, &other.x2),
-            x_sin: add(&self.x_sin, &other.x_sin),
-            x_cos: add(&self.x_cos, &other.x_cos),
-            y_sin: add(&self.y_sin, &other.y_sin),
-            y_cos: add(&self.y_cos, &other.y_cos),
-            diff2: add(&self.diff2, &other.diff2),
-            period_diff: self.period_diff.max(other.period_diff),
-        }
-    }
-}
+use crate::model::Scales;
 
 /// Whether a ring stayed bounded.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -379,7 +292,7 @@ fn reduce(s: &Sums) -> Reduced {
     let phasor = |sin: &[f64], cos: &[f64]| -> Vec<(f64, f64)> {
         sin.iter().zip(cos).map(|(a, b)| (2.0 * a / c, 2.0 * b / c)).collect()
     };
-    let rms_x: Vec<f64> = s.x2.iter().map(|v| (v / c).sqrt()).collect();
+    let rms_x: Vec<f64> = s.of(Sum::X2).iter().map(|v| (v / c).sqrt()).collect();
     let mut sync_error: f64 = 0.0;
     let pair_rms: Vec<f64> = s.diff2.iter().map(|d2| (d2 / c).sqrt()).collect();
     for ((j, k), &d) in pairs(s.n).zip(&pair_rms) {
@@ -388,10 +301,10 @@ fn reduce(s: &Sums) -> Reduced {
         }
     }
     Reduced {
-        mean_x: s.x.iter().map(|v| v / c).collect(),
+        mean_x: s.of(Sum::X).iter().map(|v| v / c).collect(),
         rms_x,
-        zx: phasor(&s.x_sin, &s.x_cos),
-        zy: phasor(&s.y_sin, &s.y_cos),
+        zx: phasor(s.of(Sum::XSin), s.of(Sum::XCos)),
+        zy: phasor(s.of(Sum::YSin), s.of(Sum::YCos)),
         sync_error,
         pair_rms,
     }
@@ -418,7 +331,7 @@ fn merge_all(windows: &[Sums]) -> Sums {
 
 /// Phase of the summed sense output Σ_j Y_j in one set of sums.
 fn summed_phase(s: &Sums) -> f64 {
-    phase((s.y_sin.iter().sum(), s.y_cos.iter().sum()))
+    phase((s.of(Sum::YSin).iter().sum(), s.of(Sum::YCos).iter().sum()))
 }
 
 /// Observables from the sums of the measurement windows (at least two) and the final state.
