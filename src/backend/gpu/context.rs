@@ -1,27 +1,15 @@
-//! One opened device: adapter choice, device, bind-group layout and the compiled pipelines
-//! (one set per ring size, topology and noise), built once and reused by every batch.
+//! One opened device: adapter choice, device, bind-group layout and the cache of compiled
+//! pipelines ([`super::pipelines`]), built once and reused by every batch.
 
 use std::collections::HashMap;
 use std::sync::atomic::AtomicUsize;
 use std::sync::{Arc, Mutex};
 
 use crate::error::Error;
-use crate::model::Coupling;
 
 use super::fault::Fault;
 use super::layout::{Chunk, Layout, MAX_BATCH, WORKGROUP};
-use super::wgsl;
-
-pub(super) struct Pipelines {
-    pub(super) transient: wgpu::ComputePipeline,
-    pub(super) measure: wgpu::ComputePipeline,
-    pub(super) variational: wgpu::ComputePipeline,
-    /// The noise generator alone, for the tests (noisy shaders only).
-    pub(super) rng_check: Option<wgpu::ComputePipeline>,
-}
-
-/// What selects a shader: ring size, topology, noise.
-pub(super) type ShaderKey = (usize, Coupling, bool);
+use super::pipelines::{Pipelines, ShaderKey};
 
 /// One opened device with its layouts and compiled pipelines.
 pub(super) struct Context {
@@ -181,43 +169,6 @@ impl Context {
             uncaptured,
             lost,
         })
-    }
-
-    pub(super) fn pipelines(&self, key: ShaderKey) -> Result<Arc<Pipelines>, Error> {
-        let (n, coupling, noisy) = key;
-        let mut cache = self.pipelines.lock().unwrap();
-        if let Some(p) = cache.get(&key) {
-            return Ok(p.clone());
-        }
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        // Naga's bounds clamps stay on: dropping them (create_shader_module_trusted) made no
-        // measurable difference on lavapipe (1.0-1.2e8 ring-steps/s either way, N = 3).
-        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("ring.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(wgsl::generate(n, coupling, noisy).into()),
-        });
-        let make = |entry: &str| {
-            self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: Some(&self.pipeline_layout),
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
-            })
-        };
-        let p = Pipelines {
-            transient: make("transient"),
-            measure: make("measure"),
-            variational: make("variational"),
-            rng_check: noisy.then(|| make("rng_check")),
-        };
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Backend(format!("ring shader for N = {n} does not compile: {e}")));
-        }
-        let p = Arc::new(p);
-        cache.insert(key, p.clone());
-        Ok(p)
     }
 
     /// Largest number of rings per submission that the device's buffer limits allow.

@@ -8,12 +8,13 @@ use crate::model::{Coupling, Physical};
 use crate::observables::{self, Observables, Sums};
 use crate::plan::{Plan, DIVERGENCE_BOUND};
 
-use super::context::{Context, Pipelines, ShaderKey};
+use super::context::Context;
 use super::fault::{injected, Fault};
 use super::layout::{
     add_partial, drive_values, pack_params, ring_noise, Chunk, Layout, NoiseDraw, MAX_BATCH,
     WORKGROUP,
 };
+use super::pipelines::{Pipelines, ShaderKey};
 use super::schedule::{pieces, Piece};
 
 /// One dispatch of a pass: pipeline, offset into the uniform buffer, workgroups.

@@ -11,6 +11,7 @@ mod context;
 mod dispatch;
 mod fault;
 pub mod layout;
+mod pipelines;
 pub mod schedule;
 pub mod wgsl;
 
