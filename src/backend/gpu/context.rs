@@ -20,6 +20,10 @@ pub(super) struct Context {
     pub(super) layout: wgpu::BindGroupLayout,
     pub(super) pipeline_layout: wgpu::PipelineLayout,
     pub(super) pipelines: Mutex<HashMap<ShaderKey, Arc<Pipelines>>>,
+    /// Buffers kept across batches, by role (see `Context::buffer` in dispatch.rs), and the
+    /// lock that lets one batch at a time use them.
+    pub(super) buffers: Mutex<HashMap<&'static str, wgpu::Buffer>>,
+    pub(super) busy: Mutex<()>,
     /// Read-backs so far, shared by every device opened for this backend, and the fault
     /// `GYROSCAN_INJECT_GPU_FAULT` asks for (tests only).
     pub(super) read_backs: Arc<AtomicUsize>,
@@ -164,6 +168,8 @@ impl Context {
             layout,
             pipeline_layout,
             pipelines: Mutex::new(HashMap::new()),
+            buffers: Mutex::new(HashMap::new()),
+            busy: Mutex::new(()),
             read_backs,
             fault,
             uncaptured,

@@ -1,5 +1,7 @@
 //! The work on an opened device: upload, dispatch, read back. Every batch of rings, every
-//! monodromy batch and the noise check go through the helpers at the end of this file.
+//! monodromy batch and the noise check go through the helpers at the end of this file: one
+//! encode-submit-read-back sequence, and buffers kept across batches (one per role, grown
+//! when a batch needs more, dropped after a failure), one batch at a time.
 
 use std::sync::atomic::Ordering;
 
@@ -17,6 +19,14 @@ use super::layout::{
 use super::pipelines::{Pipelines, ShaderKey};
 use super::schedule::{pieces, Piece};
 
+/// Buffer usages of the kept buffers (see [`Context::buffer`]).
+const UNIFORM: wgpu::BufferUsages = wgpu::BufferUsages::UNIFORM.union(wgpu::BufferUsages::COPY_DST);
+const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
+    .union(wgpu::BufferUsages::COPY_SRC)
+    .union(wgpu::BufferUsages::COPY_DST);
+const READBACK: wgpu::BufferUsages =
+    wgpu::BufferUsages::MAP_READ.union(wgpu::BufferUsages::COPY_DST);
+
 /// One dispatch of a pass: pipeline, offset into the uniform buffer, workgroups.
 type Dispatch<'a> = (&'a wgpu::ComputePipeline, u32, u32);
 
@@ -27,6 +37,7 @@ impl Context {
         models: &[Physical],
         states: &[Vec<f64>],
     ) -> Result<Vec<Observables>, Error> {
+        let _one_at_a_time = self.busy.lock().unwrap();
         let groups = crate::backend::groups(
             models.iter().map(|m| -> ShaderKey { (m.n, m.coupling, m.noise_d > 0.0) }),
         );
@@ -98,22 +109,13 @@ impl Context {
                 .copy_from_slice(bytemuck::bytes_of(&c));
         }
 
-        let dev = &self.device;
-        let init = |label, contents: &[u8], usage| self.upload(label, contents, usage);
-        let storage = wgpu::BufferUsages::STORAGE;
-        let copy_src = wgpu::BufferUsages::COPY_SRC;
-        let uniform_buf = init("chunks", &uniforms, wgpu::BufferUsages::UNIFORM);
-        let params_buf = init("params", bytemuck::cast_slice(&params), storage);
-        let state_buf = init("state", bytemuck::cast_slice(&state), storage | copy_src);
-        let drive_buf = init("drive", bytemuck::cast_slice(&drive), storage);
-        let keys_buf = init("keys", bytemuck::cast_slice(&keys), storage);
+        let uniform_buf = self.upload("chunks", &uniforms, UNIFORM);
+        let params_buf = self.upload("params", bytemuck::cast_slice(&params), STORAGE);
+        let state_buf = self.upload("state", bytemuck::cast_slice(&state), STORAGE);
+        let drive_buf = self.upload("drive", bytemuck::cast_slice(&drive), STORAGE);
+        let keys_buf = self.upload("keys", bytemuck::cast_slice(&keys), STORAGE);
         let sums_bytes = (slots.max(1) * rings * ul * 4) as u64;
-        let sums_buf = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("sums"),
-            size: sums_bytes,
-            usage: storage | copy_src,
-            mapped_at_creation: false,
-        });
+        let sums_buf = self.buffer("sums", sums_bytes, STORAGE);
         let state_bytes = (rings * sl * 4) as u64;
 
         let bind = self.bind_group([
@@ -139,7 +141,7 @@ impl Context {
             "ring chunks",
             &bind,
             &dispatches,
-            [(&sums_buf, sums_bytes), (&state_buf, state_bytes)],
+            [("sums readback", &sums_buf, sums_bytes), ("state readback", &state_buf, state_bytes)],
         )?;
 
         let counts: Vec<u64> =
@@ -168,6 +170,7 @@ impl Context {
         plan: &Plan,
         states: &[&[f64]],
     ) -> Result<Vec<Vec<f32>>, Error> {
+        let _one_at_a_time = self.busy.lock().unwrap();
         let Some(first) = models.first() else { return Ok(Vec::new()) };
         let dim = 4 * first.n;
         let pipelines = self.pipelines((first.n, first.coupling, false))?;
@@ -208,33 +211,23 @@ impl Context {
             step0: 0,
             _pad: 0,
         };
-        let dev = &self.device;
-        let init = |label, contents: &[u8], usage| self.upload(label, contents, usage);
-        let storage = wgpu::BufferUsages::STORAGE;
-        let uniform_buf = init("chunk", bytemuck::bytes_of(&chunk), wgpu::BufferUsages::UNIFORM);
-        let params_buf =
-            init("params", bytemuck::cast_slice(&pack_params(models, plan, false)), storage);
-        let state_buf = init("state", bytemuck::cast_slice(&state), storage);
-        let drive_buf = init("drive", bytemuck::cast_slice(&drive_values(plan)), storage);
+        let uniform_buf = self.upload("chunk", bytemuck::bytes_of(&chunk), UNIFORM);
+        let params =
+            self.upload("params", bytemuck::cast_slice(&pack_params(models, plan, false)), STORAGE);
+        let state_buf = self.upload("state", bytemuck::cast_slice(&state), STORAGE);
+        let drive_buf = self.upload("drive", bytemuck::cast_slice(&drive_values(plan)), STORAGE);
         let bytes = (rings * dim * dim * 4) as u64;
-        let out_buf = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("monodromy"),
-            size: bytes,
-            usage: storage | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        let keys_buf = init("keys", bytemuck::cast_slice(&[0u32; 2]), storage);
-        let bind = self.bind_group([
-            &uniform_buf,
-            &params_buf,
-            &state_buf,
-            &drive_buf,
-            &out_buf,
-            &keys_buf,
-        ]);
+        let out_buf = self.buffer("monodromy", bytes, STORAGE);
+        let keys_buf = self.upload("keys", bytemuck::cast_slice(&[0u32; 2]), STORAGE);
+        let bind =
+            self.bind_group([&uniform_buf, &params, &state_buf, &drive_buf, &out_buf, &keys_buf]);
         let groups = ((rings * dim) as u32).div_ceil(WORKGROUP);
-        let [m] =
-            self.submit("variational", &bind, &[(pipeline, 0, groups)], [(&out_buf, bytes)])?;
+        let [m] = self.submit(
+            "variational",
+            &bind,
+            &[(pipeline, 0, groups)],
+            [("monodromy readback", &out_buf, bytes)],
+        )?;
         Ok(m.chunks(dim * dim).map(|c| c.to_vec()).collect())
     }
 
@@ -244,25 +237,24 @@ impl Context {
         j: u32,
         count: u32,
     ) -> Result<Vec<NoiseDraw>, Error> {
+        let _one_at_a_time = self.busy.lock().unwrap();
         let pipelines = self.pipelines((2, Coupling::Bidirectional, true))?;
         let pipeline = pipelines.rng_check.as_ref().expect("a noisy shader has rng_check");
         let chunk = Chunk { rings: count, ..bytemuck::Zeroable::zeroed() };
-        let storage = wgpu::BufferUsages::STORAGE;
-        let uniform_buf =
-            self.upload("chunk", bytemuck::bytes_of(&chunk), wgpu::BufferUsages::UNIFORM);
-        let dummy = self.upload("unused", &[0u8; 16], storage);
-        let state_buf = self.upload("unused state", &[0u8; 16], storage);
-        let keys_buf = self.upload("keys", bytemuck::cast_slice(&[key[0], key[1], j, 0]), storage);
+        let uniform_buf = self.upload("chunk", bytemuck::bytes_of(&chunk), UNIFORM);
+        let dummy = self.upload("unused", &[0u8; 16], STORAGE);
+        let state_buf = self.upload("unused state", &[0u8; 16], STORAGE);
+        let keys_buf = self.upload("keys", bytemuck::cast_slice(&[key[0], key[1], j, 0]), STORAGE);
         let bytes = (6 * count.max(1) as usize * 4) as u64;
-        let out_buf = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("draws"),
-            size: bytes,
-            usage: storage | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
+        let out_buf = self.buffer("draws", bytes, STORAGE);
         let bind = self.bind_group([&uniform_buf, &dummy, &state_buf, &dummy, &out_buf, &keys_buf]);
         let groups = count.div_ceil(WORKGROUP);
-        let [v] = self.submit("rng_check", &bind, &[(pipeline, 0, groups)], [(&out_buf, bytes)])?;
+        let [v] = self.submit(
+            "rng_check",
+            &bind,
+            &[(pipeline, 0, groups)],
+            [("draws readback", &out_buf, bytes)],
+        )?;
         let word = |lo: f32, hi: f32| lo as u32 | (hi as u32) << 16;
         Ok(v.chunks(6)
             .take(count as usize)
@@ -272,16 +264,32 @@ impl Context {
 
     /// The one encode-submit-read-back sequence: `dispatches` (pipeline, offset into the
     /// uniform buffer, workgroups) over `bind` in one compute pass, then the first `size` bytes
-    /// of each of `outputs` copied to a mappable buffer and read back, in order. A submission
-    /// the device rejects is an error, and so is a failed read-back ([`Context::read_back`]).
+    /// of each of `outputs` (role of its read-back buffer, buffer, size) copied to a mappable
+    /// buffer and read back, in order. A submission the device rejects is an error, and so is a
+    /// failed read-back ([`Context::read_back`]); after any error the kept buffers are dropped,
+    /// so that a retry starts from fresh ones.
     fn submit<const K: usize>(
         &self,
         label: &str,
         bind: &wgpu::BindGroup,
         dispatches: &[Dispatch],
-        outputs: [(&wgpu::Buffer, u64); K],
+        outputs: [(&'static str, &wgpu::Buffer, u64); K],
     ) -> Result<[Vec<f32>; K], Error> {
-        let reads = outputs.map(|(_, size)| self.readback_buffer(label, size));
+        let result = self.submit_once(label, bind, dispatches, outputs);
+        if result.is_err() {
+            self.buffers.lock().unwrap().clear();
+        }
+        result
+    }
+
+    fn submit_once<const K: usize>(
+        &self,
+        label: &str,
+        bind: &wgpu::BindGroup,
+        dispatches: &[Dispatch],
+        outputs: [(&'static str, &wgpu::Buffer, u64); K],
+    ) -> Result<[Vec<f32>; K], Error> {
+        let reads = outputs.map(|(role, _, size)| (self.buffer(role, size, READBACK), size));
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
@@ -296,7 +304,7 @@ impl Context {
                 pass.dispatch_workgroups(groups, 1, 1);
             }
         }
-        for ((source, size), read) in outputs.iter().zip(&reads) {
+        for ((_, source, size), (read, _)) in outputs.iter().zip(&reads) {
             encoder.copy_buffer_to_buffer(source, 0, read, 0, *size);
         }
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -305,30 +313,41 @@ impl Context {
             return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
         }
         let mut out: [Vec<f32>; K] = std::array::from_fn(|_| Vec::new());
-        for (o, read) in out.iter_mut().zip(&reads) {
-            *o = self.read_back(read)?;
+        for (o, (read, size)) in out.iter_mut().zip(&reads) {
+            *o = self.read_back(read, *size)?;
         }
         Ok(out)
     }
 
-    /// A buffer holding `contents`.
-    fn upload(&self, label: &str, contents: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
-        use wgpu::util::DeviceExt;
-        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some(label),
-            contents,
+    /// The buffer kept for `role` across batches: at least `size` bytes with `usage`, replaced
+    /// by a larger one when a batch needs more (storage buffers can also be copied from and
+    /// written to, so that one buffer serves every use of a role).
+    fn buffer(&self, role: &'static str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        let size = size.max(16).next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
+        let mut kept = self.buffers.lock().unwrap();
+        if let Some(b) = kept.get(role).filter(|b| b.size() >= size && b.usage() == usage) {
+            return b.clone();
+        }
+        let b = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(role),
+            size,
             usage,
-        })
+            mapped_at_creation: false,
+        });
+        kept.insert(role, b.clone());
+        b
     }
 
-    /// A mappable buffer to copy results into for [`GpuBackend::read_back`].
-    fn readback_buffer(&self, label: &str, size: u64) -> wgpu::Buffer {
-        self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        })
+    /// [`Context::buffer`] for `role` with `contents` written at its start.
+    fn upload(
+        &self,
+        role: &'static str,
+        contents: &[u8],
+        usage: wgpu::BufferUsages,
+    ) -> wgpu::Buffer {
+        let b = self.buffer(role, contents.len() as u64, usage);
+        self.queue.write_buffer(&b, 0, contents);
+        b
     }
 
     /// The bind group of `[uniform, params, state, drive, sums, keys]` (bindings 0 to 5).
@@ -362,7 +381,8 @@ impl Context {
         })
     }
 
-    fn read_back(&self, buffer: &wgpu::Buffer) -> Result<Vec<f32>, Error> {
+    /// The first `size` bytes of a mappable `buffer`, after the work submitted so far.
+    fn read_back(&self, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<f32>, Error> {
         let call = self.read_backs.fetch_add(1, Ordering::Relaxed);
         let name = &self.info.name;
         match self.fault {
@@ -389,7 +409,7 @@ impl Context {
         if let Some(why) = self.lost.lock().unwrap().clone() {
             return Err(Error::Backend(format!("{name}: device lost: {why}")));
         }
-        let slice = buffer.slice(..);
+        let slice = buffer.slice(..size);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
