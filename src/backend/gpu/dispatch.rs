@@ -275,48 +275,41 @@ impl Context {
         dispatches: &[Dispatch],
         outputs: [(&'static str, &wgpu::Buffer, u64); K],
     ) -> Result<[Vec<f32>; K], Error> {
-        let result = self.submit_once(label, bind, dispatches, outputs);
+        let run = || -> Result<[Vec<f32>; K], Error> {
+            let reads = outputs.map(|(role, _, size)| (self.buffer(role, size, READBACK), size));
+            let mut encoder = self
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some(label),
+                    timestamp_writes: None,
+                });
+                for &(pipeline, offset, groups) in dispatches {
+                    pass.set_pipeline(pipeline);
+                    pass.set_bind_group(0, bind, &[offset]);
+                    pass.dispatch_workgroups(groups, 1, 1);
+                }
+            }
+            for ((_, source, size), (read, _)) in outputs.iter().zip(&reads) {
+                encoder.copy_buffer_to_buffer(source, 0, read, 0, *size);
+            }
+            let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+            self.queue.submit([encoder.finish()]);
+            if let Some(e) = pollster::block_on(scope.pop()) {
+                return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
+            }
+            let mut out: [Vec<f32>; K] = std::array::from_fn(|_| Vec::new());
+            for (o, (read, size)) in out.iter_mut().zip(&reads) {
+                *o = self.read_back(read, *size)?;
+            }
+            Ok(out)
+        };
+        let result = run();
         if result.is_err() {
             self.buffers.lock().unwrap().clear();
         }
         result
-    }
-
-    fn submit_once<const K: usize>(
-        &self,
-        label: &str,
-        bind: &wgpu::BindGroup,
-        dispatches: &[Dispatch],
-        outputs: [(&'static str, &wgpu::Buffer, u64); K],
-    ) -> Result<[Vec<f32>; K], Error> {
-        let reads = outputs.map(|(role, _, size)| (self.buffer(role, size, READBACK), size));
-        let mut encoder = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some(label),
-                timestamp_writes: None,
-            });
-            for &(pipeline, offset, groups) in dispatches {
-                pass.set_pipeline(pipeline);
-                pass.set_bind_group(0, bind, &[offset]);
-                pass.dispatch_workgroups(groups, 1, 1);
-            }
-        }
-        for ((_, source, size), (read, _)) in outputs.iter().zip(&reads) {
-            encoder.copy_buffer_to_buffer(source, 0, read, 0, *size);
-        }
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        self.queue.submit([encoder.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
-        }
-        let mut out: [Vec<f32>; K] = std::array::from_fn(|_| Vec::new());
-        for (o, (read, size)) in out.iter_mut().zip(&reads) {
-            *o = self.read_back(read, *size)?;
-        }
-        Ok(out)
     }
 
     /// The buffer kept for `role` across batches: at least `size` bytes with `usage`, replaced
