@@ -41,6 +41,10 @@ pub enum Error {
     /// No GPU adapter's name contains the one asked for: exit code 2.
     #[error("no GPU adapter's name contains `{want}`; adapters here: {}", adapters.join(", "))]
     NoSuchAdapter { want: String, adapters: Vec<String> },
+    /// A two-axis picture (`what`: which) of rows that vary along another axis too: exit
+    /// code 2.
+    #[error("{what}: `{axis}` takes {} values here ({}); plot a grid whose other axes hold one value each", values.len(), values.join(", "))]
+    NeedsWhere { what: String, axis: String, values: Vec<String> },
     /// The output of a scan has an unfinished scan beside it that this run cannot take over:
     /// exit code 2.
     #[error("{0}")]
@@ -71,6 +75,7 @@ impl Error {
             Error::Grid { .. }
             | Error::Usage(_)
             | Error::NoSuchAdapter { .. }
+            | Error::NeedsWhere { .. }
             | Error::Unfinished(_) => 2,
             Error::Io { .. } | Error::Backend(_) => 1,
         }

@@ -129,7 +129,14 @@ proptest! {
             }
         }
         std::fs::write(&csv, text).unwrap();
-        let spec = PlotSpec { x: "lambda".into(), y: "A_d".into(), z: "z".into(), log, boundary: None };
+        let spec = PlotSpec {
+            x: "lambda".into(),
+            y: "A_d".into(),
+            z: "z".into(),
+            log,
+            boundary: None,
+            wheres: vec![],
+        };
         if render(&csv, &spec, &dir.path().join("f.png")).is_ok() {
             DRAWN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         }

@@ -15,7 +15,14 @@ fn pixel(png: &Path, (x, y): (i32, i32)) -> [u8; 3] {
 }
 
 fn spec(z: &str, log: bool) -> PlotSpec {
-    PlotSpec { x: "lambda".into(), y: "A_d".into(), z: z.into(), log, boundary: None }
+    PlotSpec {
+        x: "lambda".into(),
+        y: "A_d".into(),
+        z: z.into(),
+        log,
+        boundary: None,
+        wheres: vec![],
+    }
 }
 
 /// A 3 × 2 map of classes (rows in any order): each cell's centre has its class's colour,
@@ -111,4 +118,64 @@ fn scan_png_shows_the_boundary_where_the_csv_has_it() {
         let c = layout.legend.iter().find(|(n, _)| n == class).unwrap().1;
         assert_eq!(pixel(&d.join("g.png"), layout.centers[iy][ix]), [c.0, c.1, c.2], "point {k}");
     }
+}
+
+/// A three-axis scan (A_d × λ × Ω_z) is sliced, never refused: one heatmap matrix per Ω_z, each
+/// the matrix the two-axis scan at that Ω_z writes; `plot --where Omega_z=308` is the two-axis
+/// scan's picture byte for byte (every point depends only on its own parameters and the seed);
+/// a map without the choice is refused naming the axis and its values, and a value between
+/// the grid's takes the nearest one and says so.
+#[test]
+fn a_three_axis_scan_is_sliced_by_where_and_faceted_by_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let three = "[axes]\nA_d = [5e-4, 1e-3, 2e-3]\nlambda = { from = -0.90, to = -0.86, steps = 5 }\n\
+                 Omega_z = [0.0, 308.0]\n[integration]\ntransient_periods = 300\nmeasure_periods = 20\n";
+    fs::write(d.join("t.toml"), three).unwrap();
+    fs::write(d.join("two.toml"), three.replace("[0.0, 308.0]", "[308.0]")).unwrap();
+    let ok = |args: &[&str]| {
+        let o = gyroscan(d, args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        stderr(&o)
+    };
+    ok(&["scan", "--grid", "t.toml", "--heatmap", "sync_error", "--backend", "cpu"]);
+    ok(&["scan", "--grid", "two.toml", "--heatmap", "sync_error", "--png", "--backend", "cpu"]);
+    assert!(d.join("t.sync_error.Omega_z=0.csv").exists());
+    assert_eq!(
+        fs::read(d.join("t.sync_error.Omega_z=308.csv")).unwrap(),
+        fs::read(d.join("two.sync_error.csv")).unwrap()
+    );
+    assert!(!d.join("t.sync_error.csv").exists());
+
+    let o = gyroscan(d, &["plot", "t.csv", "--x", "lambda", "--y", "A_d"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(err.contains("`Omega_z` takes 2 values here (0, 308)"), "{err}");
+    assert!(err.contains("--where Omega_z=VALUE"), "{err}");
+    let note = ok(&["plot", "t.csv", "--x", "lambda", "--y", "A_d", "--where", "Omega_z=300"]);
+    assert!(note.contains("Omega_z=300: the nearest value in the CSV is 308"), "{note}");
+    assert_eq!(fs::read(d.join("t.class.png")).unwrap(), fs::read(d.join("two.png")).unwrap());
+
+    let o =
+        gyroscan(d, &["scan", "--grid", "t.toml", "--png", "--out", "p.csv", "--backend", "cpu"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--where Omega_z=VALUE"), "{}", stderr(&o));
+    assert!(!d.join("p.csv").exists() && !d.join("p.png").exists());
+    let note = ok(&[
+        "scan",
+        "--grid",
+        "t.toml",
+        "--png",
+        "--where",
+        "Omega_z=300",
+        "--out",
+        "q.csv",
+        "--backend",
+        "cpu",
+    ]);
+    assert!(note.contains("Omega_z=300: the nearest value of the grid is 308"), "{note}");
+    assert_eq!(fs::read(d.join("q.png")).unwrap(), fs::read(d.join("two.png")).unwrap());
+    let o = gyroscan(d, &["scan", "--grid", "t.toml", "--where", "n=3", "--heatmap", "class"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("`n` is not an axis of this grid"), "{}", stderr(&o));
 }

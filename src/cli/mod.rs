@@ -19,6 +19,7 @@ use crate::error::{Error, Unfinished};
 use crate::grid::{Grid, DEFAULT_GRID};
 use crate::output::atomic::same_file;
 use crate::output::check_paths;
+use crate::output::slice::Where;
 use crate::scan::Shard;
 
 #[derive(Parser, Debug)]
@@ -117,6 +118,10 @@ pub struct PlotArgs {
     /// A `gyroscan boundary` CSV whose λ_c locus is drawn on the map.
     #[arg(long, value_name = "FILE.csv")]
     pub boundary: Option<PathBuf>,
+    /// Draw the rows where parameter KEY has the value nearest VALUE (repeatable): needed for
+    /// every parameter column besides --x and --y that varies.
+    #[arg(long = "where", value_name = "KEY=VALUE")]
+    pub wheres: Vec<Where>,
     /// The PNG [default: FILE.Z.png beside the CSV].
     #[arg(long, value_name = "FILE.png")]
     pub out: Option<PathBuf>,
@@ -222,6 +227,9 @@ fn flags(e: Error) -> Error {
             "--adapter {want}: no adapter's name contains it; adapters here: {}",
             adapters.join(", ")
         )),
+        Error::NeedsWhere { ref axis, .. } => {
+            Error::Usage(format!("{e}; choose one with --where {axis}=VALUE"))
+        }
         Error::Unfinished(u) => Error::Usage(match u {
             Unfinished::Exists { out, partial } => format!(
                 "an unfinished scan of {} is at {}: pass --resume to finish it, or delete that file to start again",
@@ -256,9 +264,14 @@ pub struct ScanArgs {
     pub out: Option<PathBuf>,
     #[command(flatten)]
     pub device: DeviceArgs,
-    /// Also write the matrix CSV of observable Z over a 2-axis grid (repeatable).
+    /// Also write the matrix CSV of observable Z over the grid's first two swept axes
+    /// (repeatable): one per value of any further swept axis, OUT.Z.KEY=VALUE.csv.
     #[arg(long, value_name = "Z")]
     pub heatmap: Vec<String>,
+    /// Hold parameter KEY at the grid value nearest VALUE in the --heatmap matrices and the
+    /// --png map (repeatable).
+    #[arg(long = "where", value_name = "KEY=VALUE")]
+    pub wheres: Vec<Where>,
     /// Finish the unfinished scan of the same grid into the same --out, keeping its rows.
     #[arg(long)]
     pub resume: bool,

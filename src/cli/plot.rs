@@ -21,6 +21,11 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
         )));
     }
     if response {
+        if let Some(w) = args.wheres.first() {
+            return Err(Error::Usage(format!(
+                "--where {w}: a response CSV is drawn whole (one without a second axis)"
+            )));
+        }
         if args.x != "drive_frequency" {
             return Err(Error::Usage(format!(
                 "--x {}: a response CSV is drawn over drive_frequency",
@@ -29,9 +34,25 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
         }
         write_picture(&out, |tmp| png::render_response(&args.csv, &args.y, tmp))?;
     } else {
-        let spec =
-            PlotSpec { x: args.x, y: args.y, z: args.z, log: args.log, boundary: args.boundary };
-        write_picture(&out, |tmp| png::render(&args.csv, &spec, tmp).map(|_| ()))?;
+        let spec = PlotSpec {
+            x: args.x,
+            y: args.y,
+            z: args.z,
+            log: args.log,
+            boundary: args.boundary,
+            wheres: args.wheres,
+        };
+        let mut notes = Vec::new();
+        write_picture(&out, |tmp| {
+            notes = png::render(&args.csv, &spec, tmp)?.notes;
+            Ok(())
+        })
+        .map_err(super::flags)?;
+        if !args.quiet {
+            for n in notes {
+                eprintln!("gyroscan: --where {n}");
+            }
+        }
     }
     if !args.quiet {
         eprintln!("gyroscan: wrote {}", out.display());

@@ -3,14 +3,15 @@
 
 use std::path::Path;
 
-use super::{check_outputs, default_out, read_grid, ScanArgs};
+use super::{check_outputs, default_out, flags, read_grid, ScanArgs};
 use crate::error::Error;
 use crate::grid::{Grid, Param};
 use crate::output::atomic::same_file;
 use crate::output::csv::HeatmapCsv;
 use crate::output::manifest::{Manifest, ManifestFile};
 use crate::output::png::{self, write_picture, PlotSpec};
-use crate::output::{write_all, Output};
+use crate::output::slice::{GridSlice, Where};
+use crate::output::{axis_cell, write_all, Output};
 use crate::plan::{ring_steps, Sweep};
 use crate::scan::Shard;
 
@@ -45,20 +46,29 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
             "--heatmap needs the whole grid: drop it from the shards (merge them first)".into(),
         ));
     }
+    if !args.wheres.is_empty() && args.heatmap.is_empty() && !args.png {
+        return Err(Error::Usage(
+            "--where chooses what --heatmap and --png show: give one of them".into(),
+        ));
+    }
+    let slice = GridSlice::new(&grid, &args.wheres).map_err(|e| match e {
+        Error::Usage(m) => Error::Usage(format!("--where {m}")),
+        e => e,
+    })?;
     let picture = match args.png {
         true if shard.count > 1 => {
             return Err(Error::Usage("--png needs the whole grid: drop it from the shards".into()))
         }
-        true => Some((class_map(&grid)?, out.with_extension("png"))),
+        true => Some((class_map(&grid, &slice, &args.wheres)?, out.with_extension("png"))),
         false => None,
     };
     let mut outputs: Vec<Box<dyn Output>> = Vec::new();
     for z in &args.heatmap {
-        let heatmap = HeatmapCsv::new(&out, &grid, z).map_err(|e| match e {
+        let heatmaps = HeatmapCsv::for_slice(&out, &grid, z, &slice).map_err(|e| match e {
             Error::Usage(m) => Error::Usage(format!("--heatmap {z}: {m}")),
             e => e,
         })?;
-        outputs.push(Box::new(heatmap));
+        outputs.extend(heatmaps.into_iter().map(|h| Box::new(h) as Box<dyn Output>));
     }
     let mut paths: Vec<&Path> = outputs.iter().map(|o| o.path()).collect();
     paths.push(&out);
@@ -79,6 +89,9 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     };
     let on = crate::evaluate::describe(backend.as_ref(), &grid);
     if !args.quiet {
+        for n in &slice.notes {
+            eprintln!("gyroscan: --where {n}");
+        }
         eprintln!(
             "gyroscan: grid {name}: {points} points{part}, N = {}, {steps:.3e} ring-steps, on {on}",
             ring_sizes(&grid),
@@ -163,21 +176,28 @@ fn read_manifest(path: &Path) -> Result<(String, Grid), Error> {
     Ok((name, grid))
 }
 
-/// The map `scan --png` draws: `class` over the grid's two axes of more than one value.
-fn class_map(grid: &Grid) -> Result<PlotSpec, Error> {
-    let swept: Vec<&str> =
-        grid.axes.iter().filter(|a| a.steps > 1).map(|a| a.param.key()).collect();
-    match swept[..] {
+/// The map `scan --png` draws: `class` over the first two axes the slice leaves free (the
+/// first one vertical), the axes `wheres` fix held at their values.
+fn class_map(grid: &Grid, slice: &GridSlice, wheres: &[Where]) -> Result<PlotSpec, Error> {
+    let key = |k: usize| grid.axes[k].param.key().to_string();
+    match slice.free[..] {
         [y, x] => Ok(PlotSpec {
-            x: x.to_string(),
-            y: y.to_string(),
+            x: key(x),
+            y: key(y),
             z: "class".to_string(),
             log: false,
             boundary: None,
+            wheres: wheres.to_vec(),
         }),
+        [_, _, k, ..] => {
+            let a = &grid.axes[k];
+            let values = a.values().iter().map(|&v| axis_cell(a.param, v)).collect();
+            Err(flags(Error::NeedsWhere { what: "--png".into(), axis: key(k), values }))
+        }
         _ => Err(Error::Usage(format!(
-            "--png draws a map over two axes; this grid sweeps {} (use `gyroscan plot` on the CSV)",
-            swept.len()
+            "--png draws a map over two axes; this {} sweeps {} (use `gyroscan plot` on the CSV)",
+            if slice.fixed.is_empty() { "grid" } else { "slice" },
+            slice.free.len()
         ))),
     }
 }

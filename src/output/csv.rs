@@ -4,6 +4,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use super::slice::{facet_name, point_index, GridSlice};
 use super::{Output, Table};
 use crate::error::Error;
 use crate::grid::Grid;
@@ -54,27 +55,39 @@ pub fn write_table(table: &Table, w: &mut dyn Write) -> std::io::Result<()> {
     csv.flush()
 }
 
-/// Matrix of column `column` over the two axes with more than one value: first row the second
-/// axis's values, first column the first axis's values, corner `first\second`.
+/// Matrix of column `column` over two axes of a grid: first row the second axis's values,
+/// first column the first axis's values, corner `first\second`; every other axis at one value
+/// (its facet).
 pub struct HeatmapCsv {
     pub path: PathBuf,
     pub column: String,
     /// Indices in `grid.axes` of the row axis and the column axis.
     axes: (usize, usize),
+    /// (axis, value index) of the axes this matrix holds fixed.
+    facet: Vec<(usize, usize)>,
 }
 
 impl HeatmapCsv {
-    /// Heatmap of `column` beside `long_path` (`scan.csv` → `scan.sync_error.csv`); checks that
-    /// the grid has exactly two axes with more than one value and that the column exists.
-    pub fn new(long_path: &Path, grid: &Grid, column: &str) -> Result<HeatmapCsv, Error> {
+    /// The heatmaps of `column` over `slice` of `grid`, beside `long_path`: the matrix of the
+    /// first two axes the slice leaves free, one for each facet of the others
+    /// (`scan.sync_error.csv`; `scan.sync_error.Omega_z=308.csv` where an axis of several values
+    /// is held at one). Checks that the column exists and that two free axes are left.
+    pub fn for_slice(
+        long_path: &Path,
+        grid: &Grid,
+        column: &str,
+        slice: &GridSlice,
+    ) -> Result<Vec<HeatmapCsv>, Error> {
         let header = super::columns(grid);
-        let swept: Vec<usize> = (0..grid.axes.len()).filter(|&k| grid.axes[k].steps > 1).collect();
-        if swept.len() != 2 {
+        let [row, col, ..] = slice.free[..] else {
+            let left: Vec<&str> = slice.free.iter().map(|&k| grid.axes[k].param.key()).collect();
             return Err(Error::Usage(format!(
-                "a heatmap needs a grid with exactly 2 axes of more than one value, this one has {}",
-                swept.len()
+                "a heatmap needs two axes of more than one value, this {} leaves {}{}",
+                if slice.fixed.is_empty() { "grid" } else { "slice" },
+                left.len(),
+                if left.is_empty() { String::new() } else { format!(" ({})", left.join(", ")) }
             )));
-        }
+        };
         let is_axis = grid.axes.iter().any(|a| a.param.key() == column);
         if is_axis || !header.iter().any(|h| h == column) {
             let choices: Vec<&str> = header[grid.axes.len()..].iter().map(String::as_str).collect();
@@ -85,8 +98,22 @@ impl HeatmapCsv {
         }
         let stem =
             long_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        let path = long_path.with_file_name(format!("{stem}.{column}.csv"));
-        Ok(HeatmapCsv { path, column: column.to_string(), axes: (swept[0], swept[1]) })
+        Ok(slice
+            .facets(grid)
+            .into_iter()
+            .map(|facet| {
+                let name = match facet_name(grid, &facet) {
+                    n if n.is_empty() => format!("{stem}.{column}.csv"),
+                    n => format!("{stem}.{column}.{n}.csv"),
+                };
+                HeatmapCsv {
+                    path: long_path.with_file_name(name),
+                    column: column.to_string(),
+                    axes: (row, col),
+                    facet,
+                }
+            })
+            .collect())
     }
 }
 
@@ -97,15 +124,22 @@ impl Output for HeatmapCsv {
 
     fn write(&self, grid: &Grid, table: &Table, w: &mut dyn Write) -> std::io::Result<()> {
         let (ra, ca) = (&grid.axes[self.axes.0], &grid.axes[self.axes.1]);
-        let col = table.header.iter().position(|h| *h == self.column).expect("checked in new");
+        let col = table.header.iter().position(|h| *h == self.column).expect("checked");
+        let mut index = vec![0; grid.axes.len()];
+        for &(k, i) in &self.facet {
+            index[k] = i;
+        }
         let mut csv = ::csv::Writer::from_writer(w);
         let mut first = vec![format!("{}\\{}", ra.param.key(), ca.param.key())];
         first.extend(ca.values().into_iter().map(|v| super::axis_cell(ca.param, v)));
         csv.write_record(&first)?;
-        // Every other axis has one value, so point (i, j) is row i * ca.steps + j.
         for (i, v) in ra.values().into_iter().enumerate() {
             let mut rec = vec![super::axis_cell(ra.param, v)];
-            rec.extend((0..ca.steps).map(|j| table.rows[i * ca.steps + j][col].clone()));
+            index[self.axes.0] = i;
+            for j in 0..ca.steps {
+                index[self.axes.1] = j;
+                rec.push(table.rows[point_index(grid, &index)][col].clone());
+            }
             csv.write_record(&rec)?;
         }
         csv.flush()
@@ -143,10 +177,42 @@ mod tests {
         assert!(lines[6].starts_with("2,5,0.3,NaN"));
         assert!(lines[6].ends_with(",5,NaN,NaN,NaN,NaN,NaN,,diverged,7,diverged,,NaN,NaN"));
 
-        let h = HeatmapCsv::new(Path::new("out/x.csv"), &grid, "sync_error").unwrap();
-        assert_eq!(h.path, Path::new("out/x.sync_error.csv"));
-        assert_eq!(render(&h, &grid, &table), "A_d\\lambda,0.1,0.2,0.3\n1,0,1,2\n2,3,4,5\n");
-        assert!(HeatmapCsv::new(Path::new("x.csv"), &grid, "lambda").is_err());
-        assert!(HeatmapCsv::new(Path::new("x.csv"), &grid, "sync").is_err());
+        let whole = GridSlice::new(&grid, &[]).unwrap();
+        let heatmaps =
+            |column: &str| HeatmapCsv::for_slice(Path::new("out/x.csv"), &grid, column, &whole);
+        let h = heatmaps("sync_error").unwrap();
+        assert_eq!(h.len(), 1);
+        assert_eq!(h[0].path, Path::new("out/x.sync_error.csv"));
+        assert_eq!(render(&h[0], &grid, &table), "A_d\\lambda,0.1,0.2,0.3\n1,0,1,2\n2,3,4,5\n");
+        assert!(heatmaps("lambda").is_err());
+        assert!(heatmaps("sync").is_err());
+        // Fixing lambda leaves one swept axis: no matrix.
+        let one = GridSlice::new(&grid, &["lambda=0.2".parse().unwrap()]).unwrap();
+        let e = HeatmapCsv::for_slice(Path::new("x.csv"), &grid, "sync_error", &one).err().unwrap();
+        assert!(e.to_string().contains("this slice leaves 1 (A_d)"), "{e}");
+    }
+
+    /// A third swept axis gives one matrix per value, each holding that value fixed.
+    #[test]
+    fn a_third_axis_gives_one_heatmap_per_value() {
+        let grid = Grid::from_toml(
+            "[model]\nn = 2\n[axes]\nA_d = [1.0, 2.0]\nlambda = [0.1, 0.2, 0.3]\nOmega_z = [0.0, 5.0]\n",
+        )
+        .unwrap();
+        let mut results: Vec<_> = (0..12).map(|_| diverged(2, 7)).collect();
+        for (i, r) in results.iter_mut().enumerate() {
+            r.sync_error = i as f64;
+        }
+        let table = Table::new(&grid, &results);
+        let whole = GridSlice::new(&grid, &[]).unwrap();
+        let h = HeatmapCsv::for_slice(Path::new("x.csv"), &grid, "sync_error", &whole).unwrap();
+        let names: Vec<_> = h.iter().map(|h| h.path.display().to_string()).collect();
+        assert_eq!(names, ["x.sync_error.Omega_z=0.csv", "x.sync_error.Omega_z=5.csv"]);
+        assert_eq!(render(&h[1], &grid, &table), "A_d\\lambda,0.1,0.2,0.3\n1,1,3,5\n2,7,9,11\n");
+        // A where on the facet axis keeps its one matrix, named by it.
+        let at5 = GridSlice::new(&grid, &["Omega_z=4".parse().unwrap()]).unwrap();
+        let h = HeatmapCsv::for_slice(Path::new("x.csv"), &grid, "sync_error", &at5).unwrap();
+        assert_eq!(h.len(), 1);
+        assert_eq!(h[0].path, Path::new("x.sync_error.Omega_z=5.csv"));
     }
 }

@@ -6,6 +6,7 @@ pub mod csv;
 pub mod manifest;
 pub mod png;
 pub mod response_csv;
+pub mod slice;
 
 use std::io::Write;
 use std::path::Path;

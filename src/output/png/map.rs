@@ -12,18 +12,29 @@ use super::{
     Layout, PlotSpec, HEIGHT, MISSING, WIDTH,
 };
 use crate::error::Error;
+use crate::grid::Param;
 use crate::output::csv::read_columns;
-use crate::output::Table;
+use crate::output::slice::nearest;
+use crate::output::{axis_cell, Table};
 
-/// Draw `spec` from the long CSV `csv` into `png`: its x, y and z columns read into a table,
-/// then [`render_table`].
+/// Draw `spec` from the long CSV `csv` into `png`: its x, y and z columns and its other
+/// parameter columns read into a table, then [`render_table`].
 pub fn render(csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> {
-    let names = [spec.x.clone(), spec.y.clone(), spec.z.clone()];
+    let header = ::csv::Reader::from_path(csv)
+        .and_then(|mut r| r.headers().map(|h| h.iter().map(String::from).collect::<Vec<_>>()))
+        .map_err(|e| err(csv, e))?;
+    let mut names = vec![spec.x.clone(), spec.y.clone(), spec.z.clone()];
+    for h in header {
+        if Param::from_key(&h).is_some() && !names.contains(&h) {
+            names.push(h);
+        }
+    }
     let table = read_columns(csv, &names).map_err(|e| err(csv, e))?;
     render_table(&table, csv, spec, png)
 }
 
-/// Draw `spec` from `table` (its columns `spec.x`, `spec.y` and `spec.z`; `source` names it in
+/// Draw `spec` from `table` (its columns `spec.x`, `spec.y` and `spec.z`, and the parameter
+/// columns that `spec.wheres` choose from or that must hold one value; `source` names it in
 /// messages) into `png`.
 pub fn render_table(
     table: &Table,
@@ -47,6 +58,8 @@ struct Map {
     lo: f64,
     hi: f64,
     legend: Vec<(String, RGBColor)>,
+    /// Which value each of `spec.wheres` took where it was not one of the table's.
+    notes: Vec<String>,
 }
 
 impl Map {
@@ -57,8 +70,9 @@ impl Map {
             })
         };
         let (cx, cy, cz) = (col(&spec.x)?, col(&spec.y)?, col(&spec.z)?);
-        let mut cells: Vec<(f64, f64, String)> = Vec::with_capacity(table.rows.len());
-        for rec in &table.rows {
+        let (rows, notes) = slice_rows(table, csv, spec)?;
+        let mut cells: Vec<(f64, f64, String)> = Vec::with_capacity(rows.len());
+        for rec in rows {
             cells.push((
                 axis_value(csv, &spec.x, &rec[cx])?,
                 axis_value(csv, &spec.y, &rec[cy])?,
@@ -123,7 +137,7 @@ impl Map {
         for (k, (n, c)) in legend.iter_mut().enumerate() {
             *c = category_color(n, k);
         }
-        Ok(Map { cells, xs, ys, numeric, lo, hi, legend })
+        Ok(Map { cells, xs, ys, numeric, lo, hi, legend, notes })
     }
 
     /// The colour of a z cell.
@@ -134,6 +148,75 @@ impl Map {
             self.legend.iter().find(|(n, _)| n == s).map_or(MISSING, |(_, c)| *c)
         }
     }
+}
+
+/// The rows of `table` in the slice `spec.wheres` choose (each KEY a parameter column, at
+/// the value of the column nearest VALUE), with a note for each choice that was not exact.
+/// Every other parameter column but x and y must hold one value in them.
+fn slice_rows<'t>(
+    table: &'t Table,
+    csv: &Path,
+    spec: &PlotSpec,
+) -> Result<(Vec<&'t Vec<String>>, Vec<String>), Error> {
+    let params: Vec<(usize, Param)> = table
+        .header
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| **h != spec.x && **h != spec.y && **h != spec.z)
+        .filter_map(|(k, h)| Param::from_key(h).map(|p| (k, p)))
+        .collect();
+    let mut rows: Vec<&Vec<String>> = table.rows.iter().collect();
+    let mut notes = Vec::new();
+    let mut chosen = Vec::new();
+    for w in &spec.wheres {
+        let bad = |m: String| err(csv, format!("{w}: {m}"));
+        let Some(&(k, param)) = params.iter().find(|(k, _)| table.header[*k] == w.key) else {
+            let keys: Vec<&str> = params.iter().map(|&(k, _)| table.header[k].as_str()).collect();
+            return Err(bad(format!(
+                "`{}` is not a parameter column of this CSV besides x and y; those are: {}",
+                w.key,
+                keys.join(", ")
+            )));
+        };
+        let values = column_values(&rows, k, csv, &w.key)?;
+        let (i, exact) = nearest(&values, param, &w.value).map_err(bad)?;
+        if !exact {
+            notes.push(format!(
+                "{w}: the nearest value in the CSV is {}",
+                axis_cell(param, values[i])
+            ));
+        }
+        let mut kept = Vec::with_capacity(rows.len());
+        for r in rows {
+            if axis_value(csv, &w.key, &r[k])? == values[i] {
+                kept.push(r);
+            }
+        }
+        rows = kept;
+        chosen.push(k);
+    }
+    for &(k, param) in params.iter().filter(|(k, _)| !chosen.contains(k)) {
+        let values = column_values(&rows, k, csv, &table.header[k])?;
+        if values.len() > 1 {
+            return Err(Error::NeedsWhere {
+                what: format!("plot {}", csv.display()),
+                axis: table.header[k].clone(),
+                values: values.iter().map(|&v| axis_cell(param, v)).collect(),
+            });
+        }
+    }
+    Ok((rows, notes))
+}
+
+/// The distinct values of column `k` of `rows`, sorted.
+fn column_values(
+    rows: &[&Vec<String>],
+    k: usize,
+    csv: &Path,
+    name: &str,
+) -> Result<Vec<f64>, Error> {
+    let values = rows.iter().map(|r| axis_value(csv, name, &r[k])).collect::<Result<_, _>>()?;
+    Ok(unique_sorted(values))
 }
 
 /// A numeric z cell as coloured: log10 of it on a log scale (none for v ≤ 0), none if not
@@ -233,7 +316,13 @@ fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Er
 
     draw_scale(&side.margin(40, 60, 8, 8), map, spec, &fmt).map_err(draw)?;
     root.present().map_err(|e| draw(e.into()))?;
-    Ok(Layout { xs: xs.clone(), ys: ys.clone(), centers, legend: map.legend.clone() })
+    Ok(Layout {
+        xs: xs.clone(),
+        ys: ys.clone(),
+        centers,
+        legend: map.legend.clone(),
+        notes: map.notes.clone(),
+    })
 }
 
 /// The colour bar of a numeric map, or the legend of a categorical one, in `side`.

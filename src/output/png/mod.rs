@@ -14,6 +14,7 @@ use plotters::prelude::*;
 pub use map::{render, render_table};
 pub use response::{is_response, render_response};
 
+use super::slice::Where;
 use crate::error::Error;
 use crate::grid::Param;
 
@@ -27,6 +28,8 @@ pub struct PlotSpec {
     pub log: bool,
     /// A `gyroscan boundary` CSV whose λ_c locus is drawn over the map.
     pub boundary: Option<PathBuf>,
+    /// The slice to draw: each other parameter column that varies is held at one value.
+    pub wheres: Vec<Where>,
 }
 
 /// Where the cells landed, for checking a picture against its CSV.
@@ -38,6 +41,8 @@ pub struct Layout {
     pub centers: Vec<Vec<(i32, i32)>>,
     /// Colour of each category, for categorical maps.
     pub legend: Vec<(String, RGBColor)>,
+    /// Which value each `KEY=VALUE` of the spec took where it was not one of the CSV's.
+    pub notes: Vec<String>,
 }
 
 const WIDTH: u32 = 960;
