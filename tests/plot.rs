@@ -179,3 +179,34 @@ fn a_three_axis_scan_is_sliced_by_where_and_faceted_by_value() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("`n` is not an axis of this grid"), "{}", stderr(&o));
 }
+
+/// Honest axes: a geometrically spaced axis (a `scale = "log"` grid axis) is drawn in log
+/// scale, equal steps for equal ratios, and an `n` axis [3, 4, 8] as three equal bands, not as
+/// a continuous axis on which n = 8 would fill 6 to 10.
+#[test]
+fn log_axes_and_ring_sizes_are_drawn_as_such() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("m.csv");
+    let ad: Vec<f64> = (0..6).map(|k| 1e-5 * 10f64.powf(0.5 * k as f64)).collect();
+    let mut text = String::from("A_d,n,class\n");
+    for a in &ad {
+        for n in [3, 4, 8] {
+            text.push_str(&format!("{a:e},{n},synchronized\n"));
+        }
+    }
+    fs::write(&csv, text).unwrap();
+    let spec = PlotSpec {
+        x: "n".into(),
+        y: "A_d".into(),
+        z: "class".into(),
+        log: false,
+        boundary: None,
+        wheres: vec![],
+    };
+    let layout = render(&csv, &spec, &dir.path().join("m.png")).unwrap();
+    let steps = |v: Vec<i32>| v.windows(2).map(|w| w[1] - w[0]).collect::<Vec<_>>();
+    let across = steps(layout.centers[0].iter().map(|c| c.0).collect());
+    assert!(across.iter().all(|&d| (d - across[0]).abs() <= 1 && d > 0), "n bands: {across:?}");
+    let up = steps(layout.centers.iter().map(|row| row[0].1).collect());
+    assert!(up.iter().all(|&d| (d - up[0]).abs() <= 1 && d < 0), "log A_d: {up:?}");
+}

@@ -7,9 +7,10 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
+use super::axis::{linear_label, MapAxis};
 use super::{
-    axis_value, category_color, drawable, edges, err, label, register_font, unique_sorted, viridis,
-    Layout, PlotSpec, HEIGHT, MISSING, WIDTH,
+    axis_value, category_color, drawable, err, label, register_font, symbol, unique_sorted,
+    viridis, Layout, PlotSpec, HEIGHT, MISSING, WIDTH,
 };
 use crate::error::Error;
 use crate::grid::Param;
@@ -60,6 +61,8 @@ struct Map {
     legend: Vec<(String, RGBColor)>,
     /// Which value each of `spec.wheres` took where it was not one of the table's.
     notes: Vec<String>,
+    /// The other parameter columns, each with its one value in these rows (for the title).
+    fixed: Vec<(String, String)>,
 }
 
 impl Map {
@@ -70,7 +73,7 @@ impl Map {
             })
         };
         let (cx, cy, cz) = (col(&spec.x)?, col(&spec.y)?, col(&spec.z)?);
-        let (rows, notes) = slice_rows(table, csv, spec)?;
+        let (rows, notes, fixed) = slice_rows(table, csv, spec)?;
         let mut cells: Vec<(f64, f64, String)> = Vec::with_capacity(rows.len());
         for rec in rows {
             cells.push((
@@ -137,7 +140,7 @@ impl Map {
         for (k, (n, c)) in legend.iter_mut().enumerate() {
             *c = category_color(n, k);
         }
-        Ok(Map { cells, xs, ys, numeric, lo, hi, legend, notes })
+        Ok(Map { cells, xs, ys, numeric, lo, hi, legend, notes, fixed })
     }
 
     /// The colour of a z cell.
@@ -151,13 +154,14 @@ impl Map {
 }
 
 /// The rows of `table` in the slice `spec.wheres` choose (each KEY a parameter column, at
-/// the value of the column nearest VALUE), with a note for each choice that was not exact.
-/// Every other parameter column but x and y must hold one value in them.
+/// the value of the column nearest VALUE), with a note for each choice that was not exact, and
+/// every parameter column but x and y with its one value in them (it must hold one).
+#[expect(clippy::type_complexity, reason = "rows, notes, fixed values, used once")]
 fn slice_rows<'t>(
     table: &'t Table,
     csv: &Path,
     spec: &PlotSpec,
-) -> Result<(Vec<&'t Vec<String>>, Vec<String>), Error> {
+) -> Result<(Vec<&'t Vec<String>>, Vec<String>, Vec<(String, String)>), Error> {
     let params: Vec<(usize, Param)> = table
         .header
         .iter()
@@ -195,9 +199,13 @@ fn slice_rows<'t>(
         rows = kept;
         chosen.push(k);
     }
-    for &(k, param) in params.iter().filter(|(k, _)| !chosen.contains(k)) {
+    let mut fixed = Vec::new();
+    for &(k, param) in &params {
         let values = column_values(&rows, k, csv, &table.header[k])?;
-        if values.len() > 1 {
+        if let [v] = values[..] {
+            fixed.push((table.header[k].clone(), axis_cell(param, v)));
+        }
+        if values.len() > 1 && !chosen.contains(&k) {
             return Err(Error::NeedsWhere {
                 what: format!("plot {}", csv.display()),
                 axis: table.header[k].clone(),
@@ -205,7 +213,7 @@ fn slice_rows<'t>(
             });
         }
     }
-    Ok((rows, notes))
+    Ok((rows, notes, fixed))
 }
 
 /// The distinct values of column `k` of `rows`, sorted.
@@ -231,7 +239,8 @@ fn value(s: &str, log: bool) -> Option<f64> {
 fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> {
     let (xs, ys) = (&map.xs, &map.ys);
     register_font();
-    let (ex, ey) = (edges(xs), edges(ys));
+    let (ax, ay) = (MapAxis::new(&spec.x, xs.clone()), MapAxis::new(&spec.y, ys.clone()));
+    let (ex, ey) = (ax.edges(), ay.edges());
     if !ex.iter().chain(&ey).all(|v| v.is_finite())
         || ex[0] == ex[ex.len() - 1]
         || ey[0] == ey[ey.len() - 1]
@@ -244,7 +253,15 @@ fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Er
     let root = BitMapBackend::new(png, (WIDTH, HEIGHT)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| draw(e.into()))?;
     let (area, side) = root.split_horizontally(WIDTH - 170);
-    let caption = format!("{} over {} and {}", spec.z, spec.x, spec.y);
+    let mut caption =
+        format!("{} over {} and {}", symbol(&spec.z), symbol(&spec.x), symbol(&spec.y));
+    for (key, value) in &map.fixed {
+        let unit = match super::unit(key) {
+            "" => String::new(),
+            u => format!(" {u}"),
+        };
+        caption.push_str(&format!(", {} = {value}{unit}", symbol(key)));
+    }
     let mut chart = ChartBuilder::on(&area)
         .caption(caption, ("sans-serif", 20))
         .margin(12)
@@ -266,27 +283,24 @@ fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Er
             })
         }))
         .map_err(|e| draw(e.into()))?;
-    let fmt = |v: &f64| {
-        let a = v.abs();
-        if a != 0.0 && !(1e-3..1e4).contains(&a) {
-            format!("{v:.2e}")
-        } else {
-            format!("{v:.4}").trim_end_matches('0').trim_end_matches('.').to_string()
-        }
-    };
+    let (x0, x1, y0, y1) = (ex[0], ex[ex.len() - 1], ey[0], ey[ey.len() - 1]);
+    let (xfmt, yfmt) = (|t: &f64| ax.label(*t, x0, x1), |t: &f64| ay.label(*t, y0, y1));
     chart
         .configure_mesh()
         .disable_mesh()
         .x_desc(label(&spec.x))
         .y_desc(label(&spec.y))
-        .x_label_formatter(&fmt)
-        .y_label_formatter(&fmt)
+        .x_labels(ax.ticks())
+        .y_labels(ay.ticks())
+        .x_label_formatter(&xfmt)
+        .y_label_formatter(&yfmt)
         .label_style(("sans-serif", 14))
         .axis_desc_style(("sans-serif", 16))
         .draw()
         .map_err(|e| draw(e.into()))?;
     if let Some(b) = &spec.boundary {
-        let locus = read_locus(b, spec)?;
+        let locus: Vec<(f64, f64)> =
+            read_locus(b, spec)?.into_iter().map(|(x, y)| (ax.at(x), ay.at(y))).collect();
         chart
             .draw_series(LineSeries::new(locus.iter().copied(), WHITE.stroke_width(4)))
             .map_err(|e| draw(e.into()))?
@@ -314,7 +328,8 @@ fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Er
         })
         .collect();
 
-    draw_scale(&side.margin(40, 60, 8, 8), map, spec, &fmt).map_err(draw)?;
+    let zfmt = |v: &f64| linear_label(*v, map.lo, map.hi);
+    draw_scale(&side.margin(40, 60, 8, 8), map, spec, &zfmt).map_err(draw)?;
     root.present().map_err(|e| draw(e.into()))?;
     Ok(Layout {
         xs: xs.clone(),

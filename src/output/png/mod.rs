@@ -4,6 +4,7 @@
 //! Drawn with plotters on its bitmap backend; the font (DejaVu Sans) is bundled, so nothing of
 //! the system's is needed.
 
+mod axis;
 mod map;
 mod response;
 
@@ -121,23 +122,29 @@ pub fn unit(column: &str) -> &'static str {
     }
 }
 
-fn label(column: &str) -> String {
-    match unit(column) {
-        "" => column.to_string(),
-        u => format!("{column} ({u})"),
+/// How a column is named in a picture: the paper's symbol for a parameter (λ, Ω_z, w_d),
+/// the column's name otherwise.
+fn symbol(column: &str) -> &str {
+    match column {
+        "lambda" => "λ",
+        "Omega_z" => "Ω_z",
+        "drive_frequency" => "w_d",
+        "mass" => "m",
+        "damping" => "c",
+        "stiffness" => "κ",
+        "cubic" => "μ",
+        "noise_D" => "D",
+        "tau_c" => "τ_c",
+        other => other,
     }
 }
 
-/// Edges of the cells around sorted values: midpoints, the ends half a gap outside.
-fn edges(v: &[f64]) -> Vec<f64> {
-    if v.len() == 1 {
-        let d = if v[0] == 0.0 { 0.5 } else { v[0].abs() * 0.05 };
-        return vec![v[0] - d, v[0] + d];
+/// An axis or colour-bar label: the symbol and the unit.
+fn label(column: &str) -> String {
+    match unit(column) {
+        "" => symbol(column).to_string(),
+        u => format!("{} ({u})", symbol(column)),
     }
-    let mut e = vec![v[0] - (v[1] - v[0]) / 2.0];
-    e.extend(v.windows(2).map(|w| (w[0] + w[1]) / 2.0));
-    e.push(v[v.len() - 1] + (v[v.len() - 1] - v[v.len() - 2]) / 2.0);
-    e
 }
 
 /// Whether plotters can draw the range [a, b]: finite, not astronomically large, and wide
@@ -196,12 +203,6 @@ mod tests {
         assert_eq!(viridis(0.0), RGBColor(68, 1, 84));
         assert_eq!(viridis(1.0), RGBColor(253, 231, 37));
         assert_eq!(viridis(-3.0), viridis(0.0));
-    }
-
-    #[test]
-    fn cell_edges_are_midpoints() {
-        assert_eq!(edges(&[0.0, 1.0, 3.0]), vec![-0.5, 0.5, 2.0, 4.0]);
-        assert_eq!(edges(&[2.0]), vec![1.9, 2.1]);
     }
 
     #[test]

@@ -4,7 +4,8 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{drawable, err, label, register_font, HEIGHT, WIDTH};
+use super::axis::linear_label;
+use super::{drawable, err, label, register_font, symbol, HEIGHT, WIDTH};
 use crate::error::Error;
 use crate::output::response_csv as rc;
 
@@ -74,11 +75,14 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
         .margin_right(45)
         .x_label_area_size(50)
         .y_label_area_size(80)
-        .caption(format!("{y} over drive_frequency"), ("sans-serif", 22))
+        .caption(format!("{y} over {}", symbol(rc::DRIVE_FREQUENCY)), ("sans-serif", 22))
         .build_cartesian_2d(x0..x1, (y0 - if y0 == 0.0 { 0.0 } else { pad })..(y1 + pad))
         .map_err(|e| draw(&e))?;
+    let (ylo, yhi) = (y0, y1 + pad);
     chart
         .configure_mesh()
+        .x_label_formatter(&|v| linear_label(*v, x0, x1))
+        .y_label_formatter(&|v| linear_label(*v, ylo, yhi))
         .x_desc(label(rc::DRIVE_FREQUENCY))
         .y_desc(match y {
             rc::R_X | rc::R_Y => format!("{y} (m)"),
@@ -106,17 +110,32 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
         last_branch = r.1.clone();
     }
     let line = BLACK.stroke_width(2);
+    let (mut stable_named, mut unstable_named) = (false, false);
     for (stable, points) in runs {
         if stable {
-            chart.draw_series(LineSeries::new(points, line)).map_err(|e| draw(&e))?;
+            let s = chart.draw_series(LineSeries::new(points, line)).map_err(|e| draw(&e))?;
+            if !std::mem::replace(&mut stable_named, true) {
+                s.label("stable branch")
+                    .legend(move |(x, y)| PathElement::new(vec![(x - 9, y), (x + 9, y)], line));
+            }
         } else {
-            chart.draw_series(DashedLineSeries::new(points, 6, 5, line)).map_err(|e| draw(&e))?;
+            let s = chart
+                .draw_series(DashedLineSeries::new(points, 6, 5, line))
+                .map_err(|e| draw(&e))?;
+            if !std::mem::replace(&mut unstable_named, true) {
+                s.label("unstable branch")
+                    .legend(move |(x, y)| PathElement::new(vec![(x - 9, y), (x - 3, y)], line));
+            }
         }
     }
     let saddles = finite()
         .filter(|r| r.2 == rc::SADDLE_NODE)
         .map(|r| Circle::new((r.3, r.4), 4, BLACK.filled()));
-    chart.draw_series(saddles).map_err(|e| draw(&e))?;
+    chart
+        .draw_series(saddles)
+        .map_err(|e| draw(&e))?
+        .label("saddle-node")
+        .legend(|(x, y)| Circle::new((x, y), 4, BLACK.filled()));
     let up = RGBColor(213, 94, 0);
     let down = RGBColor(0, 114, 178);
     chart
