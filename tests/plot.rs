@@ -40,41 +40,47 @@ fn class_cells_are_drawn_where_the_csv_puts_them() {
     .unwrap();
     let png = dir.path().join("m.png");
     let layout = render(&csv, &spec("class", false), &png).unwrap();
-    assert_eq!(layout.xs, [-0.9, -0.8, -0.7]);
-    assert_eq!(layout.ys, [1e-3, 2e-3]);
+    assert_eq!(layout.panels[0].xs, [-0.9, -0.8, -0.7]);
+    assert_eq!(layout.panels[0].ys, [1e-3, 2e-3]);
     let want = [["split", "synchronized", "diverged"], ["split", "synchronized", "synchronized"]];
     for (iy, row) in want.iter().enumerate() {
         for (ix, class) in row.iter().enumerate() {
             let k = layout.legend.iter().position(|(n, _)| n == class).unwrap();
             let c = category_color(class, k);
             assert_eq!(
-                pixel(&png, layout.centers[iy][ix]),
+                pixel(&png, layout.panels[0].centers[iy][ix]),
                 [c.0, c.1, c.2],
                 "{class} at ({ix}, {iy})"
             );
         }
     }
     // Upwards and rightwards on the picture.
-    assert!(layout.centers[1][0].1 < layout.centers[0][0].1);
-    assert!(layout.centers[0][2].0 > layout.centers[0][0].0);
+    assert!(layout.panels[0].centers[1][0].1 < layout.panels[0].centers[0][0].1);
+    assert!(layout.panels[0].centers[0][2].0 > layout.panels[0].centers[0][0].0);
 
     // Numeric, on a log scale: the smallest value is the bottom of the map, NaN is grey.
     let layout = render(&csv, &spec("sync_error", true), &png).unwrap();
     let low = viridis(0.0);
-    assert_eq!(pixel(&png, layout.centers[0][1]), [low.0, low.1, low.2]);
+    assert_eq!(pixel(&png, layout.panels[0].centers[0][1]), [low.0, low.1, low.2]);
     let high = viridis(1.0);
-    assert_eq!(pixel(&png, layout.centers[0][0]), [high.0, high.1, high.2]);
-    assert_eq!(pixel(&png, layout.centers[0][2]), [MISSING.0, MISSING.1, MISSING.2]);
+    assert_eq!(pixel(&png, layout.panels[0].centers[0][0]), [high.0, high.1, high.2]);
+    assert_eq!(pixel(&png, layout.panels[0].centers[0][2]), [MISSING.0, MISSING.1, MISSING.2]);
 }
 
 #[test]
 fn bad_plots_are_input_errors() {
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("m.csv");
-    fs::write(&csv, "A_d,lambda,Omega_z,class\n1,2,3,split\n1,2,4,split\n").unwrap();
+    // Two parameters besides x and y vary: one can be panels, not both.
+    fs::write(
+        &csv,
+        "A_d,lambda,n,Omega_z,class\n1,2,3,3,split\n1,2,3,4,split\n1,2,4,3,split\n1,2,4,4,split\n",
+    )
+    .unwrap();
     let png = dir.path().join("m.png");
     let e = render(&csv, &spec("class", false), &png).unwrap_err();
     assert!(e.to_string().contains("other axes hold one value"), "{e}");
+    assert!(e.to_string().contains("`Omega_z` takes 2 values here (3, 4)"), "{e}");
     let e = render(&csv, &spec("nope", false), &png).unwrap_err();
     assert!(e.to_string().contains("no column `nope`"), "{e}");
     fs::write(&csv, "A_d,lambda,class\n1,2,split\n").unwrap();
@@ -116,15 +122,19 @@ fn scan_png_shows_the_boundary_where_the_csv_has_it() {
     for (k, class) in classes.iter().enumerate() {
         let (iy, ix) = (k / 4, k % 4);
         let c = layout.legend.iter().find(|(n, _)| n == class).unwrap().1;
-        assert_eq!(pixel(&d.join("g.png"), layout.centers[iy][ix]), [c.0, c.1, c.2], "point {k}");
+        assert_eq!(
+            pixel(&d.join("g.png"), layout.panels[0].centers[iy][ix]),
+            [c.0, c.1, c.2],
+            "point {k}"
+        );
     }
 }
 
 /// A three-axis scan (A_d × λ × Ω_z) is sliced, never refused: one heatmap matrix per Ω_z, each
 /// the matrix the two-axis scan at that Ω_z writes; `plot --where Omega_z=308` is the two-axis
-/// scan's picture byte for byte (every point depends only on its own parameters and the seed);
-/// a map without the choice is refused naming the axis and its values, and a value between
-/// the grid's takes the nearest one and says so.
+/// scan's picture byte for byte (every point depends only on its own parameters and the seed),
+/// and a value between the grid's takes the nearest one and says so; without `--where` the map
+/// is small multiples, one panel per Ω_z, each cell in the colour of its row.
 #[test]
 fn a_three_axis_scan_is_sliced_by_where_and_faceted_by_value() {
     let dir = tempfile::tempdir().unwrap();
@@ -147,20 +157,34 @@ fn a_three_axis_scan_is_sliced_by_where_and_faceted_by_value() {
     );
     assert!(!d.join("t.sync_error.csv").exists());
 
-    let o = gyroscan(d, &["plot", "t.csv", "--x", "lambda", "--y", "A_d"]);
-    assert_eq!(o.status.code(), Some(2));
-    let err = stderr(&o);
-    assert!(err.contains("`Omega_z` takes 2 values here (0, 308)"), "{err}");
-    assert!(err.contains("--where Omega_z=VALUE"), "{err}");
+    let layout = render(&d.join("t.csv"), &spec("class", false), &d.join("panels.png")).unwrap();
+    let titles: Vec<_> = layout.panels.iter().map(|p| p.title.clone().unwrap()).collect();
+    assert_eq!(titles, ["Ω_z = 0 rad/s", "Ω_z = 308 rad/s"]);
+    let text = fs::read_to_string(d.join("t.csv")).unwrap();
+    let mut rdr = csv::Reader::from_reader(text.as_bytes());
+    let h: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    for rec in rdr.records().map(|r| r.unwrap()) {
+        let num = |n: &str| rec[col(n)].parse::<f64>().unwrap();
+        let p = usize::from(num("Omega_z") == 308.0);
+        let panel = &layout.panels[p];
+        let ix = panel.xs.iter().position(|&x| x == num("lambda")).unwrap();
+        let iy = panel.ys.iter().position(|&y| y == num("A_d")).unwrap();
+        let c = layout.legend.iter().find(|(n, _)| *n == rec[col("class")]).unwrap().1;
+        assert_eq!(pixel(&d.join("panels.png"), panel.centers[iy][ix]), [c.0, c.1, c.2]);
+    }
     let note = ok(&["plot", "t.csv", "--x", "lambda", "--y", "A_d", "--where", "Omega_z=300"]);
     assert!(note.contains("Omega_z=300: the nearest value in the CSV is 308"), "{note}");
     assert_eq!(fs::read(d.join("t.class.png")).unwrap(), fs::read(d.join("two.png")).unwrap());
 
-    let o =
-        gyroscan(d, &["scan", "--grid", "t.toml", "--png", "--out", "p.csv", "--backend", "cpu"]);
+    ok(&["scan", "--grid", "t.toml", "--png", "--out", "p.csv", "--backend", "cpu"]);
+    assert_eq!(fs::read(d.join("p.png")).unwrap(), fs::read(d.join("panels.png")).unwrap());
+    let o = gyroscan(
+        d,
+        &["plot", "t.csv", "--x", "lambda", "--y", "A_d", "--boundary", "t.csv", "--out", "b.png"],
+    );
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--where Omega_z=VALUE"), "{}", stderr(&o));
-    assert!(!d.join("p.csv").exists() && !d.join("p.png").exists());
     let note = ok(&[
         "scan",
         "--grid",
@@ -205,8 +229,8 @@ fn log_axes_and_ring_sizes_are_drawn_as_such() {
     };
     let layout = render(&csv, &spec, &dir.path().join("m.png")).unwrap();
     let steps = |v: Vec<i32>| v.windows(2).map(|w| w[1] - w[0]).collect::<Vec<_>>();
-    let across = steps(layout.centers[0].iter().map(|c| c.0).collect());
+    let across = steps(layout.panels[0].centers[0].iter().map(|c| c.0).collect());
     assert!(across.iter().all(|&d| (d - across[0]).abs() <= 1 && d > 0), "n bands: {across:?}");
-    let up = steps(layout.centers.iter().map(|row| row[0].1).collect());
+    let up = steps(layout.panels[0].centers.iter().map(|row| row[0].1).collect());
     assert!(up.iter().all(|&d| (d - up[0]).abs() <= 1 && d < 0), "log A_d: {up:?}");
 }

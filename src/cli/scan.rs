@@ -177,11 +177,13 @@ fn read_manifest(path: &Path) -> Result<(String, Grid), Error> {
 }
 
 /// The map `scan --png` draws: `class` over the first two axes the slice leaves free (the
-/// first one vertical), the axes `wheres` fix held at their values.
+/// first one vertical), one panel per value of a third, the axes `wheres` fix held at their
+/// values.
 fn class_map(grid: &Grid, slice: &GridSlice, wheres: &[Where]) -> Result<PlotSpec, Error> {
     let key = |k: usize| grid.axes[k].param.key().to_string();
     match slice.free[..] {
-        [y, x] => Ok(PlotSpec {
+        // A third free axis: one panel per value (small multiples).
+        [y, x] | [y, x, _] => Ok(PlotSpec {
             x: key(x),
             y: key(y),
             z: "class".to_string(),
@@ -189,7 +191,7 @@ fn class_map(grid: &Grid, slice: &GridSlice, wheres: &[Where]) -> Result<PlotSpe
             boundary: None,
             wheres: wheres.to_vec(),
         }),
-        [_, _, k, ..] => {
+        [_, _, _, k, ..] => {
             let a = &grid.axes[k];
             let values = a.values().iter().map(|&v| axis_cell(a.param, v)).collect();
             Err(flags(Error::NeedsWhere { what: "--png".into(), axis: key(k), values }))

@@ -131,7 +131,8 @@ fn number(v: f64, step: f64, magnitude: f64) -> String {
         return "0".to_string();
     }
     if magnitude != 0.0 && !(1e-3..1e6).contains(&magnitude) {
-        let digits = (magnitude / step).log10().ceil().clamp(1.0, 5.0) as usize - 1;
+        // NaN (a degenerate range) counts as one digit, as i64 does it.
+        let digits = ((magnitude / step).log10().ceil() as i64 - 1).clamp(0, 4) as usize;
         return format!("{v:.digits$e}");
     }
     let decimals = (-step.log10()).ceil().clamp(0.0, 8.0) as usize;

@@ -10,7 +10,7 @@ use plotters::prelude::*;
 use super::axis::{linear_label, MapAxis};
 use super::{
     axis_value, category_color, drawable, err, label, register_font, symbol, unique_sorted,
-    viridis, Layout, PlotSpec, HEIGHT, MISSING, WIDTH,
+    unit_suffix, viridis, Layout, PanelLayout, PlotSpec, HEIGHT, MISSING, WIDTH,
 };
 use crate::error::Error;
 use crate::grid::Param;
@@ -47,14 +47,12 @@ pub fn render_table(
     draw(&map, source, spec, png)
 }
 
-/// The cells of a map and how they are coloured, before any drawing.
+/// The cells of a map (one panel, or one per value of a parameter: small multiples) and how
+/// they are coloured, before any drawing.
 struct Map {
-    /// (x, y, z cell) of every row.
-    cells: Vec<(f64, f64, String)>,
-    /// The sorted distinct x and y values.
-    xs: Vec<f64>,
-    ys: Vec<f64>,
-    /// Whether z is numeric (a colour bar from `lo` to `hi`) or categorical (`legend`).
+    panels: Vec<Panel>,
+    /// Whether z is numeric (a colour bar from `lo` to `hi`, shared by the panels) or
+    /// categorical (`legend`).
     numeric: bool,
     lo: f64,
     hi: f64,
@@ -63,6 +61,19 @@ struct Map {
     notes: Vec<String>,
     /// The other parameter columns, each with its one value in these rows (for the title).
     fixed: Vec<(String, String)>,
+    /// For small multiples: the column the panels differ in, and its values.
+    facet: Option<(String, Vec<String>)>,
+}
+
+/// The cells of one panel.
+struct Panel {
+    /// `KEY = VALUE unit` of the parameter this panel holds, for small multiples.
+    title: Option<String>,
+    /// (x, y, z cell) of every row.
+    cells: Vec<(f64, f64, String)>,
+    /// The sorted distinct x and y values.
+    xs: Vec<f64>,
+    ys: Vec<f64>,
 }
 
 impl Map {
@@ -73,33 +84,59 @@ impl Map {
             })
         };
         let (cx, cy, cz) = (col(&spec.x)?, col(&spec.y)?, col(&spec.z)?);
-        let (rows, notes, fixed) = slice_rows(table, csv, spec)?;
-        let mut cells: Vec<(f64, f64, String)> = Vec::with_capacity(rows.len());
-        for rec in rows {
-            cells.push((
-                axis_value(csv, &spec.x, &rec[cx])?,
-                axis_value(csv, &spec.y, &rec[cy])?,
-                rec[cz].to_string(),
-            ));
+        let (rows, notes, fixed, facet) = slice_rows(table, csv, spec)?;
+        // One panel per value of the facet's column, or one of every row.
+        let groups: Vec<(Option<String>, Vec<&Vec<String>>)> = match &facet {
+            None => vec![(None, rows)],
+            Some((k, param, values)) => values
+                .iter()
+                .map(|&v| {
+                    let title = format!(
+                        "{} = {}{}",
+                        symbol(&table.header[*k]),
+                        axis_cell(*param, v),
+                        unit_suffix(&table.header[*k])
+                    );
+                    let rows = rows
+                        .iter()
+                        .filter(|r| axis_value(csv, &table.header[*k], &r[*k]).ok() == Some(v))
+                        .copied()
+                        .collect();
+                    (Some(title), rows)
+                })
+                .collect(),
+        };
+        let mut panels = Vec::with_capacity(groups.len());
+        for (title, rows) in groups {
+            let mut cells: Vec<(f64, f64, String)> = Vec::with_capacity(rows.len());
+            for rec in rows {
+                cells.push((
+                    axis_value(csv, &spec.x, &rec[cx])?,
+                    axis_value(csv, &spec.y, &rec[cy])?,
+                    rec[cz].to_string(),
+                ));
+            }
+            if cells.is_empty() {
+                return Err(err(csv, "no rows"));
+            }
+            let xs = unique_sorted(cells.iter().map(|c| c.0).collect());
+            let ys = unique_sorted(cells.iter().map(|c| c.1).collect());
+            if cells.len() != xs.len() * ys.len() {
+                return Err(err(
+                    csv,
+                    format!(
+                        "{} rows for {} × {} cells of ({}, {}): plot a grid whose other axes hold one value each",
+                        cells.len(),
+                        xs.len(),
+                        ys.len(),
+                        spec.x,
+                        spec.y
+                    ),
+                ));
+            }
+            panels.push(Panel { title, cells, xs, ys });
         }
-        if cells.is_empty() {
-            return Err(err(csv, "no rows"));
-        }
-        let xs = unique_sorted(cells.iter().map(|c| c.0).collect());
-        let ys = unique_sorted(cells.iter().map(|c| c.1).collect());
-        if cells.len() != xs.len() * ys.len() {
-            return Err(err(
-            csv,
-            format!(
-                "{} rows for {} × {} cells of ({}, {}): plot a grid whose other axes hold one value each",
-                cells.len(),
-                xs.len(),
-                ys.len(),
-                spec.x,
-                spec.y
-            ),
-        ));
-        }
+        let cells: Vec<&(f64, f64, String)> = panels.iter().flat_map(|p| &p.cells).collect();
         let numeric = cells.iter().all(|c| c.2.is_empty() || c.2.parse::<f64>().is_ok());
         let value = |s: &str| value(s, spec.log);
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -140,7 +177,10 @@ impl Map {
         for (k, (n, c)) in legend.iter_mut().enumerate() {
             *c = category_color(n, k);
         }
-        Ok(Map { cells, xs, ys, numeric, lo, hi, legend, notes, fixed })
+        let facet = facet.map(|(k, param, values)| {
+            (table.header[k].clone(), values.iter().map(|&v| axis_cell(param, v)).collect())
+        });
+        Ok(Map { panels, numeric, lo, hi, legend, notes, fixed, facet })
     }
 
     /// The colour of a z cell.
@@ -154,14 +194,19 @@ impl Map {
 }
 
 /// The rows of `table` in the slice `spec.wheres` choose (each KEY a parameter column, at
-/// the value of the column nearest VALUE), with a note for each choice that was not exact, and
-/// every parameter column but x and y with its one value in them (it must hold one).
-#[expect(clippy::type_complexity, reason = "rows, notes, fixed values, used once")]
+/// the value of the column nearest VALUE), with a note for each choice that was not exact,
+/// every parameter column but x and y with its one value in them, and the one column that may
+/// still vary (the facet of small multiples: column, parameter, its values); a second one that
+/// varies is an error naming it.
+#[expect(clippy::type_complexity, reason = "rows, notes, fixed values, facet: used once")]
 fn slice_rows<'t>(
     table: &'t Table,
     csv: &Path,
     spec: &PlotSpec,
-) -> Result<(Vec<&'t Vec<String>>, Vec<String>, Vec<(String, String)>), Error> {
+) -> Result<
+    (Vec<&'t Vec<String>>, Vec<String>, Vec<(String, String)>, Option<(usize, Param, Vec<f64>)>),
+    Error,
+> {
     let params: Vec<(usize, Param)> = table
         .header
         .iter()
@@ -200,12 +245,15 @@ fn slice_rows<'t>(
         chosen.push(k);
     }
     let mut fixed = Vec::new();
+    let mut facet = None;
     for &(k, param) in &params {
         let values = column_values(&rows, k, csv, &table.header[k])?;
         if let [v] = values[..] {
             fixed.push((table.header[k].clone(), axis_cell(param, v)));
         }
-        if values.len() > 1 && !chosen.contains(&k) {
+        if values.len() > 1 && !chosen.contains(&k) && facet.is_none() {
+            facet = Some((k, param, values));
+        } else if values.len() > 1 && !chosen.contains(&k) {
             return Err(Error::NeedsWhere {
                 what: format!("plot {}", csv.display()),
                 axis: table.header[k].clone(),
@@ -213,7 +261,7 @@ fn slice_rows<'t>(
             });
         }
     }
-    Ok((rows, notes, fixed))
+    Ok((rows, notes, fixed, facet))
 }
 
 /// The distinct values of column `k` of `rows`, sorted.
@@ -235,34 +283,71 @@ fn value(s: &str, log: bool) -> Option<f64> {
     v.is_finite().then_some(v)
 }
 
-/// Draw `map` into `png`: the cells, the axes, the locus if asked, the colour bar or legend.
+/// Draw `map` into `png`: each panel's cells and axes (the locus on top if asked), then the
+/// colour bar or legend they share.
 fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> {
-    let (xs, ys) = (&map.xs, &map.ys);
     register_font();
-    let (ax, ay) = (MapAxis::new(&spec.x, xs.clone()), MapAxis::new(&spec.y, ys.clone()));
-    let (ex, ey) = (ax.edges(), ay.edges());
-    if !ex.iter().chain(&ey).all(|v| v.is_finite())
-        || ex[0] == ex[ex.len() - 1]
-        || ey[0] == ey[ey.len() - 1]
-    {
-        return Err(err(csv, "the axis values span too wide or too narrow a range to draw"));
+    let k = map.panels.len();
+    if let (Some((axis, values)), Some(_)) = (&map.facet, &spec.boundary) {
+        return Err(Error::NeedsWhere {
+            what: format!("plot {} with a λ_c locus", csv.display()),
+            axis: axis.clone(),
+            values: values.clone(),
+        });
     }
+    let cols = (k as f64).sqrt().ceil() as u32;
+    let rows = (k as u32).div_ceil(cols);
+    let (width, height) =
+        if k == 1 { (WIDTH, HEIGHT) } else { (170 + cols * 480, 50 + rows * 400) };
     let draw = |e: Box<dyn std::error::Error>| {
         Error::Backend(format!("cannot draw {}: {e}", png.display()))
     };
-    let root = BitMapBackend::new(png, (WIDTH, HEIGHT)).into_drawing_area();
+    let root = BitMapBackend::new(png, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| draw(e.into()))?;
-    let (area, side) = root.split_horizontally(WIDTH - 170);
+    let (area, side) = root.split_horizontally(width - 170);
     let mut caption =
         format!("{} over {} and {}", symbol(&spec.z), symbol(&spec.x), symbol(&spec.y));
     for (key, value) in &map.fixed {
-        let unit = match super::unit(key) {
-            "" => String::new(),
-            u => format!(" {u}"),
-        };
-        caption.push_str(&format!(", {} = {value}{unit}", symbol(key)));
+        caption.push_str(&format!(", {} = {value}{}", symbol(key), unit_suffix(key)));
     }
-    let mut chart = ChartBuilder::on(&area)
+    let mut panels = Vec::with_capacity(k);
+    if k == 1 {
+        panels.push(draw_panel(&area, &map.panels[0], map, csv, spec, &caption)?);
+    } else {
+        let area = area.titled(&caption, ("sans-serif", 20)).map_err(|e| draw(e.into()))?;
+        for (panel, sub) in map.panels.iter().zip(area.split_evenly((rows as usize, cols as usize)))
+        {
+            let title = panel.title.clone().unwrap_or_default();
+            panels.push(draw_panel(&sub, panel, map, csv, spec, &title)?);
+        }
+    }
+    let zfmt = |v: &f64| linear_label(*v, map.lo, map.hi);
+    draw_scale(&side.margin(40, 60, 8, 8), map, spec, &zfmt).map_err(draw)?;
+    root.present().map_err(|e| draw(e.into()))?;
+    Ok(Layout { panels, legend: map.legend.clone(), notes: map.notes.clone() })
+}
+
+/// One panel of a map in `area`, titled `caption`: its cells, its axes and, if asked, the
+/// λ_c locus; where its cells landed.
+fn draw_panel(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    panel: &Panel,
+    map: &Map,
+    csv: &Path,
+    spec: &PlotSpec,
+    caption: &str,
+) -> Result<PanelLayout, Error> {
+    let (xs, ys) = (&panel.xs, &panel.ys);
+    let (ax, ay) = (MapAxis::new(&spec.x, xs.clone()), MapAxis::new(&spec.y, ys.clone()));
+    let (ex, ey) = (ax.edges(), ay.edges());
+    if !ex.iter().chain(&ey).all(|v| v.is_finite())
+        || !drawable(ex[0], ex[ex.len() - 1])
+        || !drawable(ey[0], ey[ey.len() - 1])
+    {
+        return Err(err(csv, "the axis values span too wide or too narrow a range to draw"));
+    }
+    let draw = |e: Box<dyn std::error::Error>| Error::Backend(format!("cannot draw a map: {e}"));
+    let mut chart = ChartBuilder::on(area)
         .caption(caption, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(48)
@@ -272,7 +357,7 @@ fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Er
     let index =
         |v: &[f64], x: f64| v.binary_search_by(|p| p.total_cmp(&x)).expect("a value of the axis");
     let mut grid_colors = vec![vec![MISSING; xs.len()]; ys.len()];
-    for c in &map.cells {
+    for c in &panel.cells {
         grid_colors[index(ys, c.1)][index(xs, c.0)] = map.color_of(&c.2, spec.log);
     }
     chart
@@ -327,17 +412,7 @@ fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Er
                 .collect()
         })
         .collect();
-
-    let zfmt = |v: &f64| linear_label(*v, map.lo, map.hi);
-    draw_scale(&side.margin(40, 60, 8, 8), map, spec, &zfmt).map_err(draw)?;
-    root.present().map_err(|e| draw(e.into()))?;
-    Ok(Layout {
-        xs: xs.clone(),
-        ys: ys.clone(),
-        centers,
-        legend: map.legend.clone(),
-        notes: map.notes.clone(),
-    })
+    Ok(PanelLayout { title: panel.title.clone(), xs: xs.clone(), ys: ys.clone(), centers })
 }
 
 /// The colour bar of a numeric map, or the legend of a categorical one, in `side`.

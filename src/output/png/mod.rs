@@ -36,14 +36,23 @@ pub struct PlotSpec {
 /// Where the cells landed, for checking a picture against its CSV.
 #[derive(Clone, Debug)]
 pub struct Layout {
-    pub xs: Vec<f64>,
-    pub ys: Vec<f64>,
-    /// Pixel centre of cell (ix, iy), `centers[iy][ix]`.
-    pub centers: Vec<Vec<(i32, i32)>>,
+    /// One panel, or one per value of the parameter of small multiples, in its order.
+    pub panels: Vec<PanelLayout>,
     /// Colour of each category, for categorical maps.
     pub legend: Vec<(String, RGBColor)>,
     /// Which value each `KEY=VALUE` of the spec took where it was not one of the CSV's.
     pub notes: Vec<String>,
+}
+
+/// Where the cells of one panel landed.
+#[derive(Clone, Debug)]
+pub struct PanelLayout {
+    /// `KEY = VALUE` of small multiples.
+    pub title: Option<String>,
+    pub xs: Vec<f64>,
+    pub ys: Vec<f64>,
+    /// Pixel centre of cell (ix, iy), `centers[iy][ix]`.
+    pub centers: Vec<Vec<(i32, i32)>>,
 }
 
 const WIDTH: u32 = 960;
@@ -136,6 +145,14 @@ fn symbol(column: &str) -> &str {
         "noise_D" => "D",
         "tau_c" => "τ_c",
         other => other,
+    }
+}
+
+/// " rad/s": the unit of a column after its value, if it has one.
+fn unit_suffix(column: &str) -> String {
+    match unit(column) {
+        "" => String::new(),
+        u => format!(" {u}"),
     }
 }
 
