@@ -135,7 +135,7 @@ proptest! {
             z: "z".into(),
             log,
             boundary: None,
-            wheres: vec![],
+            ..PlotSpec::default()
         };
         if render(&csv, &spec, &dir.path().join("f.png")).is_ok() {
             DRAWN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);

@@ -21,7 +21,7 @@ fn spec(z: &str, log: bool) -> PlotSpec {
         z: z.into(),
         log,
         boundary: None,
-        wheres: vec![],
+        ..PlotSpec::default()
     }
 }
 
@@ -225,7 +225,7 @@ fn log_axes_and_ring_sizes_are_drawn_as_such() {
         z: "class".into(),
         log: false,
         boundary: None,
-        wheres: vec![],
+        ..PlotSpec::default()
     };
     let layout = render(&csv, &spec, &dir.path().join("m.png")).unwrap();
     let steps = |v: Vec<i32>| v.windows(2).map(|w| w[1] - w[0]).collect::<Vec<_>>();
@@ -233,4 +233,32 @@ fn log_axes_and_ring_sizes_are_drawn_as_such() {
     assert!(across.iter().all(|&d| (d - across[0]).abs() <= 1 && d > 0), "n bands: {across:?}");
     let up = steps(layout.panels[0].centers.iter().map(|row| row[0].1).collect());
     assert!(up.iter().all(|&d| (d - up[0]).abs() <= 1 && d < 0), "log A_d: {up:?}");
+}
+
+/// `--size` sets the picture's pixels, a bad size is refused, and `--log` on response curves
+/// is refused rather than ignored.
+#[test]
+fn size_is_honoured_and_log_is_never_ignored() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("m.csv"), "A_d,lambda,class\n1,2,split\n1,3,synchronized\n").unwrap();
+    let args = ["plot", "m.csv", "--x", "lambda", "--y", "A_d", "--size", "1200x800"];
+    let o = gyroscan(d, &[&args[..], &["--title", "a map"]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(image::open(d.join("m.class.png")).unwrap().to_rgb8().dimensions(), (1200, 800));
+    let o = gyroscan(d, &["plot", "m.csv", "--x", "lambda", "--y", "A_d", "--size", "12x8"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("from 200 to 10000 pixels"), "{}", stderr(&o));
+    let mut response =
+        String::from("source,drive_frequency,branch,kind,r_x,r_y,theta_x,theta_y,stable,status\n");
+    response.push_str("averaged,1,0,point,1,1,0,0,true,ok\naveraged,2,0,point,2,1,0,0,true,ok\n");
+    fs::write(d.join("r.csv"), response).unwrap();
+    let o = gyroscan(d, &["plot", "r.csv", "--x", "drive_frequency", "--y", "r_x", "--log"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("--log: response curves are drawn on linear axes"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!d.join("r.r_x.png").exists());
 }

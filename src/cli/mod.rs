@@ -118,10 +118,16 @@ pub struct PlotArgs {
     /// A `gyroscan boundary` CSV whose λ_c locus is drawn on the map.
     #[arg(long, value_name = "FILE.csv")]
     pub boundary: Option<PathBuf>,
-    /// Draw the rows where parameter KEY has the value nearest VALUE (repeatable): needed for
-    /// every parameter column besides --x and --y that varies.
+    /// Draw the rows where parameter KEY has the value nearest VALUE (repeatable); one more
+    /// parameter column that varies is drawn as small multiples, one panel per value.
     #[arg(long = "where", value_name = "KEY=VALUE")]
     pub wheres: Vec<Where>,
+    /// The picture's title [default: the columns and the parameters held fixed].
+    #[arg(long, value_name = "TEXT")]
+    pub title: Option<String>,
+    /// The picture's size in pixels, W×H [default: 960x640 for one panel].
+    #[arg(long, value_name = "WxH", value_parser = crate::output::png::parse_size)]
+    pub size: Option<(u32, u32)>,
     /// The PNG [default: FILE.Z.png beside the CSV].
     #[arg(long, value_name = "FILE.png")]
     pub out: Option<PathBuf>,

@@ -32,7 +32,13 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
                 args.x
             )));
         }
-        write_picture(&out, |tmp| png::render_response(&args.csv, &args.y, tmp))?;
+        if args.log {
+            return Err(Error::Usage(
+                "--log: response curves are drawn on linear axes; drop --log".into(),
+            ));
+        }
+        let spec = PlotSpec { title: args.title, size: args.size, ..PlotSpec::default() };
+        write_picture(&out, |tmp| png::render_response(&args.csv, &args.y, &spec, tmp))?;
     } else {
         let spec = PlotSpec {
             x: args.x,
@@ -41,6 +47,8 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
             log: args.log,
             boundary: args.boundary,
             wheres: args.wheres,
+            title: args.title,
+            size: args.size,
         };
         let mut notes = Vec::new();
         write_picture(&out, |tmp| {

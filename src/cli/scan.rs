@@ -190,6 +190,7 @@ fn class_map(grid: &Grid, slice: &GridSlice, wheres: &[Where]) -> Result<PlotSpe
             log: false,
             boundary: None,
             wheres: wheres.to_vec(),
+            ..PlotSpec::default()
         }),
         [_, _, _, k, ..] => {
             let a = &grid.axes[k];

@@ -297,8 +297,11 @@ fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Er
     }
     let cols = (k as f64).sqrt().ceil() as u32;
     let rows = (k as u32).div_ceil(cols);
-    let (width, height) =
-        if k == 1 { (WIDTH, HEIGHT) } else { (170 + cols * 480, 50 + rows * 400) };
+    let (width, height) = spec.size.unwrap_or(if k == 1 {
+        (WIDTH, HEIGHT)
+    } else {
+        (170 + cols * 480, 50 + rows * 400)
+    });
     let draw = |e: Box<dyn std::error::Error>| {
         Error::Backend(format!("cannot draw {}: {e}", png.display()))
     };
@@ -309,6 +312,9 @@ fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Er
         format!("{} over {} and {}", symbol(&spec.z), symbol(&spec.x), symbol(&spec.y));
     for (key, value) in &map.fixed {
         caption.push_str(&format!(", {} = {value}{}", symbol(key), unit_suffix(key)));
+    }
+    if let Some(t) = &spec.title {
+        caption = t.clone();
     }
     let mut panels = Vec::with_capacity(k);
     if k == 1 {

@@ -20,7 +20,7 @@ use crate::error::Error;
 use crate::grid::Param;
 
 /// What to draw.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct PlotSpec {
     pub x: String,
     pub y: String,
@@ -31,6 +31,22 @@ pub struct PlotSpec {
     pub boundary: Option<PathBuf>,
     /// The slice to draw: each other parameter column that varies is held at one value.
     pub wheres: Vec<Where>,
+    /// The title instead of the one made from the columns.
+    pub title: Option<String>,
+    /// The picture's size in pixels instead of the default (960 × 640 for one panel).
+    pub size: Option<(u32, u32)>,
+}
+
+/// `W×H` or `WxH` in pixels, each from 200 to 10000.
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("`{s}`: write the size as W×H in pixels, e.g. 1600x1000");
+    let (w, h) = s.split_once(['x', '×', 'X']).ok_or_else(bad)?;
+    let (w, h): (u32, u32) =
+        (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?);
+    if !(200..=10_000).contains(&w) || !(200..=10_000).contains(&h) {
+        return Err(format!("`{s}`: each side from 200 to 10000 pixels"));
+    }
+    Ok((w, h))
 }
 
 /// Where the cells landed, for checking a picture against its CSV.

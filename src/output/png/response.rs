@@ -5,7 +5,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::axis::linear_label;
-use super::{drawable, err, label, register_font, symbol, HEIGHT, WIDTH};
+use super::{drawable, err, label, register_font, symbol, PlotSpec, HEIGHT, WIDTH};
 use crate::error::Error;
 use crate::output::response_csv as rc;
 
@@ -18,7 +18,7 @@ pub fn is_response(header: &[String]) -> bool {
 /// `theta_y`) over `drive_frequency`: averaged branches solid where stable and dashed where
 /// not, saddle-nodes as black dots, the up-sweep as red circles and the down-sweep as blue
 /// crosses. Needs a CSV without a second axis.
-pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
+pub fn render_response(csv: &Path, y: &str, spec: &PlotSpec, png: &Path) -> Result<(), Error> {
     let mut rdr = ::csv::Reader::from_path(csv).map_err(|e| err(csv, e))?;
     let header: Vec<String> =
         rdr.headers().map_err(|e| err(csv, e))?.iter().map(String::from).collect();
@@ -67,7 +67,7 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
     let y0 = if y.starts_with("r_") { 0.0 } else { y0 };
     let pad = 0.05 * (y1 - y0);
     register_font();
-    let root = BitMapBackend::new(png, (WIDTH, HEIGHT)).into_drawing_area();
+    let root = BitMapBackend::new(png, spec.size.unwrap_or((WIDTH, HEIGHT))).into_drawing_area();
     let draw = |e: &dyn std::fmt::Display| err(png, e);
     root.fill(&WHITE).map_err(|e| draw(&e))?;
     let mut chart = ChartBuilder::on(&root)
@@ -75,7 +75,10 @@ pub fn render_response(csv: &Path, y: &str, png: &Path) -> Result<(), Error> {
         .margin_right(45)
         .x_label_area_size(50)
         .y_label_area_size(80)
-        .caption(format!("{y} over {}", symbol(rc::DRIVE_FREQUENCY)), ("sans-serif", 22))
+        .caption(
+            spec.title.clone().unwrap_or(format!("{y} over {}", symbol(rc::DRIVE_FREQUENCY))),
+            ("sans-serif", 22),
+        )
         .build_cartesian_2d(x0..x1, (y0 - if y0 == 0.0 { 0.0 } else { pad })..(y1 + pad))
         .map_err(|e| draw(&e))?;
     let (ylo, yhi) = (y0, y1 + pad);
