@@ -182,7 +182,8 @@ fn equilibria_of_the_three_ring() {
 }
 
 /// `gyroscan plot` on a response CSV draws the curves: the up-sweep's orange circles and the
-/// black branch are there, and a CSV with a second axis is refused.
+/// black branch are there, and a CSV with a second axis is drawn at the value `--where`
+/// chooses, refused without one.
 #[test]
 fn plot_draws_the_response_curves() {
     let dir = tempfile::tempdir().unwrap();
@@ -207,6 +208,14 @@ fn plot_draws_the_response_curves() {
     assert!(o.status.success(), "{}", common::stderr(&o));
     let o = common::gyroscan(d, &["plot", "two.csv", "--x", "drive_frequency", "--y", "r_x"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(common::stderr(&o).contains("this one has `A_d`"), "{}", common::stderr(&o));
+    let err = common::stderr(&o);
+    assert!(err.contains("`A_d` takes 2 values here (0.0005, 0.001)"), "{err}");
+    assert!(err.contains("--where A_d=VALUE"), "{err}");
     assert!(!d.join("two.r_x.png").exists());
+    // One value of the second axis is drawn; the nearest one when it is not in the CSV.
+    let args = ["plot", "two.csv", "--x", "drive_frequency", "--y", "r_x", "--where", "A_d=9e-4"];
+    let o = common::gyroscan(d, &args);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    assert!(common::stderr(&o).contains("the nearest value in the CSV is 0.001"));
+    assert!(d.join("two.r_x.png").exists());
 }

@@ -21,11 +21,6 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
         )));
     }
     if response {
-        if let Some(w) = args.wheres.first() {
-            return Err(Error::Usage(format!(
-                "--where {w}: a response CSV is drawn whole (one without a second axis)"
-            )));
-        }
         if args.x != "drive_frequency" {
             return Err(Error::Usage(format!(
                 "--x {}: a response CSV is drawn over drive_frequency",
@@ -37,8 +32,23 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
                 "--log: response curves are drawn on linear axes; drop --log".into(),
             ));
         }
-        let spec = PlotSpec { title: args.title, size: args.size, ..PlotSpec::default() };
-        write_picture(&out, |tmp| png::render_response(&args.csv, &args.y, &spec, tmp))?;
+        let spec = PlotSpec {
+            title: args.title,
+            size: args.size,
+            wheres: args.wheres,
+            ..PlotSpec::default()
+        };
+        let mut notes = Vec::new();
+        write_picture(&out, |tmp| {
+            notes = png::render_response(&args.csv, &args.y, &spec, tmp)?;
+            Ok(())
+        })
+        .map_err(super::flags)?;
+        if !args.quiet {
+            for n in notes {
+                eprintln!("gyroscan: --where {n}");
+            }
+        }
     } else {
         let spec = PlotSpec {
             x: args.x,

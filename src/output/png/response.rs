@@ -17,8 +17,14 @@ pub fn is_response(header: &[String]) -> bool {
 /// A `gyroscan response` CSV as resonance curves of column `y` (`r_x`, `r_y`, `theta_x` or
 /// `theta_y`) over `drive_frequency`: averaged branches solid where stable and dashed where
 /// not, saddle-nodes as black dots, the up-sweep as red circles and the down-sweep as blue
-/// crosses. Needs a CSV without a second axis.
-pub fn render_response(csv: &Path, y: &str, spec: &PlotSpec, png: &Path) -> Result<(), Error> {
+/// crosses. A CSV with a second axis is drawn at the value of it that `spec.wheres` choose
+/// (the nearest one; the note says so when it is not exact).
+pub fn render_response(
+    csv: &Path,
+    y: &str,
+    spec: &PlotSpec,
+    png: &Path,
+) -> Result<Vec<String>, Error> {
     let mut rdr = ::csv::Reader::from_path(csv).map_err(|e| err(csv, e))?;
     let header: Vec<String> =
         rdr.headers().map_err(|e| err(csv, e))?.iter().map(String::from).collect();
@@ -28,10 +34,15 @@ pub fn render_response(csv: &Path, y: &str, spec: &PlotSpec, png: &Path) -> Resu
             .position(|h| h == name)
             .ok_or_else(|| err(csv, format!("no column `{name}`; columns: {}", header.join(", "))))
     };
-    if let Some(Some(axis)) = rc::second_axis(&header) {
+    let second = rc::second_axis(&header).flatten().map(String::from);
+    if let Some(w) = spec.wheres.iter().find(|w| Some(&w.key) != second.as_ref()) {
+        let axes = second.as_deref().map_or("none".to_string(), |a| format!("`{a}`"));
         return Err(err(
             csv,
-            format!("draws a response without a second axis, this one has `{axis}`; plot one value at a time"),
+            format!(
+                "{w}: `{}` is not the second axis of this response (its second axis: {axes})",
+                w.key
+            ),
         ));
     }
     let (cs, cw, cb, ck, cy, cst) = (
@@ -42,10 +53,40 @@ pub fn render_response(csv: &Path, y: &str, spec: &PlotSpec, png: &Path) -> Resu
         col(y)?,
         col(rc::STABLE)?,
     );
+    let records: Vec<::csv::StringRecord> =
+        rdr.records().collect::<Result<_, _>>().map_err(|e| err(csv, e))?;
+    // With a second axis (column 1): the rows at the value chosen.
+    let mut notes = Vec::new();
+    let mut chosen = None;
+    if let Some(axis) = &second {
+        let param = crate::grid::Param::from_key(axis).expect("a response's second axis");
+        let mut values: Vec<f64> = records.iter().filter_map(|r| r[1].parse().ok()).collect();
+        values.sort_by(|a, b| a.total_cmp(b));
+        values.dedup();
+        match spec.wheres.first() {
+            None => {
+                return Err(Error::NeedsWhere {
+                    what: format!("plot {}", csv.display()),
+                    axis: axis.clone(),
+                    values: values.iter().map(|&v| crate::output::axis_cell(param, v)).collect(),
+                })
+            }
+            Some(w) => {
+                let (i, exact) = crate::output::slice::nearest(&values, param, &w.value)
+                    .map_err(|m| err(csv, format!("{w}: {m}")))?;
+                if !exact {
+                    notes.push(format!(
+                        "{w}: the nearest value in the CSV is {}",
+                        crate::output::axis_cell(param, values[i])
+                    ));
+                }
+                chosen = Some(values[i]);
+            }
+        }
+    }
     // (source, branch, kind, w, y, stable)
     let mut rows: Vec<(String, String, String, f64, f64, bool)> = Vec::new();
-    for rec in rdr.records() {
-        let rec = rec.map_err(|e| err(csv, e))?;
+    for rec in records.iter().filter(|r| chosen.is_none_or(|v| r[1].parse() == Ok(v))) {
         let num = |i: usize| rec[i].parse::<f64>().unwrap_or(f64::NAN);
         rows.push((
             rec[cs].to_string(),
@@ -167,5 +208,5 @@ pub fn render_response(csv: &Path, y: &str, spec: &PlotSpec, png: &Path) -> Resu
         .draw()
         .map_err(|e| draw(&e))?;
     root.present().map_err(|e| draw(&e))?;
-    Ok(())
+    Ok(notes)
 }
