@@ -48,6 +48,18 @@ impl<T: Real> NoisePath<T> {
 /// Integrate one ring in scalar type `T` from `state` (dimensionless) through the transient and
 /// the measurement window; observables accumulate in f64 as the GPU host does.
 pub fn integrate<T: Real>(phys: &Physical, plan: &Plan, state: &[f64]) -> Observables {
+    integrate_observed::<T>(phys, plan, state, |_, _, _, _| {})
+}
+
+/// [`integrate`], with `observe(measurement period, step of the period, x, y)` shown every
+/// sample the observables take (the dimensionless drive and sense displacements at the start
+/// of each measured step): what `gyroscan trace` records.
+pub fn integrate_observed<T: Real>(
+    phys: &Physical,
+    plan: &Plan,
+    state: &[f64],
+    mut observe: impl FnMut(u64, u64, &[f64], &[f64]),
+) -> Observables {
     let ring: RingParams<T> = phys.ring();
     let n = phys.n;
     let p = plan.steps_per_period as u64;
@@ -92,6 +104,7 @@ pub fn integrate<T: Real>(phys: &Physical, plan: &Plan, state: &[f64]) -> Observ
             }
             let (sin, cos) = lock_in[k as usize];
             sums.add(&x, &y, sin, cos);
+            observe(period, k, &x, &y);
             noise.advance(step);
             rk4.step(&ring, &mut s, h, drive.at_step(step), noise.forcing());
             step += 1;

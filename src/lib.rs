@@ -21,4 +21,5 @@ pub mod output;
 pub mod plan;
 pub mod response;
 pub mod scan;
+pub mod trace;
 pub mod validate;

@@ -7,6 +7,7 @@ mod equilibria;
 mod plot;
 mod response;
 mod scan;
+mod trace;
 mod validate;
 
 use std::path::{Path, PathBuf};
@@ -55,6 +56,10 @@ pub enum Command {
     /// along the grid's drive_frequency axis, with stability and saddle-nodes, and with
     /// --sweeps the simulated up- and down-sweeps of w_d beside them.
     Response(ResponseArgs),
+    /// One point's trajectory: x_j(t), y_j(t) over the last periods of its measurement window
+    /// and the amplitude spectrum of the summed sense output, on the CPU reference, from the
+    /// scan row's own seeded start.
+    Trace(TraceArgs),
     /// Mean-value equilibria of the ring (eq. B2a): every real solution of
     /// κ x_j + μ x_j³ − λ (x_{j+1} − 2 x_j + x_{j−1}) = 0, with its stability.
     Equilibria(EquilibriaArgs),
@@ -74,6 +79,30 @@ pub struct ResponseArgs {
     pub sweeps: bool,
     #[command(flatten)]
     pub device: DeviceArgs,
+    /// Print nothing on stderr but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct TraceArgs {
+    /// Grid file (TOML).
+    #[arg(long, value_name = "FILE")]
+    pub grid: PathBuf,
+    /// The point: its row number in the scan's CSV (0 = the first row).
+    #[arg(long, value_name = "K", conflicts_with = "wheres")]
+    pub point: Option<u64>,
+    /// The point by the value of every swept axis (repeatable), each the nearest grid value.
+    #[arg(long = "where", value_name = "KEY=VALUE")]
+    pub wheres: Vec<Where>,
+    /// Drive periods recorded, the last of the measurement window [default: 10, at most
+    /// measure_periods].
+    #[arg(long, value_name = "P", value_parser = clap::value_parser!(u64).range(1..))]
+    pub periods: Option<u64>,
+    /// Output CSV [default: the grid file's name with .trace.K.csv]; the spectrum goes beside
+    /// it (.spectrum.csv in place of .csv).
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
     /// Print nothing on stderr but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -372,6 +401,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Command::Plot(args) => plot::run(args),
         Command::Response(args) => response::run(args),
         Command::Equilibria(args) => equilibria::run(args),
+        Command::Trace(args) => trace::run(args),
     }
 }
 

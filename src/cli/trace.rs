@@ -1,0 +1,66 @@
+//! `gyroscan trace`: one point's waveforms and the spectrum of its sense output.
+
+use super::{check_outputs, default_out, read_grid, TraceArgs};
+use crate::error::Error;
+use crate::output::atomic::Staged;
+use crate::output::csv::write_table;
+use crate::output::slice::{point_index, GridSlice};
+
+pub fn run(args: TraceArgs) -> Result<(), Error> {
+    let (name, grid) = read_grid(Some(&args.grid))?;
+    let point = match args.point {
+        Some(k) => k as usize,
+        None => {
+            let slice = GridSlice::new(&grid, &args.wheres).map_err(|e| match e {
+                Error::Usage(m) => Error::Usage(format!("--where {m}")),
+                e => e,
+            })?;
+            if let Some(&k) = slice.free.first() {
+                let values: Vec<String> = grid.axes[k]
+                    .values()
+                    .iter()
+                    .map(|&v| crate::output::axis_cell(grid.axes[k].param, v))
+                    .collect();
+                return Err(Error::Usage(format!(
+                    "trace one point: give --point K, or --where for every swept axis (`{}` takes {})",
+                    grid.axes[k].param.key(),
+                    values.join(", ")
+                )));
+            }
+            if !args.quiet {
+                for n in &slice.notes {
+                    eprintln!("gyroscan: --where {n}");
+                }
+            }
+            let mut index = vec![0; grid.axes.len()];
+            for &(k, i) in &slice.fixed {
+                index[k] = i;
+            }
+            point_index(&grid, &index)
+        }
+    };
+    let periods = args.periods.unwrap_or(10.min(grid.plan.measure_periods));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out(Some(&args.grid), &format!(".trace.{point}.csv")));
+    let spectrum = out.with_extension("spectrum.csv");
+    check_outputs(&[&out, &spectrum])?;
+    let t = crate::trace::trace(&grid, point, periods)
+        .map_err(|m| Error::Usage(format!("--point/--periods: {m}")))?;
+    let mut staged = Staged::new();
+    staged.write(&out, |w| write_table(&t.table(), w))?;
+    staged.write(&spectrum, |w| write_table(&t.spectrum(), w))?;
+    staged.commit()?;
+    if !args.quiet {
+        eprintln!(
+            "gyroscan trace: grid {name}: point {point}, {} samples over {periods} periods, amp_x_1 = {:e} m, status {}",
+            t.time.len(),
+            t.row.amp_x[0],
+            t.row.status.name()
+        );
+        eprintln!("gyroscan: wrote {}", out.display());
+        eprintln!("gyroscan: wrote {}", spectrum.display());
+    }
+    Ok(())
+}
