@@ -179,12 +179,21 @@ fn a_three_axis_scan_is_sliced_by_where_and_faceted_by_value() {
 
     ok(&["scan", "--grid", "t.toml", "--png", "--out", "p.csv", "--backend", "cpu"]);
     assert_eq!(fs::read(d.join("p.png")).unwrap(), fs::read(d.join("panels.png")).unwrap());
+
+    // The locus of each Ω_z goes on its own panel; a locus of another Ω_z than the map's is
+    // refused, naming both values.
+    ok(&["boundary", "--grid", "t.toml", "--along", "lambda"]);
+    ok(&["plot", "t.csv", "--x", "lambda", "--y", "A_d", "--boundary", "t.boundary.csv"]);
+    ok(&["boundary", "--grid", "two.toml", "--along", "lambda"]);
+    fs::write(d.join("zero.toml"), three.replace("[0.0, 308.0]", "[0.0]")).unwrap();
+    ok(&["scan", "--grid", "zero.toml", "--backend", "cpu"]);
     let o = gyroscan(
         d,
-        &["plot", "t.csv", "--x", "lambda", "--y", "A_d", "--boundary", "t.csv", "--out", "b.png"],
+        &["plot", "zero.csv", "--x", "lambda", "--y", "A_d", "--boundary", "two.boundary.csv"],
     );
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("--where Omega_z=VALUE"), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("its locus is of Omega_z = 308, the map of Omega_z = 0"), "{err}");
     let note = ok(&[
         "scan",
         "--grid",

@@ -59,16 +59,21 @@ struct Map {
     legend: Vec<(String, RGBColor)>,
     /// Which value each of `spec.wheres` took where it was not one of the table's.
     notes: Vec<String>,
-    /// The other parameter columns, each with its one value in these rows (for the title).
-    fixed: Vec<(String, String)>,
-    /// For small multiples: the column the panels differ in, and its values.
-    facet: Option<(String, Vec<String>)>,
+    /// The other parameter columns, each with its one value in these rows (for the title and
+    /// to match a locus).
+    fixed: Vec<(String, Param, f64)>,
 }
+
+/// A panel's title, held values and rows, before its cells are read.
+type PanelRows<'t> = (Option<String>, Vec<(String, f64)>, Vec<&'t Vec<String>>);
 
 /// The cells of one panel.
 struct Panel {
     /// `KEY = VALUE unit` of the parameter this panel holds, for small multiples.
     title: Option<String>,
+    /// Every parameter column the panel holds at one value: the map's fixed ones and, for
+    /// small multiples, the panel's own (to match a locus).
+    held: Vec<(String, f64)>,
     /// (x, y, z cell) of every row.
     cells: Vec<(f64, f64, String)>,
     /// The sorted distinct x and y values.
@@ -86,8 +91,9 @@ impl Map {
         let (cx, cy, cz) = (col(&spec.x)?, col(&spec.y)?, col(&spec.z)?);
         let (rows, notes, fixed, facet) = slice_rows(table, csv, spec)?;
         // One panel per value of the facet's column, or one of every row.
-        let groups: Vec<(Option<String>, Vec<&Vec<String>>)> = match &facet {
-            None => vec![(None, rows)],
+        let base: Vec<(String, f64)> = fixed.iter().map(|(k, _, v)| (k.clone(), *v)).collect();
+        let groups: Vec<PanelRows> = match &facet {
+            None => vec![(None, base.clone(), rows)],
             Some((k, param, values)) => values
                 .iter()
                 .map(|&v| {
@@ -102,12 +108,14 @@ impl Map {
                         .filter(|r| axis_value(csv, &table.header[*k], &r[*k]).ok() == Some(v))
                         .copied()
                         .collect();
-                    (Some(title), rows)
+                    let mut held = base.clone();
+                    held.push((table.header[*k].clone(), v));
+                    (Some(title), held, rows)
                 })
                 .collect(),
         };
         let mut panels = Vec::with_capacity(groups.len());
-        for (title, rows) in groups {
+        for (title, held, rows) in groups {
             let mut cells: Vec<(f64, f64, String)> = Vec::with_capacity(rows.len());
             for rec in rows {
                 cells.push((
@@ -134,7 +142,7 @@ impl Map {
                     ),
                 ));
             }
-            panels.push(Panel { title, cells, xs, ys });
+            panels.push(Panel { title, held, cells, xs, ys });
         }
         let cells: Vec<&(f64, f64, String)> = panels.iter().flat_map(|p| &p.cells).collect();
         let numeric = cells.iter().all(|c| c.2.is_empty() || c.2.parse::<f64>().is_ok());
@@ -177,10 +185,7 @@ impl Map {
         for (k, (n, c)) in legend.iter_mut().enumerate() {
             *c = category_color(n, k);
         }
-        let facet = facet.map(|(k, param, values)| {
-            (table.header[k].clone(), values.iter().map(|&v| axis_cell(param, v)).collect())
-        });
-        Ok(Map { panels, numeric, lo, hi, legend, notes, fixed, facet })
+        Ok(Map { panels, numeric, lo, hi, legend, notes, fixed })
     }
 
     /// The colour of a z cell.
@@ -204,7 +209,12 @@ fn slice_rows<'t>(
     csv: &Path,
     spec: &PlotSpec,
 ) -> Result<
-    (Vec<&'t Vec<String>>, Vec<String>, Vec<(String, String)>, Option<(usize, Param, Vec<f64>)>),
+    (
+        Vec<&'t Vec<String>>,
+        Vec<String>,
+        Vec<(String, Param, f64)>,
+        Option<(usize, Param, Vec<f64>)>,
+    ),
     Error,
 > {
     let params: Vec<(usize, Param)> = table
@@ -249,7 +259,7 @@ fn slice_rows<'t>(
     for &(k, param) in &params {
         let values = column_values(&rows, k, csv, &table.header[k])?;
         if let [v] = values[..] {
-            fixed.push((table.header[k].clone(), axis_cell(param, v)));
+            fixed.push((table.header[k].clone(), param, v));
         }
         if values.len() > 1 && !chosen.contains(&k) && facet.is_none() {
             facet = Some((k, param, values));
@@ -288,13 +298,6 @@ fn value(s: &str, log: bool) -> Option<f64> {
 fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> {
     register_font();
     let k = map.panels.len();
-    if let (Some((axis, values)), Some(_)) = (&map.facet, &spec.boundary) {
-        return Err(Error::NeedsWhere {
-            what: format!("plot {} with a λ_c locus", csv.display()),
-            axis: axis.clone(),
-            values: values.clone(),
-        });
-    }
     let cols = (k as f64).sqrt().ceil() as u32;
     let rows = (k as u32).div_ceil(cols);
     let (width, height) = spec.size.unwrap_or(if k == 1 {
@@ -310,7 +313,8 @@ fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Er
     let (area, side) = root.split_horizontally(width - 170);
     let mut caption =
         format!("{} over {} and {}", symbol(&spec.z), symbol(&spec.x), symbol(&spec.y));
-    for (key, value) in &map.fixed {
+    for (key, param, value) in &map.fixed {
+        let value = axis_cell(*param, *value);
         caption.push_str(&format!(", {} = {value}{}", symbol(key), unit_suffix(key)));
     }
     if let Some(t) = &spec.title {
@@ -390,8 +394,10 @@ fn draw_panel(
         .draw()
         .map_err(|e| draw(e.into()))?;
     if let Some(b) = &spec.boundary {
-        let locus: Vec<(f64, f64)> =
-            read_locus(b, spec)?.into_iter().map(|(x, y)| (ax.at(x), ay.at(y))).collect();
+        let locus: Vec<(f64, f64)> = read_locus(b, spec, &panel.held)?
+            .into_iter()
+            .map(|(x, y)| (ax.at(x), ay.at(y)))
+            .collect();
         chart
             .draw_series(LineSeries::new(locus.iter().copied(), WHITE.stroke_width(4)))
             .map_err(|e| draw(e.into()))?
@@ -464,8 +470,15 @@ fn draw_scale(
     Ok(())
 }
 
-/// The (x, y) points of the λ_c locus in a boundary CSV, sorted along the other axis.
-fn read_locus(path: &Path, spec: &PlotSpec) -> Result<Vec<(f64, f64)>, Error> {
+/// The (x, y) points of the λ_c locus in a boundary CSV, sorted along the other axis: its rows
+/// at the values the panel holds (`held`, parameter columns of the map). A parameter column of
+/// the locus that the panel holds at a value the locus does not have, or that varies in the
+/// locus while the map has no such column, is an error naming it and the values.
+fn read_locus(
+    path: &Path,
+    spec: &PlotSpec,
+    held: &[(String, f64)],
+) -> Result<Vec<(f64, f64)>, Error> {
     let bad = |m: String| Error::Usage(format!("plot: the boundary CSV {}: {m}", path.display()));
     let mut rdr = ::csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
     let header: Vec<String> =
@@ -481,9 +494,44 @@ fn read_locus(path: &Path, spec: &PlotSpec) -> Result<Vec<(f64, f64)>, Error> {
         }
     };
     let oc = find(&other).ok_or_else(|| bad(format!("no column `{other}`")))?;
+    let records: Vec<::csv::StringRecord> =
+        rdr.records().collect::<Result<_, _>>().map_err(|e| bad(e.to_string()))?;
+    // The locus's other parameter columns, matched to the panel's.
+    let mut keep = vec![true; records.len()];
+    for (k, key) in header.iter().enumerate().take(lc) {
+        if k == oc || Param::from_key(key).is_none() {
+            continue;
+        }
+        let value = |r: &::csv::StringRecord| axis_value(path, key, &r[k]).ok();
+        let values = unique_sorted(records.iter().filter_map(value).collect());
+        let shown = |vs: &[f64], p: Param| {
+            vs.iter().map(|&v| axis_cell(p, v)).collect::<Vec<_>>().join(", ")
+        };
+        let param = Param::from_key(key).expect("checked");
+        match held.iter().find(|(h, _)| h == key) {
+            Some(&(_, v)) => {
+                if !values.contains(&v) {
+                    return Err(bad(format!(
+                        "its locus is of {key} = {}, the map of {key} = {}: compute the locus there, or draw that map",
+                        shown(&values, param),
+                        axis_cell(param, v)
+                    )));
+                }
+                for (keep, r) in keep.iter_mut().zip(&records) {
+                    *keep &= value(r) == Some(v);
+                }
+            }
+            None if values.len() > 1 => {
+                return Err(bad(format!(
+                    "its locus varies `{key}` ({}), which the map holds at no value: draw a map with a `{key}` column",
+                    shown(&values, param)
+                )))
+            }
+            None => {}
+        }
+    }
     let mut pts = Vec::new();
-    for rec in rdr.records() {
-        let rec = rec.map_err(|e| bad(e.to_string()))?;
+    for rec in records.iter().zip(&keep).filter(|(_, k)| **k).map(|(r, _)| r) {
         let (l, o): (f64, f64) = match (rec[lc].parse(), rec[oc].parse()) {
             (Ok(l), Ok(o)) => (l, o),
             _ => continue,
