@@ -5,7 +5,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::axis::linear_label;
-use super::{drawable, err, label, register_font, symbol, PlotSpec, HEIGHT, WIDTH};
+use super::{drawable, err, label, register_font, symbol, unique_sorted, PlotSpec, HEIGHT, WIDTH};
 use crate::error::Error;
 use crate::output::response_csv as rc;
 
@@ -60,9 +60,7 @@ pub fn render_response(
     let mut chosen = None;
     if let Some(axis) = &second {
         let param = crate::grid::Param::from_key(axis).expect("a response's second axis");
-        let mut values: Vec<f64> = records.iter().filter_map(|r| r[1].parse().ok()).collect();
-        values.sort_by(|a, b| a.total_cmp(b));
-        values.dedup();
+        let values = unique_sorted(records.iter().filter_map(|r| r[1].parse().ok()).collect());
         match spec.wheres.first() {
             None => {
                 return Err(Error::NeedsWhere {
