@@ -20,7 +20,7 @@ use crate::error::{Error, Unfinished};
 use crate::grid::{Grid, DEFAULT_GRID};
 use crate::output::atomic::same_file;
 use crate::output::check_paths;
-use crate::output::slice::Where;
+use crate::output::slice::{GridSlice, Where};
 use crate::scan::Shard;
 
 #[derive(Parser, Debug)]
@@ -275,6 +275,14 @@ fn flags(e: Error) -> Error {
         }),
         e => e,
     }
+}
+
+/// `grid` seen through the `--where` choices, a bad one named by its flag.
+fn slice(grid: &Grid, wheres: &[Where]) -> Result<GridSlice, Error> {
+    GridSlice::new(grid, wheres).map_err(|e| match e {
+        Error::Usage(m) => Error::Usage(format!("--where {m}")),
+        e => e,
+    })
 }
 
 /// [`check_paths`] of the outputs, which `--out` names.

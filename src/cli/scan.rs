@@ -10,8 +10,8 @@ use crate::output::atomic::same_file;
 use crate::output::csv::HeatmapCsv;
 use crate::output::manifest::{Manifest, ManifestFile};
 use crate::output::png::{self, write_picture, PlotSpec};
-use crate::output::slice::{GridSlice, Where};
-use crate::output::{axis_cell, write_all, Output};
+use crate::output::slice::{axis_cells, GridSlice, Where};
+use crate::output::{write_all, Output};
 use crate::plan::{ring_steps, Sweep};
 use crate::scan::Shard;
 
@@ -51,10 +51,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
             "--where chooses what --heatmap and --png show: give one of them".into(),
         ));
     }
-    let slice = GridSlice::new(&grid, &args.wheres).map_err(|e| match e {
-        Error::Usage(m) => Error::Usage(format!("--where {m}")),
-        e => e,
-    })?;
+    let slice = super::slice(&grid, &args.wheres)?;
     let picture = match args.png {
         true if shard.count > 1 => {
             return Err(Error::Usage("--png needs the whole grid: drop it from the shards".into()))
@@ -193,8 +190,7 @@ fn class_map(grid: &Grid, slice: &GridSlice, wheres: &[Where]) -> Result<PlotSpe
             ..PlotSpec::default()
         }),
         [_, _, _, k, ..] => {
-            let a = &grid.axes[k];
-            let values = a.values().iter().map(|&v| axis_cell(a.param, v)).collect();
+            let values = axis_cells(grid, k);
             Err(flags(Error::NeedsWhere { what: "--png".into(), axis: key(k), values }))
         }
         _ => Err(Error::Usage(format!(

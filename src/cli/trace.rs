@@ -4,27 +4,19 @@ use super::{check_outputs, default_out, read_grid, TraceArgs};
 use crate::error::Error;
 use crate::output::atomic::Staged;
 use crate::output::csv::write_table;
-use crate::output::slice::{point_index, GridSlice};
+use crate::output::slice::{axis_cells, point_index};
 
 pub fn run(args: TraceArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(Some(&args.grid))?;
     let point = match args.point {
         Some(k) => k as usize,
         None => {
-            let slice = GridSlice::new(&grid, &args.wheres).map_err(|e| match e {
-                Error::Usage(m) => Error::Usage(format!("--where {m}")),
-                e => e,
-            })?;
+            let slice = super::slice(&grid, &args.wheres)?;
             if let Some(&k) = slice.free.first() {
-                let values: Vec<String> = grid.axes[k]
-                    .values()
-                    .iter()
-                    .map(|&v| crate::output::axis_cell(grid.axes[k].param, v))
-                    .collect();
                 return Err(Error::Usage(format!(
                     "trace one point: give --point K, or --where for every swept axis (`{}` takes {})",
                     grid.axes[k].param.key(),
-                    values.join(", ")
+                    axis_cells(&grid, k).join(", ")
                 )));
             }
             if !args.quiet {

@@ -142,6 +142,12 @@ pub fn facet_name(grid: &Grid, facet: &[(usize, usize)]) -> String {
         .join(".")
 }
 
+/// The values of axis `k` of `grid` as the CSV writes them.
+pub fn axis_cells(grid: &Grid, k: usize) -> Vec<String> {
+    let a = &grid.axes[k];
+    a.values().iter().map(|&v| axis_cell(a.param, v)).collect()
+}
+
 /// The index of the grid point whose axis `k` takes value `index[k]`.
 pub fn point_index(grid: &Grid, index: &[usize]) -> usize {
     grid.axes.iter().zip(index).fold(0, |p, (a, &i)| p * a.steps + i)
