@@ -9,16 +9,15 @@
 //! and `.OUT.csv.partial.json` (what it belongs to: the grid's fingerprint and the shard).
 
 use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Read, Seek, Write};
+use std::io::{BufRead, BufReader, Seek, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-use sha2::{Digest, Sha256};
 
 use crate::backend::{Device, Integrator};
 use crate::error::{Error, Unfinished};
 use crate::grid::Grid;
 use crate::observables::Status;
+pub use crate::output::manifest::{file_sha256, fingerprint, sha256_hex};
 use crate::output::manifest::{DeviceRecord, Manifest, RandomDraws, ShardRecord};
 use crate::plan::{ring_steps, Sweep};
 
@@ -58,35 +57,6 @@ impl std::fmt::Display for Shard {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
         write!(f, "{}/{}", self.index, self.count)
     }
-}
-
-fn hex(digest: &[u8]) -> String {
-    digest.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// Hex SHA-256 of some bytes.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    hex(&Sha256::digest(bytes))
-}
-
-/// Hex SHA-256 of a file's contents.
-pub fn file_sha256(path: &Path) -> std::io::Result<String> {
-    let mut f = File::open(path)?;
-    let mut h = Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    loop {
-        let k = f.read(&mut buf)?;
-        if k == 0 {
-            break;
-        }
-        h.update(&buf[..k]);
-    }
-    Ok(hex(&h.finalize()))
-}
-
-/// The grid's fingerprint: SHA-256 of its resolved TOML (every default explicit).
-pub fn fingerprint(grid: &Grid) -> String {
-    sha256_hex(grid.resolved_toml().as_bytes())
 }
 
 fn hidden(out: &Path, suffix: &str) -> PathBuf {

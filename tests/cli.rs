@@ -242,6 +242,12 @@ fn bad_command_lines_exit_2_and_write_nothing() {
         (&["scan", "--grid", "small.toml", "--out", "no/such/dir/x.csv"], "cannot write output"),
         (&["scan", "--grid", "missing.toml"], "cannot read grid file missing.toml"),
         (&["scan", "--grid", "small.toml", "--threads", "0"], "--threads"),
+        (&["scan", "--grid", "small.toml", "--out", "x.json"], "JSON record goes beside the CSV"),
+        (
+            &["boundary", "--grid", "small.toml", "--along", "lambda", "--out", "b.json"],
+            "JSON record goes beside the CSV",
+        ),
+        (&["equilibria", "--out", "e.json"], "JSON record goes beside the CSV"),
     ];
     for (args, msg) in cases {
         let o = gyroscan(dir.path(), args);

@@ -149,6 +149,15 @@ fn reduced_example_grids_give_the_recorded_bytes() {
         args.extend(["--backend", "cpu", "--threads", "2", "--quiet"]);
         let o = gyroscan(d, &args);
         assert!(o.status.success(), "{name}: {}", stderr(&o));
+        // Beside every CSV, its JSON record: a scan's manifest, or what the command computed
+        // it from.
+        let json = d.join(csv).with_extension("json");
+        let record: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        match command {
+            "scan" => assert_eq!(record["grid"].as_str(), Some(file.as_str()), "{name}"),
+            c => assert_eq!(record["command"].as_str(), Some(c), "{name}: {record}"),
+        }
         let got = gyroscan::scan::file_sha256(&d.join(csv)).unwrap();
         if got != sha {
             wrong.push(format!("{name}: {csv} has SHA-256 {got}, recorded {sha}"));
@@ -156,6 +165,12 @@ fn reduced_example_grids_give_the_recorded_bytes() {
     }
     let o = gyroscan(d, &["equilibria", "--lambda", "-1.2", "--out", "eq.csv"]);
     assert!(o.status.success(), "{}", stderr(&o));
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("eq.json")).unwrap()).unwrap();
+    assert_eq!(
+        record["fixed"],
+        serde_json::json!({"n": "3", "stiffness": "2.6494", "cubic": "2.933", "lambda": "-1.2"})
+    );
     let got = gyroscan::scan::file_sha256(&d.join("eq.csv")).unwrap();
     if got != "eb7babb3173377b41ea704e09625af128e48dc1d3a83a46da0702df518a5ba1d" {
         wrong.push(format!("equilibria: eq.csv has SHA-256 {got}"));

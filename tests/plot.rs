@@ -271,3 +271,79 @@ fn size_is_honoured_and_log_is_never_ignored() {
     );
     assert!(!d.join("r.r_x.png").exists());
 }
+
+/// A locus is matched to its map on the model parameters neither CSV has a column for, from
+/// the JSON beside each: another damping is refused naming it and both values, a locus of one
+/// Ω_z on small multiples over Ω_z asks for `--where`, and a map of a fixed Ω_z picks that Ω_z's
+/// rows of a locus that varies it. Without the JSON, a note says what was not checked.
+#[test]
+fn a_locus_is_matched_on_the_fixed_parameters_of_its_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let grid = "[model]\nOmega_z = 308.0\n[axes]\nA_d = [1e-3, 2e-3]\n\
+                lambda = { from = -0.90, to = -0.86, steps = 5 }\n\
+                [integration]\ntransient_periods = 300\nmeasure_periods = 20\n";
+    let write = |name: &str, text: String| fs::write(d.join(name), text).unwrap();
+    write("map.toml", grid.to_string());
+    write("damped.toml", grid.replace("[model]\n", "[model]\ndamping = 1.0e-6\n"));
+    write("zero.toml", grid.replace("Omega_z = 308.0", "Omega_z = 0.0"));
+    write(
+        "omegas.toml",
+        grid.replace("[model]\nOmega_z = 308.0\n", "")
+            .replace("[axes]\n", "[axes]\nOmega_z = [0.0, 308.0]\n"),
+    );
+    let ok = |args: &[&str]| {
+        let o = gyroscan(d, args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        stderr(&o)
+    };
+    ok(&["scan", "--grid", "map.toml", "--backend", "cpu"]);
+    ok(&["scan", "--grid", "omegas.toml", "--backend", "cpu"]);
+    for g in ["map", "damped", "zero", "omegas"] {
+        ok(&["boundary", "--grid", &format!("{g}.toml"), "--along", "lambda"]);
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(d.join("damped.boundary.json")).unwrap()).unwrap();
+    assert_eq!(json["command"], "boundary");
+    assert_eq!(json["fixed"]["damping"], "1e-6");
+    assert_eq!(json["fixed"]["Omega_z"], "308");
+    assert!(json["fixed"].get("lambda").is_none(), "{json}");
+    assert_eq!(json["varying"], serde_json::json!(["A_d"]));
+
+    let plot = |csv: &str, locus: &str, more: &[&str]| {
+        let mut args = vec!["plot", csv, "--x", "lambda", "--y", "A_d", "--boundary", locus];
+        args.extend(["--out", "p.png"].iter().chain(more));
+        gyroscan(d, &args)
+    };
+    let refused = |o: std::process::Output| {
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        stderr(&o)
+    };
+    assert!(plot("map.csv", "map.boundary.csv", &[]).status.success());
+    let err = refused(plot("map.csv", "damped.boundary.csv", &[]));
+    assert!(
+        err.contains("its locus is of damping = 1e-6, the map of damping = 5.1472e-7"),
+        "{err}"
+    );
+
+    // A map of Ω_z = 308 (in [model]) takes the rows of 308 from a locus over Ω_z; a locus
+    // fixed at 0 or 308 (in [model]) on a map or on panels of another Ω_z is refused, with
+    // --where for panels.
+    assert!(plot("map.csv", "omegas.boundary.csv", &[]).status.success());
+    let err = refused(plot("map.csv", "zero.boundary.csv", &[]));
+    assert!(
+        err.contains("its locus is of Omega_z = 0, the map of Omega_z = 308: compute"),
+        "{err}"
+    );
+    let err = refused(plot("omegas.csv", "map.boundary.csv", &[]));
+    assert!(
+        err.contains("its locus is of Omega_z = 308, the map of Omega_z = 0: draw its panel alone with --where Omega_z=308"),
+        "{err}"
+    );
+    let o = plot("omegas.csv", "map.boundary.csv", &["--where", "Omega_z=308"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    fs::remove_file(d.join("damped.boundary.json")).unwrap();
+    let note = stderr(&plot("map.csv", "damped.boundary.csv", &[]));
+    assert!(note.contains("damped.boundary.json beside damped.boundary.csv: the locus is matched to the map on the CSV columns only"), "{note}");
+}

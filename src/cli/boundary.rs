@@ -2,11 +2,13 @@
 
 use std::time::Instant;
 
-use super::{check_outputs, default_out, read_grid, BoundaryArgs};
+use super::{check_outputs, default_out, read_grid, record_path, BoundaryArgs};
 use crate::boundary::{locus, BoundaryError};
 use crate::error::Error;
+use crate::grid::Param;
 use crate::output::atomic::same_file;
 use crate::output::csv::LongCsv;
+use crate::output::manifest::Provenance;
 use crate::output::{write_all, Output};
 
 pub fn run(args: BoundaryArgs) -> Result<(), Error> {
@@ -15,7 +17,14 @@ pub fn run(args: BoundaryArgs) -> Result<(), Error> {
     if same_file(&args.grid, &out) {
         return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
     }
-    check_outputs(&[&out])?;
+    let record = record_path(&out)?;
+    if same_file(&args.grid, &record) {
+        return Err(Error::Usage(format!(
+            "--out {}: its JSON record would overwrite the grid file",
+            out.display()
+        )));
+    }
+    check_outputs(&[&out, &record])?;
     let backend = args.device.open(args.quiet)?;
     let start = Instant::now();
     let (others, rows) = crate::backend::cpu::pool(args.device.adapter.threads())?
@@ -25,7 +34,9 @@ pub fn run(args: BoundaryArgs) -> Result<(), Error> {
             BoundaryError::Device(e) => e,
         })?;
     let table = crate::boundary::table(&others, &rows);
-    let outputs: Vec<Box<dyn Output>> = vec![Box::new(LongCsv { path: out.clone() })];
+    let provenance = Provenance::of_grid("boundary", &name, &grid, &out, &[Param::Lambda]);
+    let outputs: Vec<Box<dyn Output>> =
+        vec![Box::new(LongCsv { path: out.clone() }), Box::new((record.clone(), provenance))];
     write_all(&outputs, &grid, &table)?;
     if !args.quiet {
         for w in backend.warnings() {
@@ -47,7 +58,7 @@ pub fn run(args: BoundaryArgs) -> Result<(), Error> {
                 c.kind.map_or("no crossing in the lambda range", |k| k.name())
             );
         }
-        eprintln!("gyroscan: wrote {}", out.display());
+        eprintln!("gyroscan: wrote {} and {}", out.display(), record.display());
     }
     Ok(())
 }

@@ -3,7 +3,9 @@
 use super::EquilibriaArgs;
 use crate::error::Error;
 use crate::output::atomic;
+use crate::output::cell;
 use crate::output::csv::write_table;
+use crate::output::manifest::Provenance;
 
 pub fn run(args: EquilibriaArgs) -> Result<(), Error> {
     for (key, v) in
@@ -27,6 +29,30 @@ pub fn run(args: EquilibriaArgs) -> Result<(), Error> {
             path: "stdout".into(),
             source,
         }),
-        Some(path) => atomic::write_file(path, |w| write_table(&table, w)),
+        Some(path) => {
+            // The equilibria depend on N, κ, μ and λ only (eq. B2a): those are its record.
+            let record = super::record_path(path)?;
+            super::check_outputs(&[path, &record])?;
+            let fixed = [
+                ("n", n.to_string()),
+                ("stiffness", cell(args.stiffness)),
+                ("cubic", cell(args.cubic)),
+                ("lambda", cell(args.lambda)),
+            ];
+            let provenance = Provenance {
+                gyroscan: env!("CARGO_PKG_VERSION").to_string(),
+                command: "equilibria".into(),
+                grid: None,
+                grid_toml: None,
+                grid_sha256: None,
+                fixed: fixed.into_iter().map(|(k, v)| (k.to_string(), v)).collect(),
+                varying: Vec::new(),
+                csv: path.display().to_string(),
+            };
+            let mut staged = atomic::Staged::new();
+            staged.write(path, |w| write_table(&table, w))?;
+            staged.write(&record, |w| provenance.write_to(w))?;
+            staged.commit()
+        }
     }
 }

@@ -392,7 +392,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
                     s.display()
                 )));
             }
-            let manifest = crate::output::manifest::Manifest::path_for(&args.out);
+            let manifest = record_path(&args.out)?;
             check_outputs(&[&args.out, &manifest])?;
             let merged = crate::merge::merge(&args.shards, &args.out)?;
             if !args.quiet {
@@ -432,6 +432,19 @@ fn read_grid(path: Option<&Path>) -> Result<(String, Grid), Error> {
 
 /// The default output of a command on a grid file: its name with `suffix` (`.csv`,
 /// `.boundary.csv`, …) in the current directory; `adlambda` for the embedded default grid.
+/// The JSON beside the CSV `out` (its manifest or provenance): `out` with the extension `.json`,
+/// which must not be `out` itself.
+fn record_path(out: &Path) -> Result<PathBuf, Error> {
+    let json = crate::output::manifest::Manifest::path_for(out);
+    if json == out {
+        return Err(Error::Usage(format!(
+            "--out {}: the run's JSON record goes beside the CSV, under its name with .json; give the CSV another extension, such as .csv",
+            out.display()
+        )));
+    }
+    Ok(json)
+}
+
 fn default_out(grid: Option<&Path>, suffix: &str) -> PathBuf {
     let stem = grid
         .and_then(|g| g.file_stem())

@@ -46,7 +46,7 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
         .map_err(super::flags)?;
         if !args.quiet {
             for n in notes {
-                eprintln!("gyroscan: --where {n}");
+                eprintln!("gyroscan: {n}");
             }
         }
     } else {
@@ -68,7 +68,7 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
         .map_err(super::flags)?;
         if !args.quiet {
             for n in notes {
-                eprintln!("gyroscan: --where {n}");
+                eprintln!("gyroscan: {n}");
             }
         }
     }

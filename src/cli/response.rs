@@ -3,10 +3,11 @@
 
 use std::time::Instant;
 
-use super::{check_outputs, default_out, read_grid, ResponseArgs};
+use super::{check_outputs, default_out, read_grid, record_path, ResponseArgs};
 use crate::error::{Error, GridError};
 use crate::output::atomic::same_file;
 use crate::output::csv::LongCsv;
+use crate::output::manifest::Provenance;
 use crate::output::{write_all, Output};
 
 pub fn run(args: ResponseArgs) -> Result<(), Error> {
@@ -19,11 +20,20 @@ pub fn run(args: ResponseArgs) -> Result<(), Error> {
     if same_file(&args.grid, &out) {
         return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
     }
-    check_outputs(&[&out])?;
+    let record = record_path(&out)?;
+    if same_file(&args.grid, &record) {
+        return Err(Error::Usage(format!(
+            "--out {}: its JSON record would overwrite the grid file",
+            out.display()
+        )));
+    }
+    check_outputs(&[&out, &record])?;
     let start = Instant::now();
     let backend = if args.sweeps { Some(args.device.open(args.quiet)?) } else { None };
     let table = crate::response::table(&grid, backend.as_deref())?;
-    let outputs: Vec<Box<dyn Output>> = vec![Box::new(LongCsv { path: out.clone() })];
+    let provenance = Provenance::of_grid("response", &name, &grid, &out, &[]);
+    let outputs: Vec<Box<dyn Output>> =
+        vec![Box::new(LongCsv { path: out.clone() }), Box::new((record.clone(), provenance))];
     write_all(&outputs, &grid, &table)?;
     if !args.quiet {
         if let Some(b) = &backend {
@@ -42,7 +52,7 @@ pub fn run(args: ResponseArgs) -> Result<(), Error> {
             },
             start.elapsed().as_secs_f64()
         );
-        eprintln!("gyroscan: wrote {}", out.display());
+        eprintln!("gyroscan: wrote {} and {}", out.display(), record.display());
     }
     Ok(())
 }

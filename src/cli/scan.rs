@@ -25,7 +25,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
         (None, Some(m)) => m.with_extension("rerun.csv"),
         (None, None) => default_out(args.grid.as_deref(), ".csv"),
     };
-    let manifest_path = Manifest::path_for(&out);
+    let manifest_path = super::record_path(&out)?;
     for input in args.grid.iter().chain(&args.manifest) {
         if same_file(input, &out) || same_file(input, &manifest_path) {
             return Err(Error::Usage(format!(

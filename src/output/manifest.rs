@@ -2,16 +2,47 @@
 //! took. One typed [`Manifest`] for a scan, a shard and a merge (a merged manifest is a scan's,
 //! with the runs of its shards in `shards`), read and written here only.
 
-use std::io::Write;
+use std::fs::File;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
 
-use super::{atomic, Output, Table};
+use super::{atomic, axis_cell, Output, Table};
 use crate::backend::Device;
 use crate::error::Error;
-use crate::grid::Grid;
+use crate::grid::{Grid, Param};
 use crate::model::params::mass_draw;
+
+fn hex(digest: &[u8]) -> String {
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Hex SHA-256 of some bytes.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    hex(&Sha256::digest(bytes))
+}
+
+/// Hex SHA-256 of a file's contents.
+pub fn file_sha256(path: &Path) -> std::io::Result<String> {
+    let mut f = File::open(path)?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let k = f.read(&mut buf)?;
+        if k == 0 {
+            break;
+        }
+        h.update(&buf[..k]);
+    }
+    Ok(hex(&h.finalize()))
+}
+
+/// The grid's fingerprint: SHA-256 of its resolved TOML (every default explicit).
+pub fn fingerprint(grid: &Grid) -> String {
+    sha256_hex(grid.resolved_toml().as_bytes())
+}
 
 /// What a scan (or a merge of shards) computed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -222,4 +253,116 @@ impl Output for ManifestFile {
     fn write(&self, _grid: &Grid, _table: &Table, w: &mut dyn Write) -> std::io::Result<()> {
         self.manifest.write_to(w)
     }
+}
+
+/// What the CSV of `boundary`, `response` or `equilibria` was computed from, in the JSON beside
+/// it (same name, `.json`): the command, the grid, and the value of every model parameter it
+/// holds fixed, so that an overlay can be matched to the map it is drawn on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    pub gyroscan: String,
+    /// `boundary`, `response` or `equilibria`.
+    pub command: String,
+    /// The grid file's name as given, its resolved text and checksum (none for `equilibria`,
+    /// which takes its parameters from flags).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid_toml: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grid_sha256: Option<String>,
+    /// Every model parameter that no row varies, by its grid key, as its CSV cell (the
+    /// topology's name for `coupling`).
+    pub fixed: std::collections::BTreeMap<String, String>,
+    /// The parameter columns of the CSV, which vary over its rows.
+    pub varying: Vec<String>,
+    pub csv: String,
+}
+
+impl Provenance {
+    /// The record of `command`'s CSV `csv` from `grid` (named `name`): its fixed parameters are
+    /// those without an axis, but for `output` (the parameter the command solves for, such as
+    /// `lambda` of `boundary`, whose axis is a search range).
+    pub fn of_grid(command: &str, name: &str, grid: &Grid, csv: &Path, output: &[Param]) -> Self {
+        let swept: Vec<Param> = grid.axes.iter().map(|a| a.param).collect();
+        let fixed = Param::ALL
+            .into_iter()
+            .filter(|p| !swept.contains(p) && !output.contains(p))
+            .map(|p| (p.key().to_string(), axis_cell(p, p.get(&grid.base))))
+            .collect();
+        let varying = grid
+            .axes
+            .iter()
+            .filter(|a| !output.contains(&a.param))
+            .map(|a| a.param.key().to_string())
+            .collect();
+        let text = grid.resolved_toml();
+        Provenance {
+            gyroscan: env!("CARGO_PKG_VERSION").to_string(),
+            command: command.to_string(),
+            grid: Some(name.to_string()),
+            grid_sha256: Some(sha256_hex(text.as_bytes())),
+            grid_toml: Some(text),
+            fixed,
+            varying,
+            csv: csv.display().to_string(),
+        }
+    }
+
+    /// Pretty JSON and a newline.
+    pub fn write_to(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        serde_json::to_writer_pretty(&mut *w, self)?;
+        writeln!(w)
+    }
+}
+
+impl Output for (PathBuf, Provenance) {
+    fn path(&self) -> &Path {
+        &self.0
+    }
+
+    fn write(&self, _grid: &Grid, _table: &Table, w: &mut dyn Write) -> std::io::Result<()> {
+        self.1.write_to(w)
+    }
+}
+
+/// The model parameters that the CSV at `csv` holds at one value and has no column for, read
+/// from the JSON beside it (a scan's manifest or a [`Provenance`]) as (key, value); `None`
+/// where there is no such file. Where the file is there but unreadable, the error says why.
+pub fn fixed_beside(csv: &Path) -> Result<Option<Vec<(Param, f64)>>, String> {
+    let path = Manifest::path_for(csv);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let name = path.display();
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("cannot read {name} ({e})"))?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{name} is not JSON ({e})"))?;
+    if let Ok(p) = serde_json::from_value::<Provenance>(value.clone()) {
+        let mut fixed = Vec::new();
+        for (key, cell) in &p.fixed {
+            let param = Param::from_key(key)
+                .ok_or_else(|| format!("{name}: `{key}` is not a model parameter"))?;
+            let v = match param {
+                Param::Coupling => crate::model::Coupling::from_name(cell)
+                    .and_then(|c| crate::model::Coupling::ALL.iter().position(|&a| a == c))
+                    .map(|i| i as f64),
+                _ => cell.parse().ok(),
+            };
+            fixed.push((param, v.ok_or_else(|| format!("{name}: `{cell}` for {key}"))?));
+        }
+        return Ok(Some(fixed));
+    }
+    let m: Manifest = serde_json::from_value(value).map_err(|e| {
+        format!("{name} is neither a scan manifest nor a gyroscan provenance ({e})")
+    })?;
+    let grid = Grid::from_toml(&m.grid_toml).map_err(|e| format!("{name}: its grid: {e}"))?;
+    let swept: Vec<Param> = grid.axes.iter().map(|a| a.param).collect();
+    Ok(Some(
+        Param::ALL
+            .into_iter()
+            .filter(|p| !swept.contains(p))
+            .map(|p| (p, p.get(&grid.base)))
+            .collect(),
+    ))
 }

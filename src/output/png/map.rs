@@ -15,6 +15,7 @@ use super::{
 use crate::error::Error;
 use crate::grid::Param;
 use crate::output::csv::read_columns;
+use crate::output::manifest::{fixed_beside, Manifest};
 use crate::output::slice::nearest;
 use crate::output::{axis_cell, Table};
 
@@ -144,6 +145,11 @@ impl Map {
             }
             panels.push(Panel { title, held, cells, xs, ys });
         }
+        let mut notes = notes;
+        if let Some(b) = &spec.boundary {
+            let facet = facet.as_ref().map(|(k, _, _)| table.header[*k].as_str());
+            notes.extend(match_locus(csv, b, facet, &mut panels)?);
+        }
         let cells: Vec<&(f64, f64, String)> = panels.iter().flat_map(|p| &p.cells).collect();
         let numeric = cells.iter().all(|c| c.2.is_empty() || c.2.parse::<f64>().is_ok());
         let value = |s: &str| value(s, spec.log);
@@ -198,6 +204,58 @@ impl Map {
     }
 }
 
+/// Match the locus in the boundary CSV `locus` to the map of `csv` on the model parameters
+/// that no column of either shows, from the JSON beside each: each panel then also holds the
+/// map's fixed parameters (so that the locus's rows are chosen at them), and a parameter the
+/// locus fixes at another value than a panel holds is an error naming it and both values (and
+/// `--where` where it is the `facet` of small multiples). A file without its JSON is matched
+/// on its columns only, which a note says.
+fn match_locus(
+    csv: &Path,
+    locus: &Path,
+    facet: Option<&str>,
+    panels: &mut [Panel],
+) -> Result<Vec<String>, Error> {
+    let mut notes = Vec::new();
+    let mut read = |path: &Path| {
+        let fixed = fixed_beside(path).map_err(|e| err(csv, e))?;
+        if fixed.is_none() {
+            notes.push(format!(
+                "no {} beside {}: the locus is matched to the map on the CSV columns only",
+                Manifest::path_for(path).display(),
+                path.display()
+            ));
+        }
+        Ok::<_, Error>(fixed.unwrap_or_default())
+    };
+    let (map_fixed, locus_fixed) = (read(csv)?, read(locus)?);
+    for panel in panels.iter_mut() {
+        for &(p, v) in &map_fixed {
+            if !panel.held.iter().any(|(k, _)| k == p.key()) {
+                panel.held.push((p.key().to_string(), v));
+            }
+        }
+        for &(p, v) in locus_fixed.iter().filter(|(p, _)| *p != Param::Lambda) {
+            let Some(&(_, w)) = panel.held.iter().find(|(k, _)| k == p.key()) else { continue };
+            if w == v {
+                continue;
+            }
+            let key = p.key();
+            let hint = match facet == Some(key) {
+                true => format!("draw its panel alone with --where {key}={}", axis_cell(p, v)),
+                false => "compute the locus there, or draw that map".to_string(),
+            };
+            return Err(Error::Usage(format!(
+                "plot: the boundary CSV {}: its locus is of {key} = {}, the map of {key} = {}: {hint}",
+                locus.display(),
+                axis_cell(p, v),
+                axis_cell(p, w)
+            )));
+        }
+    }
+    Ok(notes)
+}
+
 /// The rows of `table` in the slice `spec.wheres` choose (each KEY a parameter column, at
 /// the value of the column nearest VALUE), with a note for each choice that was not exact,
 /// every parameter column but x and y with its one value in them, and the one column that may
@@ -241,7 +299,7 @@ fn slice_rows<'t>(
         let (i, exact) = nearest(&values, param, &w.value).map_err(bad)?;
         if !exact {
             notes.push(format!(
-                "{w}: the nearest value in the CSV is {}",
+                "--where {w}: the nearest value in the CSV is {}",
                 axis_cell(param, values[i])
             ));
         }

@@ -56,7 +56,8 @@ pub struct Layout {
     pub panels: Vec<PanelLayout>,
     /// Colour of each category, for categorical maps.
     pub legend: Vec<(String, RGBColor)>,
-    /// Which value each `KEY=VALUE` of the spec took where it was not one of the CSV's.
+    /// What the picture chose or could not check: each `--where KEY=VALUE` that took the nearest
+    /// value, a locus matched on its columns only.
     pub notes: Vec<String>,
 }
 

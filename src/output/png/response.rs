@@ -74,7 +74,7 @@ pub fn render_response(
                     .map_err(|m| err(csv, format!("{w}: {m}")))?;
                 if !exact {
                     notes.push(format!(
-                        "{w}: the nearest value in the CSV is {}",
+                        "--where {w}: the nearest value in the CSV is {}",
                         crate::output::axis_cell(param, values[i])
                     ));
                 }
