@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use gyroscan::grid::Grid;
-use gyroscan::output::png::{render, PlotSpec};
+use gyroscan::output::picture::{render, PlotSpec};
 use proptest::prelude::*;
 
 /// Every key the grid file knows, and two misspelt ones.

@@ -7,7 +7,7 @@ use std::fs;
 use std::path::Path;
 
 use common::{gyroscan, stderr};
-use gyroscan::output::png::{category_color, render, viridis, PlotSpec, MISSING};
+use gyroscan::output::picture::{category_color, render, viridis, PlotSpec, MISSING};
 
 fn pixel(png: &Path, (x, y): (i32, i32)) -> [u8; 3] {
     let img = image::open(png).unwrap().to_rgb8();
@@ -346,4 +346,91 @@ fn a_locus_is_matched_on_the_fixed_parameters_of_its_map() {
     fs::remove_file(d.join("damped.boundary.json")).unwrap();
     let note = stderr(&plot("map.csv", "damped.boundary.csv", &[]));
     assert!(note.contains("damped.boundary.json beside damped.boundary.csv: the locus is matched to the map on the CSV columns only"), "{note}");
+}
+
+/// The same map as SVG and PDF, read back by programs this project did not write: the SVG by an
+/// XML parser (its labels carry the symbols and units, its ticks and legend are text, its cells
+/// rects of the class colours), the PDF by poppler (`pdftotext` finds the same labels, and
+/// `pdftoppm` renders each cell's centre in its class's colour where the PNG has it). `--dpi`
+/// scales a PNG and marks it; on an SVG it is refused.
+#[test]
+fn svg_and_pdf_carry_the_labels_and_the_cells() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(
+        d.join("m.csv"),
+        "A_d,Omega_z,lambda,class\n\
+         2e-3,308,-0.8,synchronized\n1e-3,308,-0.9,split\n1e-3,308,-0.8,synchronized\n\
+         2e-3,308,-0.9,split\n1e-3,308,-0.7,diverged\n2e-3,308,-0.7,synchronized\n",
+    )
+    .unwrap();
+    let csv = d.join("m.csv");
+    let spec = spec("class", false);
+    let png = render(&csv, &spec, &d.join("m.png")).unwrap();
+    let svg = render(&csv, &spec, &d.join("m.svg")).unwrap();
+    assert_eq!(svg.panels[0].centers, png.panels[0].centers);
+    let text = fs::read_to_string(d.join("m.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let texts: Vec<String> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .map(|n| n.text().unwrap_or("").trim().to_string())
+        .collect();
+    for want in ["λ (N/m)", "A_d (N)", "class over λ and A_d, Ω_z = 308 rad/s", "-0.80", "split"]
+    {
+        assert!(texts.iter().any(|t| t == want), "no text `{want}` in the SVG: {texts:?}");
+    }
+    let fills: Vec<&str> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("rect"))
+        .filter_map(|n| n.attribute("fill"))
+        .collect();
+    for (name, c) in &png.legend {
+        let hex = format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2);
+        assert!(fills.iter().any(|f| f.eq_ignore_ascii_case(&hex)), "no {name} cell {hex}");
+    }
+
+    let o = gyroscan(d, &["plot", "m.csv", "--x", "lambda", "--y", "A_d", "--dpi", "192"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let big = image::open(d.join("m.class.png")).unwrap();
+    assert_eq!((big.width(), big.height()), (1920, 1280));
+    let bytes = fs::read(d.join("m.class.png")).unwrap();
+    let phys = bytes.windows(4).position(|w| w == b"pHYs").expect("a pHYs chunk");
+    // 192 per inch is 7559 per metre, in x and in y.
+    assert_eq!(&bytes[phys + 4..phys + 13], &[0, 0, 0x1d, 0x87, 0, 0, 0x1d, 0x87, 1]);
+    let o = gyroscan(
+        d,
+        &["plot", "m.csv", "--x", "lambda", "--y", "A_d", "--dpi", "300", "--out", "m2.svg"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("has no resolution; drop --dpi"), "{}", stderr(&o));
+    let o = gyroscan(d, &["plot", "m.csv", "--x", "lambda", "--y", "A_d", "--out", "m.jpg"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("written as .png, .svg or .pdf"), "{}", stderr(&o));
+
+    let pdf = render(&csv, &spec, &d.join("m.pdf")).unwrap();
+    assert_eq!(pdf.panels[0].centers, png.panels[0].centers);
+    if !common::tool("pdftotext") {
+        return;
+    }
+    let o = std::process::Command::new("pdftotext").arg(d.join("m.pdf")).arg("-").output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    for want in ["λ (N/m)", "A_d (N)", "class over λ and A_d, Ω_z = 308 rad/s", "-0.80", "split"]
+    {
+        assert!(text.contains(want), "pdftotext finds no `{want}`: {text}");
+    }
+    // At 96 dpi a PDF pixel is the PNG's.
+    let o = std::process::Command::new("pdftoppm")
+        .args(["-png", "-r", "96", "-singlefile"])
+        .arg(d.join("m.pdf"))
+        .arg(d.join("page"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (iy, row) in png.panels[0].centers.iter().enumerate() {
+        for (ix, &at) in row.iter().enumerate() {
+            assert_eq!(pixel(&d.join("page.png"), at), pixel(&d.join("m.png"), at), "({ix}, {iy})");
+        }
+    }
 }

@@ -74,10 +74,29 @@ fn the_trace_reproduces_the_row() {
     let sense: f64 = row[col("sense_amplitude")].parse().unwrap();
     assert!((peak[1] / (3.0 * sense) - 1.0).abs() < 1e-9, "{} vs 3 × {sense}", peak[1]);
 
+    // The waveforms as a picture: a PNG beside the CSV, or the format --picture names, with a
+    // line and a legend entry per gyroscope.
+    let png = image::open(d.join("g.trace.9.png")).unwrap();
+    assert_eq!((png.width(), png.height()), (960, 640));
+    let o = gyroscan(d, &["trace", "--grid", "g.toml", "--point", "9", "--picture", "w.svg"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = fs::read_to_string(d.join("w.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let texts: Vec<&str> = doc.descendants().filter_map(|n| n.text()).map(str::trim).collect();
+    for want in ["x_1", "x_3", "y_2", "t (s)", "x_j (m)", "y_j (m)"] {
+        assert!(texts.contains(&want), "no `{want}` in {texts:?}");
+    }
+    let lines = doc.descendants().filter(|n| n.has_tag_name("polyline")).count();
+    assert!(lines >= 6, "{lines} polylines for 2 × 3 waveforms");
+    let o = gyroscan(d, &["trace", "--grid", "g.toml", "--point", "9", "--picture", "w.gif"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--picture w.gif: a picture is written as .png"), "{}", stderr(&o));
+
     let o = gyroscan(d, &["trace", "--grid", "g.toml", "--where", "A_d=1e-3"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("`lambda` takes"), "{}", stderr(&o));
     let o = gyroscan(d, &["trace", "--grid", "g.toml", "--point", "10"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("points 0 to 9"), "{}", stderr(&o));
+    assert!(!d.join("g.trace.10.png").exists() && !d.join("g.trace.10.csv").exists());
 }

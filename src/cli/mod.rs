@@ -103,6 +103,10 @@ pub struct TraceArgs {
     /// it (.spectrum.csv in place of .csv).
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
+    /// The picture of the waveforms, as .png, .svg or .pdf by its extension [default: the
+    /// output CSV's name with .png].
+    #[arg(long, value_name = "FILE.png|svg|pdf")]
+    pub picture: Option<PathBuf>,
     /// Print nothing on stderr but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -154,11 +158,14 @@ pub struct PlotArgs {
     /// The picture's title [default: the columns and the parameters held fixed].
     #[arg(long, value_name = "TEXT")]
     pub title: Option<String>,
-    /// The picture's size in pixels, W×H [default: 960x640 for one panel].
-    #[arg(long, value_name = "WxH", value_parser = crate::output::png::parse_size)]
+    /// The picture's size in pixels at 96 dpi, W×H [default: 960x640 for one panel].
+    #[arg(long, value_name = "WxH", value_parser = crate::output::picture::parse_size)]
     pub size: Option<(u32, u32)>,
-    /// The PNG [default: FILE.Z.png beside the CSV].
-    #[arg(long, value_name = "FILE.png")]
+    /// A PNG's resolution: drawn at DPI/96 times --size, marked with DPI [default: 96].
+    #[arg(long, value_name = "DPI")]
+    pub dpi: Option<u32>,
+    /// The picture, as .png, .svg or .pdf by its extension [default: FILE.Z.png beside the CSV].
+    #[arg(long, value_name = "FILE.png|svg|pdf")]
     pub out: Option<PathBuf>,
     /// Print nothing on stderr but errors.
     #[arg(long, short)]

@@ -3,7 +3,7 @@
 use super::PlotArgs;
 use crate::error::Error;
 use crate::output::atomic::same_file;
-use crate::output::png::{self, write_picture, PlotSpec};
+use crate::output::picture::{self, write_picture, PlotSpec};
 
 pub fn run(args: PlotArgs) -> Result<(), Error> {
     // A response CSV is drawn as resonance curves of --y over drive_frequency, a scan's as a
@@ -11,9 +11,11 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
     let header: Vec<String> = ::csv::Reader::from_path(&args.csv)
         .and_then(|mut r| r.headers().map(|h| h.iter().map(String::from).collect()))
         .unwrap_or_default();
-    let response = png::is_response(&header);
+    let response = picture::is_response(&header);
     let column = if response { &args.y } else { &args.z };
     let out = args.out.clone().unwrap_or_else(|| args.csv.with_extension(format!("{column}.png")));
+    picture::Format::of(&out).map_err(|m| Error::Usage(format!("--out {m}")))?;
+    picture::check_dpi(args.dpi, &out).map_err(|m| Error::Usage(format!("--dpi {m}")))?;
     if same_file(&args.csv, &out) {
         return Err(Error::Usage(format!(
             "--out {} is the CSV itself; choose another path",
@@ -35,12 +37,13 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
         let spec = PlotSpec {
             title: args.title,
             size: args.size,
+            dpi: args.dpi,
             wheres: args.wheres,
             ..PlotSpec::default()
         };
         let mut notes = Vec::new();
         write_picture(&out, |tmp| {
-            notes = png::render_response(&args.csv, &args.y, &spec, tmp)?;
+            notes = picture::render_response(&args.csv, &args.y, &spec, tmp)?;
             Ok(())
         })
         .map_err(super::flags)?;
@@ -59,10 +62,11 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
             wheres: args.wheres,
             title: args.title,
             size: args.size,
+            dpi: args.dpi,
         };
         let mut notes = Vec::new();
         write_picture(&out, |tmp| {
-            notes = png::render(&args.csv, &spec, tmp)?.notes;
+            notes = picture::render(&args.csv, &spec, tmp)?.notes;
             Ok(())
         })
         .map_err(super::flags)?;

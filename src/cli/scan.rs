@@ -9,7 +9,7 @@ use crate::grid::{Grid, Param};
 use crate::output::atomic::same_file;
 use crate::output::csv::HeatmapCsv;
 use crate::output::manifest::{Manifest, ManifestFile};
-use crate::output::png::{self, write_picture, PlotSpec};
+use crate::output::picture::{self, write_picture, PlotSpec};
 use crate::output::slice::{axis_cells, GridSlice, Where};
 use crate::output::{write_all, Output};
 use crate::plan::{ring_steps, Sweep};
@@ -129,7 +129,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     }
     crate::scan::finish(&out)?;
     if let Some((spec, path)) = &picture {
-        write_picture(path, |tmp| png::render(&out, spec, tmp).map(|_| ()))?;
+        write_picture(path, |tmp| picture::render(&out, spec, tmp).map(|_| ()))?;
     }
     let table = crate::output::csv::read_columns(&out, &args.heatmap)
         .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", out.display())))?;

@@ -4,6 +4,7 @@ use super::{check_outputs, default_out, read_grid, TraceArgs};
 use crate::error::Error;
 use crate::output::atomic::Staged;
 use crate::output::csv::write_table;
+use crate::output::picture::{render_trace, Format, Waveforms};
 use crate::output::slice::{axis_cells, point_index};
 
 pub fn run(args: TraceArgs) -> Result<(), Error> {
@@ -37,12 +38,30 @@ pub fn run(args: TraceArgs) -> Result<(), Error> {
         .clone()
         .unwrap_or_else(|| default_out(Some(&args.grid), &format!(".trace.{point}.csv")));
     let spectrum = out.with_extension("spectrum.csv");
-    check_outputs(&[&out, &spectrum])?;
+    let picture = args.picture.clone().unwrap_or_else(|| out.with_extension("png"));
+    Format::of(&picture).map_err(|m| Error::Usage(format!("--picture {m}")))?;
+    if [&out, &spectrum].contains(&&picture) {
+        return Err(Error::Usage(format!(
+            "--picture {} is one of the CSVs; choose another path",
+            picture.display()
+        )));
+    }
+    check_outputs(&[&out, &spectrum, &picture])?;
     let t = crate::trace::trace(&grid, point, periods)
         .map_err(|m| Error::Usage(format!("--point/--periods: {m}")))?;
     let mut staged = Staged::new();
     staged.write(&out, |w| write_table(&t.table(), w))?;
     staged.write(&spectrum, |w| write_table(&t.spectrum(), w))?;
+    let waveforms = Waveforms {
+        time: &t.time,
+        x: &t.x,
+        y: &t.y,
+        title: format!(
+            "point {point} of {name}: the last {periods} periods, w_d = {} rad/s",
+            crate::output::cell(t.drive_frequency)
+        ),
+    };
+    render_trace(&waveforms, None, None, &staged.temp_for(&picture))?;
     staged.commit()?;
     if !args.quiet {
         eprintln!(
@@ -53,6 +72,7 @@ pub fn run(args: TraceArgs) -> Result<(), Error> {
         );
         eprintln!("gyroscan: wrote {}", out.display());
         eprintln!("gyroscan: wrote {}", spectrum.display());
+        eprintln!("gyroscan: wrote {}", picture.display());
     }
     Ok(())
 }

@@ -46,3 +46,20 @@ pub fn gpu() -> Option<gyroscan::backend::gpu::GpuBackend> {
         }
     }
 }
+
+/// Whether the program `name` (from the distribution, such as `pdftotext`) runs here; where it
+/// does not, a printed reason and `false`, except with `GYROSCAN_REQUIRE_TOOLS=1` (CI, which
+/// installs them), where that is a failure, never a skip.
+#[allow(dead_code)]
+pub fn tool(name: &str) -> bool {
+    let found = Command::new(name).arg("-v").output().is_ok();
+    if !found && std::env::var("GYROSCAN_REQUIRE_TOOLS").as_deref() == Ok("1") {
+        panic!(
+            "GYROSCAN_REQUIRE_TOOLS=1 but `{name}` does not run (apt-get install -y poppler-utils)"
+        );
+    }
+    if !found {
+        eprintln!("skipping the check with {name}: it is not installed (apt-get install -y poppler-utils)");
+    }
+    found
+}

@@ -5,7 +5,10 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::axis::linear_label;
-use super::{drawable, err, label, register_font, symbol, unique_sorted, PlotSpec, HEIGHT, WIDTH};
+use super::{
+    drawable, err, label, on_backend, register_font, symbol, unique_sorted, PlotSpec, Px, HEIGHT,
+    WIDTH,
+};
 use crate::error::Error;
 use crate::output::response_csv as rc;
 
@@ -83,7 +86,7 @@ pub fn render_response(
         }
     }
     // (source, branch, kind, w, y, stable)
-    let mut rows: Vec<(String, String, String, f64, f64, bool)> = Vec::new();
+    let mut rows: Vec<Row> = Vec::new();
     for rec in records.iter().filter(|r| chosen.is_none_or(|v| r[1].parse() == Ok(v))) {
         let num = |i: usize| rec[i].parse::<f64>().unwrap_or(f64::NAN);
         rows.push((
@@ -106,17 +109,39 @@ pub fn render_response(
     let y0 = if y.starts_with("r_") { 0.0 } else { y0 };
     let pad = 0.05 * (y1 - y0);
     register_font();
-    let root = BitMapBackend::new(png, spec.size.unwrap_or((WIDTH, HEIGHT))).into_drawing_area();
-    let draw = |e: &dyn std::fmt::Display| err(png, e);
+    let px = Px::of(spec);
+    let size = px.size(spec.size.unwrap_or((WIDTH, HEIGHT)));
+    let ranges = (x0, x1, y0, y1, pad);
+    on_backend!(png, size, spec.dpi, |root| draw_curves(&root, &rows, y, spec, ranges, px))?;
+    Ok(notes)
+}
+
+/// One row of a response CSV as drawn: source, branch, kind, w, y, stable.
+type Row = (String, String, String, f64, f64, bool);
+
+/// The curves of `rows` on `root`, in the ranges (x0, x1, y0, y1, pad) of w and y.
+fn draw_curves<DB: DrawingBackend>(
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    rows: &[Row],
+    y: &str,
+    spec: &PlotSpec,
+    (x0, x1, y0, y1, pad): (f64, f64, f64, f64, f64),
+    px: Px,
+) -> Result<(), Error>
+where
+    DB::ErrorType: 'static,
+{
+    let draw = |e: &dyn std::fmt::Display| Error::Backend(format!("cannot draw the curves: {e}"));
+    let finite = || rows.iter().filter(|r| r.3.is_finite() && r.4.is_finite());
     root.fill(&WHITE).map_err(|e| draw(&e))?;
-    let mut chart = ChartBuilder::on(&root)
-        .margin(20)
-        .margin_right(45)
-        .x_label_area_size(50)
-        .y_label_area_size(80)
+    let mut chart = ChartBuilder::on(root)
+        .margin(px.n(20))
+        .margin_right(px.n(45))
+        .x_label_area_size(px.n(50))
+        .y_label_area_size(px.n(80))
         .caption(
             spec.title.clone().unwrap_or(format!("{y} over {}", symbol(rc::DRIVE_FREQUENCY))),
-            ("sans-serif", 22),
+            px.font(22),
         )
         .build_cartesian_2d(x0..x1, (y0 - if y0 == 0.0 { 0.0 } else { pad })..(y1 + pad))
         .map_err(|e| draw(&e))?;
@@ -130,7 +155,7 @@ pub fn render_response(
             rc::R_X | rc::R_Y => format!("{y} (m)"),
             _ => format!("{y} (rad)"),
         })
-        .label_style(("sans-serif", 15))
+        .label_style(px.font(15))
         .draw()
         .map_err(|e| draw(&e))?;
     // Averaged branches, cut into runs of one stability.
@@ -151,60 +176,60 @@ pub fn render_response(
         runs.last_mut().unwrap().1.push((r.3, r.4));
         last_branch = r.1.clone();
     }
-    let line = BLACK.stroke_width(2);
+    let line = BLACK.stroke_width(px.n(2));
+    let (d3, d9) = (px.i(3), px.i(9));
     let (mut stable_named, mut unstable_named) = (false, false);
     for (stable, points) in runs {
         if stable {
             let s = chart.draw_series(LineSeries::new(points, line)).map_err(|e| draw(&e))?;
             if !std::mem::replace(&mut stable_named, true) {
                 s.label("stable branch")
-                    .legend(move |(x, y)| PathElement::new(vec![(x - 9, y), (x + 9, y)], line));
+                    .legend(move |(x, y)| PathElement::new(vec![(x - d9, y), (x + d9, y)], line));
             }
         } else {
             let s = chart
-                .draw_series(DashedLineSeries::new(points, 6, 5, line))
+                .draw_series(DashedLineSeries::new(points, px.n(6), px.n(5), line))
                 .map_err(|e| draw(&e))?;
             if !std::mem::replace(&mut unstable_named, true) {
                 s.label("unstable branch")
-                    .legend(move |(x, y)| PathElement::new(vec![(x - 9, y), (x - 3, y)], line));
+                    .legend(move |(x, y)| PathElement::new(vec![(x - d9, y), (x - d3, y)], line));
             }
         }
     }
     let saddles = finite()
         .filter(|r| r.2 == rc::SADDLE_NODE)
-        .map(|r| Circle::new((r.3, r.4), 4, BLACK.filled()));
+        .map(|r| Circle::new((r.3, r.4), px.n(4), BLACK.filled()));
     chart
         .draw_series(saddles)
         .map_err(|e| draw(&e))?
         .label("saddle-node")
-        .legend(|(x, y)| Circle::new((x, y), 4, BLACK.filled()));
+        .legend(move |(x, y)| Circle::new((x, y), px.n(4), BLACK.filled()));
     let up = RGBColor(213, 94, 0);
     let down = RGBColor(0, 114, 178);
     chart
         .draw_series(
             finite()
                 .filter(|r| r.0 == rc::SWEEP_UP)
-                .map(|r| Circle::new((r.3, r.4), 5, up.stroke_width(2))),
+                .map(|r| Circle::new((r.3, r.4), px.n(5), up.stroke_width(px.n(2)))),
         )
         .map_err(|e| draw(&e))?
         .label("sweep up")
-        .legend(move |(x, y)| Circle::new((x, y), 5, up.stroke_width(2)));
+        .legend(move |(x, y)| Circle::new((x, y), px.n(5), up.stroke_width(px.n(2))));
     chart
         .draw_series(
             finite()
                 .filter(|r| r.0 == rc::SWEEP_DOWN)
-                .map(|r| Cross::new((r.3, r.4), 4, down.stroke_width(2))),
+                .map(|r| Cross::new((r.3, r.4), px.n(4), down.stroke_width(px.n(2)))),
         )
         .map_err(|e| draw(&e))?
         .label("sweep down")
-        .legend(move |(x, y)| Cross::new((x, y), 4, down.stroke_width(2)));
+        .legend(move |(x, y)| Cross::new((x, y), px.n(4), down.stroke_width(px.n(2))));
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.9))
         .border_style(BLACK)
-        .label_font(("sans-serif", 15))
+        .label_font(px.font(15))
         .draw()
         .map_err(|e| draw(&e))?;
-    root.present().map_err(|e| draw(&e))?;
-    Ok(notes)
+    root.present().map_err(|e| draw(&e))
 }

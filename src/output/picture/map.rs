@@ -9,8 +9,8 @@ use plotters::prelude::*;
 
 use super::axis::{linear_label, MapAxis};
 use super::{
-    axis_value, category_color, drawable, err, label, register_font, symbol, unique_sorted,
-    unit_suffix, viridis, Layout, PanelLayout, PlotSpec, HEIGHT, MISSING, WIDTH,
+    axis_value, category_color, drawable, err, label, on_backend, register_font, symbol,
+    unique_sorted, unit_suffix, viridis, Layout, PanelLayout, PlotSpec, Px, HEIGHT, MISSING, WIDTH,
 };
 use crate::error::Error;
 use crate::grid::Param;
@@ -19,7 +19,7 @@ use crate::output::manifest::{fixed_beside, Manifest};
 use crate::output::slice::nearest;
 use crate::output::{axis_cell, Table};
 
-/// Draw `spec` from the long CSV `csv` into `png`: its x, y and z columns and its other
+/// Draw `spec` from the long CSV `csv` into `out` (PNG, SVG or PDF): its x, y and z columns and its other
 /// parameter columns read into a table, then [`render_table`].
 pub fn render(csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> {
     let header = ::csv::Reader::from_path(csv)
@@ -351,24 +351,47 @@ fn value(s: &str, log: bool) -> Option<f64> {
     v.is_finite().then_some(v)
 }
 
-/// Draw `map` into `png`: each panel's cells and axes (the locus on top if asked), then the
-/// colour bar or legend they share.
-fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> {
+/// Draw `map` into `out` (PNG, SVG or PDF by its extension): each panel's cells and axes (the
+/// locus on top if asked), then the colour bar or legend they share.
+fn draw(map: &Map, csv: &Path, spec: &PlotSpec, out: &Path) -> Result<Layout, Error> {
     register_font();
     let k = map.panels.len();
     let cols = (k as f64).sqrt().ceil() as u32;
     let rows = (k as u32).div_ceil(cols);
-    let (width, height) = spec.size.unwrap_or(if k == 1 {
+    let size = spec.size.unwrap_or(if k == 1 {
         (WIDTH, HEIGHT)
     } else {
         (170 + cols * 480, 50 + rows * 400)
     });
-    let draw = |e: Box<dyn std::error::Error>| {
-        Error::Backend(format!("cannot draw {}: {e}", png.display()))
-    };
-    let root = BitMapBackend::new(png, (width, height)).into_drawing_area();
+    let px = Px::of(spec);
+    on_backend!(out, px.size(size), spec.dpi, |root| draw_on(
+        map,
+        csv,
+        spec,
+        &root,
+        (rows, cols),
+        px
+    ))
+}
+
+/// [`draw`] on the drawing area `root` of a backend, scaled by `px`, the panels in `grid`
+/// (rows, columns).
+fn draw_on<DB: DrawingBackend>(
+    map: &Map,
+    csv: &Path,
+    spec: &PlotSpec,
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    (rows, cols): (u32, u32),
+    px: Px,
+) -> Result<Layout, Error>
+where
+    DB::ErrorType: 'static,
+{
+    let k = map.panels.len();
+    let draw = |e: Box<dyn std::error::Error>| Error::Backend(format!("cannot draw a map: {e}"));
+    let width = root.dim_in_pixel().0;
     root.fill(&WHITE).map_err(|e| draw(e.into()))?;
-    let (area, side) = root.split_horizontally(width - 170);
+    let (area, side) = root.split_horizontally(width - px.n(170));
     let mut caption =
         format!("{} over {} and {}", symbol(&spec.z), symbol(&spec.x), symbol(&spec.y));
     for (key, param, value) in &map.fixed {
@@ -380,31 +403,36 @@ fn draw(map: &Map, csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Er
     }
     let mut panels = Vec::with_capacity(k);
     if k == 1 {
-        panels.push(draw_panel(&area, &map.panels[0], map, csv, spec, &caption)?);
+        panels.push(draw_panel(&area, &map.panels[0], map, csv, spec, &caption, px)?);
     } else {
-        let area = area.titled(&caption, ("sans-serif", 20)).map_err(|e| draw(e.into()))?;
+        let area = area.titled(&caption, px.font(20)).map_err(|e| draw(e.into()))?;
         for (panel, sub) in map.panels.iter().zip(area.split_evenly((rows as usize, cols as usize)))
         {
             let title = panel.title.clone().unwrap_or_default();
-            panels.push(draw_panel(&sub, panel, map, csv, spec, &title)?);
+            panels.push(draw_panel(&sub, panel, map, csv, spec, &title, px)?);
         }
     }
     let zfmt = |v: &f64| linear_label(*v, map.lo, map.hi);
-    draw_scale(&side.margin(40, 60, 8, 8), map, spec, &zfmt).map_err(draw)?;
+    draw_scale(&side.margin(px.n(40), px.n(60), px.n(8), px.n(8)), map, spec, &zfmt, px)
+        .map_err(draw)?;
     root.present().map_err(|e| draw(e.into()))?;
     Ok(Layout { panels, legend: map.legend.clone(), notes: map.notes.clone() })
 }
 
 /// One panel of a map in `area`, titled `caption`: its cells, its axes and, if asked, the
 /// λ_c locus; where its cells landed.
-fn draw_panel(
-    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
     panel: &Panel,
     map: &Map,
     csv: &Path,
     spec: &PlotSpec,
     caption: &str,
-) -> Result<PanelLayout, Error> {
+    px: Px,
+) -> Result<PanelLayout, Error>
+where
+    DB::ErrorType: 'static,
+{
     let (xs, ys) = (&panel.xs, &panel.ys);
     let (ax, ay) = (MapAxis::new(&spec.x, xs.clone()), MapAxis::new(&spec.y, ys.clone()));
     let (ex, ey) = (ax.edges(), ay.edges());
@@ -416,10 +444,10 @@ fn draw_panel(
     }
     let draw = |e: Box<dyn std::error::Error>| Error::Backend(format!("cannot draw a map: {e}"));
     let mut chart = ChartBuilder::on(area)
-        .caption(caption, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(48)
-        .y_label_area_size(78)
+        .caption(caption, px.font(20))
+        .margin(px.n(12))
+        .x_label_area_size(px.n(48))
+        .y_label_area_size(px.n(78))
         .build_cartesian_2d(ex[0]..ex[ex.len() - 1], ey[0]..ey[ey.len() - 1])
         .map_err(|e| draw(e.into()))?;
     let index =
@@ -447,8 +475,8 @@ fn draw_panel(
         .y_labels(ay.ticks())
         .x_label_formatter(&xfmt)
         .y_label_formatter(&yfmt)
-        .label_style(("sans-serif", 14))
-        .axis_desc_style(("sans-serif", 16))
+        .label_style(px.font(14))
+        .axis_desc_style(px.font(16))
         .draw()
         .map_err(|e| draw(e.into()))?;
     if let Some(b) = &spec.boundary {
@@ -457,19 +485,21 @@ fn draw_panel(
             .map(|(x, y)| (ax.at(x), ay.at(y)))
             .collect();
         chart
-            .draw_series(LineSeries::new(locus.iter().copied(), WHITE.stroke_width(4)))
+            .draw_series(LineSeries::new(locus.iter().copied(), WHITE.stroke_width(px.n(4))))
             .map_err(|e| draw(e.into()))?
             .label("λ_c (gyroscan boundary)")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RED.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + px.i(18), y)], RED.stroke_width(px.n(2)))
+            });
         chart
-            .draw_series(LineSeries::new(locus.iter().copied(), RED.stroke_width(2)))
+            .draw_series(LineSeries::new(locus.iter().copied(), RED.stroke_width(px.n(2))))
             .map_err(|e| draw(e.into()))?;
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::LowerRight)
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
-            .label_font(("sans-serif", 13))
+            .label_font(px.font(13))
             .draw()
             .map_err(|e| draw(e.into()))?;
     }
@@ -486,18 +516,22 @@ fn draw_panel(
 }
 
 /// The colour bar of a numeric map, or the legend of a categorical one, in `side`.
-fn draw_scale(
-    side: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+fn draw_scale<DB: DrawingBackend>(
+    side: &DrawingArea<DB, plotters::coord::Shift>,
     map: &Map,
     spec: &PlotSpec,
     fmt: &dyn Fn(&f64) -> String,
-) -> Result<(), Box<dyn std::error::Error>> {
+    px: Px,
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
     let (lo, hi) = (map.lo, map.hi);
     let zlabel = if spec.log { format!("log10 {}", label(&spec.z)) } else { label(&spec.z) };
     if map.numeric {
         let mut bar = ChartBuilder::on(side)
-            .y_label_area_size(60)
-            .caption(zlabel, ("sans-serif", 14))
+            .y_label_area_size(px.n(60))
+            .caption(zlabel, px.font(14))
             .build_cartesian_2d(0.0..1.0, lo..hi)
             .map_err(|e| -> Box<dyn std::error::Error> { e.into() })?;
         let steps = 200;
@@ -513,15 +547,15 @@ fn draw_scale(
             .disable_mesh()
             .disable_x_axis()
             .y_label_formatter(&fmt)
-            .label_style(("sans-serif", 13))
+            .label_style(px.font(13))
             .draw()
             .map_err(|e| -> Box<dyn std::error::Error> { e.into() })?;
     } else {
         for (k, (name, c)) in map.legend.iter().enumerate() {
-            let y = 10 + 26 * k as i32;
-            side.draw(&Rectangle::new([(0, y), (18, y + 18)], c.filled()))
+            let y = px.i(10 + 26 * k as i32);
+            side.draw(&Rectangle::new([(0, y), (px.i(18), y + px.i(18))], c.filled()))
                 .map_err(|e| -> Box<dyn std::error::Error> { e.into() })?;
-            side.draw(&Text::new(name.clone(), (26, y + 2), ("sans-serif", 15)))
+            side.draw(&Text::new(name.clone(), (px.i(26), y + px.i(2)), px.font(15)))
                 .map_err(|e| -> Box<dyn std::error::Error> { e.into() })?;
         }
     }

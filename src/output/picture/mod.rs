@@ -1,12 +1,15 @@
-//! PNG maps of a scan's long CSV (`gyroscan plot`, `scan --png`): one observable over two
+//! Pictures of a scan's long CSV (`gyroscan plot`, `scan --png`): one observable over two
 //! axes as coloured cells, axes labelled with their units, a colour bar (or, for categories
-//! such as `class`, a legend), and optionally the λ_c locus of `gyroscan boundary` on top.
-//! Drawn with plotters on its bitmap backend; the font (DejaVu Sans) is bundled, so nothing of
-//! the system's is needed.
+//! such as `class`, a legend), and optionally the λ_c locus of `gyroscan boundary` on top;
+//! resonance curves of a response CSV; the waveforms of a trace. Drawn with plotters as PNG
+//! (its bitmap backend), SVG (its SVG backend) or PDF ([`pdf`]), the format from the file's
+//! extension; the font (DejaVu Sans) is bundled, so nothing of the system's is needed.
 
 mod axis;
 mod map;
+pub mod pdf;
 mod response;
+mod trace;
 
 use std::path::{Path, PathBuf};
 
@@ -14,6 +17,7 @@ use plotters::prelude::*;
 
 pub use map::{render, render_table};
 pub use response::{is_response, render_response};
+pub use trace::{render_trace, Waveforms};
 
 use super::slice::Where;
 use crate::error::Error;
@@ -35,6 +39,137 @@ pub struct PlotSpec {
     pub title: Option<String>,
     /// The picture's size in pixels instead of the default (960 × 640 for one panel).
     pub size: Option<(u32, u32)>,
+    /// A PNG's resolution: the picture of `size` drawn at `dpi / 96` times its pixels (fonts,
+    /// lines and margins with it) and the PNG marked with this resolution.
+    pub dpi: Option<u32>,
+}
+
+/// The file format of a picture, from its name's extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Png,
+    Svg,
+    Pdf,
+}
+
+impl Format {
+    pub fn of(path: &Path) -> Result<Format, String> {
+        let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+        match ext.as_deref() {
+            Some("png") => Ok(Format::Png),
+            Some("svg") => Ok(Format::Svg),
+            Some("pdf") => Ok(Format::Pdf),
+            _ => Err(format!(
+                "{}: a picture is written as .png, .svg or .pdf; name the file with one of them",
+                path.display()
+            )),
+        }
+    }
+}
+
+/// `--dpi`: from 24 to 1200, and for a PNG only.
+pub fn check_dpi(dpi: Option<u32>, path: &Path) -> Result<(), String> {
+    match dpi {
+        None => Ok(()),
+        Some(d) if !(24..=1200).contains(&d) => {
+            Err(format!("{d}: give a resolution from 24 to 1200 dpi"))
+        }
+        Some(_) if Format::of(path) != Ok(Format::Png) => Err(format!(
+            "{}: an SVG or PDF is drawn in vectors and has no resolution; drop --dpi",
+            path.display()
+        )),
+        Some(_) => Ok(()),
+    }
+}
+
+/// Lengths of a picture in pixels at 96 dpi, times its scale (`dpi / 96` for a PNG, 1 for
+/// vectors).
+#[derive(Clone, Copy, Debug)]
+pub struct Px(pub f64);
+
+impl Px {
+    /// The scale of a picture drawn to `path` with `spec`.
+    fn of(spec: &PlotSpec) -> Px {
+        Px(spec.dpi.map_or(1.0, |d| d as f64 / 96.0))
+    }
+    fn n(self, v: u32) -> u32 {
+        (v as f64 * self.0).round().max(1.0) as u32
+    }
+    fn i(self, v: i32) -> i32 {
+        (v as f64 * self.0).round() as i32
+    }
+    fn font(self, v: u32) -> (&'static str, f64) {
+        ("sans-serif", v as f64 * self.0)
+    }
+    fn size(self, (w, h): (u32, u32)) -> (u32, u32) {
+        (self.n(w), self.n(h))
+    }
+}
+
+/// Run `$body` with `$root` the drawing area of a backend of `$path`'s format and `$size`
+/// pixels (the PNG then marked with `$dpi`).
+macro_rules! on_backend {
+    ($path:expr, $size:expr, $dpi:expr, |$root:ident| $body:expr) => {{
+        let (path, size): (&std::path::Path, (u32, u32)) = ($path, $size);
+        let format =
+            $crate::output::picture::Format::of(path).map_err($crate::error::Error::Usage)?;
+        let result = match format {
+            $crate::output::picture::Format::Png => {
+                let $root = plotters::prelude::BitMapBackend::new(path, size).into_drawing_area();
+                $body
+            }
+            $crate::output::picture::Format::Svg => {
+                let $root = plotters::prelude::SVGBackend::new(path, size).into_drawing_area();
+                $body
+            }
+            $crate::output::picture::Format::Pdf => {
+                let $root =
+                    $crate::output::picture::pdf::PdfBackend::new(path, size).into_drawing_area();
+                $body
+            }
+        };
+        if let (Ok(_), $crate::output::picture::Format::Png, Some(dpi)) = (&result, format, $dpi) {
+            $crate::output::picture::mark_dpi(path, dpi)?;
+        }
+        result
+    }};
+}
+pub(crate) use on_backend;
+
+/// Mark the PNG at `path` with `dpi` pixels per inch: a pHYs chunk after its header.
+pub fn mark_dpi(path: &Path, dpi: u32) -> Result<(), Error> {
+    let io = |source| Error::Io { what: "cannot write", path: path.to_path_buf(), source };
+    let png = std::fs::read(path).map_err(io)?;
+    // Signature (8) and IHDR (4 length, 4 type, 13 data, 4 CRC).
+    let at = 8 + 25;
+    if png.len() < at || &png[12..16] != b"IHDR" {
+        return Err(Error::Backend(format!("{}: not the PNG just drawn", path.display())));
+    }
+    let ppm = (dpi as f64 / 0.0254).round() as u32;
+    let mut chunk = b"pHYs".to_vec();
+    chunk.extend(ppm.to_be_bytes());
+    chunk.extend(ppm.to_be_bytes());
+    chunk.push(1); // unit: the metre
+    let crc = crc32(&chunk);
+    let mut out = Vec::with_capacity(png.len() + 21);
+    out.extend(&png[..at]);
+    out.extend(9u32.to_be_bytes());
+    out.extend(&chunk);
+    out.extend(crc.to_be_bytes());
+    out.extend(&png[at..]);
+    std::fs::write(path, out).map_err(io)
+}
+
+/// CRC-32 of PNG chunks (ISO 3309, reflected, polynomial 0xEDB88320).
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut c = !0u32;
+    for &b in bytes {
+        c ^= b as u32;
+        for _ in 0..8 {
+            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+        }
+    }
+    !c
 }
 
 /// `W×H` or `WxH` in pixels, each from 200 to 10000.
@@ -74,7 +209,7 @@ pub struct PanelLayout {
 
 const WIDTH: u32 = 960;
 const HEIGHT: u32 = 640;
-const FONT: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
+pub(crate) const FONT: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
 /// Cells without a value (NaN, or ≤ 0 on a log scale).
 pub const MISSING: RGBColor = RGBColor(190, 190, 190);
 
@@ -216,14 +351,15 @@ fn axis_value(path: &Path, column: &str, cell: &str) -> Result<f64, Error> {
     Ok(v + 0.0)
 }
 
-/// Draw with `render` into the temporary file of `png` (its name ends in `.png`, from which
-/// plotters picks the encoder) and rename it into place: nothing half drawn is left behind.
+/// Draw with `render` into the temporary file of `picture` (its name ends in the same
+/// extension, from which the format is picked) and rename it into place: nothing half drawn is
+/// left behind.
 pub fn write_picture(
-    png: &Path,
+    picture: &Path,
     render: impl FnOnce(&Path) -> Result<(), Error>,
 ) -> Result<(), Error> {
     let mut staged = super::atomic::Staged::new();
-    let tmp = staged.temp_for(png);
+    let tmp = staged.temp_for(picture);
     render(&tmp)?;
     staged.commit()
 }
@@ -237,6 +373,12 @@ mod tests {
         assert_eq!(viridis(0.0), RGBColor(68, 1, 84));
         assert_eq!(viridis(1.0), RGBColor(253, 231, 37));
         assert_eq!(viridis(-3.0), viridis(0.0));
+    }
+
+    #[test]
+    fn crc32_is_that_of_png() {
+        // The CRC of an IEND chunk, as every PNG ends.
+        assert_eq!(crc32(b"IEND"), 0xAE42_6082);
     }
 
     #[test]
