@@ -6,6 +6,7 @@
 //! extension; the font (DejaVu Sans) is bundled, so nothing of the system's is needed.
 
 mod axis;
+mod locus;
 mod map;
 pub mod pdf;
 mod response;
