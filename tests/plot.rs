@@ -343,6 +343,12 @@ fn a_locus_is_matched_on_the_fixed_parameters_of_its_map() {
     let o = plot("omegas.csv", "map.boundary.csv", &["--where", "Omega_z=308"]);
     assert!(o.status.success(), "{}", stderr(&o));
 
+    // The title says what the grid fixed: N, A_d, λ, Ω_z always, others where not Table I's.
+    ok(&["scan", "--grid", "damped.toml", "--backend", "cpu"]);
+    ok(&["plot", "damped.csv", "--x", "lambda", "--y", "A_d", "--out", "d.svg"]);
+    let svg = fs::read_to_string(d.join("d.svg")).unwrap();
+    assert!(svg.contains("class over λ and A_d, n = 3, Ω_z = 308 rad/s, c = 1e-6 N s/m"), "{svg}");
+
     fs::remove_file(d.join("damped.boundary.json")).unwrap();
     let note = stderr(&plot("map.csv", "damped.boundary.csv", &[]));
     assert!(note.contains("damped.boundary.json beside damped.boundary.csv: the locus is matched to the map on the CSV columns only"), "{note}");

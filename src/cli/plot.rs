@@ -63,6 +63,7 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
             title: args.title,
             size: args.size,
             dpi: args.dpi,
+            model: None,
         };
         let mut notes = Vec::new();
         write_picture(&out, |tmp| {

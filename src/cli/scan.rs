@@ -187,6 +187,7 @@ fn class_map(grid: &Grid, slice: &GridSlice, wheres: &[Where]) -> Result<PlotSpe
             log: false,
             boundary: None,
             wheres: wheres.to_vec(),
+            model: Some(crate::output::manifest::fixed_of_grid(grid)),
             ..PlotSpec::default()
         }),
         [_, _, _, k, ..] => {

@@ -357,12 +357,11 @@ pub fn fixed_beside(csv: &Path) -> Result<Option<Vec<(Param, f64)>>, String> {
         format!("{name} is neither a scan manifest nor a gyroscan provenance ({e})")
     })?;
     let grid = Grid::from_toml(&m.grid_toml).map_err(|e| format!("{name}: its grid: {e}"))?;
+    Ok(Some(fixed_of_grid(&grid)))
+}
+
+/// The model parameters of `grid` that no axis sweeps, with their values.
+pub fn fixed_of_grid(grid: &Grid) -> Vec<(Param, f64)> {
     let swept: Vec<Param> = grid.axes.iter().map(|a| a.param).collect();
-    Ok(Some(
-        Param::ALL
-            .into_iter()
-            .filter(|p| !swept.contains(p))
-            .map(|p| (p, p.get(&grid.base)))
-            .collect(),
-    ))
+    Param::ALL.into_iter().filter(|p| !swept.contains(p)).map(|p| (p, p.get(&grid.base))).collect()
 }

@@ -16,6 +16,7 @@ use super::{
 use crate::error::Error;
 use crate::grid::Param;
 use crate::output::csv::read_columns;
+use crate::output::manifest::fixed_beside;
 use crate::output::slice::nearest;
 use crate::output::{axis_cell, Table};
 
@@ -63,6 +64,9 @@ struct Map {
     /// The other parameter columns, each with its one value in these rows (for the title and
     /// to match a locus).
     fixed: Vec<(String, Param, f64)>,
+    /// The model parameters fixed without a column (from the grid or the JSON beside the CSV),
+    /// where known.
+    model: Option<Vec<(Param, f64)>>,
 }
 
 /// A panel's title, held values and rows, before its cells are read.
@@ -146,9 +150,15 @@ impl Map {
             panels.push(Panel { title, held, cells, xs, ys });
         }
         let mut notes = notes;
+        let model = match &spec.model {
+            Some(m) => Some(m.clone()),
+            None if spec.boundary.is_some() => fixed_beside(csv).map_err(|e| err(csv, e))?,
+            // For the title only: a JSON beside the CSV that is not gyroscan's is ignored.
+            None => fixed_beside(csv).ok().flatten(),
+        };
         if let Some(b) = &spec.boundary {
             let facet = facet.as_ref().map(|(k, _, _)| table.header[*k].as_str());
-            notes.extend(match_locus(csv, b, facet, &mut panels)?);
+            notes.extend(match_locus(csv, b, model.as_deref(), facet, &mut panels)?);
         }
         let cells: Vec<&(f64, f64, String)> = panels.iter().flat_map(|p| &p.cells).collect();
         let numeric = cells.iter().all(|c| c.2.is_empty() || c.2.parse::<f64>().is_ok());
@@ -191,7 +201,7 @@ impl Map {
         for (k, (n, c)) in legend.iter_mut().enumerate() {
             *c = category_color(n, k);
         }
-        Ok(Map { panels, numeric, lo, hi, legend, notes, fixed })
+        Ok(Map { panels, numeric, lo, hi, legend, notes, fixed, model })
     }
 
     /// The colour of a z cell.
@@ -345,6 +355,26 @@ where
     for (key, param, value) in &map.fixed {
         let value = axis_cell(*param, *value);
         caption.push_str(&format!(", {} = {value}{}", symbol(key), unit_suffix(key)));
+    }
+    // The grid's fixed parameters: those of the paper's maps always, the others where they
+    // are not Table I's.
+    let table_i = crate::model::Physical::default();
+    let always = |p: Param| matches!(p, Param::N | Param::AD | Param::Lambda | Param::OmegaZ);
+    let mut model: Vec<(Param, f64)> = map.model.iter().flatten().copied().collect();
+    model.sort_by_key(|&(p, _)| !always(p));
+    for (p, v) in model {
+        let always = always(p);
+        let shown = [&spec.x, &spec.y].iter().any(|c| *c == p.key())
+            || map.fixed.iter().any(|(k, _, _)| k == p.key());
+        if (always || v != p.get(&table_i)) && !shown {
+            let key = p.key();
+            caption.push_str(&format!(
+                ", {} = {}{}",
+                symbol(key),
+                axis_cell(p, v),
+                unit_suffix(key)
+            ));
+        }
     }
     if let Some(t) = &spec.title {
         caption = t.clone();

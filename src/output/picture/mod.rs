@@ -40,6 +40,9 @@ pub struct PlotSpec {
     pub title: Option<String>,
     /// The picture's size in pixels instead of the default (960 × 640 for one panel).
     pub size: Option<(u32, u32)>,
+    /// The model parameters the CSV holds fixed without a column (those of its grid without an
+    /// axis); `None`: read from the JSON beside the CSV where there is one.
+    pub model: Option<Vec<(Param, f64)>>,
     /// A PNG's resolution: the picture of `size` drawn at `dpi / 96` times its pixels (fonts,
     /// lines and margins with it) and the PNG marked with this resolution.
     pub dpi: Option<u32>,
