@@ -27,6 +27,8 @@ const P_CORIOLIS: u32 = {{P_CORIOLIS}}u;
 const P_STEP: u32 = {{P_STEP}}u;
 const S_FLAG: u32 = {{S_FLAG}}u;
 const U_PERIOD: u32 = {{U_PERIOD}}u;
+// `Chunk::resid` of a chunk that writes no residuals.
+const NO_RESIDUAL: u32 = 0xffffffffu;
 
 // Keep in sync with `Chunk` in src/backend/gpu/mod.rs.
 struct Chunk {
@@ -41,7 +43,9 @@ struct Chunk {
     slot: u32,
     // Global step index at the start of the chunk (the noise counter).
     step0: u32,
-    _pad: u32,
+    // Where the transient entry point writes each ring's largest residual of this chunk
+    // (`sums[resid + r]`), or NO_RESIDUAL.
+    resid: u32,
 }
 
 @group(0) @binding(0) var<uniform> chunk: Chunk;
@@ -170,15 +174,30 @@ fn transient(@builtin(global_invocation_id) id: vec3<u32>) {
     let period = chunk.steps_per_period;
     let h = ring_h;
     var i = chunk.phase0;
+    // The largest residual of a period (the change of every X, Y over it) in this chunk, for
+    // the settle check (keep in sync with `crate::integrate::residual`).
+    var period_diff = 0.0;
+    var have_start = i == 0u;
+{{PERIOD_DECL}}
 {{NOISE_LOAD}}
     for (var k = 0u; k < steps; k++) {
 {{NOISE_STEP}}
         s = rk4_step(s, h, drive[2u * i], drive[2u * i + 1u], drive[2u * i + 2u], w0, w1, w2);
 {{NOISE_END}}
         i = next_phase(i, period);
+        if i == 0u {
+            if have_start {
+{{PERIOD_CHECK}}
+            }
+{{PERIOD_SAVE}}
+            have_start = true;
+        }
     }
     store_state(r, s);
 {{NOISE_STORE}}
+    if chunk.resid != NO_RESIDUAL {
+        sums[chunk.resid + r] = period_diff;
+    }
 }
 
 // Like `transient`, adding every sample (before each step) to this chunk's partial sums.

@@ -4,6 +4,7 @@
 use crate::model::{DriveTable, Noise, Physical, Real, RingParams, Rk4};
 use crate::observables::{self, Observables, Sums};
 use crate::plan::{lock_in_table, out_of_bounds, step, window_start, Plan};
+use crate::settle::Settling;
 
 /// The OU state of a ring along its run, and the sense-axis forcing q_j z_j at the start, the
 /// middle and the end of the current step (all empty without noise).
@@ -73,15 +74,24 @@ pub fn integrate_observed<T: Real>(
     let mut step: u64 = 0;
     let mut noise = NoisePath::new(phys.noise(&ring, h64), n);
 
-    for t in 0..plan.transient_periods {
+    // The transient: fixed, or until the ring settles (crate::settle), judged on the residual
+    // of every period.
+    let mut settling = Settling::new(plan);
+    let mut start = s.clone();
+    let mut transient = 0;
+    let mut done = settling.done_at_start();
+    while !done {
         for _ in 0..p {
             noise.advance(step);
             rk4.step(&ring, &mut s, h, drive.at_step(step), noise.forcing());
             step += 1;
         }
+        transient += 1;
         if out_of_bounds(&s) {
-            return observables::diverged(n, t + 1);
+            return observables::diverged(n, transient);
         }
+        done = settling.period(residual(&s, &start, n));
+        start.copy_from_slice(&s);
     }
 
     let mut windows = vec![Sums::new(n); plan.windows as usize];
@@ -110,12 +120,29 @@ pub fn integrate_observed<T: Real>(
             step += 1;
         }
         if out_of_bounds(&s) {
-            return observables::diverged(n, plan.transient_periods + period + 1);
+            return observables::diverged(n, transient + period + 1);
         }
     }
     windows[w].add_period(&s, &period_start);
     let end = s.iter().map(|v| v.to_f64()).collect();
-    observables::finish(&windows, &phys.scales(), end)
+    Observables {
+        transient_periods: transient,
+        settled: settling.settled(),
+        ..observables::finish(&windows, &phys.scales(), end)
+    }
+}
+
+/// The residual of one period from `start` to `now` (dimensionless states of a ring of `n`):
+/// the largest change of any x_j or y_j, in f64. Keep in sync with the lane kernel and the
+/// shader's `transient`.
+pub fn residual<T: Real>(now: &[T], start: &[T], n: usize) -> f64 {
+    let mut r: f64 = 0.0;
+    for a in [0, 2] {
+        for j in a * n..(a + 1) * n {
+            r = r.max((now[j].to_f64() - start[j].to_f64()).abs());
+        }
+    }
+    r
 }
 
 #[cfg(test)]

@@ -21,5 +21,6 @@ pub mod output;
 pub mod plan;
 pub mod response;
 pub mod scan;
+pub mod settle;
 pub mod trace;
 pub mod validate;

@@ -140,7 +140,13 @@ pub fn merge(shards: &[PathBuf], out: &Path) -> Result<Merged, Error> {
     let sha = file_sha256(&atomic::temp_path(out)).map_err(|e| io(out, e))?;
     let records: Vec<(PathBuf, Manifest)> =
         parts.into_iter().map(|p| (p.csv, p.manifest)).collect();
-    let manifest = Manifest::merged(&records, out, sha);
+    let mut manifest = Manifest::merged(&records, out, sha);
+    // The settle warning of the whole grid, from the joined rows.
+    if let Ok(grid) = crate::grid::Grid::from_toml(&manifest.grid_toml) {
+        let u = crate::scan::Unsettled::of(&grid, &atomic::temp_path(out))
+            .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", out.display())))?;
+        manifest.settle_warning = u.warning(&grid.plan);
+    }
     let mpath = Manifest::path_for(out);
     staged.write(&mpath, |w| manifest.write_to(w))?;
     staged.commit()?;

@@ -9,8 +9,16 @@ use crate::model::{Physical, Real, RingParams};
 pub struct Plan {
     /// RK4 steps per drive period (the step is 2π / (w_d · steps_per_period)).
     pub steps_per_period: u32,
-    /// Drive periods integrated and discarded before measuring.
+    /// Drive periods integrated and discarded before measuring (`transient = "fixed"`).
     pub transient_periods: u64,
+    /// Whether each ring runs the fixed `transient_periods` or as long as it needs to settle
+    /// (see [`crate::settle`]).
+    pub transient: Transient,
+    /// `transient = "auto"`: the distance to rest (units of L) a ring must be estimated under.
+    pub settle_tolerance: f64,
+    /// `transient = "auto"`: the shortest and the longest transient, in drive periods.
+    pub min_transient_periods: u64,
+    pub max_transient_periods: u64,
     /// Drive periods over which the observables are measured (cut into `windows`).
     pub measure_periods: u64,
     /// Seed of the initial perturbation.
@@ -54,6 +62,10 @@ impl Default for Plan {
         Plan {
             steps_per_period: 64,
             transient_periods: 1000,
+            transient: Transient::Fixed,
+            settle_tolerance: DEFAULT_SETTLE_TOLERANCE,
+            min_transient_periods: 100,
+            max_transient_periods: 20_000,
             measure_periods: 100,
             seed: 1,
             perturbation: 1e-4,
@@ -64,6 +76,36 @@ impl Default for Plan {
             realizations: 1,
             compare_uncoupled: false,
         }
+    }
+}
+
+/// `[integration] transient`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Transient {
+    /// `transient_periods` periods for every ring.
+    Fixed,
+    /// Each ring until it settles, from `min_transient_periods` to `max_transient_periods`.
+    Auto,
+}
+
+/// Default of `[integration] settle_tolerance` (units of L; see README, "Adaptive transients").
+pub const DEFAULT_SETTLE_TOLERANCE: f64 = 1e-4;
+
+/// RK4 steps per dispatch of the GPU, well under lavapipe's 65,535 loop iterations per
+/// invocation; a transient is judged ([`crate::settle`]) at the end of each block of
+/// [`block_periods`] periods, which is one such dispatch.
+pub const CHUNK_STEPS: u64 = 2048;
+
+/// Drive periods per block of the settle check: as many as fit in [`CHUNK_STEPS`] steps.
+pub fn block_periods(plan: &Plan) -> u64 {
+    (CHUNK_STEPS / plan.steps_per_period as u64).max(1)
+}
+
+/// The longest transient a ring of this plan may run, in periods.
+pub fn longest_transient(plan: &Plan) -> u64 {
+    match plan.transient {
+        Transient::Fixed => plan.transient_periods,
+        Transient::Auto => plan.max_transient_periods,
     }
 }
 
@@ -143,11 +185,24 @@ pub fn runs_per_point(plan: &Plan) -> u64 {
 }
 
 /// The number of ring-steps (one ring advanced one RK4 step) of `points` points of a plan,
-/// over all their runs.
+/// over all their runs; with `transient = "auto"`, the most they may take.
 pub fn ring_steps(plan: &Plan, points: usize) -> f64 {
     points as f64
         * runs_per_point(plan) as f64
-        * (plan.transient_periods + plan.measure_periods) as f64
+        * (longest_transient(plan) + plan.measure_periods) as f64
+        * plan.steps_per_period as f64
+}
+
+/// The ring-steps of one point whose runs took `transient` transient periods (all of a fixed
+/// transient; with `transient = "auto"` the point's longest, so several runs per point are
+/// counted at their longest).
+pub fn point_ring_steps(plan: &Plan, transient: u64) -> f64 {
+    let transient = match plan.transient {
+        Transient::Fixed => plan.transient_periods,
+        Transient::Auto => transient,
+    };
+    runs_per_point(plan) as f64
+        * (transient + plan.measure_periods) as f64
         * plan.steps_per_period as f64
 }
 

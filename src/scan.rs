@@ -19,7 +19,7 @@ use crate::grid::Grid;
 use crate::observables::Status;
 pub use crate::output::manifest::{file_sha256, fingerprint, sha256_hex};
 use crate::output::manifest::{DeviceRecord, Manifest, RandomDraws, ShardRecord};
-use crate::plan::{ring_steps, Sweep};
+use crate::plan::{point_ring_steps, ring_steps, Sweep};
 
 /// `--shard i/n`: part `index` (0-based) of `count` contiguous parts of the grid.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -170,6 +170,8 @@ impl Outcome {
             points: self.points,
             n: grid.max_n(),
             diverged: self.diverged,
+            unsettled: 0,
+            settle_warning: None,
             backend: DeviceRecord::from(&integrator.device()),
             sweep: grid.plan.sweep.name().into(),
             seed: grid.plan.seed,
@@ -292,13 +294,15 @@ pub fn run(
     // A sweep continues along its rows: it runs as one chunk.
     let per_chunk = if grid.plan.sweep == Sweep::None { chunk } else { range.len() };
     let start = Instant::now();
-    let (mut diverged, mut computed) = (0, 0usize);
+    let (mut diverged, mut steps) = (0, 0.0);
     let mut at = range.start + done.min(range.len());
     progress(at - range.start, range.len(), 0.0);
     while at < range.end {
         let end = range.end.min(at + per_chunk);
         let rows = crate::evaluate::points(integrator, grid, at..end)?;
         diverged += rows.iter().filter(|o| o.status != Status::Ok).count();
+        steps +=
+            rows.iter().map(|o| point_ring_steps(&grid.plan, o.transient_periods)).sum::<f64>();
         {
             let mut w = ::csv::Writer::from_writer(std::io::BufWriter::new(&mut file));
             for (k, o) in rows.iter().enumerate() {
@@ -307,10 +311,9 @@ pub fn run(
             w.flush().map_err(io)?;
         }
         file.sync_data().map_err(io)?;
-        computed += end - at;
         at = end;
         let secs = start.elapsed().as_secs_f64();
-        progress(at - range.start, range.len(), ring_steps(&grid.plan, computed) / secs.max(1e-9));
+        progress(at - range.start, range.len(), steps / secs.max(1e-9));
     }
     file.sync_all().map_err(io)?;
     drop(file);
@@ -320,12 +323,88 @@ pub fn run(
         points: range.len(),
         resumed_rows: done,
         diverged,
-        ring_steps: ring_steps(&grid.plan, computed),
+        ring_steps: steps,
         seconds,
         csv_sha256,
         csv: out.to_path_buf(),
         chunk_points: chunk,
     })
+}
+
+/// The points of a finished scan CSV that had not settled by the end of their transient
+/// (bounded rows with `settled = false`): how many, and the range of every swept axis they
+/// fall in.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Unsettled {
+    pub count: usize,
+    pub points: usize,
+    /// (axis, its smallest and largest cell among them).
+    pub ranges: Vec<(String, String, String)>,
+}
+
+impl Unsettled {
+    /// Read them from `csv`, a scan of `grid`.
+    pub fn of(grid: &Grid, csv: &Path) -> Result<Unsettled, String> {
+        let mut names: Vec<String> = grid.axes.iter().map(|a| a.param.key().to_string()).collect();
+        names.extend(["status".to_string(), "settled".to_string()]);
+        let table = crate::output::csv::read_columns(csv, &names)?;
+        let k = grid.axes.len();
+        let rows: Vec<&Vec<String>> =
+            table.rows.iter().filter(|r| r[k] == "ok" && r[k + 1] == "false").collect();
+        let ranges = grid
+            .axes
+            .iter()
+            .enumerate()
+            .map(|(a, axis)| {
+                let value = |r: &&Vec<String>| -> f64 {
+                    match axis.param {
+                        crate::grid::Param::Coupling => crate::model::Coupling::ALL
+                            .iter()
+                            .position(|c| c.name() == r[a])
+                            .unwrap_or(0)
+                            as f64,
+                        _ => r[a].parse().unwrap_or(f64::NAN),
+                    }
+                };
+                let lo = rows.iter().min_by(|x, y| value(x).total_cmp(&value(y)));
+                let hi = rows.iter().max_by(|x, y| value(x).total_cmp(&value(y)));
+                let cell = |r: Option<&&Vec<String>>| r.map_or(String::new(), |r| r[a].clone());
+                (axis.param.key().to_string(), cell(lo), cell(hi))
+            })
+            .collect();
+        Ok(Unsettled { count: rows.len(), points: table.rows.len(), ranges })
+    }
+
+    /// The warning for stderr and the manifest, if any point had not settled.
+    pub fn warning(&self, plan: &crate::plan::Plan) -> Option<String> {
+        if self.count == 0 {
+            return None;
+        }
+        let how = match plan.transient {
+            crate::plan::Transient::Fixed => format!(
+                "by the end of the fixed transient of {} periods (raise transient_periods, or use transient = \"auto\")",
+                plan.transient_periods
+            ),
+            crate::plan::Transient::Auto => format!(
+                "within max_transient_periods = {} (raise it, or loosen settle_tolerance = {:e})",
+                plan.max_transient_periods, plan.settle_tolerance
+            ),
+        };
+        let ranges: Vec<String> = self
+            .ranges
+            .iter()
+            .map(|(key, lo, hi)| match lo == hi {
+                true => format!("{key} = {lo}"),
+                false => format!("{key} {lo} to {hi}"),
+            })
+            .collect();
+        Some(format!(
+            "{} of {} points had not settled {how}; they lie at {}, and their rows say settled = false",
+            self.count,
+            self.points,
+            ranges.join(", ")
+        ))
+    }
 }
 
 /// Rename the finished partial CSV onto `out` and drop its sidecar.

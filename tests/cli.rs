@@ -55,10 +55,10 @@ fn same_grid_and_seed_give_the_same_bytes_whatever_the_threads() {
     assert!(lines.iter().skip(1).all(|l| l.contains(",ok,")), "{text}");
     for i in [1, 4] {
         let two_alike =
-            ["aab", "aba", "abb"].iter().any(|p| lines[i].contains(&format!(",ok,,split,{p},")));
+            ["aab", "aba", "abb"].iter().any(|p| lines[i].contains(&format!(",split,{p},")));
         assert!(two_alike, "{}", lines[i]);
     }
-    assert!(lines[3].contains(",ok,,synchronized,aaa,"), "{text}");
+    assert!(lines[3].contains(",ok,,400,true,synchronized,aaa,"), "{text}");
 }
 
 #[test]

@@ -4,7 +4,9 @@
 //! the averaged response with its sweeps, the equilibria), each run by the binary on the CPU
 //! and its CSV's SHA-256 compared with the one recorded from the binary before the redesign
 //! (commit 6196f10), which wrote the same bytes. A change to the numbers or to the CSV format
-//! fails here: if it is meant, say so and record the new checksum.
+//! fails here: if it is meant, say so and record the new checksum. Issue 15 added the columns
+//! `transient_periods_used` and `settled` to the scans; without them the new CSVs are the
+//! recorded ones byte for byte (checked when the checksums were recorded again).
 
 mod common;
 
@@ -26,7 +28,7 @@ measure_periods = 20
 "#,
         "scan",
         "adlambda.csv",
-        "356de90b021db3e1a485210e8ef7fa96e0b9a02e50c6168f13a3c5388e307fd6",
+        "69758ce218aa21e71774adf7b19e4d9367e078ac2be590331e091028ef1a9eba",
     ),
     (
         "fig12",
@@ -45,7 +47,7 @@ floquet = false
 "#,
         "scan",
         "fig12.csv",
-        "133b73c87ccb4752c9f1e7f4b31cb7f9cf7103655ead3cd4333a70a06e351b17",
+        "bf43ea5ff9ce9fc7e32e1b5e71f797d5594752d64466d6d87807c12c158a5eeb",
     ),
     (
         "drift",
@@ -67,7 +69,7 @@ compare_uncoupled = true
 "#,
         "scan",
         "drift.csv",
-        "070fd37c107e20006f9035307a9174d2363b43795d07039fb248f6d56de6e1be",
+        "e0df9b05493c97f35b52cf7d2816e96400103b8516e0bf369cd9f193f139a0d9",
     ),
     (
         "starts",
@@ -81,7 +83,7 @@ initial_conditions = 3
 "#,
         "scan",
         "starts.csv",
-        "8fbd380eaa677fff814618e1d81c71dbc1c642151d369fd648a92e0ecde708ce",
+        "d441bb475e47d1806aa95d9a481836e33e615204f75dae62b0a9719b29ccf2cd",
     ),
     (
         "sweep",
@@ -98,7 +100,7 @@ sweep = "up"
 "#,
         "scan",
         "sweep.csv",
-        "f6e80b0e9bd5cf093d99f87a0dda7d644e72cd536583cd0c1f826286ac2ad49b",
+        "cf2a39cafca04dac233c2a66a3dc2f77415b58492475a84cd39c9723c0f30851",
     ),
     (
         "fig7",

@@ -10,7 +10,7 @@ use crate::error::Error;
 use crate::floquet::{self, Floquet};
 use crate::model::Physical;
 use crate::observables::Observables;
-use crate::plan::Plan;
+use crate::plan::{Plan, Transient};
 
 pub struct CpuBackend {
     threads: usize,
@@ -31,17 +31,22 @@ impl CpuBackend {
 
 impl Integrator for CpuBackend {
     /// Groups of up to [`LANES`] consecutive rings of one ring size and topology per kernel
-    /// call, the groups spread over the threads.
+    /// call, the groups spread over the threads; adaptive transients through
+    /// [`super::transit`].
     fn run_rings(
         &self,
         plan: &Plan,
         models: &[Physical],
         states: &[Vec<f64>],
     ) -> Result<Vec<Observables>, Error> {
+        if plan.transient == Transient::Auto {
+            return Ok(self.pool.install(|| super::transit::run(plan, models, states)));
+        }
+        let group = LANES;
         let mut starts: Vec<usize> = Vec::new();
         for (i, m) in models.iter().enumerate() {
             let same = i > 0 && (m.n, m.coupling) == (models[i - 1].n, models[i - 1].coupling);
-            if !same || starts.last().is_some_and(|&s| i - s == LANES) {
+            if !same || starts.last().is_some_and(|&s| i - s == group) {
                 starts.push(i);
             }
         }

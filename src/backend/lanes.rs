@@ -14,16 +14,17 @@
 
 use crate::model::{Coupling, DriveTable, Physical, RingParams};
 use crate::observables::{self, terms, Observables, Sums, PER_GYROSCOPE};
-use crate::plan::{lock_in_table, step, window_start, Plan, DIVERGENCE_BOUND};
+use crate::plan::{lock_in_table, step, window_start, Plan, Transient, DIVERGENCE_BOUND};
+use crate::settle::Settling;
 
 /// Rings per kernel call: one AVX-512 register of f64.
 pub const LANES: usize = 8;
-type Lane = [f64; LANES];
+pub(super) type Lane = [f64; LANES];
 
-const ZERO: Lane = [0.0; LANES];
+pub(super) const ZERO: Lane = [0.0; LANES];
 
 /// Coefficients of `LANES` rings of N gyroscopes: `damping[j][l]` is γ_j of ring l.
-struct LaneParams<const N: usize> {
+pub(super) struct LaneParams<const N: usize> {
     coupling: Coupling,
     damping: [Lane; N],
     stiffness: [Lane; N],
@@ -31,14 +32,14 @@ struct LaneParams<const N: usize> {
     force: [Lane; N],
     lambda: [Lane; N],
     coriolis: Lane,
-    h: Lane,
+    pub(super) h: Lane,
 }
 
 /// State of `LANES` rings: `s[0]` = X, `s[1]` = X', `s[2]` = Y, `s[3]` = Y', each `[j][l]`.
-type State<const N: usize> = [[Lane; N]; 4];
+pub(super) type State<const N: usize> = [[Lane; N]; 4];
 
 impl<const N: usize> LaneParams<N> {
-    fn new(models: &[Physical], plan: &Plan) -> Self {
+    pub(super) fn new(models: &[Physical], plan: &Plan) -> Self {
         let rings: Vec<RingParams<f64>> = models.iter().map(|m| m.ring()).collect();
         let per = |f: &dyn Fn(&RingParams<f64>, usize) -> f64| -> [Lane; N] {
             std::array::from_fn(|j| std::array::from_fn(|l| f(&rings[l], j)))
@@ -54,6 +55,34 @@ impl<const N: usize> LaneParams<N> {
             h: std::array::from_fn(|l| step(&rings[l], plan)),
         }
     }
+}
+
+impl<const N: usize> LaneParams<N> {
+    /// Put `model`'s ring into lane `l` (its size and topology those of the others).
+    pub(super) fn set(&mut self, l: usize, model: &Physical, plan: &Plan) {
+        let r: RingParams<f64> = model.ring();
+        for j in 0..N {
+            self.damping[j][l] = r.damping[j];
+            self.stiffness[j][l] = r.stiffness[j];
+            self.cubic[j][l] = r.cubic[j];
+            self.force[j][l] = r.force[j];
+            self.lambda[j][l] = r.lambda[j];
+        }
+        self.coriolis[l] = r.coriolis;
+        self.h[l] = step(&r, plan);
+    }
+}
+
+/// The residual of lane `l` over one period (`crate::integrate::residual`, in its order).
+#[inline(always)]
+pub(super) fn residual<const N: usize>(now: &State<N>, start: &State<N>, l: usize) -> f64 {
+    let mut r: f64 = 0.0;
+    for a in [0, 2] {
+        for j in 0..N {
+            r = r.max((now[a][j][l] - start[a][j][l]).abs());
+        }
+    }
+    r
 }
 
 /// `ring_rhs` for every lane. Keep in sync with `ring_rhs` in src/model/ring.rs.
@@ -102,7 +131,7 @@ fn axpy<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N> {
 
 /// One RK4 step of every lane. Keep in sync with `Rk4::step` in src/model/rk4.rs.
 #[inline(always)]
-fn rk4_step<const N: usize>(
+pub(super) fn rk4_step<const N: usize>(
     p: &LaneParams<N>,
     s: &mut State<N>,
     drive: [f64; 3],
@@ -209,7 +238,8 @@ pub fn has_kernel(n: usize) -> bool {
 }
 
 /// Integrate up to [`LANES`] rings of the same size and topology from their dimensionless
-/// initial states; returns one [`Observables`] per model.
+/// initial states through a fixed transient and the measurement; returns one [`Observables`]
+/// per model.
 pub fn integrate_lanes(models: &[Physical], plan: &Plan, states: &[Vec<f64>]) -> Vec<Observables> {
     macro_rules! dispatch {
         ($($n:literal)*) => {
@@ -272,6 +302,7 @@ fn integrate_generic<const N: usize>(
     plan: &Plan,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
+    assert!(plan.transient == Transient::Fixed, "an adaptive transient runs in transit.rs");
     let used = models.len();
     assert!((1..=LANES).contains(&used) && states.len() == used && models[0].n == N);
     // Unused lanes repeat the last ring; their results are dropped.
@@ -287,12 +318,19 @@ fn integrate_generic<const N: usize>(
     let lock_in = lock_in_table(plan.steps_per_period);
     let mut diverged = [None; LANES];
     let mut k: u64 = 0;
+    // A fixed transient, each lane judged as the scalar reference judges it.
+    let mut settling: Vec<Settling> = (0..LANES).map(|_| Settling::new(plan)).collect();
+    let mut start = s;
     for t in 0..plan.transient_periods {
         for _ in 0..period {
             rk4_step(&p, &mut s, drive.at_step(k), &half, &sixth);
             k += 1;
         }
         check(&mut s, &mut diverged, t + 1);
+        for (l, tracker) in settling.iter_mut().enumerate() {
+            tracker.period(residual(&s, &start, l));
+        }
+        start = s;
     }
     let mut windows: Vec<LaneSums<N>> = (0..plan.windows).map(|_| LaneSums::new()).collect();
     let mut period_start = s;
@@ -322,7 +360,11 @@ fn integrate_generic<const N: usize>(
             } else {
                 let end = (0..4 * N).map(|i| s[i / N][i % N][l]).collect();
                 let sums: Vec<Sums> = windows.iter().map(|w| w.lane(l)).collect();
-                observables::finish(&sums, &models[l].scales(), end)
+                Observables {
+                    transient_periods: plan.transient_periods,
+                    settled: settling[l].settled(),
+                    ..observables::finish(&sums, &models[l].scales(), end)
+                }
             }
         })
         .collect()

@@ -8,6 +8,7 @@ pub mod cpu;
 pub mod fallback;
 pub mod gpu;
 pub mod lanes;
+pub mod transit;
 
 use crate::error::Error;
 use crate::floquet::Floquet;

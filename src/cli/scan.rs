@@ -138,7 +138,12 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
         .map(|(_, p)| p.display().to_string())
         .chain(outputs.iter().map(|o| o.path().display().to_string()))
         .collect();
-    let manifest = outcome.manifest(&name, &grid, shard, backend.as_ref(), written);
+    let unsettled = crate::scan::Unsettled::of(&grid, &out)
+        .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", out.display())))?;
+    let mut manifest = outcome.manifest(&name, &grid, shard, backend.as_ref(), written);
+    manifest.unsettled = unsettled.count;
+    let warning = unsettled.warning(&grid.plan);
+    manifest.settle_warning = warning.clone();
     outputs.push(Box::new(ManifestFile { path: manifest_path, manifest }));
     write_all(&outputs, &grid, &table)?;
     if !args.quiet {
@@ -147,11 +152,15 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
             k => format!(", {k} rows kept from the unfinished run"),
         };
         eprintln!(
-            "gyroscan: {points} points in {:.2} s ({:.3e} ring-steps/s), {} diverged{resumed}",
+            "gyroscan: {points} points in {:.2} s ({:.3e} ring-steps/s), {} diverged, {} unsettled{resumed}",
             outcome.seconds,
             outcome.ring_steps / outcome.seconds.max(1e-9),
-            outcome.diverged
+            outcome.diverged,
+            unsettled.count
         );
+        if let Some(w) = &warning {
+            eprintln!("gyroscan: warning: {w}");
+        }
         eprintln!("gyroscan: wrote {}", out.display());
         if let Some((_, p)) = &picture {
             eprintln!("gyroscan: wrote {}", p.display());

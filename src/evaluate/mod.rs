@@ -103,6 +103,11 @@ pub fn summarize(plan: &Plan, runs: &[Observables]) -> Observables {
     if plan.realizations > 1 || plan.initial_conditions > 1 {
         row.class_counts = class_counts(main);
     }
+    // The longest transient of the point's runs, and whether every run that stayed bounded
+    // settled (none did if none stayed bounded).
+    let bounded: Vec<&Observables> = main.iter().filter(|o| o.status == Status::Ok).collect();
+    row.transient_periods = bounded.iter().map(|o| o.transient_periods).max().unwrap_or(0);
+    row.settled = !bounded.is_empty() && bounded.iter().all(|o| o.settled);
     if plan.compare_uncoupled {
         let ok: Vec<&Observables> = reference.iter().filter(|o| o.status == Status::Ok).collect();
         let phases: Vec<f64> = ok.iter().flat_map(|o| o.window_phases.iter().copied()).collect();

@@ -98,7 +98,13 @@ impl Grid {
             ));
         }
         let plan = &grid.plan;
-        let steps = (plan.transient_periods + plan.measure_periods)
+        if grid.has_noise() && plan.transient == crate::plan::Transient::Auto {
+            return Err(GridError::key(
+                "integration.transient",
+                "\"auto\" judges a ring at rest when its motion repeats every period, which noise never lets it do: give transient_periods (a fixed transient) for a noisy grid",
+            ));
+        }
+        let steps = (crate::plan::longest_transient(plan) + plan.measure_periods)
             .saturating_mul(plan.steps_per_period as u64);
         if grid.has_noise() && steps >= u32::MAX as u64 {
             return Err(GridError::key(

@@ -11,7 +11,7 @@ use toml::{Table, Value};
 use super::parse::{integer, number, path, type_name, unknown_key, Result};
 use super::resolved::float;
 use crate::error::GridError;
-use crate::plan::{Plan, Sweep};
+use crate::plan::{Plan, Sweep, Transient, CHUNK_STEPS};
 
 /// One `[integration]` key.
 pub struct PlanKey {
@@ -48,9 +48,10 @@ enum Kind {
 }
 
 const SWEEPS: [Sweep; 3] = [Sweep::None, Sweep::Up, Sweep::Down];
+const TRANSIENTS: [Transient; 2] = [Transient::Fixed, Transient::Auto];
 
 /// Every `[integration]` key, in the order the resolved grid writes them.
-pub const PLAN_KEYS: [PlanKey; 11] = [
+pub const PLAN_KEYS: [PlanKey; 15] = [
     PlanKey {
         name: "steps_per_period",
         kind: Kind::Int {
@@ -67,6 +68,41 @@ pub const PLAN_KEYS: [PlanKey; 11] = [
             max: 1_000_000_000,
             get: |p| p.transient_periods,
             set: |p, v| p.transient_periods = v,
+        },
+    },
+    PlanKey {
+        name: "transient",
+        kind: Kind::Choice {
+            names: &["fixed", "auto"],
+            hint: "transient_periods for every ring, or each ring until it settles",
+            get: |p| TRANSIENTS.iter().position(|&t| t == p.transient).expect("a transient"),
+            set: |p, i| p.transient = TRANSIENTS[i],
+        },
+    },
+    PlanKey {
+        name: "settle_tolerance",
+        kind: Kind::NonNegative {
+            what: "a distance in units of the length scale L",
+            get: |p| p.settle_tolerance,
+            set: |p, v| p.settle_tolerance = v,
+        },
+    },
+    PlanKey {
+        name: "min_transient_periods",
+        kind: Kind::Int {
+            min: 0,
+            max: 1_000_000_000,
+            get: |p| p.min_transient_periods,
+            set: |p, v| p.min_transient_periods = v,
+        },
+    },
+    PlanKey {
+        name: "max_transient_periods",
+        kind: Kind::Int {
+            min: 1,
+            max: 1_000_000_000,
+            get: |p| p.max_transient_periods,
+            set: |p, v| p.max_transient_periods = v,
         },
     },
     PlanKey {
@@ -213,6 +249,35 @@ pub fn parse_integration(t: &Table) -> Result<Plan> {
             key.parse(v, &mut plan)?;
         }
     }
+    if plan.transient == Transient::Auto {
+        if t.contains_key("transient_periods") {
+            return Err(GridError::key(
+                "integration.transient_periods",
+                "fixes the transient; with transient = \"auto\" give min_transient_periods and max_transient_periods instead",
+            ));
+        }
+        if plan.settle_tolerance <= 0.0 || !plan.settle_tolerance.is_finite() {
+            return Err(GridError::key(
+                "integration.settle_tolerance",
+                format!("must be a positive distance (units of L), got {}", plan.settle_tolerance),
+            ));
+        }
+        if plan.min_transient_periods > plan.max_transient_periods {
+            return Err(GridError::key(
+                "integration.min_transient_periods",
+                format!(
+                    "is {}, more than max_transient_periods = {}: lower it or raise the cap",
+                    plan.min_transient_periods, plan.max_transient_periods
+                ),
+            ));
+        }
+        if plan.steps_per_period as u64 > CHUNK_STEPS {
+            return Err(GridError::key(
+                "integration.steps_per_period",
+                format!("with transient = \"auto\" at most {CHUNK_STEPS} (the settle check runs per dispatch of whole periods)"),
+            ));
+        }
+    }
     if plan.windows as u64 > plan.measure_periods {
         return Err(GridError::key(
             "integration.windows",
@@ -244,10 +309,15 @@ pub fn parse_integration(t: &Table) -> Result<Plan> {
 }
 
 /// The `[integration]` section of the resolved grid: every key written out, but
-/// `perturbation` where an explicit `[initial]` state makes it meaningless (and refused).
+/// `perturbation` where an explicit `[initial]` state makes it meaningless (and refused), and
+/// `transient_periods` under `transient = "auto"` (refused there).
 pub fn write_integration(plan: &Plan, explicit_start: bool, w: &mut String) {
     writeln!(w, "\n[integration]").unwrap();
-    for key in PLAN_KEYS.iter().filter(|k| !(explicit_start && k.name == "perturbation")) {
+    let auto = plan.transient == Transient::Auto;
+    let skip = |k: &PlanKey| {
+        (explicit_start && k.name == "perturbation") || (auto && k.name == "transient_periods")
+    };
+    for key in PLAN_KEYS.iter().filter(|k| !skip(k)) {
         key.write(plan, w);
     }
 }

@@ -73,6 +73,11 @@ pub struct Observables {
     /// For a diverged point: the drive periods integrated when the divergence was found
     /// (checked after every period on the CPU, after every chunk of periods on the GPU).
     pub diverged_period: Option<u64>,
+    /// Drive periods of the transient this run integrated (all of a fixed one; with
+    /// `transient = "auto"`, until it settled or reached the cap).
+    pub transient_periods: u64,
+    /// Whether the ring had settled by the end of its transient ([`crate::settle`]).
+    pub settled: bool,
     pub status: Status,
 }
 
@@ -236,6 +241,8 @@ impl Observables {
             phase_jitter_uncoupled: None,
             ensemble: None,
             diverged_period: None,
+            transient_periods: 0,
+            settled: false,
             status: Status::Diverged,
         }
     }

@@ -173,9 +173,9 @@ mod tests {
         assert_eq!(lines.len(), 7);
         assert!(lines[0].starts_with("A_d,Omega_z,lambda,mean_x_1,mean_x_2,amp_x_1"));
         assert!(lines[0]
-            .ends_with("sync_error,sense_amplitude,sense_phase,settle,period_error,floquet_max_abs,floquet_kind,status,diverged_period,class,pattern,phase_drift,phase_jitter"));
+            .ends_with("sync_error,sense_amplitude,sense_phase,settle,period_error,floquet_max_abs,floquet_kind,status,diverged_period,transient_periods_used,settled,class,pattern,phase_drift,phase_jitter"));
         assert!(lines[6].starts_with("2,5,0.3,NaN"));
-        assert!(lines[6].ends_with(",5,NaN,NaN,NaN,NaN,NaN,,diverged,7,diverged,,NaN,NaN"));
+        assert!(lines[6].ends_with(",5,NaN,NaN,NaN,NaN,NaN,,diverged,7,,false,diverged,,NaN,NaN"));
 
         let whole = GridSlice::new(&grid, &[]).unwrap();
         let heatmaps =

@@ -59,6 +59,12 @@ pub struct Manifest {
     /// The largest ring size.
     pub n: usize,
     pub diverged: usize,
+    /// Bounded points that had not settled by the end of their transient (`settled = false`),
+    /// and the warning that says how many and where.
+    #[serde(default)]
+    pub unsettled: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settle_warning: Option<String>,
     pub backend: DeviceRecord,
     pub sweep: String,
     pub seed: u64,
@@ -201,6 +207,8 @@ impl Manifest {
             shard: ShardRecord { index: 0, count: 1, points: [0, points] },
             points,
             diverged: parts.iter().map(|p| p.1.diverged).sum(),
+            unsettled: parts.iter().map(|p| p.1.unsettled).sum(),
+            settle_warning: None,
             resumed_rows: parts.iter().map(|p| p.1.resumed_rows).sum(),
             ring_steps,
             seconds,

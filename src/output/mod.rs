@@ -35,6 +35,8 @@ pub fn columns(grid: &Grid) -> Vec<String> {
             "floquet_kind",
             "status",
             "diverged_period",
+            "transient_periods_used",
+            "settled",
             "class",
             "pattern",
             "phase_drift",
@@ -111,6 +113,11 @@ pub fn row(grid: &Grid, i: usize, o: &Observables) -> Vec<String> {
     r.push(o.floquet.map_or(String::new(), |f| f.kind.name().to_string()));
     r.push(o.status.name().to_string());
     r.push(o.diverged_period.map_or(String::new(), |p| p.to_string()));
+    r.push(match o.status {
+        Status::Ok => o.transient_periods.to_string(),
+        _ => String::new(),
+    });
+    r.push(o.settled.to_string());
     r.push(classify(o).name().to_string());
     r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });
     r.extend([cell(o.phase_drift), cell(o.phase_jitter)]);

@@ -178,9 +178,9 @@ impl Context {
     }
 
     /// Largest number of rings per submission that the device's buffer limits allow.
-    pub(super) fn batch_size(&self, n: usize, slots: usize) -> usize {
+    pub(super) fn batch_size(&self, n: usize, slots: usize, residuals: usize) -> usize {
         let per_ring = 4
-            * (slots * Layout::new(n, true).sums_len())
+            * (slots * Layout::new(n, true).sums_len() + residuals)
                 .max(Layout::new(n, true).params_len())
                 .max(Layout::new(n, true).state_len());
         let max =

@@ -8,20 +8,22 @@ use std::sync::atomic::Ordering;
 use crate::error::Error;
 use crate::model::{Coupling, Physical};
 use crate::observables::{self, Observables, Sums};
-use crate::plan::{Plan, DIVERGENCE_BOUND};
+use crate::plan::{Plan, Transient, DIVERGENCE_BOUND};
+use crate::settle::{f32_floor, Settling};
 
 use super::context::Context;
 use super::fault::{injected, Fault};
 use super::layout::{
     add_partial, drive_values, pack_params, ring_noise, Chunk, Layout, NoiseDraw, MAX_BATCH,
-    WORKGROUP,
+    NO_RESIDUAL, WORKGROUP,
 };
 use super::pipelines::{Pipelines, ShaderKey};
 use super::schedule::{pieces, Piece};
 
 /// Buffer usages of the kept buffers (see [`Context::buffer`]).
-const UNIFORM: wgpu::BufferUsages = wgpu::BufferUsages::UNIFORM.union(wgpu::BufferUsages::COPY_DST);
-const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
+pub(super) const UNIFORM: wgpu::BufferUsages =
+    wgpu::BufferUsages::UNIFORM.union(wgpu::BufferUsages::COPY_DST);
+pub(super) const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
     .union(wgpu::BufferUsages::COPY_SRC)
     .union(wgpu::BufferUsages::COPY_DST);
 const READBACK: wgpu::BufferUsages =
@@ -41,12 +43,17 @@ impl Context {
         let groups = crate::backend::groups(
             models.iter().map(|m| -> ShaderKey { (m.n, m.coupling, m.noise_d > 0.0) }),
         );
+        if plan.transient == Transient::Auto {
+            drop(_one_at_a_time);
+            return self.run_auto(plan, models, states);
+        }
         let schedule = pieces(plan);
         let slots = schedule.iter().filter(|p| p.measure.is_some()).count();
+        let transients = schedule.len() - slots;
         let mut out: Vec<Option<Observables>> = vec![None; models.len()];
         for (key, index) in groups {
             let pipelines = self.pipelines(key)?;
-            let batch = self.batch_size(key.0, slots);
+            let batch = self.batch_size(key.0, slots, transients);
             for part in index.chunks(batch) {
                 let ms: Vec<Physical> = part.iter().map(|&i| models[i].clone()).collect();
                 let ss: Vec<&[f64]> = part.iter().map(|&i| &states[i][..]).collect();
@@ -92,9 +99,25 @@ impl Context {
         }
         let drive = drive_values(plan);
 
+        // Each transient chunk of whole periods writes its residuals after the partial sums,
+        // one row of `rings` floats per chunk, for the settle check.
+        let resid_base = slots.max(1) * rings * ul;
+        let whole = |piece: &Piece| piece.start.is_multiple_of(p) && piece.steps.is_multiple_of(p);
+        let mut resid_rows = Vec::new();
         let align = self.limits.min_uniform_buffer_offset_alignment.max(32) as usize;
         let mut uniforms = vec![0u8; align * schedule.len()];
         for (k, piece) in schedule.iter().enumerate() {
+            let resid = match piece.measure {
+                None if whole(piece) => {
+                    resid_rows.push((piece.steps / p, Some(resid_base + resid_rows.len() * rings)));
+                    resid_rows.last().and_then(|r| r.1).map_or(NO_RESIDUAL, |o| o as u32)
+                }
+                None => {
+                    resid_rows.push((piece.steps / p, None));
+                    NO_RESIDUAL
+                }
+                Some(_) => NO_RESIDUAL,
+            };
             let c = Chunk {
                 rings: rings as u32,
                 steps: piece.steps as u32,
@@ -103,7 +126,7 @@ impl Context {
                 bound: DIVERGENCE_BOUND as f32,
                 slot: piece.measure.map_or(0, |m| m.0),
                 step0: piece.start as u32,
-                _pad: 0,
+                resid,
             };
             uniforms[k * align..k * align + std::mem::size_of::<Chunk>()]
                 .copy_from_slice(bytemuck::bytes_of(&c));
@@ -114,7 +137,7 @@ impl Context {
         let state_buf = self.upload("state", bytemuck::cast_slice(&state), STORAGE);
         let drive_buf = self.upload("drive", bytemuck::cast_slice(&drive), STORAGE);
         let keys_buf = self.upload("keys", bytemuck::cast_slice(&keys), STORAGE);
-        let sums_bytes = (slots.max(1) * rings * ul * 4) as u64;
+        let sums_bytes = ((resid_base + resid_rows.len() * rings) * 4) as u64;
         let sums_buf = self.buffer("sums", sums_bytes, STORAGE);
         let state_bytes = (rings * sl * 4) as u64;
 
@@ -158,8 +181,27 @@ impl Context {
                     let o = (slot * rings + r) * ul;
                     add_partial(&mut per_window[windows[slot]], &sums[o..o + ul], counts[slot]);
                 }
-                let end = state[r * sl..r * sl + 4 * n].iter().map(|&v| v as f64).collect();
-                observables::finish(&per_window, &scales[r], end)
+                let end: Vec<f64> =
+                    state[r * sl..r * sl + 4 * n].iter().map(|&v| v as f64).collect();
+                // The settle check of the fixed transient, from the residuals of its chunks
+                // (none for chunks that are not whole periods: then not settled).
+                let mut settling = Settling::new(plan);
+                let mut judged = true;
+                let scale = end.iter().fold(0.0f64, |m: f64, v: &f64| m.max(v.abs()));
+                settling.set_floor(f32_floor(scale, plan.steps_per_period));
+                for &(periods, row) in &resid_rows {
+                    match row {
+                        Some(o) => {
+                            settling.block(periods, sums[o + r] as f64);
+                        }
+                        None => judged = false,
+                    }
+                }
+                Observables {
+                    transient_periods: plan.transient_periods,
+                    settled: judged && settling.settled(),
+                    ..observables::finish(&per_window, &scales[r], end)
+                }
             })
             .collect())
     }
@@ -209,7 +251,7 @@ impl Context {
             bound: DIVERGENCE_BOUND as f32,
             slot: 0,
             step0: 0,
-            _pad: 0,
+            resid: NO_RESIDUAL,
         };
         let uniform_buf = self.upload("chunk", bytemuck::bytes_of(&chunk), UNIFORM);
         let params =
@@ -268,7 +310,7 @@ impl Context {
     /// buffer and read back, in order. A submission the device rejects is an error, and so is a
     /// failed read-back ([`Context::read_back`]); after any error the kept buffers are dropped,
     /// so that a retry starts from fresh ones.
-    fn submit<const K: usize>(
+    pub(super) fn submit<const K: usize>(
         &self,
         label: &str,
         bind: &wgpu::BindGroup,
@@ -315,7 +357,12 @@ impl Context {
     /// The buffer kept for `role` across batches: at least `size` bytes with `usage`, replaced
     /// by a larger one when a batch needs more (storage buffers can also be copied from and
     /// written to, so that one buffer serves every use of a role).
-    fn buffer(&self, role: &'static str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+    pub(super) fn buffer(
+        &self,
+        role: &'static str,
+        size: u64,
+        usage: wgpu::BufferUsages,
+    ) -> wgpu::Buffer {
         let size = size.max(16).next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
         let mut kept = self.buffers.lock().unwrap();
         if let Some(b) = kept.get(role).filter(|b| b.size() >= size && b.usage() == usage) {
@@ -332,7 +379,7 @@ impl Context {
     }
 
     /// [`Context::buffer`] for `role` with `contents` written at its start.
-    fn upload(
+    pub(super) fn upload(
         &self,
         role: &'static str,
         contents: &[u8],
@@ -344,7 +391,7 @@ impl Context {
     }
 
     /// The bind group of `[uniform, params, state, drive, sums, keys]` (bindings 0 to 5).
-    fn bind_group(&self, buffers: [&wgpu::Buffer; 6]) -> wgpu::BindGroup {
+    pub(super) fn bind_group(&self, buffers: [&wgpu::Buffer; 6]) -> wgpu::BindGroup {
         let [uniform, params, state, drive, sums, keys] = buffers;
         fn entry(
             binding: u32,

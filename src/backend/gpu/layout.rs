@@ -107,8 +107,13 @@ pub struct Chunk {
     pub slot: u32,
     /// Global step index at the start of the chunk (the noise counter).
     pub step0: u32,
-    pub _pad: u32,
+    /// Float offset in `sums` where a transient chunk writes each ring's largest residual
+    /// (`resid + r`), or [`NO_RESIDUAL`].
+    pub resid: u32,
 }
+
+/// `Chunk::resid` of a chunk that writes no residuals.
+pub const NO_RESIDUAL: u32 = u32::MAX;
 
 /// One draw of a noise stream: the two random words and their two normals.
 pub type NoiseDraw = ([u32; 2], [f32; 2]);

@@ -13,6 +13,7 @@ mod fault;
 pub mod layout;
 mod pipelines;
 pub mod schedule;
+mod transit;
 pub mod wgsl;
 
 use std::sync::atomic::AtomicUsize;

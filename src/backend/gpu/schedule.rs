@@ -5,8 +5,7 @@
 
 use crate::plan::{window_start, Plan};
 
-/// RK4 steps per dispatch, well under lavapipe's 65,535 loop iterations per invocation.
-pub const CHUNK_STEPS: u64 = 2048;
+pub use crate::plan::CHUNK_STEPS;
 
 /// One dispatch of the run plan: `steps` steps from global step `start`; measuring chunks
 /// write their sums to slot `slot` and belong to measurement window `window`.
