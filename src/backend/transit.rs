@@ -305,3 +305,49 @@ fn round_lanes<const N: usize>(models: &[&Physical], plan: &Plan, rings: Vec<Tra
     }
     legs.into_iter().map(|l| l.expect("every ring of the queue ran")).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrate::integrate;
+    use crate::model::Coupling;
+    use crate::plan::initial_state;
+
+    /// Every ring is the scalar reference bit for bit: more rings than one queue, rings that
+    /// run past a round, one that diverges, two topologies, a size without a lane kernel.
+    #[test]
+    fn adaptive_lanes_equal_the_scalar_reference_exactly() {
+        let plan = Plan {
+            transient: Transient::Auto,
+            settle_tolerance: 1e-6,
+            max_transient_periods: 2500,
+            measure_periods: 4,
+            ..Plan::default()
+        };
+        let mut models: Vec<Physical> = (0..70)
+            .map(|k| Physical { lambda: -0.90 + 0.0006 * k as f64, ..Physical::default() })
+            .collect();
+        models[5].a_d = 3e-2;
+        models[5].cubic = -2000.0;
+        for m in &mut models[60..66] {
+            m.coupling = Coupling::Unidirectional;
+            m.lambda = 0.05;
+        }
+        models.push(Physical { n: 17, ..Physical::default() });
+        let states: Vec<Vec<f64>> = models.iter().map(|m| initial_state(m, &plan, None)).collect();
+        let lanes = run(&plan, &models, &states);
+        let mut long = 0;
+        for (i, m) in models.iter().enumerate() {
+            let scalar = integrate::<f64>(m, &plan, &states[i]);
+            if scalar.status == observables::Status::Diverged {
+                assert_eq!(lanes[i].status, scalar.status);
+                assert_eq!(lanes[i].diverged_period, scalar.diverged_period);
+            } else {
+                assert_eq!(lanes[i], scalar, "ring {i}");
+            }
+            long += usize::from(scalar.transient_periods > ROUND_PERIODS);
+        }
+        assert_eq!(lanes[5].status, observables::Status::Diverged);
+        assert!(long >= 6, "{long} rings ran past a round");
+    }
+}

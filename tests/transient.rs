@@ -1,0 +1,247 @@
+//! Adaptive transients (`[integration] transient = "auto"`): each point integrates as long as it
+//! needs to settle, and no point that did not settle passes silently.
+
+mod common;
+
+use std::collections::HashMap;
+use std::fs;
+use std::path::Path;
+
+use common::{gyroscan, stderr};
+
+/// The rows of a CSV as maps from column to cell.
+fn rows(path: &Path) -> Vec<HashMap<String, String>> {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    r.records()
+        .map(|rec| h.iter().cloned().zip(rec.unwrap().iter().map(String::from)).collect())
+        .collect()
+}
+
+fn num(row: &HashMap<String, String>, col: &str) -> f64 {
+    row[col].parse().unwrap_or_else(|_| panic!("{col} = {}", row[col]))
+}
+
+fn scan(d: &Path, grid: &str, args: &[&str]) -> String {
+    let mut a = vec!["scan", "--grid", grid];
+    a.extend(args);
+    let o = gyroscan(d, &a);
+    assert!(o.status.success(), "{a:?}: {}", stderr(&o));
+    stderr(&o)
+}
+
+const MAP: &str = "[model]\nn = 3\nOmega_z = 308.0\n[axes]\n\
+                   A_d = { from = 1.0e-4, to = 2.0e-3, steps = 32 }\n\
+                   lambda = { from = -0.90, to = -0.86, steps = 64 }\n[integration]\n";
+
+/// The example map (A_d × λ around the pitchfork, N = 3): with `transient = "auto"` every point
+/// has the class of a fixed 3000-period run, fewer points are still drifting between
+/// patterns (`abc`) than after the fixed 1000 periods, and the scan takes fewer ring-steps
+/// than the fixed 1000-period one; the few points near λ_c that reach the cap are counted and
+/// located in the warning and the manifest.
+#[test]
+fn the_example_map_settles_with_less_work_and_the_same_classes() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("auto.toml"), format!("{MAP}transient = \"auto\"\n")).unwrap();
+    fs::write(d.join("f1000.toml"), format!("{MAP}transient_periods = 1000\n")).unwrap();
+    fs::write(d.join("f3000.toml"), format!("{MAP}transient_periods = 3000\n")).unwrap();
+    let err = scan(d, "auto.toml", &["--backend", "cpu", "--threads", "2"]);
+    scan(d, "f1000.toml", &["--backend", "cpu", "--quiet"]);
+    scan(d, "f3000.toml", &["--backend", "cpu", "--quiet"]);
+    let (auto, f1000, f3000) =
+        (rows(&d.join("auto.csv")), rows(&d.join("f1000.csv")), rows(&d.join("f3000.csv")));
+    for (a, f) in auto.iter().zip(&f3000) {
+        assert_eq!(a["class"], f["class"], "A_d {} λ {}", a["A_d"], a["lambda"]);
+    }
+    let drifting =
+        |rs: &[HashMap<String, String>]| rs.iter().filter(|r| r["pattern"] == "abc").count();
+    assert!(drifting(&auto) < drifting(&f1000), "{} vs {}", drifting(&auto), drifting(&f1000));
+    let json = |name: &str| -> serde_json::Value {
+        serde_json::from_str(&fs::read_to_string(d.join(name)).unwrap()).unwrap()
+    };
+    let (ma, mf) = (json("auto.json"), json("f1000.json"));
+    let (sa, sf) = (ma["ring_steps"].as_f64().unwrap(), mf["ring_steps"].as_f64().unwrap());
+    assert!(sa < sf / 1.2, "auto {sa:e} ring-steps, fixed {sf:e}");
+    // The manifest's ring-steps are the transients the rows used.
+    let used: f64 = auto.iter().map(|r| num(r, "transient_periods_used") + 100.0).sum();
+    assert_eq!(sa, used * 64.0);
+    let unsettled: Vec<&HashMap<String, String>> =
+        auto.iter().filter(|r| r["settled"] == "false").collect();
+    assert_eq!(ma["unsettled"].as_u64().unwrap() as usize, unsettled.len());
+    for r in &unsettled {
+        assert_eq!(num(r, "transient_periods_used"), 20_000.0);
+        // Near λ_c (−0.8831 to −0.8848 over this A_d range), nowhere else.
+        assert!((-0.8865..-0.882).contains(&num(r, "lambda")), "{r:?}");
+    }
+    if !unsettled.is_empty() {
+        let warning = ma["settle_warning"].as_str().unwrap();
+        assert!(warning.starts_with(&format!("{} of 2048 points had not settled", unsettled.len())));
+        assert!(err.contains(warning), "{err}");
+    }
+    assert!(err.contains(&format!("{} unsettled", unsettled.len())), "{err}");
+}
+
+/// Next to the pitchfork (λ_c = −0.8836538 at A_d = 1e-3, Ω_z = 308): 2e-5 above it an auto
+/// scan settles on the synchronized orbit, 2e-5 below on the buckled one with the offsets of a
+/// fixed 20000-period run, each in fewer periods than the default fixed 1000.
+#[test]
+fn near_critical_points_settle_on_their_own_side() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let grid =
+        "[model]\nA_d = 1.0e-3\nOmega_z = 308.0\n[axes]\nlambda = [-0.8836338, -0.8836738]\n\
+                [integration]\n";
+    fs::write(d.join("auto.toml"), format!("{grid}transient = \"auto\"\n")).unwrap();
+    fs::write(d.join("long.toml"), format!("{grid}transient_periods = 20000\n")).unwrap();
+    scan(d, "auto.toml", &["--backend", "cpu", "--quiet"]);
+    scan(d, "long.toml", &["--backend", "cpu", "--quiet"]);
+    let (auto, long) = (rows(&d.join("auto.csv")), rows(&d.join("long.csv")));
+    assert_eq!((auto[0]["class"].as_str(), auto[0]["settled"].as_str()), ("synchronized", "true"));
+    assert_eq!(long[0]["class"], "synchronized");
+    assert_eq!((auto[1]["class"].as_str(), long[1]["class"].as_str()), ("split", "split"));
+    let means = |r: &HashMap<String, String>| {
+        let mut m: Vec<f64> = (1..=3).map(|j| num(r, &format!("mean_x_{j}"))).collect();
+        m.sort_by(f64::total_cmp);
+        m
+    };
+    let (a, l) = (means(&auto[1]), means(&long[1]));
+    assert!(a[0] < -1e-3 && a[2] > 1e-3, "buckled: {a:?}");
+    for (x, y) in a.iter().zip(&l) {
+        assert!((x - y).abs() < 2e-3 * l[0].abs(), "auto {a:?}, 20000 periods {l:?}");
+    }
+    for r in &auto {
+        assert!(num(r, "transient_periods_used") < 1000.0, "{r:?}");
+    }
+}
+
+/// A unidirectional ring above its flutter threshold moves on a torus: it never settles, ends
+/// at `max_transient_periods` unsettled and `unlocked`, and the scan finishes and says so.
+#[test]
+fn a_quasi_periodic_ring_ends_at_the_cap() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(
+        d.join("q.toml"),
+        "[model]\ncoupling = \"unidirectional\"\nlambda = 0.05\n[axes]\nA_d = [1.0e-3, 2.0e-3]\n\
+         [integration]\ntransient = \"auto\"\nmax_transient_periods = 3000\n",
+    )
+    .unwrap();
+    let err = scan(d, "q.toml", &["--backend", "cpu"]);
+    for r in rows(&d.join("q.csv")) {
+        assert_eq!(
+            (r["class"].as_str(), r["settled"].as_str(), r["transient_periods_used"].as_str()),
+            ("unlocked", "false", "3000")
+        );
+    }
+    assert!(
+        err.contains("2 of 2 points had not settled within max_transient_periods = 3000"),
+        "{err}"
+    );
+}
+
+/// The same grid and seed give the same bytes whatever the threads, the points per chunk and
+/// the shards: each ring's transient is its own, however the lanes share the work.
+#[test]
+fn auto_scans_are_the_same_bytes_however_the_work_is_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let grid = "[axes]\nA_d = [5.0e-4, 1.0e-3, 2.0e-3]\nlambda = { from = -0.90, to = -0.86, steps = 30 }\n\
+                [integration]\ntransient = \"auto\"\nmax_transient_periods = 2500\nmeasure_periods = 20\n";
+    fs::write(d.join("g.toml"), grid).unwrap();
+    let cpu = ["--backend", "cpu", "--quiet"];
+    scan(d, "g.toml", &[&cpu[..], &["--out", "a.csv", "--threads", "1"]].concat());
+    scan(
+        d,
+        "g.toml",
+        &[&cpu[..], &["--out", "b.csv", "--threads", "2", "--chunk-points", "7"]].concat(),
+    );
+    for i in 0..2 {
+        let (s, out) = (format!("{i}/2"), format!("s{i}.csv"));
+        scan(d, "g.toml", &[&cpu[..], &["--shard", &s, "--out", &out]].concat());
+    }
+    let o = gyroscan(d, &["merge", "s0.csv", "s1.csv", "--out", "m.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let a = fs::read(d.join("a.csv")).unwrap();
+    assert_eq!(a, fs::read(d.join("b.csv")).unwrap());
+    assert_eq!(a, fs::read(d.join("m.csv")).unwrap());
+    // Some rings settled early and some ran long, so the lanes did share the work unevenly.
+    let used: Vec<f64> =
+        rows(&d.join("a.csv")).iter().map(|r| num(r, "transient_periods_used")).collect();
+    let (lo, hi) = used.iter().fold((f64::MAX, 0.0_f64), |(l, h), &u| (l.min(u), h.max(u)));
+    assert!(hi >= 4.0 * lo, "{lo} to {hi}");
+}
+
+/// Bad settings of an adaptive transient are refused, naming the key and the fix.
+#[test]
+fn bad_adaptive_transients_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cases = [
+        (
+            "transient = \"auto\"\ntransient_periods = 500\n",
+            "integration.transient_periods",
+            "min_transient_periods",
+        ),
+        (
+            "transient = \"auto\"\nsettle_tolerance = 0.0\n",
+            "integration.settle_tolerance",
+            "positive",
+        ),
+        (
+            "transient = \"auto\"\nmin_transient_periods = 300\nmax_transient_periods = 200\n",
+            "integration.min_transient_periods",
+            "more than max_transient_periods = 200",
+        ),
+        ("transient = \"sometimes\"\n", "integration.transient", "\"fixed\" or \"auto\""),
+    ];
+    for (integration, key, fix) in cases {
+        fs::write(
+            d.join("bad.toml"),
+            format!("[axes]\nlambda = [-0.9]\n[integration]\n{integration}"),
+        )
+        .unwrap();
+        let o = gyroscan(d, &["scan", "--grid", "bad.toml", "--backend", "cpu"]);
+        assert_eq!(o.status.code(), Some(2), "{integration}");
+        let err = stderr(&o);
+        assert!(err.contains(key) && err.contains(fix), "{integration}: {err}");
+        assert!(!d.join("bad.csv").exists());
+    }
+    fs::write(
+        d.join("noisy.toml"),
+        "[model]\nnoise_D = 1e-13\n[axes]\nlambda = [-0.9]\n[integration]\ntransient = \"auto\"\n",
+    )
+    .unwrap();
+    let o = gyroscan(d, &["scan", "--grid", "noisy.toml", "--backend", "cpu"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("give transient_periods (a fixed transient) for a noisy grid"));
+}
+
+/// On the GPU (lavapipe in CI) an auto scan has the CPU's classes, its amplitudes within the
+/// GPU's f32 tolerance, and mostly the same transient lengths: f32 cannot follow a residual
+/// below its rounding (README, "Adaptive transients"), so a ring may stop a block or two apart.
+#[test]
+fn auto_on_the_gpu_agrees_with_the_cpu() {
+    if common::gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let grid = "[axes]\nA_d = [5.0e-4, 1.5e-3]\nlambda = { from = -0.90, to = -0.86, steps = 12 }\n\
+                [integration]\ntransient = \"auto\"\nmax_transient_periods = 4000\nmeasure_periods = 20\n";
+    fs::write(d.join("g.toml"), grid).unwrap();
+    scan(d, "g.toml", &["--backend", "cpu", "--quiet", "--out", "cpu.csv"]);
+    scan(d, "g.toml", &["--backend", "gpu", "--quiet", "--out", "gpu.csv"]);
+    let (c, g) = (rows(&d.join("cpu.csv")), rows(&d.join("gpu.csv")));
+    let mut apart = Vec::new();
+    for (c, g) in c.iter().zip(&g) {
+        assert_eq!(c["class"], g["class"], "λ {}", c["lambda"]);
+        if c["class"] == "synchronized" {
+            let (a, b) = (num(c, "amp_x_1"), num(g, "amp_x_1"));
+            assert!((a / b - 1.0).abs() < 1e-4, "amp_x_1 {a} vs {b} at λ {}", c["lambda"]);
+        }
+        apart.push((num(c, "transient_periods_used") - num(g, "transient_periods_used")).abs());
+    }
+    apart.sort_by(f64::total_cmp);
+    assert!(apart[apart.len() / 2] <= 64.0, "transients apart by {apart:?} periods");
+}
