@@ -43,14 +43,19 @@ pub fn trace(grid: &Grid, point: usize, periods: u64) -> Result<Trace, String> {
     let p = plan.steps_per_period as u64;
     let first = plan.measure_periods - periods;
     let (mut time, mut xs, mut ys) = (Vec::new(), Vec::new(), Vec::new());
+    // Steps since the start of the measurement; the transient's length (its own with
+    // `transient = "auto"`) is added once it is known.
     let row = integrate_observed::<f64>(&model, plan, &state, |period, k, x, y| {
         if period >= first {
-            let steps = (plan.transient_periods + period) * p + k;
-            time.push(steps as f64 * h / scales.w0);
+            time.push((period * p + k) as f64);
             xs.push(x.iter().map(|v| v * scales.length).collect());
             ys.push(y.iter().map(|v| v * scales.length).collect());
         }
     });
+    let offset = (row.transient_periods * p) as f64;
+    for t in &mut time {
+        *t = (*t + offset) * h / scales.w0;
+    }
     Ok(Trace {
         n: model.n,
         time,
