@@ -2,11 +2,10 @@
 
 use std::time::Instant;
 
-use super::{check_outputs, default_out, read_grid, record_path, BoundaryArgs};
+use super::{default_out, read_grid, BoundaryArgs};
 use crate::boundary::{locus, BoundaryError};
 use crate::error::Error;
 use crate::grid::Param;
-use crate::output::atomic::same_file;
 use crate::output::csv::LongCsv;
 use crate::output::manifest::Provenance;
 use crate::output::{write_all, Output};
@@ -14,17 +13,7 @@ use crate::output::{write_all, Output};
 pub fn run(args: BoundaryArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(Some(&args.grid))?;
     let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".boundary.csv"));
-    if same_file(&args.grid, &out) {
-        return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
-    }
-    let record = record_path(&out)?;
-    if same_file(&args.grid, &record) {
-        return Err(Error::Usage(format!(
-            "--out {}: its JSON record would overwrite the grid file",
-            out.display()
-        )));
-    }
-    check_outputs(&[&out, &record])?;
+    let record = super::outputs_of_grid(&args.grid, &out)?;
     let backend = args.device.open(args.quiet)?;
     let start = Instant::now();
     let (others, rows) = crate::backend::cpu::pool(args.device.adapter.threads())?

@@ -452,6 +452,23 @@ fn record_path(out: &Path) -> Result<PathBuf, Error> {
     Ok(json)
 }
 
+/// Check the CSV `out` of a command that reads `grid` and its JSON record beside it before any
+/// work: neither is the grid file, both can be written. The record's path.
+fn outputs_of_grid(grid: &Path, out: &Path) -> Result<PathBuf, Error> {
+    if same_file(grid, out) {
+        return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
+    }
+    let record = record_path(out)?;
+    if same_file(grid, &record) {
+        return Err(Error::Usage(format!(
+            "--out {}: its JSON record would overwrite the grid file",
+            out.display()
+        )));
+    }
+    check_outputs(&[out, &record])?;
+    Ok(record)
+}
+
 fn default_out(grid: Option<&Path>, suffix: &str) -> PathBuf {
     let stem = grid
         .and_then(|g| g.file_stem())

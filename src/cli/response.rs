@@ -3,9 +3,8 @@
 
 use std::time::Instant;
 
-use super::{check_outputs, default_out, read_grid, record_path, ResponseArgs};
+use super::{default_out, read_grid, ResponseArgs};
 use crate::error::{Error, GridError};
-use crate::output::atomic::same_file;
 use crate::output::csv::LongCsv;
 use crate::output::manifest::Provenance;
 use crate::output::{write_all, Output};
@@ -17,17 +16,7 @@ pub fn run(args: ResponseArgs) -> Result<(), Error> {
         source: GridError::key(key, message),
     })?;
     let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".response.csv"));
-    if same_file(&args.grid, &out) {
-        return Err(Error::Usage(format!("--out {} would overwrite the grid file", out.display())));
-    }
-    let record = record_path(&out)?;
-    if same_file(&args.grid, &record) {
-        return Err(Error::Usage(format!(
-            "--out {}: its JSON record would overwrite the grid file",
-            out.display()
-        )));
-    }
-    check_outputs(&[&out, &record])?;
+    let record = super::outputs_of_grid(&args.grid, &out)?;
     let start = Instant::now();
     let backend = if args.sweeps { Some(args.device.open(args.quiet)?) } else { None };
     let table = crate::response::table(&grid, backend.as_deref())?;
