@@ -30,15 +30,22 @@ fn floquet_critical_coupling_matches_simulation_and_estimate() {
 }
 
 /// The unidirectional ring loses its synchronized state to a complex pair (a torus), near the
-/// flutter threshold c w0 / sin(2π/3) of the damped linear modes (no rotation).
+/// flutter estimate c w0 / sin(2π/3) of the damped linear modes (no rotation), but not at it:
+/// the thresholds are asymmetric, +0.0308391 and −0.0303370, each about 0.8 % off the estimate
+/// (an independent Floquet computation gave +0.0308387 and −0.0303366).
 #[test]
 fn unidirectional_ring_loses_synchronization_to_a_torus() {
     let p = Physical { coupling: Coupling::Unidirectional, omega_z: 0.0, ..Physical::default() };
     let w0 = (p.stiffness / p.mass).sqrt();
     let lambda_f = p.damping * w0 / (2.0 * std::f64::consts::PI / 3.0).sin();
-    let c = locate(&p, &Plan::default(), 0.0, 0.1, 1e-7);
-    assert_eq!(c.kind, Some(Kind::Complex));
-    assert!((c.lambda_c / lambda_f - 1.0).abs() < 0.1, "λ_c = {}, λ_f = {lambda_f}", c.lambda_c);
+    let up = locate(&p, &Plan::default(), 0.0, 0.1, 1e-8);
+    let down = locate(&p, &Plan::default(), -0.1, 0.0, 1e-8);
+    for (c, want) in [(&up, 0.0308391), (&down, -0.0303370)] {
+        assert_eq!(c.kind, Some(Kind::Complex));
+        assert!((c.lambda_c - want).abs() < 1e-6, "λ_c = {}, want {want}", c.lambda_c);
+        let off = c.lambda_c.abs() / lambda_f - 1.0;
+        assert!((0.005..0.012).contains(&off.abs()), "{off} off the estimate {lambda_f}");
+    }
 }
 
 /// The locus of `boundary` separates the classes of `scan` over the same grid: every point

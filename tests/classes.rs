@@ -64,6 +64,19 @@ fn fluttering_unidirectional_ring_is_unlocked() {
     };
     let o = point(&toml(0.1));
     assert_eq!(classify(&o), Class::Unlocked, "period_error {}", o.period_error);
+    // Its row has no multipliers: a non-periodic final state is no orbit to have them.
+    let grid = Grid::from_toml(&toml(0.1)).unwrap();
+    let o = Observables {
+        floquet: Some(gyroscan::floquet::floquet(&grid.point(0).model, &grid.plan, &o.final_state)),
+        ..o
+    };
+    let header = gyroscan::output::columns(&grid);
+    let row = gyroscan::output::row(&grid, 0, &o);
+    let cell = |c: &str| row[header.iter().position(|h| h == c).unwrap()].as_str();
+    assert_eq!(
+        (cell("floquet_max_abs"), cell("floquet_kind"), cell("class")),
+        ("NaN", "", "unlocked")
+    );
     let o = point(&toml(0.01));
     assert_eq!(classify(&o), Class::Synchronized);
     assert!(o.period_error < 1e-9, "{}", o.period_error);

@@ -109,8 +109,11 @@ pub fn row(grid: &Grid, i: usize, o: &Observables) -> Vec<String> {
         None => o.numeric().into_iter().map(|(x, _)| x).collect(),
     };
     r.extend(padded(&numeric, o.mean_x.len(), max_n));
-    r.push(cell(o.floquet.map_or(f64::NAN, |f| f.max_abs)));
-    r.push(o.floquet.map_or(String::new(), |f| f.kind.name().to_string()));
+    // The multipliers of a non-periodic final state describe no orbit: none for `unlocked`.
+    let class = classify(o);
+    let floquet = o.floquet.filter(|_| class != Class::Unlocked);
+    r.push(cell(floquet.map_or(f64::NAN, |f| f.max_abs)));
+    r.push(floquet.map_or(String::new(), |f| f.kind.name().to_string()));
     r.push(o.status.name().to_string());
     r.push(o.diverged_period.map_or(String::new(), |p| p.to_string()));
     r.push(match o.status {
@@ -118,7 +121,7 @@ pub fn row(grid: &Grid, i: usize, o: &Observables) -> Vec<String> {
         _ => String::new(),
     });
     r.push(o.settled.to_string());
-    r.push(classify(o).name().to_string());
+    r.push(class.name().to_string());
     r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });
     r.extend([cell(o.phase_drift), cell(o.phase_jitter)]);
     if let (Some(u), Some(v)) = (o.phase_drift_uncoupled, o.phase_jitter_uncoupled) {
