@@ -54,6 +54,12 @@ pub const REAL_TOL_F32: f64 = 1e-3;
 /// Monodromy matrix over one drive period of the ring `phys`, starting from the dimensionless
 /// state `state` at a period start (drive phase 0).
 pub fn monodromy(phys: &Physical, plan: &Plan, state: &[f64]) -> DMatrix<f64> {
+    period_map(phys, plan, state).1
+}
+
+/// The stroboscopic map P over one drive period from `state` (a period start) and its
+/// Jacobian, the monodromy matrix: the state one period later, and M.
+pub fn period_map(phys: &Physical, plan: &Plan, state: &[f64]) -> (Vec<f64>, DMatrix<f64>) {
     let ring: RingParams<f64> = phys.ring();
     let dim = 4 * phys.n;
     let h = step(&ring, plan);
@@ -110,7 +116,7 @@ pub fn monodromy(phys: &Physical, plan: &Plan, state: &[f64]) -> DMatrix<f64> {
             }
         }
     }
-    v
+    (s, v)
 }
 
 /// The leading multiplier of an f64 monodromy matrix.

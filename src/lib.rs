@@ -8,6 +8,7 @@ pub mod bench;
 pub mod boundary;
 pub mod classify;
 pub mod cli;
+pub mod continuation;
 pub mod equilibria;
 pub mod error;
 pub mod evaluate;

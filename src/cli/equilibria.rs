@@ -48,6 +48,7 @@ pub fn run(args: EquilibriaArgs) -> Result<(), Error> {
                 fixed: fixed.into_iter().map(|(k, v)| (k.to_string(), v)).collect(),
                 varying: Vec::new(),
                 csv: path.display().to_string(),
+                notes: Vec::new(),
             };
             let mut staged = atomic::Staged::new();
             staged.write(path, |w| write_table(&table, w))?;

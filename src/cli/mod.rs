@@ -3,6 +3,7 @@
 
 mod bench;
 mod boundary;
+mod continuation;
 mod equilibria;
 mod plot;
 mod response;
@@ -48,6 +49,9 @@ pub enum Command {
     /// Locate the critical coupling λ_c of the synchronized state for every combination of the
     /// other axes (bisection on its leading Floquet multiplier).
     Boundary(BoundaryArgs),
+    /// Follow the branches of periodic orbits along one parameter, stable or not, with their
+    /// stability and special points (branch points, folds, period doublings, tori).
+    Continue(ContinueArgs),
     /// Join the CSVs of `scan --shard i/n` runs into the CSV of the whole grid.
     Merge(MergeArgs),
     /// Draw one column of a scan's CSV over two axes as a PNG map.
@@ -185,6 +189,30 @@ pub struct BoundaryArgs {
     pub out: Option<PathBuf>,
     #[command(flatten)]
     pub device: DeviceArgs,
+    /// Print nothing on stderr but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ContinueArgs {
+    /// Grid file (TOML); the axis of PARAM bounds the continuation (from its first value to its
+    /// last), its other axes give the rows followed side by side.
+    #[arg(long, value_name = "FILE")]
+    pub grid: PathBuf,
+    /// The parameter to follow: any model parameter the grid sweeps (lambda, A_d, Omega_z,
+    /// drive_frequency, …).
+    #[arg(long, value_name = "PARAM")]
+    pub along: String,
+    /// Output CSV [default: the grid file's name with .branches.csv, in the current directory].
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    /// Most points per branch.
+    #[arg(long, value_name = "K", default_value_t = 2000, value_parser = clap::value_parser!(u64).range(2..=1_000_000))]
+    pub max_points: u64,
+    /// CPU threads [default: all cores].
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..=4096))]
+    pub threads: Option<u64>,
     /// Print nothing on stderr but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -391,6 +419,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Command::Validate(args) => validate::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Boundary(args) => boundary::run(args),
+        Command::Continue(args) => continuation::run(args),
         Command::Merge(args) => {
             if let Some(s) = args.shards.iter().find(|s| same_file(s, &args.out)) {
                 return Err(Error::Usage(format!(

@@ -285,6 +285,9 @@ pub struct Provenance {
     /// The parameter columns of the CSV, which vary over its rows.
     pub varying: Vec<String>,
     pub csv: String,
+    /// What else the command reports (for `continue`: how each branch ended).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub notes: Vec<String>,
 }
 
 impl Provenance {
@@ -314,6 +317,7 @@ impl Provenance {
             fixed,
             varying,
             csv: csv.display().to_string(),
+            notes: Vec::new(),
         }
     }
 

@@ -1,0 +1,120 @@
+//! `gyroscan continue`: branches of periodic orbits through their bifurcations.
+
+mod common;
+
+use gyroscan::boundary::locate;
+use gyroscan::continuation::{branches, PointType, Settings};
+use gyroscan::grid::{Grid, Param};
+use gyroscan::model::Physical;
+use gyroscan::plan::Plan;
+
+/// N = 3, A_d = 1e-3, Ω_z = 308, λ from −0.86 down to −0.90: the synchronized branch has a
+/// branch point at the λ_c that `boundary` bisects (within 1e-7), and continues past it as a
+/// saddle (a real multiplier above 1).
+#[test]
+fn the_synchronized_branch_has_its_branch_point_at_lambda_c() {
+    let grid = Grid::from_toml(
+        "[model]\nA_d = 1.0e-3\nOmega_z = 308.0\n[axes]\nlambda = { from = -0.86, to = -0.90, steps = 2 }\n",
+    )
+    .unwrap();
+    let found = branches(&grid, 0, Param::Lambda, Settings::for_range(0.04, 400));
+    let sync = &found[0];
+    let bp: Vec<f64> =
+        sync.points.iter().filter(|p| p.point_type == PointType::Bp).map(|p| p.param).collect();
+    let c = locate(
+        &Physical { a_d: 1e-3, omega_z: 308.0, ..Physical::default() },
+        &Plan::default(),
+        -0.885,
+        -0.882,
+        1e-9,
+    );
+    assert_eq!(bp.len(), 1, "{bp:?}, λ_c = {}", c.lambda_c);
+    assert!((bp[0] - c.lambda_c).abs() < 1e-7, "BP at {}, boundary {}", bp[0], c.lambda_c);
+    let past = sync.points.iter().rfind(|p| p.param < c.lambda_c - 1e-3).unwrap();
+    let f = past.floquet();
+    assert!(f.max_abs > 1.0 && f.leading.1 == 0.0 && f.leading.0 > 1.0, "{f:?}");
+}
+
+/// The unidirectional ring (Ω_z = 0) loses its synchronized orbit to a torus: an `NS` where
+/// `boundary` bisects the complex pair's crossing.
+#[test]
+fn the_unidirectional_ring_has_a_torus_at_its_flutter_threshold() {
+    let grid = Grid::from_toml(
+        "[model]\ncoupling = \"unidirectional\"\nOmega_z = 0.0\n[axes]\nlambda = { from = 0.0, to = 0.04, steps = 2 }\n",
+    )
+    .unwrap();
+    let found = branches(&grid, 0, Param::Lambda, Settings::for_range(0.04, 400));
+    let ns: Vec<f64> =
+        found[0].points.iter().filter(|p| p.point_type == PointType::Ns).map(|p| p.param).collect();
+    let model = grid.point(0).model;
+    let c = locate(&model, &grid.plan, 0.0, 0.04, 1e-9);
+    assert_eq!(ns.len(), 1, "{ns:?}");
+    assert!((ns[0] - c.lambda_c).abs() < 1e-7, "NS at {}, boundary {}", ns[0], c.lambda_c);
+}
+
+/// A stiffening gyroscope (μ = 200 N/m³, Ω_z = 0) followed in w_d: its resonance curve bends
+/// over and folds twice, at the averaged equations' saddle-nodes (first-order averaging, good to
+/// ε² ≈ 1e-2 here; the folds agree to 1e-4), the branch between them unstable.
+#[test]
+fn a_stiffening_resonance_folds_at_the_saddle_nodes() {
+    let text = "[model]\ncubic = 200.0\nOmega_z = 0.0\n[axes]\n\
+                drive_frequency = { from = 4.9e4, to = 5.8e4, steps = 41 }\n[integration]\nmeasure_periods = 20\n";
+    let grid = Grid::from_toml(text).unwrap();
+    let found = branches(&grid, 0, Param::DriveFrequency, Settings::for_range(9e3, 2000));
+    let b = &found[0];
+    let folds: Vec<usize> =
+        (0..b.points.len()).filter(|&i| b.points[i].point_type == PointType::Lp).collect();
+    assert_eq!(
+        folds.len(),
+        2,
+        "{:?}",
+        folds.iter().map(|&i| b.points[i].param).collect::<Vec<_>>()
+    );
+    let (upper, lower) = (b.points[folds[0]].param, b.points[folds[1]].param);
+    let table = gyroscan::response::table(&grid, None).unwrap();
+    let kind = table.header.iter().position(|h| h == "kind").unwrap();
+    let w = table.header.iter().position(|h| h == "drive_frequency").unwrap();
+    let mut sn: Vec<f64> = table
+        .rows
+        .iter()
+        .filter(|r| r[kind] == "saddle_node")
+        .map(|r| r[w].parse().unwrap())
+        .collect();
+    sn.sort_by(f64::total_cmp);
+    assert_eq!(sn.len(), 2);
+    assert!((lower / sn[0] - 1.0).abs() < 1e-4, "lower fold {lower}, saddle-node {}", sn[0]);
+    assert!((upper / sn[1] - 1.0).abs() < 1e-4, "upper fold {upper}, saddle-node {}", sn[1]);
+    // Between the folds the middle branch is a saddle.
+    let middle = &b.points[(folds[0] + folds[1]) / 2];
+    assert!(!middle.stable() && middle.param > lower && middle.param < upper);
+    assert!(b.points[folds[0] - 3].stable() && b.points[folds[1] + 3].stable());
+}
+
+/// The command: a CSV with one row per point and its point type, and the JSON beside it saying
+/// how each branch ended; a grid without the axis is refused naming it.
+#[test]
+fn continue_writes_the_branches_and_refuses_a_missing_axis() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("c.toml"),
+        "[model]\nA_d = 1.0e-3\n[axes]\nlambda = { from = -0.86, to = -0.90, steps = 2 }\n",
+    )
+    .unwrap();
+    let o = common::gyroscan(d, &["continue", "--grid", "c.toml", "--along", "lambda"]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let text = std::fs::read_to_string(d.join("c.branches.csv")).unwrap();
+    let mut r = csv::Reader::from_reader(text.as_bytes());
+    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(h[..4], ["branch", "parent_branch", "start", "lambda"]);
+    let kinds: Vec<String> = r.records().map(|x| x.unwrap()[h.len() - 1].to_string()).collect();
+    assert_eq!(kinds.iter().filter(|k| *k == "BP").count(), 1);
+    assert_eq!(kinds.last().map(String::as_str), Some("end"));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("c.branches.json")).unwrap()).unwrap();
+    assert_eq!(json["command"], "continue");
+    assert!(json["notes"][0].as_str().unwrap().contains("the end of the lambda range"), "{json}");
+    let o = common::gyroscan(d, &["continue", "--grid", "c.toml", "--along", "A_d"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(common::stderr(&o).contains("has no `A_d` axis"), "{}", common::stderr(&o));
+}
