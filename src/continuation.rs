@@ -29,7 +29,7 @@ pub const LOCATE_TOL: f64 = 1e-9;
 #[derive(Clone, Copy, Debug)]
 pub struct Settings {
     pub max_points: usize,
-    /// First, smallest and largest arclength step.
+    /// First and smallest arclength step, and the largest step in the parameter.
     pub ds: f64,
     pub ds_min: f64,
     pub ds_max: f64,
@@ -103,9 +103,11 @@ impl OrbitPoint {
 /// A followed branch: where it started, its points, why it ended.
 #[derive(Clone, Debug)]
 pub struct Branch {
-    /// `scan` (the orbit a scan settles on at the range's first value) or `synchronized` (the
-    /// exactly symmetric one).
+    /// `scan` (the orbit a scan settles on at the range's first value), `synchronized` (the
+    /// exactly symmetric one) or `BP` (switched onto at a branch point of `parent`).
     pub start: &'static str,
+    /// The branch (of the same row) whose branch point this one leaves.
+    pub parent: Option<usize>,
     pub points: Vec<OrbitPoint>,
     pub end: String,
 }
@@ -136,6 +138,24 @@ struct Follow<'a> {
     base: &'a Physical,
     param: Param,
     plan: &'a Plan,
+    /// Pairs of gyroscopes held equal (the isotropy subspace of a switched branch): Newton
+    /// steps and tangents are projected onto it, so that a nearly neutral mode out of it (the
+    /// orientation of a buckled N = 3 ring) cannot carry the branch onto another pattern.
+    equal: Vec<(usize, usize)>,
+}
+
+impl Follow<'_> {
+    /// Project the state part of `v` (its first 4N entries) onto the subspace of `equal`.
+    fn project(&self, v: &mut DVector<f64>) {
+        let n = self.base.n;
+        for &(j, k) in &self.equal {
+            for a in 0..4 {
+                let m = 0.5 * (v[a * n + j] + v[a * n + k]);
+                v[a * n + j] = m;
+                v[a * n + k] = m;
+            }
+        }
+    }
 }
 
 /// A corrected point with what the next step needs.
@@ -183,11 +203,17 @@ impl Follow<'_> {
     fn correct(&self, u0: &[f64], p0: f64, t: &DVector<f64>) -> Option<(Solved, usize)> {
         let dim = u0.len();
         let (mut u, mut p) = (u0.to_vec(), p0);
+        // Start in the subspace, where the projected steps then keep every iterate.
+        let mut v = DVector::from_iterator(dim + 1, u.iter().copied().chain([p]));
+        self.project(&mut v);
+        u.iter_mut().zip(v.iter()).for_each(|(a, b)| *a = *b);
         for it in 1..=12 {
             let (f, j, dp) = self.eval(&u, p);
-            // Converged on the residual: near a branch point the Jacobian is nearly singular
-            // and the step itself stays at rounding noise.
-            if f.amax() < 1e-11 && it > 1 {
+            // Converged on the residual (relative to the state, whose rounding floors it):
+            // near a branch point the Jacobian is nearly singular and the step itself stays
+            // at rounding noise.
+            let scale = u.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            if f.amax() < 1e-10 * scale && it > 1 {
                 let m = j + DMatrix::identity(dim, dim);
                 return Some((Solved { u, p, m, dp }, it - 1));
             }
@@ -200,10 +226,11 @@ impl Follow<'_> {
             let mut rhs = DVector::zeros(dim + 1);
             rhs.rows_mut(0, dim).copy_from(&(-&f));
             rhs[dim] = -along;
-            let dx = a.lu().solve(&rhs)?;
+            let mut dx = a.lu().solve(&rhs)?;
             if !dx.amax().is_finite() {
                 return None;
             }
+            self.project(&mut dx);
             u.iter_mut().zip(dx.iter()).for_each(|(x, d)| *x += d);
             p += dx[dim];
         }
@@ -227,7 +254,9 @@ impl Follow<'_> {
         while (b - a) * t[dim].abs().max(1e-3) > LOCATE_TOL {
             let x = 0.5 * (a + b);
             let pu: Vec<f64> = (0..dim).map(|i| cur.u[i] + x * t[i]).collect();
-            let Some((s, _)) = self.correct(&pu, cur.p + x * t[dim], t) else { break };
+            let Some((s, _)) = self.correct(&pu, cur.p + x * t[dim], t) else {
+                break;
+            };
             let before = match kind {
                 PointType::Lp => {
                     self.tangent(&s, t).is_some_and(|tt| tt[dim].signum() == t[dim].signum())
@@ -253,16 +282,22 @@ impl Follow<'_> {
         a.view_mut((dim, 0), (1, dim + 1)).copy_from(&prev.transpose());
         let mut e = DVector::zeros(dim + 1);
         e[dim] = 1.0;
-        let t = a.lu().solve(&e)?;
+        let mut t = a.lu().solve(&e)?;
+        self.project(&mut t);
         let norm = t.norm();
         (norm.is_finite() && norm > 0.0).then(|| t / norm)
     }
 }
 
+/// How far outside the unit circle a multiplier must be to count as outside: a multiplier
+/// within rounding of 1 (the nearly neutral orientation of a buckled N = 3 ring next to λ_c)
+/// would otherwise flicker in and out.
+const OUTSIDE: f64 = 1.0 + 1e-7;
+
 /// Multipliers outside the unit circle: (real above +1, real below −1, complex).
 fn outside(mult: &[Complex<f64>]) -> (usize, usize, usize) {
     let mut c = (0, 0, 0);
-    for z in mult.iter().filter(|z| z.norm() > 1.0) {
+    for z in mult.iter().filter(|z| z.norm() > OUTSIDE) {
         if z.im.abs() > REAL_TOL * z.norm() {
             c.2 += 1;
         } else if z.re > 0.0 {
@@ -288,26 +323,141 @@ pub fn follow(
     settings: Settings,
     start: &'static str,
 ) -> Branch {
-    let f = Follow { base, param, plan };
-    let mut branch = Branch { start, points: Vec::new(), end: String::new() };
-    let Some(mut cur) = f.polish(u0, from) else {
+    let f = Follow { base, param, plan, equal: Vec::new() };
+    let mut branch = Branch { start, parent: None, points: Vec::new(), end: String::new() };
+    let Some(cur) = f.polish(u0, from) else {
         branch.end = format!("the start at {} = {from} did not converge to an orbit", param.key());
         return branch;
     };
     let dim = cur.u.len();
     let mut t = DVector::zeros(dim + 1);
     t[dim] = (to - from).signum();
-    t = f.tangent(&cur, &t).unwrap_or(t);
-    let push = |b: &mut Branch, s: &Solved, kind: PointType| {
-        b.points.push(OrbitPoint {
-            param: s.p,
-            state: s.u.clone(),
-            multipliers: multipliers(&s.m),
-            point_type: kind,
+    let t = f.tangent(&cur, &t).unwrap_or(t);
+    march(&f, cur, t, (from.min(to), from.max(to)), settings, branch)
+}
+
+/// Push `s` onto `b` as a point of kind `kind`.
+fn push(b: &mut Branch, s: &Solved, kind: PointType) {
+    b.points.push(OrbitPoint {
+        param: s.p,
+        state: s.u.clone(),
+        multipliers: multipliers(&s.m),
+        point_type: kind,
+    })
+}
+
+/// Switch at the branch point `bp` of a branch onto the branches it meets: one per isotropy
+/// type of the kernel of M − I (for N = 3 the (a, a, b) and (0, +s, −s) patterns, for a 1-D
+/// kernel its vector), each followed within `range` from a first step of `ds` along it.
+pub fn switch(
+    base: &Physical,
+    param: Param,
+    plan: &Plan,
+    bp: &OrbitPoint,
+    range: (f64, f64),
+    settings: Settings,
+    parent: usize,
+) -> Vec<Branch> {
+    let f = Follow { base, param, plan, equal: Vec::new() };
+    let n = base.n;
+    let dim = 4 * n;
+    let (_, m) = period_map(&at(base, param, bp.param), plan, &bp.state);
+    let svd = (m - DMatrix::identity(dim, dim)).svd(true, true);
+    let Some(vt) = svd.v_t else { return Vec::new() };
+    let smax = svd.singular_values.max();
+    let kernel: Vec<DVector<f64>> = (0..dim)
+        .filter(|&i| svd.singular_values[i] < 1e-4 * smax)
+        .map(|i| vt.row(i).transpose())
+        .collect();
+    // Each direction with the pairs of gyroscopes its branch holds equal.
+    type Direction = (DVector<f64>, Vec<(usize, usize)>);
+    let mut directions: Vec<Direction> = kernel.iter().map(|v| (v.clone(), Vec::new())).collect();
+    if n == 3 && kernel.len() == 2 {
+        // The kernel is φ ⊗ c with Σ c = 0: the mode φ of one gyroscope from a kernel vector,
+        // then the profiles (1, −½, −½) and (0, 1, −1).
+        let k = &kernel[0];
+        let j = (0..n).max_by(|&a, &b| {
+            let norm = |j: usize| (0..4).map(|c| k[c * n + j].powi(2)).sum::<f64>();
+            norm(a).total_cmp(&norm(b))
+        });
+        let j = j.expect("a gyroscope");
+        // (a, b, b) moves gyroscopes 2 and 3 alike. The (0, +s, −s) saddle has no such
+        // subspace of P (its symmetry is spatio-temporal, u(t + T/2) = −σ₂₃ u(t)), and along
+        // its nearly neutral orientation mode the corrector slides onto (a, b, b) turned:
+        // not followed until that symmetry is held.
+        directions = [([1.0, -0.5, -0.5], Vec::new())]
+            .into_iter()
+            .map(|(w, equal)| {
+                let v = DVector::from_fn(dim, |i, _| k[(i / n) * n + j] * w[i % n]);
+                let norm = v.norm();
+                (v / norm, equal)
+            })
+            .collect();
+    }
+    // Every pair of gyroscopes that a direction moves alike is held equal along its branch.
+    for (v, equal) in &mut directions {
+        for j in 0..n {
+            for k in j + 1..n {
+                let d: f64 = (0..4).map(|a| (v[a * n + j] - v[a * n + k]).powi(2)).sum();
+                if d.sqrt() < 1e-6 * v.norm() && !equal.contains(&(j, k)) {
+                    equal.push((j, k));
+                }
+            }
+        }
+    }
+    let scale = bp.state.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1e-3);
+    directions
+        .into_iter()
+        .map(|(v, equal)| {
+            let f = Follow { base: f.base, param: f.param, plan: f.plan, equal };
+            let mut branch = Branch {
+                start: "BP",
+                parent: Some(parent),
+                points: Vec::new(),
+                end: String::new(),
+            };
+            let mut t = DVector::zeros(dim + 1);
+            t.rows_mut(0, dim).copy_from(&v);
+            // A first step off the branch point along v, corrected on the plane across it.
+            let mut h = 1e-2 * scale;
+            let first = loop {
+                let u: Vec<f64> = (0..dim).map(|i| bp.state[i] + h * v[i]).collect();
+                if let Some((s, _)) = f.correct(&u, bp.param, &t) {
+                    break Some(s);
+                }
+                h *= 0.5;
+                if h < 1e-6 * scale {
+                    break None;
+                }
+            };
+            let Some(first) = first else {
+                branch.end =
+                    format!("no branch found off the BP at {} = {}", param.key(), bp.param);
+                return branch;
+            };
+            let Some(t) = f.tangent(&first, &t) else {
+                branch.end =
+                    format!("a singular tangent off the BP at {} = {}", param.key(), bp.param);
+                return branch;
+            };
+            march(&f, first, t, range, settings, branch)
         })
-    };
+        .collect()
+}
+
+/// Continue from the corrected point `cur` along the unit tangent `t` until the range
+/// `(lo, hi)` or a limit ends the branch.
+fn march(
+    f: &Follow,
+    mut cur: Solved,
+    mut t: DVector<f64>,
+    (lo, hi): (f64, f64),
+    settings: Settings,
+    mut branch: Branch,
+) -> Branch {
+    let param = f.param;
+    let dim = cur.u.len();
     push(&mut branch, &cur, PointType::Regular);
-    let (lo, hi) = (from.min(to), from.max(to));
     let mut ds = settings.ds;
     loop {
         if branch.points.len() >= settings.max_points {
@@ -333,6 +483,12 @@ pub fn follow(
             branch.end = format!("a singular tangent at {} = {}", param.key(), next.p);
             break;
         };
+        // A step over which the tangent turned by more than ~18° may have jumped to another
+        // branch (past a fold): take it again, shorter.
+        if t.dot(&tn) < 0.95 && ds > 4.0 * settings.ds_min {
+            ds *= 0.5;
+            continue;
+        }
         let (ma, mb) = (multipliers(&cur.m), multipliers(&next.m));
         let (ca, cb) = (outside(&ma), outside(&mb));
         let turned = t[dim].signum() != tn[dim].signum();
@@ -354,9 +510,15 @@ pub fn follow(
             }
         }
         push(&mut branch, &next, PointType::Regular);
+        // Grow after quick corrections, up to a step of `ds_max` in p (the state may change
+        // much faster than p along a branch, as a pitchfork's buckling does).
+        // ... and of a twentieth of the state's size in the state.
+        let size = next.u.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let t_u = tn.rows(0, dim).norm().max(1e-12);
+        let cap = (settings.ds_max / tn[dim].abs().max(1e-12)).min(0.05 * size / t_u);
         ds = match its {
-            0..=3 => (ds * 1.5).min(settings.ds_max),
-            4..=5 => ds,
+            0..=3 => (ds * 1.5).min(cap),
+            4..=5 => ds.min(cap),
             _ => ds * 0.5,
         };
         cur = next;
@@ -401,6 +563,15 @@ pub fn branches(grid: &Grid, index: usize, param: Param, settings: Settings) -> 
     if !same && !sync.is_empty() {
         out.push(follow(&base, param, plan, &sync, (from, to), settings, "synchronized"));
     }
+    // One level of branch switching: the branches met at each BP of those followed so far.
+    let range = (from.min(to), from.max(to));
+    let mut switched = Vec::new();
+    for (k, b) in out.iter().enumerate() {
+        for p in b.points.iter().filter(|p| p.point_type == PointType::Bp) {
+            switched.extend(switch(&base, param, plan, p, range, settings, k));
+        }
+    }
+    out.extend(switched);
     out
 }
 
@@ -422,6 +593,7 @@ pub fn table(grid: &Grid, param: Param, rows: &[(usize, Vec<Branch>)]) -> crate:
     let mut out = Vec::new();
     let mut id = 0;
     for (index, branches) in rows {
+        let first = id;
         let point = grid.point(*index);
         let coords: Vec<String> = grid
             .axes
@@ -434,7 +606,8 @@ pub fn table(grid: &Grid, param: Param, rows: &[(usize, Vec<Branch>)]) -> crate:
             for p in &b.points {
                 let o = observables(&point.model, param, &grid.plan, p);
                 let f = p.floquet();
-                let mut r = vec![id.to_string(), String::new(), b.start.to_string()];
+                let parent = b.parent.map_or(String::new(), |k| (first + k).to_string());
+                let mut r = vec![id.to_string(), parent, b.start.to_string()];
                 r.extend(coords.iter().cloned());
                 r.push(cell(p.param));
                 for v in [&o.mean_x, &o.amp_x, &o.phase_x, &o.amp_y, &o.phase_y] {

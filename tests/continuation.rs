@@ -118,3 +118,74 @@ fn continue_writes_the_branches_and_refuses_a_missing_axis() {
     assert_eq!(o.status.code(), Some(2));
     assert!(common::stderr(&o).contains("has no `A_d` axis"), "{}", common::stderr(&o));
 }
+
+/// At the pitchfork the buckled branch with two gyroscopes alike leaves the synchronized one:
+/// followed (switching along the kernel of M − I in gyroscopes 2 = 3), it is stable, carries
+/// the scan's `abb`-type pattern, and its buckling is the one a long scan settles into below
+/// λ_c (the RMS spread of the means, which does not depend on which gyroscope is the odd one,
+/// within 1e-4).
+#[test]
+fn the_stable_buckled_branch_is_the_state_the_scan_falls_onto() {
+    let grid = Grid::from_toml(
+        "[model]\nA_d = 1.0e-3\nOmega_z = 308.0\n[axes]\nlambda = { from = -0.86, to = -0.90, steps = 2 }\n",
+    )
+    .unwrap();
+    let found = branches(&grid, 0, Param::Lambda, Settings::for_range(0.04, 400));
+    let buckled: Vec<_> = found.iter().filter(|b| b.start == "BP").collect();
+    assert_eq!(buckled.len(), 1, "{:?}", found.iter().map(|b| &b.end).collect::<Vec<_>>());
+    let b = buckled[0];
+    assert_eq!(b.parent, Some(0));
+    assert!(b.end.contains("the end of the lambda range"), "{}", b.end);
+    let p = b
+        .points
+        .iter()
+        .min_by(|x, y| (x.param + 0.89).abs().total_cmp(&(y.param + 0.89).abs()))
+        .unwrap();
+    assert!(p.stable() && (p.param + 0.89).abs() < 2e-3, "{} {:?}", p.param, p.floquet());
+    let model = {
+        let mut m = grid.point(0).model;
+        m.lambda = p.param;
+        m
+    };
+    let o = gyroscan::continuation::observables(&grid.point(0).model, Param::Lambda, &grid.plan, p);
+    assert_eq!(gyroscan::classify::pattern(&o), "abb");
+    let long = Plan { transient_periods: 20_000, ..grid.plan.clone() };
+    let scan = gyroscan::integrate::integrate::<f64>(
+        &model,
+        &long,
+        &gyroscan::plan::initial_state(&model, &long, None),
+    );
+    let spread = |m: &[f64]| {
+        let mean = m.iter().sum::<f64>() / m.len() as f64;
+        (m.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / m.len() as f64).sqrt()
+    };
+    let (a, s) = (spread(&o.mean_x), spread(&scan.mean_x));
+    assert!((a / s - 1.0).abs() < 1e-4, "branch {a}, scan {s} ({:?})", scan.mean_x);
+}
+
+/// N = 4 and N = 8: the synchronized branch's first `BP` is at `boundary`'s λ_c, and the branch
+/// switched onto there carries the alternating pattern (+s, −s, …), stable.
+#[test]
+fn even_rings_branch_onto_the_alternating_pattern() {
+    for n in [4, 8] {
+        let grid = Grid::from_toml(&format!(
+            "[model]\nn = {n}\nA_d = 1.0e-3\nOmega_z = 308.0\n[axes]\nlambda = {{ from = -0.60, to = -0.70, steps = 2 }}\n"
+        ))
+        .unwrap();
+        let found = branches(&grid, 0, Param::Lambda, Settings::for_range(0.1, 400));
+        let bp = found[0].points.iter().find(|p| p.point_type == PointType::Bp).unwrap();
+        let c = locate(&grid.point(0).model, &grid.plan, -0.70, -0.60, 1e-9);
+        assert!(
+            (bp.param - c.lambda_c).abs() < 1e-7,
+            "N = {n}: BP {}, boundary {}",
+            bp.param,
+            c.lambda_c
+        );
+        let switched = found.iter().find(|b| b.start == "BP").expect("a switched branch");
+        let p = &switched.points[switched.points.len() / 2];
+        let o =
+            gyroscan::continuation::observables(&grid.point(0).model, Param::Lambda, &grid.plan, p);
+        assert_eq!(gyroscan::classify::pattern(&o), "ab".repeat(n / 2), "N = {n}");
+        assert!(p.stable() && o.mean_x[0] * o.mean_x[1] < 0.0, "N = {n}: {:?}", o.mean_x);
+    }
+}
