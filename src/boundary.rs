@@ -22,7 +22,8 @@ use crate::plan::{InitialState, Plan};
 pub struct Crossing {
     /// Values of the other axes, in axis order.
     pub coords: Vec<f64>,
-    /// λ where max |μ| of the synchronized orbit crosses 1; NaN when it does not in the range.
+    /// λ (or the parameter bisected) where max |μ| of the synchronized orbit crosses 1; NaN
+    /// when it does not in the range.
     pub lambda_c: f64,
     /// Width of the final bracket.
     pub bracket_width: f64,
@@ -68,15 +69,38 @@ pub fn locate_all(
     tol: f64,
     integrator: &dyn Integrator,
 ) -> Result<Vec<Crossing>, Error> {
+    locate_along(models, plan, Param::Lambda, (lo, hi), tol, integrator)
+}
+
+/// [`locate_all`] along any model parameter `param` in `[lo, hi]`. Along λ the synchronized
+/// orbit is integrated once per row; along another parameter, which moves it, again at every
+/// bisection step (on the CPU threads).
+pub fn locate_along(
+    models: &[Physical],
+    plan: &Plan,
+    param: Param,
+    (lo, hi): (f64, f64),
+    tol: f64,
+    integrator: &dyn Integrator,
+) -> Result<Vec<Crossing>, Error> {
     use rayon::prelude::*;
     let orbits: Vec<Vec<f64>> = models.par_iter().map(|m| synchronized_orbit(m, plan)).collect();
     let rows = models.len();
-    let at = |lambdas: &[f64]| -> Result<Vec<Floquet>, Error> {
+    let at = |values: &[f64]| -> Result<Vec<Floquet>, Error> {
         let ms: Vec<Physical> = models
             .iter()
-            .zip(lambdas)
-            .map(|(m, &lambda)| Physical { lambda, ..m.clone() })
+            .zip(values)
+            .map(|(m, &v)| {
+                let mut m = m.clone();
+                param.set(&mut m, v);
+                m
+            })
             .collect();
+        let moved: Vec<Vec<f64>> = match param {
+            Param::Lambda => Vec::new(),
+            _ => ms.par_iter().map(|m| synchronized_orbit(m, plan)).collect(),
+        };
+        let orbits = if moved.is_empty() { &orbits } else { &moved };
         let zeros = vec![0.0; 4 * models.first().map_or(0, |m| m.n)];
         let states: Vec<&[f64]> =
             orbits.iter().map(|o| if o.is_empty() { &zeros[..] } else { &o[..] }).collect();
@@ -110,7 +134,7 @@ pub fn locate_all(
         .map(|r| {
             let model = &models[r];
             let linear_estimate = match (model.coupling, orbits[r].is_empty()) {
-                (Coupling::Bidirectional, false) => {
+                (Coupling::Bidirectional, false) if param == Param::Lambda => {
                     let ms = mean_square_x(model, plan, &orbits[r]);
                     -(model.stiffness + 3.0 * model.cubic * ms) / sigma_max(model.n)
                 }
@@ -152,11 +176,20 @@ pub fn locus<'g>(
     grid: &'g Grid,
     integrator: &dyn Integrator,
 ) -> Result<(Vec<&'g Axis>, Vec<Crossing>), BoundaryError> {
+    locus_along(grid, Param::Lambda, integrator)
+}
+
+/// [`locus`] along any continuous model parameter `param`, whose axis brackets the search.
+pub fn locus_along<'g>(
+    grid: &'g Grid,
+    param: Param,
+    integrator: &dyn Integrator,
+) -> Result<(Vec<&'g Axis>, Vec<Crossing>), BoundaryError> {
     let tol = grid.boundary_tolerance;
-    let Some(lam) = grid.axes.iter().position(|a| a.param == Param::Lambda) else {
+    let Some(lam) = grid.axes.iter().position(|a| a.param == param) else {
         return Err(BoundaryError::Grid(GridError::key(
             "axes",
-            "the grid has no `lambda` axis to bracket the search",
+            format!("the grid has no `{}` axis to bracket the search", param.key()),
         )));
     };
     let spread =
@@ -170,7 +203,7 @@ pub fn locus<'g>(
     }
     let axis = &grid.axes[lam];
     let (lo, hi) = (axis.from.min(axis.to), axis.from.max(axis.to));
-    let others: Vec<&Axis> = grid.axes.iter().filter(|a| a.param != Param::Lambda).collect();
+    let others: Vec<&Axis> = grid.axes.iter().filter(|a| a.param != param).collect();
     let rows: usize = others.iter().map(|a| a.steps).product();
     let mut coords_all = Vec::with_capacity(rows);
     let mut models = Vec::with_capacity(rows);
@@ -187,8 +220,8 @@ pub fn locus<'g>(
         coords_all.push(coords);
         models.push(model);
     }
-    let crossings =
-        locate_all(&models, &grid.plan, lo, hi, tol, integrator).map_err(BoundaryError::Device)?;
+    let crossings = locate_along(&models, &grid.plan, param, (lo, hi), tol, integrator)
+        .map_err(BoundaryError::Device)?;
     Ok((
         others,
         crossings.into_iter().zip(coords_all).map(|(c, coords)| Crossing { coords, ..c }).collect(),
@@ -205,11 +238,18 @@ pub enum BoundaryError {
 /// The CSV of `gyroscan boundary`: the other axes, then lambda_c, bracket_width,
 /// multiplier_kind, lambda_c_linear_estimate.
 pub fn table(others: &[&Axis], rows: &[Crossing]) -> Table {
+    table_along(Param::Lambda, others, rows)
+}
+
+/// [`table`] of a locus along `param`: its critical value is `<param>_c`; the linear estimate
+/// is λ's only.
+pub fn table_along(param: Param, others: &[&Axis], rows: &[Crossing]) -> Table {
     let mut header: Vec<String> = others.iter().map(|a| a.param.key().to_string()).collect();
-    header.extend(
-        ["lambda_c", "bracket_width", "multiplier_kind", "lambda_c_linear_estimate"]
-            .map(String::from),
-    );
+    header.extend([format!("{}_c", param.key()), "bracket_width".into(), "multiplier_kind".into()]);
+    let lambda = param == Param::Lambda;
+    if lambda {
+        header.push("lambda_c_linear_estimate".into());
+    }
     let rows = rows
         .iter()
         .map(|c| {
@@ -217,7 +257,9 @@ pub fn table(others: &[&Axis], rows: &[Crossing]) -> Table {
             r.push(cell(c.lambda_c));
             r.push(cell(c.bracket_width));
             r.push(c.kind.map_or("none", |k| k.name()).to_string());
-            r.push(cell(c.linear_estimate));
+            if lambda {
+                r.push(cell(c.linear_estimate));
+            }
             r
         })
         .collect();

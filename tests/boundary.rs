@@ -102,3 +102,38 @@ fn boundary_command_writes_the_locus_and_refuses_a_grid_without_lambda() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("no `lambda` axis"));
     assert!(!dir.path().join("bad.boundary.csv").exists());
 }
+
+/// The boundary along another parameter: at λ = −0.884 the synchronized state is a saddle for
+/// small drives and stable for large ones (λ_c falls with A_d); the critical A_d bisected along
+/// A_d is where λ_c, bisected along λ at that A_d, is −0.884 again.
+#[test]
+fn the_boundary_along_a_d_is_the_boundary_along_lambda_read_the_other_way() {
+    use gyroscan::boundary::locate_along;
+    let cpu = gyroscan::backend::cpu::CpuBackend::new(2).unwrap();
+    let at = Physical { lambda: -0.884, ..Physical::default() };
+    let c = locate_along(
+        std::slice::from_ref(&at),
+        &Plan::default(),
+        gyroscan::grid::Param::AD,
+        (1e-4, 2e-3),
+        1e-10,
+        &cpu,
+    )
+    .unwrap()
+    .remove(0);
+    assert_eq!(c.kind, Some(Kind::RealPositive));
+    assert!((1e-4..2e-3).contains(&c.lambda_c), "A_d_c = {}", c.lambda_c);
+    let back = locate(
+        &Physical { a_d: c.lambda_c, ..Physical::default() },
+        &Plan::default(),
+        -0.886,
+        -0.882,
+        1e-10,
+    );
+    assert!(
+        (back.lambda_c + 0.884).abs() < 1e-7,
+        "λ_c = {} at A_d = {}",
+        back.lambda_c,
+        c.lambda_c
+    );
+}

@@ -1,9 +1,10 @@
-//! `gyroscan boundary`: the pitchfork locus λ_c of a grid.
+//! `gyroscan boundary`: the locus where the synchronized state loses stability (λ_c, or the
+//! critical value of another parameter) for every row of a grid.
 
 use std::time::Instant;
 
 use super::{default_out, read_grid, BoundaryArgs};
-use crate::boundary::{locus, BoundaryError};
+use crate::boundary::{locus_along, BoundaryError};
 use crate::error::Error;
 use crate::grid::Param;
 use crate::output::csv::LongCsv;
@@ -12,18 +13,27 @@ use crate::output::{write_all, Output};
 
 pub fn run(args: BoundaryArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(Some(&args.grid))?;
+    let param = match Param::from_key(&args.along) {
+        Some(Param::N | Param::Coupling) | None => {
+            return Err(Error::Usage(format!(
+                "--along {}: give a continuous model parameter (lambda, A_d, Omega_z, drive_frequency, …)",
+                args.along
+            )))
+        }
+        Some(p) => p,
+    };
     let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".boundary.csv"));
     let record = super::outputs_of_grid(&args.grid, &out)?;
     let backend = args.device.open(args.quiet)?;
     let start = Instant::now();
     let (others, rows) = crate::backend::cpu::pool(args.device.adapter.threads())?
-        .install(|| locus(&grid, backend.as_ref()))
+        .install(|| locus_along(&grid, param, backend.as_ref()))
         .map_err(|e| match e {
             BoundaryError::Grid(source) => Error::Grid { path: name.clone(), source },
             BoundaryError::Device(e) => e,
         })?;
-    let table = crate::boundary::table(&others, &rows);
-    let provenance = Provenance::of_grid("boundary", &name, &grid, &out, &[Param::Lambda]);
+    let table = crate::boundary::table_along(param, &others, &rows);
+    let provenance = Provenance::of_grid("boundary", &name, &grid, &out, &[param]);
     let outputs: Vec<Box<dyn Output>> =
         vec![Box::new(LongCsv { path: out.clone() }), Box::new((record.clone(), provenance))];
     write_all(&outputs, &grid, &table)?;
@@ -32,19 +42,24 @@ pub fn run(args: BoundaryArgs) -> Result<(), Error> {
             eprintln!("gyroscan: warning: {w}");
         }
         eprintln!(
-            "gyroscan boundary: grid {name}: {} rows, tolerance {:e} in lambda, {:.2} s, multipliers on {}",
+            "gyroscan boundary: grid {name}: {} rows, tolerance {:e} in {}, {:.2} s, multipliers on {}",
             rows.len(),
             grid.boundary_tolerance,
+            param.key(),
             start.elapsed().as_secs_f64(),
             backend.describe()
         );
         for c in rows.iter().take(5) {
+            let key = param.key();
+            let estimate = match param {
+                Param::Lambda => format!(" (linear estimate {:.7})", c.linear_estimate),
+                _ => String::new(),
+            };
             eprintln!(
-                "  {:?}: lambda_c = {:.7} (linear estimate {:.7}), {}",
+                "  {:?}: {key}_c = {}{estimate}, {}",
                 c.coords,
-                c.lambda_c,
-                c.linear_estimate,
-                c.kind.map_or("no crossing in the lambda range", |k| k.name())
+                crate::output::cell(c.lambda_c),
+                c.kind.map_or(format!("no crossing in the {key} range"), |k| k.name().to_string())
             );
         }
         eprintln!("gyroscan: wrote {} and {}", out.display(), record.display());

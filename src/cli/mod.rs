@@ -181,8 +181,9 @@ pub struct BoundaryArgs {
     /// Grid file (TOML) with a `lambda` axis bracketing the search.
     #[arg(long, value_name = "FILE")]
     pub grid: PathBuf,
-    /// The parameter to locate (only `lambda` today).
-    #[arg(long, value_name = "KEY", value_parser = ["lambda"])]
+    /// The parameter to locate: `lambda`, or any continuous model parameter the grid sweeps
+    /// (A_d, Omega_z, drive_frequency, …), whose axis brackets the search.
+    #[arg(long, value_name = "KEY")]
     pub along: String,
     /// Output CSV [default: the grid file's name with .boundary.csv, in the current directory].
     #[arg(long, value_name = "FILE.csv")]
