@@ -248,7 +248,10 @@ fn bad_command_lines_exit_2_and_write_nothing() {
             "JSON record goes beside the CSV",
         ),
         (&["equilibria", "--out", "e.json"], "JSON record goes beside the CSV"),
-        (&["boundary", "--grid", "small.toml", "--along", "n"], "give a continuous model parameter"),
+        (
+            &["boundary", "--grid", "small.toml", "--along", "n"],
+            "give a continuous model parameter",
+        ),
         (&["boundary", "--grid", "small.toml", "--along", "Omega_z"], "no `Omega_z` axis"),
     ];
     for (args, msg) in cases {
