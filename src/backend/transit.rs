@@ -32,6 +32,8 @@ enum Ended {
     Done(Vec<f64>, Settling),
     /// Diverged after this many periods.
     Diverged(u64),
+    /// Integrated whole, transient and measurement, by the scalar reference.
+    Whole(Box<Observables>),
 }
 
 /// Integrate every ring (`models[i]` from `states[i]`) through its adaptive transient and its
@@ -88,16 +90,11 @@ pub fn run(plan: &Plan, models: &[Physical], states: &[Vec<f64>]) -> Vec<Observa
     (0..count)
         .map(|i| match ended[i].take().expect("every ring ended its transient") {
             Ended::Diverged(period) => observables::diverged(models[i].n, period),
-            Ended::Done(_, settling) => {
-                let mut o = out[i].take().expect("measured");
-                let periods = settling.periods();
-                o.transient_periods = periods;
-                o.settled = settling.settled();
-                if let Some(d) = &mut o.diverged_period {
-                    *d += periods;
-                }
-                o
-            }
+            Ended::Whole(o) => *o,
+            Ended::Done(_, settling) => out[i]
+                .take()
+                .expect("measured")
+                .after_transient(settling.periods(), settling.settled()),
         })
         .collect()
 }
@@ -123,30 +120,18 @@ fn work(
     if has_kernel(models[queue[0]].n) {
         dispatch!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
     }
-    std::iter::from_fn(take).map(|i| (i, scalar(&models[i], plan, &states[i]))).collect()
-}
-
-/// The transient of one ring on the scalar reference, for sizes without a lane kernel.
-fn scalar(model: &Physical, plan: &Plan, state: &[f64]) -> Ended {
-    let ring = model.ring::<f64>();
-    let p = plan.steps_per_period as u64;
-    let h = crate::plan::step(&ring, plan);
-    let drive = DriveTable::<f64>::new(p as usize);
-    let mut rk4 = crate::model::Rk4::new(4 * model.n);
-    let mut settling = Settling::new(plan);
-    let (mut s, mut start) = (state.to_vec(), state.to_vec());
-    loop {
-        for k in 0..p {
-            rk4.step(&ring, &mut s, h, drive.at_step(k), [&[], &[], &[]]);
-        }
-        if crate::plan::out_of_bounds(&s) {
-            return Ended::Diverged(settling.periods() + 1);
-        }
-        if settling.period(crate::integrate::residual(&s, &start, model.n)) {
-            return Ended::Done(s, settling);
-        }
-        start.copy_from_slice(&s);
-    }
+    // Sizes without a lane kernel: the scalar reference, which runs the adaptive transient
+    // itself, whole.
+    std::iter::from_fn(take)
+        .map(|i| {
+            (
+                i,
+                Ended::Whole(Box::new(crate::integrate::integrate::<f64>(
+                    &models[i], plan, &states[i],
+                ))),
+            )
+        })
+        .collect()
 }
 
 type Take<'a> = dyn Fn() -> Option<usize> + 'a;

@@ -81,6 +81,20 @@ pub struct Observables {
     pub status: Status,
 }
 
+impl Observables {
+    /// A run measured from the end of a transient of `periods` periods that ran before it (an
+    /// adaptive one, measured as a run of no transient): those periods and whether the ring
+    /// had settled recorded, and counted into a divergence's period.
+    pub fn after_transient(mut self, periods: u64, settled: bool) -> Observables {
+        self.transient_periods = periods;
+        self.settled = settled;
+        if let Some(d) = &mut self.diverged_period {
+            *d += periods;
+        }
+        self
+    }
+}
+
 /// Mean and standard deviation over realizations of each of [`Observables::numeric`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Ensemble {

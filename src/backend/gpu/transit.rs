@@ -60,16 +60,10 @@ impl Context {
         Ok((0..models.len())
             .map(|i| match ended[i].take().expect("every ring ended its transient") {
                 Ended::Diverged(period) => observables::diverged(models[i].n, period),
-                Ended::Done(_, settling) => {
-                    let mut o = measured.next().expect("a measured row per settled ring");
-                    let periods = settling.periods();
-                    o.transient_periods = periods;
-                    o.settled = settling.settled();
-                    if let Some(d) = &mut o.diverged_period {
-                        *d += periods;
-                    }
-                    o
-                }
+                Ended::Done(_, settling) => measured
+                    .next()
+                    .expect("a measured row per settled ring")
+                    .after_transient(settling.periods(), settling.settled()),
             })
             .collect())
     }
