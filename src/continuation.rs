@@ -15,7 +15,7 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use crate::floquet::{period_map, Floquet, Kind, REAL_TOL};
+use crate::floquet::{period_map, Floquet, REAL_TOL};
 use crate::grid::{Grid, Param};
 use crate::integrate::integrate;
 use crate::model::{DriveTable, Physical, Rk4};
@@ -83,16 +83,7 @@ pub struct OrbitPoint {
 
 impl OrbitPoint {
     pub fn floquet(&self) -> Floquet {
-        let best = self.multipliers.iter().max_by(|a, b| a.norm().total_cmp(&b.norm()));
-        let z = best.copied().unwrap_or_default();
-        let kind = if z.im.abs() > REAL_TOL * z.norm() {
-            Kind::Complex
-        } else if z.re >= 0.0 {
-            Kind::RealPositive
-        } else {
-            Kind::RealNegative
-        };
-        Floquet { max_abs: z.norm(), kind, leading: (z.re, z.im) }
+        crate::floquet::leading_of(self.multipliers.iter(), REAL_TOL)
     }
 
     pub fn stable(&self) -> bool {

@@ -135,9 +135,16 @@ pub fn leading_within(m: DMatrix<f64>, real_tol: f64) -> Floquet {
             leading: (f64::INFINITY, 0.0),
         };
     }
-    let eig = m.complex_eigenvalues();
+    leading_of(m.complex_eigenvalues().iter(), real_tol)
+}
+
+/// The leading multiplier among `multipliers`, counting it real when |Im μ| < `real_tol` |μ|.
+pub fn leading_of<'a>(
+    multipliers: impl Iterator<Item = &'a nalgebra::Complex<f64>>,
+    real_tol: f64,
+) -> Floquet {
     let mut best = (0.0, (0.0, 0.0));
-    for z in eig.iter() {
+    for z in multipliers {
         let a = z.norm();
         if a > best.0 {
             best = (a, (z.re, z.im));
