@@ -7,10 +7,12 @@
 //! unit circle tells the bifurcation: real through +1 a pitchfork or fold, real through −1 a
 //! period doubling, a complex pair a torus.
 
+use std::ops::Range;
+
 use nalgebra::DMatrix;
 
 use crate::model::ring::{ring_jvp, ring_rhs};
-use crate::model::{DriveTable, Physical, RingParams};
+use crate::model::{DriveTable, Physical, RingParams, Rk4};
 use crate::plan::{step, Plan};
 
 /// What the leading multiplier is.
@@ -60,6 +62,31 @@ pub fn monodromy(phys: &Physical, plan: &Plan, state: &[f64]) -> DMatrix<f64> {
 /// The stroboscopic map P over one drive period from `state` (a period start) and its
 /// Jacobian, the monodromy matrix: the state one period later, and M.
 pub fn period_map(phys: &Physical, plan: &Plan, state: &[f64]) -> (Vec<f64>, DMatrix<f64>) {
+    flow_map(phys, plan, state, 0..plan.steps_per_period as u64)
+}
+
+/// The RK4 flow over the steps `steps` (counted from a period start, so the drive phase of
+/// step k is k modulo the steps per period) from `state`, without its Jacobian.
+pub fn flow(phys: &Physical, plan: &Plan, state: &[f64], steps: Range<u64>) -> Vec<f64> {
+    let ring: RingParams<f64> = phys.ring();
+    let h = step(&ring, plan);
+    let drive = DriveTable::<f64>::new(plan.steps_per_period as usize);
+    let mut rk4 = Rk4::new(4 * phys.n);
+    let mut s = state.to_vec();
+    for k in steps {
+        rk4.step(&ring, &mut s, h, drive.at_step(k), [&[], &[], &[]]);
+    }
+    s
+}
+
+/// The RK4 flow over the steps `steps` from `state` and its Jacobian (the variational
+/// equations stepped alongside): [`period_map`] over one period, a half-period map over half.
+pub fn flow_map(
+    phys: &Physical,
+    plan: &Plan,
+    state: &[f64],
+    steps: Range<u64>,
+) -> (Vec<f64>, DMatrix<f64>) {
     let ring: RingParams<f64> = phys.ring();
     let dim = 4 * phys.n;
     let h = step(&ring, plan);
@@ -71,7 +98,7 @@ pub fn period_map(phys: &Physical, plan: &Plan, state: &[f64]) -> (Vec<f64>, DMa
     let mut stages = [vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]];
     let (mut c1, mut c2, mut c3, mut c4, mut ctmp) =
         (vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]);
-    for k in 0..plan.steps_per_period as u64 {
+    for k in steps {
         let d = drive.at_step(k);
         // The orbit's RK4 step, keeping its four stage states.
         stages[0].copy_from_slice(&s);
@@ -197,7 +224,6 @@ mod tests {
     /// The monodromy matrix maps a small perturbation of the orbit over one period.
     #[test]
     fn monodromy_predicts_a_perturbed_orbit() {
-        use crate::model::Rk4;
         let p = Physical::default();
         let plan = Plan::default();
         let mut s0 = crate::plan::initial_state(&p, &plan, None);

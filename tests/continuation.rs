@@ -132,7 +132,7 @@ fn the_stable_buckled_branch_is_the_state_the_scan_falls_onto() {
     .unwrap();
     let found = branches(&grid, 0, Param::Lambda, Settings::for_range(0.04, 400));
     let buckled: Vec<_> = found.iter().filter(|b| b.start == "BP").collect();
-    assert_eq!(buckled.len(), 1, "{:?}", found.iter().map(|b| &b.end).collect::<Vec<_>>());
+    assert_eq!(buckled.len(), 2, "{:?}", found.iter().map(|b| &b.end).collect::<Vec<_>>());
     let b = buckled[0];
     assert_eq!(b.parent, Some(0));
     assert!(b.end.contains("the end of the lambda range"), "{}", b.end);
@@ -161,6 +161,61 @@ fn the_stable_buckled_branch_is_the_state_the_scan_falls_onto() {
     };
     let (a, s) = (spread(&o.mean_x), spread(&scan.mean_x));
     assert!((a / s - 1.0).abs() < 1e-4, "branch {a}, scan {s} ({:?})", scan.mean_x);
+}
+
+/// The second branch out of N = 3's pitchfork is the (0, +s, −s) saddle (the paper's other
+/// buckled solution set), followed by its half-period condition: gyroscope 1 unbuckled and
+/// 2, 3 opposite (to 1e-12 of the buckling), every point a fixed point of the whole period's
+/// map, one real multiplier above 1 from the start (the orientation mode that turns it into
+/// (a, b, b), the stable branch's multiplier 1 − ε mirrored), near 1 + 2e-4 at λ = −0.884 and
+/// growing as (λ_c − λ)²; no branch point of its own; pattern `abc`.
+#[test]
+fn the_saddle_branch_is_unbuckled_in_one_gyroscope_and_unstable() {
+    let grid = Grid::from_toml(
+        "[model]\nA_d = 1.0e-3\nOmega_z = 308.0\n[axes]\nlambda = { from = -0.86, to = -0.90, steps = 2 }\n",
+    )
+    .unwrap();
+    let found = branches(&grid, 0, Param::Lambda, Settings::for_range(0.04, 400));
+    let lambda_c = found[0].points.iter().find(|p| p.point_type == PointType::Bp).unwrap().param;
+    let saddle: Vec<_> =
+        found.iter().filter(|b| b.start == "BP" && !b.points[10].stable()).collect();
+    assert_eq!(saddle.len(), 1);
+    let b = saddle[0];
+    assert!(b.end.contains("the end of the lambda range"), "{}", b.end);
+    assert!(b
+        .points
+        .iter()
+        .all(|p| matches!(p.point_type, PointType::Regular | PointType::End(_))));
+    let model = &grid.point(0).model;
+    let excess = |lambda: f64| {
+        let p = b
+            .points
+            .iter()
+            .min_by(|x, y| (x.param - lambda).abs().total_cmp(&(y.param - lambda).abs()))
+            .unwrap();
+        let o = gyroscan::continuation::observables(model, Param::Lambda, &grid.plan, p);
+        let s = o.mean_x[1].abs();
+        assert!(s > 1e-3 && o.mean_x[0].abs() < 1e-12 * s.max(1.0) + 1e-15, "{:?}", o.mean_x);
+        assert!((o.mean_x[1] + o.mean_x[2]).abs() < 1e-12, "{:?}", o.mean_x);
+        assert_eq!(gyroscan::classify::pattern(&o), "abc");
+        // A fixed point of the full period, not only of the half-period condition.
+        let m = Physical { lambda: p.param, ..model.clone() };
+        let (next, _) = gyroscan::floquet::period_map(&m, &grid.plan, &p.state);
+        let size = p.state.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let gap = next.iter().zip(&p.state).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+        assert!(gap < 1e-9 * size, "P(u) - u = {gap} at {}", p.param);
+        let f = p.floquet();
+        assert!(f.leading.1 == 0.0 && f.leading.0 > 1.0, "{f:?}");
+        (p.param, f.max_abs - 1.0)
+    };
+    let (l1, e1) = excess(-0.884);
+    assert!((1e-4..4e-4).contains(&e1), "μ - 1 = {e1} at {l1}");
+    let (l2, e2) = excess(lambda_c - 2.0 * (lambda_c - l1));
+    let ratio = (e2 / e1) / ((lambda_c - l2) / (lambda_c - l1)).powi(2);
+    assert!(
+        (ratio - 1.0).abs() < 0.25,
+        "(μ - 1) ∝ (λ_c - λ)^2 off by {ratio}: {e1} at {l1}, {e2} at {l2}"
+    );
 }
 
 /// N = 4 and N = 8: the synchronized branch's first `BP` is at `boundary`'s λ_c, and the branch

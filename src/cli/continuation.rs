@@ -40,7 +40,10 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
     let rows: Vec<usize> =
         (0..grid.len()).filter(|&i| grid.point(i).coords[k] == grid.axes[k].from).collect();
     let axis = &grid.axes[k];
-    let settings = Settings::for_range((axis.to - axis.from).abs(), args.max_points as usize);
+    let settings = Settings {
+        max_branches: args.max_branches as usize,
+        ..Settings::for_range((axis.to - axis.from).abs(), args.max_points as usize)
+    };
     let threads = args.threads.map_or_else(rayon::current_num_threads, |t| t as usize);
     let found: Vec<(usize, Vec<crate::continuation::Branch>)> = crate::backend::cpu::pool(threads)?
         .install(|| rows.par_iter().map(|&i| (i, branches(&grid, i, param, settings))).collect());

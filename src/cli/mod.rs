@@ -211,6 +211,9 @@ pub struct ContinueArgs {
     /// Most points per branch.
     #[arg(long, value_name = "K", default_value_t = 2000, value_parser = clap::value_parser!(u64).range(2..=1_000_000))]
     pub max_points: u64,
+    /// Most branches per row: the first ones and those switched onto at branch points.
+    #[arg(long, value_name = "K", default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    pub max_branches: u64,
     /// CPU threads [default: all cores].
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..=4096))]
     pub threads: Option<u64>,
