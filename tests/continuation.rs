@@ -244,3 +244,64 @@ fn even_rings_branch_onto_the_alternating_pattern() {
         assert!(p.stable() && o.mean_x[0] * o.mean_x[1] < 0.0, "N = {n}: {:?}", o.mean_x);
     }
 }
+
+/// `continue --png` and `plot branches.csv` draw the bifurcation diagram: every branch in the
+/// legend by its pattern, the branch point marked, the saddle dashed (many short segments) and
+/// the stable buckled branch solid; a CSV of two A_d rows asks which one.
+#[test]
+fn the_bifurcation_diagram_draws_every_branch_and_its_branch_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("c.toml"),
+        "[model]\nOmega_z = 308.0\n[axes]\nA_d = { from = 1.0e-3, to = 1.1e-3, steps = 2 }\nlambda = { from = -0.86, to = -0.90, steps = 2 }\n",
+    )
+    .unwrap();
+    let o = common::gyroscan(d, &["continue", "--grid", "c.toml", "--along", "lambda", "--png"]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let png = std::fs::read(d.join("c.branches.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let plot = ["plot", "c.branches.csv", "--x", "lambda", "--y", "mean_x_2", "--out", "b.svg"];
+    let o = common::gyroscan(d, &plot);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(common::stderr(&o).contains("--where A_d="), "{}", common::stderr(&o));
+    assert!(!d.join("b.svg").exists());
+    let o = common::gyroscan(d, &[&plot[..], &["--where", "A_d=1e-3"]].concat());
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let text = std::fs::read_to_string(d.join("b.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let texts: Vec<String> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .map(|n| n.text().unwrap_or("").trim().to_string())
+        .collect();
+    for want in [
+        "λ (N/m)",
+        "mean_x_2 (m)",
+        "BP",
+        "branch 0, the scan orbit: aaa",
+        "branch 1, from the BP of 0: abb",
+        "branch 2, from the BP of 0: abc",
+    ] {
+        assert!(texts.iter().any(|t| t == want), "no text `{want}` in the SVG: {texts:?}");
+    }
+    assert_eq!(texts.iter().filter(|t| *t == "BP").count(), 1);
+    // The legend's sample line of each branch gives its colour; count the branch's segments.
+    let lines: Vec<&str> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("polyline"))
+        .filter_map(|n| n.attribute("stroke"))
+        .collect();
+    let count = |c: &str| lines.iter().filter(|s| **s == c).count();
+    let colours: Vec<&str> = {
+        let mut v: Vec<&str> = lines.iter().copied().filter(|s| *s != "#000000").collect();
+        v.dedup();
+        v.sort();
+        v.dedup();
+        v
+    };
+    assert_eq!(colours.len(), 3, "{colours:?}");
+    let segments: Vec<usize> = colours.iter().map(|c| count(c)).collect();
+    assert!(segments.iter().filter(|&&k| k > 20).count() == 2, "{segments:?}");
+    assert!(segments.iter().any(|&k| k < 6), "{segments:?}");
+}

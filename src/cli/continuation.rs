@@ -10,7 +10,9 @@ use crate::error::{Error, GridError};
 use crate::grid::Param;
 use crate::output::csv::LongCsv;
 use crate::output::manifest::Provenance;
-use crate::output::{write_all, Output};
+use crate::output::picture::{render_branches, write_picture, PlotSpec};
+use crate::output::slice::Where;
+use crate::output::{axis_cell, write_all, Output};
 
 pub fn run(args: ContinueArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(Some(&args.grid))?;
@@ -60,6 +62,21 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
         Box::new((record.clone(), provenance.clone())),
     ];
     write_all(&outputs, &grid, &table)?;
+    let picture = out.with_extension("png");
+    if args.png {
+        // The first row: each other axis at its first value.
+        let first = grid.point(rows[0]);
+        let wheres = grid
+            .axes
+            .iter()
+            .zip(&first.coords)
+            .filter(|(a, _)| a.param != param)
+            .map(|(a, &v)| Where { key: a.param.key().into(), value: axis_cell(a.param, v) })
+            .collect();
+        let y = if grid.max_n() > 1 { "mean_x_2" } else { "mean_x_1" };
+        let spec = PlotSpec { x: param.key().into(), y: y.into(), wheres, ..PlotSpec::default() };
+        write_picture(&picture, |tmp| render_branches(&out, &spec, tmp).map(|_| ()))?;
+    }
     if !args.quiet {
         let special =
             |t: &str| table.rows.iter().filter(|r| r.last().is_some_and(|c| c == t)).count();
@@ -77,7 +94,15 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
         for n in &provenance.notes {
             eprintln!("  {n}");
         }
-        eprintln!("gyroscan: wrote {} and {}", out.display(), record.display());
+        match args.png {
+            true => eprintln!(
+                "gyroscan: wrote {}, {} and {}",
+                out.display(),
+                record.display(),
+                picture.display()
+            ),
+            false => eprintln!("gyroscan: wrote {} and {}", out.display(), record.display()),
+        }
     }
     Ok(())
 }

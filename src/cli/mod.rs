@@ -214,6 +214,11 @@ pub struct ContinueArgs {
     /// Most branches per row: the first ones and those switched onto at branch points.
     #[arg(long, value_name = "K", default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..=10_000))]
     pub max_branches: u64,
+    /// Also draw the bifurcation diagram, mean_x_2 over PARAM (the mean that tells the
+    /// synchronized orbit, N = 3's (a, b, b) and its (0, +s, −s) apart), to FILE.png beside
+    /// the CSV; of the first row where the grid has other axes (`gyroscan plot` draws any).
+    #[arg(long)]
+    pub png: bool,
     /// CPU threads [default: all cores].
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..=4096))]
     pub threads: Option<u64>,

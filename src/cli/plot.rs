@@ -1,4 +1,5 @@
-//! `gyroscan plot`: a scan's CSV as a map, or a response CSV as resonance curves.
+//! `gyroscan plot`: a scan's CSV as a map, a response CSV as resonance curves, a continue CSV
+//! as a bifurcation diagram.
 
 use super::PlotArgs;
 use crate::error::Error;
@@ -12,7 +13,8 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
         .and_then(|mut r| r.headers().map(|h| h.iter().map(String::from).collect()))
         .unwrap_or_default();
     let response = picture::is_response(&header);
-    let column = if response { &args.y } else { &args.z };
+    let branches = picture::is_branches(&header);
+    let column = if response || branches { &args.y } else { &args.z };
     let out = args.out.clone().unwrap_or_else(|| args.csv.with_extension(format!("{column}.png")));
     picture::Format::of(&out).map_err(|m| Error::Usage(format!("--out {m}")))?;
     picture::check_dpi(args.dpi, &out).map_err(|m| Error::Usage(format!("--dpi {m}")))?;
@@ -22,7 +24,28 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
             out.display()
         )));
     }
-    if response {
+    if branches {
+        let spec = PlotSpec {
+            x: args.x,
+            y: args.y,
+            title: args.title,
+            size: args.size,
+            dpi: args.dpi,
+            wheres: args.wheres,
+            ..PlotSpec::default()
+        };
+        let mut notes = Vec::new();
+        write_picture(&out, |tmp| {
+            notes = picture::render_branches(&args.csv, &spec, tmp)?;
+            Ok(())
+        })
+        .map_err(super::flags)?;
+        if !args.quiet {
+            for n in notes {
+                eprintln!("gyroscan: {n}");
+            }
+        }
+    } else if response {
         if args.x != "drive_frequency" {
             return Err(Error::Usage(format!(
                 "--x {}: a response CSV is drawn over drive_frequency",

@@ -6,6 +6,7 @@
 //! extension; the font (DejaVu Sans) is bundled, so nothing of the system's is needed.
 
 mod axis;
+mod branches;
 mod locus;
 mod map;
 pub mod pdf;
@@ -16,6 +17,7 @@ use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 
+pub use branches::{is_branches, render_branches};
 pub use map::{render, render_table};
 pub use response::{is_response, render_response};
 pub use trace::{render_trace, Waveforms};
