@@ -26,6 +26,9 @@ pub fn is_branches(header: &[String]) -> bool {
 /// One point as drawn: branch, x, y, stable, point type.
 type Point = (usize, f64, f64, bool, String);
 
+/// A branch for its legend entry: its number, how it started, its patterns with their counts.
+type Legend = (usize, String, Vec<(String, usize)>);
+
 /// The branches of `csv` (a `gyroscan continue` CSV) as column `spec.y` over `spec.x`. A CSV
 /// with several rows of other axes is drawn at the values `spec.wheres` choose (the nearest;
 /// the notes say so when not exact).
@@ -79,7 +82,7 @@ pub fn render_branches(csv: &Path, spec: &PlotSpec, out: &Path) -> Result<Vec<St
     }
     let mut points: Vec<Point> = Vec::new();
     // Each branch: its number, how it started, and how many of its points carry each pattern.
-    let mut branches: Vec<(usize, String, Vec<(String, usize)>)> = Vec::new();
+    let mut branches: Vec<Legend> = Vec::new();
     for r in &records {
         if !chosen.iter().all(|&(i, v)| r[i].parse() == Ok(v)) {
             continue;
