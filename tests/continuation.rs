@@ -305,3 +305,70 @@ fn the_bifurcation_diagram_draws_every_branch_and_its_branch_point() {
     assert!(segments.iter().filter(|&&k| k > 20).count() == 2, "{segments:?}");
     assert!(segments.iter().any(|&k| k < 6), "{segments:?}");
 }
+
+/// `continue --locus A_d`: the branch point of N = 3's synchronized orbit continued in
+/// (λ, A_d) as one curve from A_d = 1e-3 to 3e-3, ending on the range's edge; each of its
+/// points is where `boundary` bisects λ_c at that A_d (within 1e-7), with its multiplier at 1
+/// (within 1e-9); the CSV is laid out as a boundary CSV, so `plot --boundary` draws it over a
+/// map; a locus along the same parameter is refused.
+#[test]
+fn the_branch_point_continues_as_the_lambda_c_curve_of_a_d() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("l.toml"),
+        "[model]\nOmega_z = 308.0\n[axes]\nA_d = { from = 1.0e-3, to = 3.0e-3, steps = 2 }\nlambda = { from = -0.80, to = -1.0, steps = 2 }\n",
+    )
+    .unwrap();
+    let args = ["continue", "--grid", "l.toml", "--along", "lambda", "--locus", "A_d"];
+    let o = common::gyroscan(d, &args);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let mut r = csv::Reader::from_path(d.join("l.locus.csv")).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(h, ["curve", "branch", "A_d", "lambda_c", "multiplier", "point_type"]);
+    let rows: Vec<Vec<f64>> = r
+        .records()
+        .map(|x| x.unwrap().iter().take(5).map(|c| c.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.len() >= 10 && rows.iter().all(|x| x[0] == 0.0), "{rows:?}");
+    assert_eq!((rows[0][2], rows.last().unwrap()[2]), (1e-3, 3e-3));
+    for x in [&rows[0], &rows[rows.len() / 2], rows.last().unwrap()] {
+        let m = Physical { a_d: x[2], omega_z: 308.0, ..Physical::default() };
+        let c = locate(&m, &Plan::default(), x[3] - 1e-3, x[3] + 1e-3, 1e-10);
+        assert!(
+            (x[3] - c.lambda_c).abs() < 1e-7,
+            "A_d = {}: locus {}, boundary {}",
+            x[2],
+            x[3],
+            c.lambda_c
+        );
+        assert!((x[4] - 1.0).abs() < 1e-9, "{x:?}");
+    }
+    // λ_c moves with the amplitude: a stiffer orbit needs more coupling.
+    assert!(rows.last().unwrap()[3] < rows[0][3] - 1e-3, "{rows:?}");
+    std::fs::write(
+        d.join("m.csv"),
+        "A_d,lambda,class\n1e-3,-0.9,split\n3e-3,-0.9,split\n1e-3,-0.87,synchronized\n3e-3,-0.87,synchronized\n",
+    )
+    .unwrap();
+    let o = common::gyroscan(
+        d,
+        &[
+            "plot",
+            "m.csv",
+            "--x",
+            "lambda",
+            "--y",
+            "A_d",
+            "--boundary",
+            "l.locus.csv",
+            "--out",
+            "m.png",
+        ],
+    );
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let same = ["continue", "--grid", "l.toml", "--along", "lambda", "--locus", "lambda"];
+    let o = common::gyroscan(d, &same);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(common::stderr(&o).contains("--locus lambda"), "{}", common::stderr(&o));
+}

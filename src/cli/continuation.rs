@@ -5,9 +5,9 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::{default_out, read_grid, ContinueArgs};
-use crate::continuation::{branches, table, Settings};
+use crate::continuation::{branches, follow_locus, locus_table, table, Locus, PointType, Settings};
 use crate::error::{Error, GridError};
-use crate::grid::Param;
+use crate::grid::{Grid, Param};
 use crate::output::csv::LongCsv;
 use crate::output::manifest::Provenance;
 use crate::output::picture::{render_branches, write_picture, PlotSpec};
@@ -17,23 +17,23 @@ use crate::output::{axis_cell, write_all, Output};
 pub fn run(args: ContinueArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(Some(&args.grid))?;
     let bad = |m: String| Error::Grid { path: name.clone(), source: GridError::key("axes", m) };
-    let param = Param::from_key(&args.along).ok_or_else(|| {
-        Error::Usage(format!("--along {}: not a model parameter of the grid file", args.along))
-    })?;
-    let Some(k) = grid.axes.iter().position(|a| a.param == param) else {
-        return Err(bad(format!(
-            "has no `{}` axis: give it one whose ends bound the continuation (--along {})",
-            args.along, args.along
-        )));
-    };
-    if matches!(param, Param::N | Param::Coupling) || grid.axes[k].from == grid.axes[k].to {
-        return Err(bad(format!(
-            "`{}` must be a continuous parameter with two different ends to follow",
-            args.along
-        )));
-    }
+    let (param, k) = continuous_axis(&grid, &bad, "--along", &args.along)?;
     if grid.has_noise() {
         return Err(bad("a noisy ring has no periodic orbits to follow: set noise_D = 0".into()));
+    }
+    if let Some(key) = &args.locus {
+        let (param2, k2) = continuous_axis(&grid, &bad, "--locus", key)?;
+        if param2 == param {
+            return Err(Error::Usage(format!(
+                "--locus {key}: the second parameter of the locus must differ from --along"
+            )));
+        }
+        if args.png {
+            return Err(Error::Usage(
+                "--png draws the branches of one parameter; a locus is drawn over a map with `gyroscan plot --boundary`".into(),
+            ));
+        }
+        return run_locus(&args, &name, &grid, (param, k), (param2, k2));
     }
     let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".branches.csv"));
     let record = super::outputs_of_grid(&args.grid, &out)?;
@@ -103,6 +103,111 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
             ),
             false => eprintln!("gyroscan: wrote {} and {}", out.display(), record.display()),
         }
+    }
+    Ok(())
+}
+
+/// The axis of `key` (given as `flag`): a continuous parameter with two different ends.
+fn continuous_axis(
+    grid: &Grid,
+    bad: &dyn Fn(String) -> Error,
+    flag: &str,
+    key: &str,
+) -> Result<(Param, usize), Error> {
+    let param = Param::from_key(key).ok_or_else(|| {
+        Error::Usage(format!("{flag} {key}: not a model parameter of the grid file"))
+    })?;
+    let Some(k) = grid.axes.iter().position(|a| a.param == param) else {
+        return Err(bad(format!(
+            "has no `{key}` axis: give it one whose ends bound the continuation ({flag} {key})"
+        )));
+    };
+    if matches!(param, Param::N | Param::Coupling) || grid.axes[k].from == grid.axes[k].to {
+        return Err(bad(format!(
+            "`{key}` must be a continuous parameter with two different ends to follow"
+        )));
+    }
+    Ok((param, k))
+}
+
+/// `continue --locus PARAM2`: the branch points of every branch of each row, at PARAM2's first
+/// value, continued in (PARAM, PARAM2) across PARAM2's range.
+fn run_locus(
+    args: &ContinueArgs,
+    name: &str,
+    grid: &Grid,
+    (param, k): (Param, usize),
+    (param2, k2): (Param, usize),
+) -> Result<(), Error> {
+    let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".locus.csv"));
+    let record = super::outputs_of_grid(&args.grid, &out)?;
+    let start = Instant::now();
+    let (a, a2) = (&grid.axes[k], &grid.axes[k2]);
+    let rows: Vec<usize> = (0..grid.len())
+        .filter(|&i| grid.point(i).coords[k] == a.from && grid.point(i).coords[k2] == a2.from)
+        .collect();
+    let settings = Settings {
+        max_branches: args.max_branches as usize,
+        ..Settings::for_range((a.to - a.from).abs(), args.max_points as usize)
+    };
+    let others: Vec<usize> =
+        (0..grid.axes.len()).filter(|&j| grid.axes[j].param != param && j != k2).collect();
+    let threads = args.threads.map_or_else(rayon::current_num_threads, |t| t as usize);
+    let found: Vec<(Vec<f64>, Vec<Locus>)> = crate::backend::cpu::pool(threads)?.install(|| {
+        rows.par_iter()
+            .map(|&i| {
+                let point = grid.point(i);
+                let bs = branches(grid, i, param, settings);
+                let base = &point.model;
+                let loci = bs
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(j, b)| {
+                        b.points.iter().filter(|p| p.point_type == PointType::Bp).map(move |p| {
+                            follow_locus(
+                                base,
+                                &grid.plan,
+                                (param, param2),
+                                (j, b),
+                                p,
+                                ((a.from, a.to), (a2.from, a2.to)),
+                                args.max_points as usize,
+                            )
+                        })
+                    })
+                    .collect();
+                (others.iter().map(|&j| point.coords[j]).collect(), loci)
+            })
+            .collect()
+    });
+    let other_params: Vec<Param> = others.iter().map(|&j| grid.axes[j].param).collect();
+    let table = locus_table(&other_params, (param, param2), &found);
+    let mut provenance = Provenance::of_grid("continue", name, grid, &out, &[param]);
+    provenance.notes = found
+        .iter()
+        .flat_map(|(_, ls)| ls.iter())
+        .enumerate()
+        .map(|(id, l)| format!("curve {id} (the BP of branch {}): ended at {}", l.branch, l.end))
+        .collect();
+    let outputs: Vec<Box<dyn Output>> = vec![
+        Box::new(LongCsv { path: out.clone() }),
+        Box::new((record.clone(), provenance.clone())),
+    ];
+    write_all(&outputs, grid, &table)?;
+    if !args.quiet {
+        eprintln!(
+            "gyroscan continue: grid {name}: {} rows, {} curves of branch points in ({}, {}), {} points, {:.2} s on the CPU (f64)",
+            found.len(),
+            provenance.notes.len(),
+            param.key(),
+            param2.key(),
+            table.rows.len(),
+            start.elapsed().as_secs_f64()
+        );
+        for n in &provenance.notes {
+            eprintln!("  {n}");
+        }
+        eprintln!("gyroscan: wrote {} and {}", out.display(), record.display());
     }
     Ok(())
 }

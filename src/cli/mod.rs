@@ -208,7 +208,12 @@ pub struct ContinueArgs {
     /// Output CSV [default: the grid file's name with .branches.csv, in the current directory].
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
-    /// Most points per branch.
+    /// Continue each branch point found at the first value of the PARAM2 axis in (PARAM,
+    /// PARAM2) across that axis: its curve, such as lambda_c over A_d, to FILE.locus.csv (laid
+    /// out as a `gyroscan boundary` CSV, for `plot --boundary`) instead of the branches.
+    #[arg(long, value_name = "PARAM2")]
+    pub locus: Option<String>,
+    /// Most points per branch (and per locus curve).
     #[arg(long, value_name = "K", default_value_t = 2000, value_parser = clap::value_parser!(u64).range(2..=1_000_000))]
     pub max_points: u64,
     /// Most branches per row: the first ones and those switched onto at branch points.

@@ -10,7 +10,7 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use super::{at, Branch, OrbitPoint, PointType, Settings, LOCATE_TOL};
+use super::{at, Branch, OrbitPoint, PointType, Settings, Symmetry, LOCATE_TOL};
 use crate::floquet::{flow, flow_map, REAL_TOL};
 use crate::grid::Param;
 use crate::model::Physical;
@@ -292,7 +292,13 @@ pub fn follow(
     // otherwise throw the iterates off the branch's subspace.
     let equal = alike(u0, base.n, 1e-8);
     let f = Follow { equal, ..Follow::new(base, param, plan) };
-    let mut branch = Branch { start, parent: None, points: Vec::new(), end: String::new() };
+    let mut branch = Branch {
+        start,
+        parent: None,
+        points: Vec::new(),
+        end: String::new(),
+        symmetry: Default::default(),
+    };
     let Some(cur) = f.polish(u0, from) else {
         branch.end = format!("the start at {} = {from} did not converge to an orbit", param.key());
         return branch;
@@ -340,6 +346,7 @@ pub(super) fn march(
 ) -> Branch {
     let param = f.param;
     let dim = cur.u.len();
+    branch.symmetry = Symmetry { equal: f.equal.clone(), half: f.half.clone() };
     push(&mut branch, &cur, PointType::Regular);
     let mut ds = settings.ds;
     loop {

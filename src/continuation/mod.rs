@@ -14,11 +14,13 @@
 //! bisection along the arc to [`LOCATE_TOL`] in p.
 
 mod corrector;
+mod locus;
 mod switch;
 
 use nalgebra::Complex;
 
 pub use corrector::follow;
+pub use locus::{follow_locus, locus_table, Locus};
 pub use switch::switch;
 
 use crate::floquet::{Floquet, REAL_TOL};
@@ -115,6 +117,17 @@ pub struct Branch {
     pub parent: Option<usize>,
     pub points: Vec<OrbitPoint>,
     pub end: String,
+    /// The symmetry the branch was held in.
+    pub symmetry: Symmetry,
+}
+
+/// The symmetry a branch is held in while it is followed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Symmetry {
+    /// Pairs of gyroscopes held equal.
+    pub equal: Vec<(usize, usize)>,
+    /// σ of the half-period symmetry u(t + T/2) = −σ u(t) (gyroscope j goes to σ[j]).
+    pub half: Option<Vec<usize>>,
 }
 
 /// The model of `base` at `param` = `v`.

@@ -177,6 +177,7 @@ pub fn switch(
                 parent: Some(parent),
                 points: Vec::new(),
                 end: String::new(),
+                symmetry: Default::default(),
             };
             let v = d.v;
             let mut t = DVector::zeros(dim + 1);
