@@ -244,10 +244,11 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
     sums[o + U_PERIOD] = period_diff;
 }
 
-// One column of the monodromy matrix: invocation (r, c) integrates ring r's orbit over one
-// drive period from its stored state (a period start) together with the tangent that starts as
-// the unit vector e_c, and writes the tangent's end into `sums` (4N floats at (r 4N + c) 4N).
-// Keep in sync with `monodromy` in src/floquet.rs.
+// One column of the monodromy matrix: invocation (r, c) integrates ring r's orbit over the first
+// chunk.steps steps of a drive period (one whole period for the monodromy) from its stored state
+// (a period start) together with the tangent that starts as the unit vector e_c, and writes the
+// tangent's end into `sums` (4N floats at (r 4N + c) 4N). Keep in sync with `flow_map` in
+// src/floquet.rs.
 @compute @workgroup_size(64)
 fn variational(@builtin(global_invocation_id) id: vec3<u32>) {
     let r = id.x / (4u * N);
@@ -260,8 +261,10 @@ fn variational(@builtin(global_invocation_id) id: vec3<u32>) {
     var v: Ring;
 {{UNIT_TANGENT}}
     let h = ring_h;
-    let period = chunk.steps_per_period;
-    for (var i = 0u; i < period; i++) {
+    // The first chunk.steps steps of a period: a whole period (the monodromy matrix), or half
+    // of one (the continuation's half-period condition). Mirrors `flow_map` in src/floquet.rs.
+    let steps = chunk.steps;
+    for (var i = 0u; i < steps; i++) {
         let d0 = drive[2u * i];
         let d1 = drive[2u * i + 1u];
         let d2 = drive[2u * i + 2u];

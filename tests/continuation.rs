@@ -372,3 +372,69 @@ fn the_branch_point_continues_as_the_lambda_c_curve_of_a_d() {
     assert_eq!(o.status.code(), Some(2));
     assert!(common::stderr(&o).contains("--locus lambda"), "{}", common::stderr(&o));
 }
+
+/// The Newton steps' Jacobians from the GPU (f32, lavapipe in CI), batched over the rows, the
+/// residuals in f64: the same branches as the CPU's (number, patterns), the branch point where
+/// the CPU puts it (within 1e-9: special points are located with f64 Jacobians either way),
+/// every point an orbit to f64 accuracy (|P(u) − u| < 1e-9 |u|), and its `stable` the f64
+/// multipliers' verdict; three rows of A_d in one batch per Newton step.
+#[test]
+fn gpu_jacobians_follow_the_cpu_branches() {
+    use gyroscan::continuation::{branches_on, Batcher, Seat};
+    let Some(gpu) = common::gpu() else { return };
+    let grid = Grid::from_toml(
+        "[model]\nOmega_z = 308.0\n[axes]\nA_d = { from = 1.0e-3, to = 1.2e-3, steps = 3 }\nlambda = { from = -0.86, to = -0.90, steps = 2 }\n",
+    )
+    .unwrap();
+    let settings = Settings::for_range(0.04, 400);
+    let rows: Vec<usize> = (0..grid.len()).filter(|&i| grid.point(i).coords[1] == -0.86).collect();
+    assert_eq!(rows.len(), 3);
+    let batcher = Batcher::new(&gpu, &grid.plan, rows.len());
+    let on_gpu: Vec<_> = std::thread::scope(|s| {
+        let hs: Vec<_> = rows
+            .iter()
+            .map(|&i| {
+                let b = &batcher;
+                let grid = &grid;
+                s.spawn(move || {
+                    let _seat = Seat(b);
+                    branches_on(grid, i, Param::Lambda, settings, Some(b))
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let ((batches, largest), error) = batcher.finish();
+    assert!(error.is_none(), "{error:?}");
+    assert_eq!(largest, 3, "{batches} batches");
+    for (&i, g) in rows.iter().zip(&on_gpu) {
+        let c = branches(&grid, i, Param::Lambda, settings);
+        let model = grid.point(i).model;
+        let pattern = |b: &gyroscan::continuation::Branch| {
+            let p = &b.points[b.points.len() / 2];
+            let o = gyroscan::continuation::observables(&model, Param::Lambda, &grid.plan, p);
+            gyroscan::classify::pattern(&o)
+        };
+        assert_eq!(g.len(), c.len());
+        for (gb, cb) in g.iter().zip(&c) {
+            assert_eq!(pattern(gb), pattern(cb));
+            let bps = |b: &gyroscan::continuation::Branch| -> Vec<f64> {
+                b.points.iter().filter(|p| p.point_type == PointType::Bp).map(|p| p.param).collect()
+            };
+            let (x, y) = (bps(gb), bps(cb));
+            assert_eq!(x.len(), y.len());
+            assert!(x.iter().zip(&y).all(|(a, b)| (a - b).abs() < 1e-9), "GPU {x:?}, CPU {y:?}");
+            for p in gb.points.iter().step_by(7) {
+                let m = Physical { lambda: p.param, ..model.clone() };
+                let (next, mono) = gyroscan::floquet::period_map(&m, &grid.plan, &p.state);
+                let size = p.state.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                let gap = next.iter().zip(&p.state).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+                assert!(gap < 1e-9 * size, "P(u) - u = {gap} at {}", p.param);
+                let exact = gyroscan::floquet::leading(mono);
+                if (exact.max_abs - 1.0).abs() > 1e-4 {
+                    assert_eq!(p.stable(), exact.max_abs < 1.0, "{} {exact:?}", p.param);
+                }
+            }
+        }
+    }
+}

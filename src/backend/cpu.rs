@@ -73,6 +73,23 @@ impl Integrator for CpuBackend {
         }))
     }
 
+    /// f64 flow Jacobians, rings in parallel.
+    fn jacobians(
+        &self,
+        plan: &Plan,
+        models: &[Physical],
+        states: &[&[f64]],
+        steps: u32,
+    ) -> Result<Vec<nalgebra::DMatrix<f64>>, Error> {
+        Ok(self.pool.install(|| {
+            models
+                .par_iter()
+                .zip(states)
+                .map(|(m, s)| floquet::flow_map(m, plan, s, 0..steps as u64).1)
+                .collect()
+        }))
+    }
+
     fn describe(&self) -> String {
         format!("cpu (f64 reference integrator, {} threads)", self.threads)
     }

@@ -95,6 +95,19 @@ impl Integrator for Fallback {
         )
     }
 
+    fn jacobians(
+        &self,
+        plan: &Plan,
+        models: &[Physical],
+        states: &[&[f64]],
+        steps: u32,
+    ) -> Result<Vec<nalgebra::DMatrix<f64>>, Error> {
+        self.attempt(
+            || self.gpu.jacobians(plan, models, states, steps),
+            || self.cpu.jacobians(plan, models, states, steps),
+        )
+    }
+
     /// The GPU's name: what computes the rows unless [`Integrator::warnings`] says otherwise.
     fn describe(&self) -> String {
         self.gpu.describe()

@@ -36,6 +36,18 @@ pub trait Integrator: Sync {
         states: &[&[f64]],
     ) -> Result<Vec<Floquet>, Error>;
 
+    /// Jacobians of the RK4 flow of `models` over the first `steps` steps of a period (the
+    /// monodromy matrices where `steps` is the steps per period) around the orbits through
+    /// `states` (each at a period start), 4N × 4N, in the order of `models`: in f64 on the
+    /// CPU, in f32 arithmetic on the GPU (the continuation's Newton steps).
+    fn jacobians(
+        &self,
+        plan: &Plan,
+        models: &[Physical],
+        states: &[&[f64]],
+        steps: u32,
+    ) -> Result<Vec<nalgebra::DMatrix<f64>>, Error>;
+
     /// Name of the backend and device, for stderr.
     fn describe(&self) -> String;
 

@@ -5,7 +5,11 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::{default_out, read_grid, ContinueArgs};
-use crate::continuation::{branches, follow_locus, locus_table, table, Locus, PointType, Settings};
+use crate::backend::Integrator;
+use crate::continuation::{
+    branches, branches_on, follow_locus, locus_table, table, Batcher, Branch, Locus, PointType,
+    Seat, Settings,
+};
 use crate::error::{Error, GridError};
 use crate::grid::{Grid, Param};
 use crate::output::csv::LongCsv;
@@ -46,9 +50,21 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
         max_branches: args.max_branches as usize,
         ..Settings::for_range((axis.to - axis.from).abs(), args.max_points as usize)
     };
-    let threads = args.threads.map_or_else(rayon::current_num_threads, |t| t as usize);
-    let found: Vec<(usize, Vec<crate::continuation::Branch>)> = crate::backend::cpu::pool(threads)?
-        .install(|| rows.par_iter().map(|&i| (i, branches(&grid, i, param, settings))).collect());
+    let backend = args.device.open(args.quiet)?;
+    let threads = args.device.adapter.threads();
+    let (found, batched) = match backend.device().kind() {
+        "cpu" => {
+            let found: Vec<(usize, Vec<Branch>)> =
+                crate::backend::cpu::pool(threads)?.install(|| {
+                    rows.par_iter().map(|&i| (i, branches(&grid, i, param, settings))).collect()
+                });
+            (found, None)
+        }
+        _ => {
+            let (found, batches) = on_batches(&*backend, &grid, &rows, param, settings)?;
+            (found, Some(batches))
+        }
+    };
     let table = table(&grid, param, &found);
     let mut provenance = Provenance::of_grid("continue", &name, &grid, &out, &[param]);
     provenance.notes = found
@@ -80,8 +96,15 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
     if !args.quiet {
         let special =
             |t: &str| table.rows.iter().filter(|r| r.last().is_some_and(|c| c == t)).count();
+        let on = match batched {
+            None => "on the CPU (f64)".to_string(),
+            Some((count, largest)) => format!(
+                "the Jacobians on {} in {count} batches of up to {largest} rows, the residuals on the CPU (f64)",
+                backend.describe()
+            ),
+        };
         eprintln!(
-            "gyroscan continue: grid {name}: {} rows, {} branches, {} points ({} BP, {} LP, {} PD, {} NS), {:.2} s on the CPU (f64)",
+            "gyroscan continue: grid {name}: {} rows, {} branches, {} points ({} BP, {} LP, {} PD, {} NS), {:.2} s, {on}",
             found.len(),
             provenance.notes.len(),
             table.rows.len(),
@@ -91,6 +114,9 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
             special("NS"),
             start.elapsed().as_secs_f64()
         );
+        for w in backend.warnings() {
+            eprintln!("gyroscan: warning: {w}");
+        }
         for n in &provenance.notes {
             eprintln!("  {n}");
         }
@@ -152,7 +178,7 @@ fn run_locus(
     };
     let others: Vec<usize> =
         (0..grid.axes.len()).filter(|&j| grid.axes[j].param != param && j != k2).collect();
-    let threads = args.threads.map_or_else(rayon::current_num_threads, |t| t as usize);
+    let threads = args.device.adapter.threads();
     let found: Vec<(Vec<f64>, Vec<Locus>)> = crate::backend::cpu::pool(threads)?.install(|| {
         rows.par_iter()
             .map(|&i| {
@@ -210,4 +236,46 @@ fn run_locus(
         eprintln!("gyroscan: wrote {} and {}", out.display(), record.display());
     }
     Ok(())
+}
+
+/// Each row's grid point and its branches.
+type Found = Vec<(usize, Vec<Branch>)>;
+
+/// Rows at once on the threads of this many.
+const WAVE: usize = 256;
+
+/// The branches of `rows`, every row on a thread of its own (in waves of [`WAVE`]) and their
+/// Newton steps' Jacobians batched on `backend`; with the number of batches and the largest.
+fn on_batches(
+    backend: &dyn Integrator,
+    grid: &Grid,
+    rows: &[usize],
+    param: Param,
+    settings: Settings,
+) -> Result<(Found, (usize, usize)), Error> {
+    let mut found = Vec::with_capacity(rows.len());
+    let (mut count, mut largest) = (0, 0);
+    for wave in rows.chunks(WAVE) {
+        let batcher = Batcher::new(backend, &grid.plan, wave.len());
+        let part: Vec<(usize, Vec<Branch>)> = std::thread::scope(|s| {
+            let handles: Vec<_> = wave
+                .iter()
+                .map(|&i| {
+                    let b = &batcher;
+                    s.spawn(move || {
+                        let _seat = Seat(b);
+                        (i, branches_on(grid, i, param, settings, Some(b)))
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("a row's thread")).collect()
+        });
+        let ((c, l), error) = batcher.finish();
+        if let Some(e) = error {
+            return Err(e);
+        }
+        (count, largest) = (count + c, largest.max(l));
+        found.extend(part);
+    }
+    Ok((found, (count, largest)))
 }

@@ -224,9 +224,10 @@ pub struct ContinueArgs {
     /// the CSV; of the first row where the grid has other axes (`gyroscan plot` draws any).
     #[arg(long)]
     pub png: bool,
-    /// CPU threads [default: all cores].
-    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..=4096))]
-    pub threads: Option<u64>,
+    /// Where the Newton steps' Jacobians are computed: on a GPU all rows' at once (f32, the
+    /// residuals in f64 on the CPU), or the CPU (f64, rows in parallel).
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// Print nothing on stderr but errors.
     #[arg(long, short)]
     pub quiet: bool,

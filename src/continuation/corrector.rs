@@ -10,8 +10,9 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use super::{at, Branch, OrbitPoint, PointType, Settings, Symmetry, LOCATE_TOL};
-use crate::floquet::{flow, flow_map, REAL_TOL};
+use super::batch::Batcher;
+use super::{at, Branch, OrbitPoint, PointType, Row, Settings, Symmetry, LOCATE_TOL};
+use crate::floquet::{flow, flow_map, REAL_TOL, REAL_TOL_F32};
 use crate::grid::Param;
 use crate::model::Physical;
 use crate::plan::Plan;
@@ -27,6 +28,9 @@ pub(super) struct Follow<'a> {
     pub equal: Vec<(usize, usize)>,
     /// σ of a branch followed by its half-period condition (gyroscope j goes to σ[j]).
     pub half: Option<Vec<usize>>,
+    /// Where the Jacobians come from: None, f64 on this thread with the residual; a batcher,
+    /// the backend's (f32 on a GPU) for all rows at once, the residual staying f64 here.
+    pub jac: Option<&'a Batcher<'a>>,
 }
 
 /// A corrected point with what the next step needs.
@@ -51,7 +55,25 @@ struct Eval {
 
 impl Follow<'_> {
     pub fn new<'a>(base: &'a Physical, param: Param, plan: &'a Plan) -> Follow<'a> {
-        Follow { base, param, plan, equal: Vec::new(), half: None }
+        Follow { base, param, plan, equal: Vec::new(), half: None, jac: None }
+    }
+
+    /// The same follower with f64 Jacobians of its own (for locating special points).
+    fn exact(&self) -> Follow<'_> {
+        Follow {
+            equal: self.equal.clone(),
+            half: self.half.clone(),
+            ..Follow::new(self.base, self.param, self.plan)
+        }
+    }
+
+    /// Under what imaginary part (relative) a multiplier counts as real, and how far outside
+    /// the circle one must be to count as outside: f64 Jacobians, or f32 ones from a GPU.
+    fn margins(&self) -> (f64, f64) {
+        match self.jac {
+            None => (REAL_TOL, OUTSIDE),
+            Some(_) => (REAL_TOL_F32, OUTSIDE_F32),
+        }
     }
 
     /// Project the state part of `v` (its first 4N entries) orthogonally onto the subspace of
@@ -102,13 +124,20 @@ impl Follow<'_> {
 
     /// The orbit condition, its Jacobian in u and the monodromy at (u, p); ∂/∂p by a central
     /// difference of the flow.
-    fn eval(&self, u: &[f64], p: f64) -> Eval {
+    fn eval(&self, u: &[f64], p: f64) -> Option<Eval> {
         let period = self.plan.steps_per_period as u64;
         let steps = match self.half {
             Some(_) => 0..period / 2,
             None => 0..period,
         };
-        let (fu, mf) = flow_map(&at(self.base, self.param, p), self.plan, u, steps.clone());
+        let model = at(self.base, self.param, p);
+        let (fu, mf) = match self.jac {
+            None => flow_map(&model, self.plan, u, steps.clone()),
+            Some(b) => {
+                let fu = flow(&model, self.plan, u, steps.clone());
+                (fu, b.jacobian(&model, u, steps.end as u32)?)
+            }
+        };
         let dim = u.len();
         let hp = 1e-6 * p.abs().max(1e-3);
         let plus = flow(&at(self.base, self.param, p + hp), self.plan, u, steps.clone());
@@ -120,13 +149,13 @@ impl Follow<'_> {
         match &self.half {
             None => {
                 let j = &mf - DMatrix::identity(dim, dim);
-                Eval { f: fu - u, j, dp, m: mf }
+                Some(Eval { f: fu - u, j, dp, m: mf })
             }
             Some(sigma) => {
                 let s = self.sigma(sigma);
                 let f = fu + &s * u;
                 let sm = &s * &mf;
-                Eval { f, j: mf + s, dp, m: &sm * &sm }
+                Some(Eval { f, j: mf + s, dp, m: &sm * &sm })
             }
         }
     }
@@ -137,7 +166,7 @@ impl Follow<'_> {
         self.project(&mut v);
         let mut u: Vec<f64> = v.iter().copied().collect();
         for _ in 0..30 {
-            let e = self.eval(&u, p);
+            let e = self.eval(&u, p)?;
             let mut du = e.j.clone().lu().solve(&(-&e.f))?;
             self.project(&mut du);
             u.iter_mut().zip(du.iter()).for_each(|(a, d)| *a += d);
@@ -161,7 +190,7 @@ impl Follow<'_> {
         self.project(&mut v);
         u.iter_mut().zip(v.iter()).for_each(|(a, b)| *a = *b);
         for it in 1..=12 {
-            let e = self.eval(&u, p);
+            let e = self.eval(&u, p)?;
             // Converged on the residual (relative to the state, whose rounding floors it):
             // near a branch point the Jacobian is nearly singular and the step itself stays
             // at rounding noise.
@@ -213,7 +242,7 @@ impl Follow<'_> {
                 PointType::Lp => {
                     self.tangent(&s, t).is_some_and(|tt| tt[dim].signum() == t[dim].signum())
                 }
-                _ => outside(&multipliers(&s.m)) == counts,
+                _ => outside(&multipliers(&s.m), self.margins()) == counts,
             };
             if before {
                 a = x;
@@ -245,12 +274,14 @@ impl Follow<'_> {
 /// within rounding of 1 (the nearly neutral orientation of a buckled N = 3 ring next to λ_c)
 /// would otherwise flicker in and out.
 const OUTSIDE: f64 = 1.0 + 1e-7;
+/// The same for multipliers of an f32 monodromy matrix (GPU), good to about 1e-5.
+const OUTSIDE_F32: f64 = 1.0 + 1e-4;
 
 /// Multipliers outside the unit circle: (real above +1, real below −1, complex).
-fn outside(mult: &[Complex<f64>]) -> (usize, usize, usize) {
+fn outside(mult: &[Complex<f64>], (real_tol, margin): (f64, f64)) -> (usize, usize, usize) {
     let mut c = (0, 0, 0);
-    for z in mult.iter().filter(|z| z.norm() > OUTSIDE) {
-        if z.im.abs() > REAL_TOL * z.norm() {
+    for z in mult.iter().filter(|z| z.norm() > margin) {
+        if z.im.abs() > real_tol * z.norm() {
             c.2 += 1;
         } else if z.re > 0.0 {
             c.0 += 1;
@@ -261,15 +292,47 @@ fn outside(mult: &[Complex<f64>]) -> (usize, usize, usize) {
     c
 }
 
-/// Real positive multipliers inside the unit circle by the same margin. A branch point needs
-/// one to leave (or join) them as one joins (or leaves) those outside: a multiplier that sits at
-/// 1 where a switched branch starts (the second direction of a 2-D kernel, a buckled ring's
-/// orientation) and moves away from it as slowly as (p − p_BP)² or slower only crosses the
-/// margin, and is no branch point of its own.
-fn inside(mult: &[Complex<f64>]) -> usize {
-    mult.iter()
-        .filter(|z| z.norm() < 2.0 - OUTSIDE && z.re > 0.0 && z.im.abs() <= REAL_TOL * z.norm())
-        .count()
+/// How a multiplier went through the unit circle between two points, from `a` (the
+/// multipliers of the first) to `b`: each of `b` is matched to the nearest of `a` not yet
+/// matched, and one that is inside the circle by the margin at one end and outside by it at the
+/// other crossed it: real positive where it crossed a branch point, real negative a period
+/// doubling, complex (at both ends) a torus. Two complex multipliers that meet on the real axis
+/// and part there cross nothing; nor does one that sits at 1 where a switched branch starts
+/// (the second direction of a 2-D kernel, a buckled ring's orientation) and only leaves the
+/// margin, however many others change meanwhile.
+fn crossing(
+    a: &[Complex<f64>],
+    b: &[Complex<f64>],
+    (real_tol, margin): (f64, f64),
+) -> Option<PointType> {
+    let mut used = vec![false; a.len()];
+    let mut found = None;
+    let mut order: Vec<usize> = (0..b.len()).collect();
+    order.sort_by(|&i, &j| b[j].norm().total_cmp(&b[i].norm()));
+    for i in order {
+        let z = b[i];
+        let k = (0..a.len())
+            .filter(|&k| !used[k])
+            .min_by(|&k, &l| (a[k] - z).norm().total_cmp(&(a[l] - z).norm()))?;
+        used[k] = true;
+        let w = a[k];
+        let through = (w.norm() < 2.0 - margin && z.norm() > margin)
+            || (w.norm() > margin && z.norm() < 2.0 - margin);
+        if !through {
+            continue;
+        }
+        let real = |c: Complex<f64>| c.im.abs() <= real_tol * c.norm();
+        let kind = match (real(w), real(z)) {
+            (false, false) => PointType::Ns,
+            _ if (if real(z) { z.re } else { w.re }) > 0.0 => PointType::Bp,
+            _ => PointType::Pd,
+        };
+        // A branch point before a torus or a period doubling in the same step.
+        if found.is_none() || kind == PointType::Bp {
+            found = Some(kind);
+        }
+    }
+    found
 }
 
 fn multipliers(m: &DMatrix<f64>) -> Vec<Complex<f64>> {
@@ -277,21 +340,14 @@ fn multipliers(m: &DMatrix<f64>) -> Vec<Complex<f64>> {
 }
 
 /// Follow the branch through `u0` (any state near an orbit) at p = `from` towards `to`.
-pub fn follow(
-    base: &Physical,
-    param: Param,
-    plan: &Plan,
-    u0: &[f64],
-    (from, to): (f64, f64),
-    settings: Settings,
-    start: &'static str,
-) -> Branch {
+pub fn follow(row: &Row, u0: &[f64], (from, to): (f64, f64), start: &'static str) -> Branch {
+    let Row { base, param, plan, settings, jac } = *row;
     // Gyroscopes alike in the start (all of them on the synchronized orbit) are held alike:
     // where the branch meets a branch point with a 2-D kernel (N = 3, and N = 6 at N = 3's
     // λ_c) the corrector's system is nearly singular along the kernel, and its rounding would
     // otherwise throw the iterates off the branch's subspace.
     let equal = alike(u0, base.n, 1e-8);
-    let f = Follow { equal, ..Follow::new(base, param, plan) };
+    let f = Follow { equal, jac, ..Follow::new(base, param, plan) };
     let mut branch = Branch {
         start,
         parent: None,
@@ -310,6 +366,44 @@ pub fn follow(
     march(&f, cur, t, (from.min(to), from.max(to)), settings, branch)
 }
 
+/// Whether the branch turned in p between `cur` and `next` (their f32 tangents say it did):
+/// with f64 Jacobians the answer stands; with f32 ones (GPU) the two tangents are taken again
+/// from f64 ones, since next to a branch point the tangent's system is nearly singular and
+/// f32 rounding can flip its p component.
+fn turned_exactly(f: &Follow, cur: &Solved, next: &Solved, t: &DVector<f64>) -> bool {
+    if f.jac.is_none() {
+        return true;
+    }
+    let exact = f.exact();
+    let again = |s: &Solved| {
+        let e = exact.eval(&s.u, s.p)?;
+        exact.tangent(&Solved { u: s.u.clone(), p: s.p, j: e.j, m: e.m, dp: e.dp }, t)
+    };
+    let dim = cur.u.len();
+    match (again(cur), again(next)) {
+        (Some(a), Some(b)) => a[dim].signum() != b[dim].signum(),
+        _ => true,
+    }
+}
+
+/// Push the regular point `s` onto `b`. Where its Jacobians were f32 (GPU) and a multiplier is
+/// within their accuracy of the unit circle (next to a branch point, or the nearly neutral
+/// orientation of a buckled N = 3 ring), its multipliers are taken again from f64 ones, so that
+/// `stable` says what the CPU says.
+fn push_judged(f: &Follow, b: &mut Branch, s: &Solved) {
+    let (real_tol, margin) = f.margins();
+    let near =
+        |m: &DMatrix<f64>| multipliers(m).iter().any(|z| (z.norm() - 1.0).abs() < margin - 1.0);
+    if f.jac.is_some() && near(&s.m) {
+        let exact = f.exact();
+        if let Some(e) = exact.eval(&s.u, s.p) {
+            let s = Solved { u: s.u.clone(), p: s.p, j: e.j, m: e.m, dp: e.dp };
+            return push(b, &s, PointType::Regular, exact.margins().0);
+        }
+    }
+    push(b, s, PointType::Regular, real_tol)
+}
+
 /// The pairs of gyroscopes whose four coordinates in `u` agree within `tol` of its size.
 pub(super) fn alike(u: &[f64], n: usize, tol: f64) -> Vec<(usize, usize)> {
     let size = u.iter().fold(1e-3f64, |m, v| m.max(v.abs()));
@@ -324,12 +418,13 @@ pub(super) fn alike(u: &[f64], n: usize, tol: f64) -> Vec<(usize, usize)> {
     pairs
 }
 
-/// Push `s` onto `b` as a point of kind `kind`.
-fn push(b: &mut Branch, s: &Solved, kind: PointType) {
+/// Push `s` onto `b` as a point of kind `kind`, its multipliers counted real under `real_tol`.
+fn push(b: &mut Branch, s: &Solved, kind: PointType, real_tol: f64) {
     b.points.push(OrbitPoint {
         param: s.p,
         state: s.u.clone(),
         multipliers: multipliers(&s.m),
+        real_tol,
         point_type: kind,
     })
 }
@@ -347,7 +442,7 @@ pub(super) fn march(
     let param = f.param;
     let dim = cur.u.len();
     branch.symmetry = Symmetry { equal: f.equal.clone(), half: f.half.clone() };
-    push(&mut branch, &cur, PointType::Regular);
+    push_judged(f, &mut branch, &cur);
     let mut ds = settings.ds;
     loop {
         if branch.points.len() >= settings.max_points {
@@ -380,29 +475,22 @@ pub(super) fn march(
             continue;
         }
         let (ma, mb) = (multipliers(&cur.m), multipliers(&next.m));
-        let (ca, cb) = (outside(&ma), outside(&mb));
-        let turned = t[dim].signum() != tn[dim].signum();
-        // A special point between: located by bisection along the arc from `cur`. Only a
-        // multiplier through the circle makes one: the number outside changes (two complex
-        // multipliers that meet on the real axis outside change the kinds, not the number).
-        let crossed = ca.0 + ca.1 + ca.2 != cb.0 + cb.1 + cb.2;
-        let special = if turned {
-            Some(PointType::Lp)
-        } else if crossed && ca.0 != cb.0 && inside(&ma) != inside(&mb) {
-            Some(PointType::Bp)
-        } else if crossed && ca.1 != cb.1 {
-            Some(PointType::Pd)
-        } else if crossed && ca.2 != cb.2 {
-            Some(PointType::Ns)
-        } else {
-            None
+        let turned = t[dim].signum() != tn[dim].signum() && turned_exactly(f, &cur, &next, &t);
+        // A special point between: located by bisection along the arc from `cur`.
+        let special = match turned {
+            true => Some(PointType::Lp),
+            false => crossing(&ma, &mb, f.margins()),
         };
         if let Some(kind) = special {
-            if let Some(s) = f.locate(&cur, &t, ds, &kind, ca) {
-                push(&mut branch, &s, kind);
+            // Located with f64 Jacobians whatever gave the branch's (one row at a time).
+            let exact = f.exact();
+            let counts =
+                exact.eval(&cur.u, cur.p).map(|e| outside(&multipliers(&e.m), exact.margins()));
+            if let Some(s) = counts.and_then(|c| exact.locate(&cur, &t, ds, &kind, c)) {
+                push(&mut branch, &s, kind, exact.margins().0);
             }
         }
-        push(&mut branch, &next, PointType::Regular);
+        push_judged(f, &mut branch, &next);
         // Grow after quick corrections, up to a step of `ds_max` in p (the state may change
         // much faster than p along a branch, as a pitchfork's buckling does).
         // ... and of a twentieth of the state's size in the state.

@@ -13,17 +13,19 @@
 //! instead), of the second a period doubling `PD`, of the third a torus `NS`; each is located by
 //! bisection along the arc to [`LOCATE_TOL`] in p.
 
+mod batch;
 mod corrector;
 mod locus;
 mod switch;
 
 use nalgebra::Complex;
 
+pub use batch::{Batcher, Seat};
 pub use corrector::follow;
 pub use locus::{follow_locus, locus_table, Locus};
 pub use switch::switch;
 
-use crate::floquet::{Floquet, REAL_TOL};
+use crate::floquet::Floquet;
 use crate::grid::{Grid, Param};
 use crate::integrate::integrate;
 use crate::model::Physical;
@@ -94,12 +96,14 @@ pub struct OrbitPoint {
     /// Dimensionless state at a period start.
     pub state: Vec<f64>,
     pub multipliers: Vec<Complex<f64>>,
+    /// Under what relative imaginary part a multiplier counts as real: f64 or f32 Jacobians.
+    pub real_tol: f64,
     pub point_type: PointType,
 }
 
 impl OrbitPoint {
     pub fn floquet(&self) -> Floquet {
-        crate::floquet::leading_of(self.multipliers.iter(), REAL_TOL)
+        crate::floquet::leading_of(self.multipliers.iter(), self.real_tol)
     }
 
     pub fn stable(&self) -> bool {
@@ -130,6 +134,17 @@ pub struct Symmetry {
     pub half: Option<Vec<usize>>,
 }
 
+/// What every branch of one row is followed with: the row's model, the parameter, the plan,
+/// the limits, and where the Jacobians come from (None: f64 on the row's own thread).
+#[derive(Clone, Copy)]
+pub struct Row<'a> {
+    pub base: &'a Physical,
+    pub param: Param,
+    pub plan: &'a Plan,
+    pub settings: Settings,
+    pub jac: Option<&'a Batcher<'a>>,
+}
+
 /// The model of `base` at `param` = `v`.
 fn at(base: &Physical, param: Param, v: f64) -> Physical {
     let mut m = base.clone();
@@ -153,14 +168,26 @@ pub fn observables(base: &Physical, param: Param, plan: &Plan, p: &OrbitPoint) -
 /// range's first value): from the orbit a scan settles on there, and from the synchronized
 /// orbit when that is another one.
 pub fn branches(grid: &Grid, index: usize, param: Param, settings: Settings) -> Vec<Branch> {
+    branches_on(grid, index, param, settings, None)
+}
+
+/// [`branches`] with the Jacobians of `jac` (batched with other rows on a backend) where given.
+pub fn branches_on(
+    grid: &Grid,
+    index: usize,
+    param: Param,
+    settings: Settings,
+    jac: Option<&Batcher>,
+) -> Vec<Branch> {
     let axis = grid.axes.iter().find(|a| a.param == param).expect("the continued axis");
     let (from, to) = (axis.from, axis.to);
     let base = at(&grid.point(index).model, param, from);
     let plan = &grid.plan;
     let scan = integrate::<f64>(&base, plan, &initial_state(&base, plan, grid.initial.as_ref()));
+    let row = Row { base: &base, param, plan, settings, jac };
     let mut out = Vec::new();
     if !scan.final_state.is_empty() {
-        out.push(follow(&base, param, plan, &scan.final_state, (from, to), settings, "scan"));
+        out.push(follow(&row, &scan.final_state, (from, to), "scan"));
     }
     let sync = crate::boundary::synchronized_orbit(&base, plan);
     let same = out
@@ -168,7 +195,7 @@ pub fn branches(grid: &Grid, index: usize, param: Param, settings: Settings) -> 
         .and_then(|b: &Branch| b.points.first())
         .is_some_and(|p| p.state.iter().zip(&sync).all(|(a, b)| (a - b).abs() < 1e-6));
     if !same && !sync.is_empty() {
-        out.push(follow(&base, param, plan, &sync, (from, to), settings, "synchronized"));
+        out.push(follow(&row, &sync, (from, to), "synchronized"));
     }
     // Branch switching at every BP of every branch followed, new ones included, each branch
     // point once (the same BP met again on another branch is not switched twice), up to
@@ -192,7 +219,7 @@ pub fn branches(grid: &Grid, index: usize, param: Param, settings: Settings) -> 
                 );
                 continue;
             }
-            out.extend(switch(&base, param, plan, &p, range, settings, k));
+            out.extend(switch(&row, &p, range, k));
             done.push(p);
         }
         k += 1;

@@ -4,9 +4,8 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::corrector::{march, Follow};
-use super::{at, Branch, OrbitPoint, Settings};
+use super::{at, Branch, OrbitPoint, Row};
 use crate::floquet::period_map;
-use crate::grid::Param;
 use crate::model::{Coupling, Physical};
 use crate::plan::Plan;
 
@@ -112,15 +111,8 @@ fn isotropy_profiles(kernel: &[DVector<f64>], n: usize) -> Option<(Vec<f64>, Vec
 /// Switch at the branch point `bp` of a branch onto the branches it meets: one per isotropy
 /// type of the kernel of M − I (for N = 3 the (a, b, b) and (0, +s, −s) patterns, for a 1-D
 /// kernel its vector), each followed within `range` from a first step along it.
-pub fn switch(
-    base: &Physical,
-    param: Param,
-    plan: &Plan,
-    bp: &OrbitPoint,
-    range: (f64, f64),
-    settings: Settings,
-    parent: usize,
-) -> Vec<Branch> {
+pub fn switch(row: &Row, bp: &OrbitPoint, range: (f64, f64), parent: usize) -> Vec<Branch> {
+    let Row { base, param, plan, settings, jac } = *row;
     let n = base.n;
     let dim = 4 * n;
     let model = at(base, param, bp.param);
@@ -171,7 +163,7 @@ pub fn switch(
     directions
         .into_iter()
         .map(|d| {
-            let f = Follow { equal: d.equal, half: d.half, ..Follow::new(base, param, plan) };
+            let f = Follow { equal: d.equal, half: d.half, jac, ..Follow::new(base, param, plan) };
             let mut branch = Branch {
                 start: "BP",
                 parent: Some(parent),

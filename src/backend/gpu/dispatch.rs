@@ -211,6 +211,7 @@ impl Context {
         models: &[Physical],
         plan: &Plan,
         states: &[&[f64]],
+        steps: u32,
     ) -> Result<Vec<Vec<f32>>, Error> {
         let _one_at_a_time = self.busy.lock().unwrap();
         let Some(first) = models.first() else { return Ok(Vec::new()) };
@@ -223,7 +224,7 @@ impl Context {
         let batch = (max / (4 * dim * dim)).min(by_dispatch).clamp(1, MAX_BATCH);
         let mut out = Vec::with_capacity(models.len());
         for (m, s) in models.chunks(batch).zip(states.chunks(batch)) {
-            out.extend(self.monodromy_batch(m, plan, s, &pipelines.variational)?);
+            out.extend(self.monodromy_batch(m, plan, s, steps, &pipelines.variational)?);
         }
         Ok(out)
     }
@@ -233,6 +234,7 @@ impl Context {
         models: &[Physical],
         plan: &Plan,
         states: &[&[f64]],
+        steps: u32,
         pipeline: &wgpu::ComputePipeline,
     ) -> Result<Vec<Vec<f32>>, Error> {
         let n = models[0].n;
@@ -245,7 +247,7 @@ impl Context {
         }
         let chunk = Chunk {
             rings: rings as u32,
-            steps: plan.steps_per_period,
+            steps,
             phase0: 0,
             steps_per_period: plan.steps_per_period,
             bound: DIVERGENCE_BOUND as f32,

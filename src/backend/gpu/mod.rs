@@ -83,7 +83,7 @@ impl GpuBackend {
         plan: &Plan,
         states: &[&[f64]],
     ) -> Result<Vec<Vec<f32>>, Error> {
-        self.context().monodromies(models, plan, states)
+        self.context().monodromies(models, plan, states, plan.steps_per_period)
     }
 
     /// The first `count` draws (step k = 0..count, gyroscope `j`) of the noise stream `key`, as
@@ -133,6 +133,28 @@ impl Integrator for GpuBackend {
             }
         }
         Ok(out.into_iter().map(|f| f.expect("every model is in one group")).collect())
+    }
+
+    /// The flow Jacobians integrated on the GPU (f32, one shader per ring size and topology).
+    fn jacobians(
+        &self,
+        plan: &Plan,
+        models: &[Physical],
+        states: &[&[f64]],
+        steps: u32,
+    ) -> Result<Vec<nalgebra::DMatrix<f64>>, Error> {
+        let mut out = vec![None; models.len()];
+        for (key, group) in groups(models.iter().map(|m| (m.n, m.coupling))) {
+            let ms: Vec<_> = group.iter().map(|&i| models[i].clone()).collect();
+            let ss: Vec<&[f64]> = group.iter().map(|&i| states[i]).collect();
+            let dim = 4 * key.0;
+            let m = self.context().monodromies(&ms, plan, &ss, steps)?;
+            for (i, m) in group.into_iter().zip(m) {
+                let m: Vec<f64> = m.iter().map(|&v| v as f64).collect();
+                out[i] = Some(nalgebra::DMatrix::from_column_slice(dim, dim, &m));
+            }
+        }
+        Ok(out.into_iter().map(|m| m.expect("every model is in one group")).collect())
     }
 
     fn describe(&self) -> String {
