@@ -325,10 +325,14 @@ fn the_branch_point_continues_as_the_lambda_c_curve_of_a_d() {
     assert!(o.status.success(), "{}", common::stderr(&o));
     let mut r = csv::Reader::from_path(d.join("l.locus.csv")).unwrap();
     let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    assert_eq!(h, ["curve", "branch", "A_d", "lambda_c", "multiplier", "point_type"]);
+    assert_eq!(h, ["curve", "branch", "kind", "A_d", "lambda_c", "multiplier", "point_type"]);
     let rows: Vec<Vec<f64>> = r
         .records()
-        .map(|x| x.unwrap().iter().take(5).map(|c| c.parse().unwrap()).collect())
+        .map(|x| {
+            let x = x.unwrap();
+            assert_eq!(&x[2], "BP");
+            [0, 1, 3, 4, 5].iter().map(|&i| x[i].parse().unwrap()).collect()
+        })
         .collect();
     assert!(rows.len() >= 10 && rows.iter().all(|x| x[0] == 0.0), "{rows:?}");
     assert_eq!((rows[0][2], rows.last().unwrap()[2]), (1e-3, 3e-3));
@@ -436,5 +440,62 @@ fn gpu_jacobians_follow_the_cpu_branches() {
                 }
             }
         }
+    }
+}
+
+/// `continue --locus A_d` at the folds of the stiffening resonance (μ = 200, Ω_z = 0): both
+/// folds continued in (w_d, A_d) from A_d = 1e-3 down to 5e-4 on the augmented system (orbit
+/// condition and the fold's multiplier at 1) to the range's edge, each point's multiplier 1
+/// within 1e-9; at the
+/// middle point of each curve a fresh one-parameter continuation at that A_d puts its fold at
+/// the same w_d within 1e-7 relative; the folds move together as the drive weakens.
+#[test]
+fn the_folds_of_a_stiffening_resonance_continue_in_the_drive_amplitude() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let model = "[model]\ncubic = 200.0\nOmega_z = 0.0\n";
+    let w = "drive_frequency = { from = 4.9e4, to = 5.8e4, steps = 41 }\n[integration]\nmeasure_periods = 20\n";
+    std::fs::write(
+        d.join("f.toml"),
+        format!("{model}[axes]\nA_d = {{ from = 1.0e-3, to = 0.5e-3, steps = 2 }}\n{w}"),
+    )
+    .unwrap();
+    let args = ["continue", "--grid", "f.toml", "--along", "drive_frequency", "--locus", "A_d"];
+    let o = common::gyroscan(d, &args);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let mut r = csv::Reader::from_path(d.join("f.locus.csv")).unwrap();
+    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+    let curve = |c: &str| -> Vec<(f64, f64, f64)> {
+        rows.iter()
+            .filter(|x| &x[0] == c && &x[2] == "LP")
+            .map(|x| (x[3].parse().unwrap(), x[4].parse().unwrap(), x[5].parse().unwrap()))
+            .collect()
+    };
+    let (upper, lower) = (curve("0"), curve("1"));
+    assert!(upper.len() > 5 && lower.len() > 5, "{upper:?} {lower:?}");
+    for (_, _, mu) in upper.iter().chain(&lower) {
+        assert!((mu - 1.0).abs() < 1e-9, "{mu}");
+    }
+    let last = |c: &[(f64, f64, f64)]| c.last().unwrap().0;
+    assert!(last(&upper) == 5e-4 && last(&lower) == 5e-4, "{upper:?} {lower:?}");
+    let gap = |a: f64| {
+        let at = |c: &[(f64, f64, f64)]| {
+            c.iter().min_by(|x, y| (x.0 - a).abs().total_cmp(&(y.0 - a).abs())).unwrap().1
+        };
+        at(&upper) - at(&lower)
+    };
+    assert!(gap(5.6e-4) < 0.5 * gap(1e-3), "{} {}", gap(5.6e-4), gap(1e-3));
+    for c in [&upper, &lower] {
+        let (a_d, w_c, _) = c[c.len() / 2];
+        let grid = Grid::from_toml(&format!("{model}A_d = {a_d:e}\n[axes]\n{w}")).unwrap();
+        let found = branches(&grid, 0, Param::DriveFrequency, Settings::for_range(9e3, 2000));
+        let folds: Vec<f64> = found[0]
+            .points
+            .iter()
+            .filter(|p| p.point_type == PointType::Lp)
+            .map(|p| p.param)
+            .collect();
+        let near = folds.iter().map(|f| (f / w_c - 1.0).abs()).fold(f64::INFINITY, f64::min);
+        assert!(near < 1e-7, "A_d = {a_d}: locus {w_c}, folds {folds:?}");
     }
 }

@@ -1,4 +1,5 @@
-//! `gyroscan continue`: branches of periodic orbits along one parameter (CPU, f64).
+//! `gyroscan continue`: branches of periodic orbits along one parameter, and the curves of their
+//! branch points and folds in two (`--locus`).
 
 use std::time::Instant;
 
@@ -7,8 +8,8 @@ use rayon::prelude::*;
 use super::{default_out, read_grid, ContinueArgs};
 use crate::backend::Integrator;
 use crate::continuation::{
-    branches, branches_on, follow_locus, locus_table, table, Batcher, Branch, Locus, PointType,
-    Seat, Settings,
+    branches, branches_on, follow_fold, follow_locus, locus_table, table, Batcher, Branch, Locus,
+    OrbitPoint, PointType, Seat, Settings,
 };
 use crate::error::{Error, GridError};
 use crate::grid::{Grid, Param};
@@ -189,8 +190,14 @@ fn run_locus(
                     .iter()
                     .enumerate()
                     .flat_map(|(j, b)| {
-                        b.points.iter().filter(|p| p.point_type == PointType::Bp).map(move |p| {
-                            follow_locus(
+                        let special =
+                            |p: &&OrbitPoint| matches!(p.point_type, PointType::Bp | PointType::Lp);
+                        b.points.iter().filter(special).map(move |p| {
+                            let follow = match p.point_type {
+                                PointType::Lp => follow_fold,
+                                _ => follow_locus,
+                            };
+                            follow(
                                 base,
                                 &grid.plan,
                                 (param, param2),
@@ -213,7 +220,9 @@ fn run_locus(
         .iter()
         .flat_map(|(_, ls)| ls.iter())
         .enumerate()
-        .map(|(id, l)| format!("curve {id} (the BP of branch {}): ended at {}", l.branch, l.end))
+        .map(|(id, l)| {
+            format!("curve {id} (the {} of branch {}): ended at {}", l.kind, l.branch, l.end)
+        })
         .collect();
     let outputs: Vec<Box<dyn Output>> = vec![
         Box::new(LongCsv { path: out.clone() }),
@@ -222,7 +231,7 @@ fn run_locus(
     write_all(&outputs, grid, &table)?;
     if !args.quiet {
         eprintln!(
-            "gyroscan continue: grid {name}: {} rows, {} curves of branch points in ({}, {}), {} points, {:.2} s on the CPU (f64)",
+            "gyroscan continue: grid {name}: {} rows, {} curves of special points in ({}, {}), {} points, {:.2} s on the CPU (f64)",
             found.len(),
             provenance.notes.len(),
             param.key(),

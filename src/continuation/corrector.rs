@@ -45,6 +45,10 @@ pub(super) struct Solved {
     pub dp: DVector<f64>,
 }
 
+/// The orbit condition at one (u, p) as the fold locus takes it: residual, Jacobian in u,
+/// derivative in p, monodromy.
+pub(super) type Residual = (DVector<f64>, DMatrix<f64>, DVector<f64>, DMatrix<f64>);
+
 /// The orbit condition at one (u, p): its residual, its Jacobians, the monodromy.
 struct Eval {
     f: DVector<f64>,
@@ -158,6 +162,17 @@ impl Follow<'_> {
                 Some(Eval { f, j: mf + s, dp, m: &sm * &sm })
             }
         }
+    }
+
+    /// The orbit condition at (u, p) for the fold locus: residual, Jacobian in u, derivative in
+    /// p, monodromy.
+    pub(super) fn residual(&self, u: &[f64], p: f64) -> Option<Residual> {
+        self.eval(u, p).map(|e| (e.f, e.j, e.dp, e.m))
+    }
+
+    /// [`Follow::project`] for the fold locus.
+    pub(super) fn project_state(&self, v: &mut DVector<f64>) {
+        self.project(v)
     }
 
     /// Newton at fixed p from `u`.

@@ -38,6 +38,8 @@ pub struct LocusPoint {
 #[derive(Clone, Debug)]
 pub struct Locus {
     pub branch: usize,
+    /// What is continued: `BP` or `LP`.
+    pub kind: &'static str,
     pub points: Vec<LocusPoint>,
     pub end: String,
 }
@@ -111,7 +113,7 @@ impl Plane<'_> {
 }
 
 /// The real multiplier of `m` nearest +1.
-fn nearest_one(m: &DMatrix<f64>) -> Option<f64> {
+pub(super) fn nearest_one(m: &DMatrix<f64>) -> Option<f64> {
     let eig: Vec<Complex<f64>> = m.complex_eigenvalues().iter().copied().collect();
     eig.iter()
         .filter(|z| z.re > 0.0 && z.im.abs() <= REAL_TOL * z.norm().max(1e-300))
@@ -133,7 +135,7 @@ pub fn follow_locus(
     let ((p_from, p_to), (q_from, q_to)) = ranges;
     let widths = ((p_to - p_from).abs(), (q_to - q_from).abs());
     let plane = Plane { base, params, plan, branch, widths };
-    let mut locus = Locus { branch: k, points: Vec::new(), end: String::new() };
+    let mut locus = Locus { branch: k, kind: "BP", points: Vec::new(), end: String::new() };
     let (pk, qk) = (params.0.key(), params.1.key());
     let inside = |p: f64, q: f64| {
         (p_from.min(p_to)..=p_from.max(p_to)).contains(&p)
@@ -219,7 +221,7 @@ pub fn locus_table(
     params: (Param, Param),
     rows: &[(Vec<f64>, Vec<Locus>)],
 ) -> Table {
-    let mut header: Vec<String> = ["curve", "branch"].map(String::from).to_vec();
+    let mut header: Vec<String> = ["curve", "branch", "kind"].map(String::from).to_vec();
     header.extend(others.iter().map(|p| p.key().to_string()));
     header.push(params.1.key().to_string());
     header.push(format!("{}_c", params.0.key()));
@@ -229,7 +231,7 @@ pub fn locus_table(
     for (coords, loci) in rows {
         for l in loci {
             for (i, pt) in l.points.iter().enumerate() {
-                let mut r = vec![curve.to_string(), l.branch.to_string()];
+                let mut r = vec![curve.to_string(), l.branch.to_string(), l.kind.to_string()];
                 r.extend(others.iter().zip(coords).map(|(&p, &v)| axis_cell(p, v)));
                 r.push(cell(pt.q));
                 r.push(cell(pt.p));

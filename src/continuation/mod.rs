@@ -15,6 +15,7 @@
 
 mod batch;
 mod corrector;
+mod fold;
 mod locus;
 mod switch;
 
@@ -22,6 +23,7 @@ use nalgebra::Complex;
 
 pub use batch::{Batcher, Seat};
 pub use corrector::follow;
+pub use fold::follow_fold;
 pub use locus::{follow_locus, locus_table, Locus};
 pub use switch::switch;
 
