@@ -448,7 +448,8 @@ fn gpu_jacobians_follow_the_cpu_branches() {
 /// condition and the fold's multiplier at 1) to the range's edge, each point's multiplier 1
 /// within 1e-9; at the
 /// middle point of each curve a fresh one-parameter continuation at that A_d puts its fold at
-/// the same w_d within 1e-7 relative; the folds move together as the drive weakens.
+/// the same w_d within 1e-7 relative; the folds move together as the drive weakens, and below
+/// the cusp they meet at (the averaged equations' within 3 %) they are one curve.
 #[test]
 fn the_folds_of_a_stiffening_resonance_continue_in_the_drive_amplitude() {
     let dir = tempfile::tempdir().unwrap();
@@ -485,6 +486,39 @@ fn the_folds_of_a_stiffening_resonance_continue_in_the_drive_amplitude() {
         at(&upper) - at(&lower)
     };
     assert!(gap(5.6e-4) < 0.5 * gap(1e-3), "{} {}", gap(5.6e-4), gap(1e-3));
+    // Down to A_d = 1e-4 the upper fold's curve runs through the cusp, where the folds meet
+    // and the bistability ends, and comes back as the lower fold's: one curve. The averaged
+    // equations have both saddle-nodes 3 % above the smallest A_d on it and none 3 % below.
+    std::fs::write(
+        d.join("g.toml"),
+        format!("{model}[axes]\nA_d = {{ from = 1.0e-3, to = 1.0e-4, steps = 2 }}\n{w}"),
+    )
+    .unwrap();
+    let o = common::gyroscan(
+        d,
+        &["continue", "--grid", "g.toml", "--along", "drive_frequency", "--locus", "A_d"],
+    );
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let mut r = csv::Reader::from_path(d.join("g.locus.csv")).unwrap();
+    let through: Vec<(usize, f64)> = r
+        .records()
+        .map(|x| x.unwrap())
+        .map(|x| (x[0].parse().unwrap(), x[3].parse().unwrap()))
+        .collect();
+    assert!(through.iter().all(|x| x.0 == 0), "one curve");
+    assert_eq!(through.last().unwrap().1, 1e-3, "back at the top edge");
+    let cusp = through.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+    for (factor, count) in [(1.03, 2), (0.97, 0)] {
+        let grid = Grid::from_toml(&format!(
+            "{model}A_d = {:e}\n[axes]\ndrive_frequency = {{ from = 4.9e4, to = 5.8e4, steps = 401 }}\n",
+            factor * cusp
+        ))
+        .unwrap();
+        let table = gyroscan::response::table(&grid, None).unwrap();
+        let kind = table.header.iter().position(|h| h == "kind").unwrap();
+        let sn = table.rows.iter().filter(|r| r[kind] == "saddle_node").count();
+        assert_eq!(sn, count, "A_d = {factor} x {cusp}");
+    }
     for c in [&upper, &lower] {
         let (a_d, w_c, _) = c[c.len() / 2];
         let grid = Grid::from_toml(&format!("{model}A_d = {a_d:e}\n[axes]\n{w}")).unwrap();

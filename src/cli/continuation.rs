@@ -9,7 +9,7 @@ use super::{default_out, read_grid, ContinueArgs};
 use crate::backend::Integrator;
 use crate::continuation::{
     branches, branches_on, follow_fold, follow_locus, locus_table, table, Batcher, Branch, Locus,
-    OrbitPoint, PointType, Seat, Settings,
+    PointType, Seat, Settings,
 };
 use crate::error::{Error, GridError};
 use crate::grid::{Grid, Param};
@@ -186,29 +186,38 @@ fn run_locus(
                 let point = grid.point(i);
                 let bs = branches(grid, i, param, settings);
                 let base = &point.model;
-                let loci = bs
-                    .iter()
-                    .enumerate()
-                    .flat_map(|(j, b)| {
-                        let special =
-                            |p: &&OrbitPoint| matches!(p.point_type, PointType::Bp | PointType::Lp);
-                        b.points.iter().filter(special).map(move |p| {
-                            let follow = match p.point_type {
-                                PointType::Lp => follow_fold,
-                                _ => follow_locus,
-                            };
-                            follow(
-                                base,
-                                &grid.plan,
-                                (param, param2),
-                                (j, b),
-                                p,
-                                ((a.from, a.to), (a2.from, a2.to)),
-                                args.max_points as usize,
-                            )
-                        })
-                    })
-                    .collect();
+                // Each special point once: a fold curve that runs through a cusp comes back as
+                // the other fold of the same branch, whose curve it then already is.
+                let mut loci: Vec<Locus> = Vec::new();
+                for (j, b) in bs.iter().enumerate() {
+                    for p in b
+                        .points
+                        .iter()
+                        .filter(|p| matches!(p.point_type, PointType::Bp | PointType::Lp))
+                    {
+                        let on = |l: &Locus| {
+                            l.points.iter().any(|x| {
+                                x.q == a2.from && (x.p - p.param).abs() <= 1e-7 * p.param.abs()
+                            })
+                        };
+                        if loci.iter().any(on) {
+                            continue;
+                        }
+                        let follow = match p.point_type {
+                            PointType::Lp => follow_fold,
+                            _ => follow_locus,
+                        };
+                        loci.push(follow(
+                            base,
+                            &grid.plan,
+                            (param, param2),
+                            (j, b),
+                            p,
+                            ((a.from, a.to), (a2.from, a2.to)),
+                            args.max_points as usize,
+                        ));
+                    }
+                }
                 (others.iter().map(|&j| point.coords[j]).collect(), loci)
             })
             .collect()
