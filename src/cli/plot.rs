@@ -1,10 +1,33 @@
 //! `gyroscan plot`: a scan's CSV as a map, a response CSV as resonance curves, a continue CSV
 //! as a bifurcation diagram.
 
+use std::path::Path;
+
 use super::PlotArgs;
 use crate::error::Error;
 use crate::output::atomic::same_file;
 use crate::output::picture::{self, write_picture, PlotSpec};
+
+/// Draw with `render` into the picture `out` (nothing left behind when it fails) and print its
+/// notes unless `quiet`.
+fn draw(
+    out: &Path,
+    quiet: bool,
+    render: impl FnOnce(&Path) -> Result<Vec<String>, Error>,
+) -> Result<(), Error> {
+    let mut notes = Vec::new();
+    write_picture(out, |tmp| {
+        notes = render(tmp)?;
+        Ok(())
+    })
+    .map_err(super::flags)?;
+    if !quiet {
+        for n in notes {
+            eprintln!("gyroscan: {n}");
+        }
+    }
+    Ok(())
+}
 
 pub fn run(args: PlotArgs) -> Result<(), Error> {
     // A response CSV is drawn as resonance curves of --y over drive_frequency, a scan's as a
@@ -34,17 +57,7 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
             wheres: args.wheres,
             ..PlotSpec::default()
         };
-        let mut notes = Vec::new();
-        write_picture(&out, |tmp| {
-            notes = picture::render_branches(&args.csv, &spec, tmp)?;
-            Ok(())
-        })
-        .map_err(super::flags)?;
-        if !args.quiet {
-            for n in notes {
-                eprintln!("gyroscan: {n}");
-            }
-        }
+        draw(&out, args.quiet, |tmp| picture::render_branches(&args.csv, &spec, tmp))?;
     } else if response {
         if args.x != "drive_frequency" {
             return Err(Error::Usage(format!(
@@ -64,17 +77,7 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
             wheres: args.wheres,
             ..PlotSpec::default()
         };
-        let mut notes = Vec::new();
-        write_picture(&out, |tmp| {
-            notes = picture::render_response(&args.csv, &args.y, &spec, tmp)?;
-            Ok(())
-        })
-        .map_err(super::flags)?;
-        if !args.quiet {
-            for n in notes {
-                eprintln!("gyroscan: {n}");
-            }
-        }
+        draw(&out, args.quiet, |tmp| picture::render_response(&args.csv, &args.y, &spec, tmp))?;
     } else {
         let spec = PlotSpec {
             x: args.x,
@@ -88,17 +91,7 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
             dpi: args.dpi,
             model: None,
         };
-        let mut notes = Vec::new();
-        write_picture(&out, |tmp| {
-            notes = picture::render(&args.csv, &spec, tmp)?.notes;
-            Ok(())
-        })
-        .map_err(super::flags)?;
-        if !args.quiet {
-            for n in notes {
-                eprintln!("gyroscan: {n}");
-            }
-        }
+        draw(&out, args.quiet, |tmp| picture::render(&args.csv, &spec, tmp).map(|r| r.notes))?;
     }
     if !args.quiet {
         eprintln!("gyroscan: wrote {}", out.display());

@@ -9,8 +9,8 @@ use plotters::prelude::*;
 
 use super::axis::linear_label;
 use super::{
-    category_color, drawable, err, label, on_backend, register_font, unique_sorted, PlotSpec, Px,
-    HEIGHT, WIDTH,
+    category_color, column, drawable, err, label, on_backend, read_csv, register_font,
+    unique_sorted, PlotSpec, Px, HEIGHT, WIDTH,
 };
 use crate::error::Error;
 use crate::grid::Param;
@@ -33,15 +33,8 @@ type Legend = (usize, String, Vec<(String, usize)>);
 /// with several rows of other axes is drawn at the values `spec.wheres` choose (the nearest;
 /// the notes say so when not exact).
 pub fn render_branches(csv: &Path, spec: &PlotSpec, out: &Path) -> Result<Vec<String>, Error> {
-    let mut rdr = ::csv::Reader::from_path(csv).map_err(|e| err(csv, e))?;
-    let header: Vec<String> =
-        rdr.headers().map_err(|e| err(csv, e))?.iter().map(String::from).collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| err(csv, format!("no column `{name}`; columns: {}", header.join(", "))))
-    };
+    let (header, records) = read_csv(csv)?;
+    let col = |name: &str| column(csv, &header, name);
     let (cx, cy, cs, ct, cp) =
         (col(&spec.x)?, col(&spec.y)?, col("stable")?, col("point_type")?, col("pattern")?);
     // The other axes: the parameter columns between `start` and the continued one (the one
@@ -53,8 +46,6 @@ pub fn render_branches(csv: &Path, spec: &PlotSpec, out: &Path) -> Result<Vec<St
         let axes = if names.is_empty() { "none".to_string() } else { names.join(", ") };
         return Err(err(csv, format!("{w}: `{}` is not an axis of these rows ({axes})", w.key)));
     }
-    let records: Vec<::csv::StringRecord> =
-        rdr.records().collect::<Result<_, _>>().map_err(|e| err(csv, e))?;
     let mut notes = Vec::new();
     let mut chosen: Vec<(usize, f64)> = Vec::new();
     for &i in &others {

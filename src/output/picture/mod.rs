@@ -335,6 +335,22 @@ fn unique_sorted(mut v: Vec<f64>) -> Vec<f64> {
     v
 }
 
+/// The header and the records of the CSV at `path`.
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<::csv::StringRecord>), Error> {
+    let mut rdr = ::csv::Reader::from_path(path).map_err(|e| err(path, e))?;
+    let header = rdr.headers().map_err(|e| err(path, e))?.iter().map(String::from).collect();
+    let records = rdr.records().collect::<Result<_, _>>().map_err(|e| err(path, e))?;
+    Ok((header, records))
+}
+
+/// The index of column `name` in `header`, or an error listing the columns there are.
+fn column(path: &Path, header: &[String], name: &str) -> Result<usize, Error> {
+    header
+        .iter()
+        .position(|h| h == name)
+        .ok_or_else(|| err(path, format!("no column `{name}`; columns: {}", header.join(", "))))
+}
+
 fn err(path: &Path, msg: impl std::fmt::Display) -> Error {
     Error::Usage(format!("plot {}: {msg}", path.display()))
 }

@@ -6,8 +6,8 @@ use plotters::prelude::*;
 
 use super::axis::linear_label;
 use super::{
-    drawable, err, label, on_backend, register_font, symbol, unique_sorted, PlotSpec, Px, HEIGHT,
-    WIDTH,
+    column, drawable, err, label, on_backend, read_csv, register_font, symbol, unique_sorted,
+    PlotSpec, Px, HEIGHT, WIDTH,
 };
 use crate::error::Error;
 use crate::output::response_csv as rc;
@@ -28,15 +28,8 @@ pub fn render_response(
     spec: &PlotSpec,
     png: &Path,
 ) -> Result<Vec<String>, Error> {
-    let mut rdr = ::csv::Reader::from_path(csv).map_err(|e| err(csv, e))?;
-    let header: Vec<String> =
-        rdr.headers().map_err(|e| err(csv, e))?.iter().map(String::from).collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| err(csv, format!("no column `{name}`; columns: {}", header.join(", "))))
-    };
+    let (header, records) = read_csv(csv)?;
+    let col = |name: &str| column(csv, &header, name);
     let second = rc::second_axis(&header).flatten().map(String::from);
     if let Some(w) = spec.wheres.iter().find(|w| Some(&w.key) != second.as_ref()) {
         let axes = second.as_deref().map_or("none".to_string(), |a| format!("`{a}`"));
@@ -56,8 +49,6 @@ pub fn render_response(
         col(y)?,
         col(rc::STABLE)?,
     );
-    let records: Vec<::csv::StringRecord> =
-        rdr.records().collect::<Result<_, _>>().map_err(|e| err(csv, e))?;
     // With a second axis (column 1): the rows at the value chosen.
     let mut notes = Vec::new();
     let mut chosen = None;
