@@ -98,6 +98,7 @@ pub fn flow_map(
     let mut stages = [vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]];
     let (mut c1, mut c2, mut c3, mut c4, mut ctmp) =
         (vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]);
+    let mut vc = vec![0.0; dim];
     for k in steps {
         let d = drive.at_step(k);
         // The orbit's RK4 step, keeping its four stage states.
@@ -123,7 +124,9 @@ pub fn flow_map(
         }
         // The same step linearized, for every column of V.
         for col in 0..dim {
-            let vc: Vec<f64> = v.column(col).iter().copied().collect();
+            for (i, c) in vc.iter_mut().enumerate() {
+                *c = v[(i, col)];
+            }
             ring_jvp(&ring, &stages[0], &vc, &mut c1);
             for i in 0..dim {
                 ctmp[i] = vc[i] + 0.5 * h * c1[i];
