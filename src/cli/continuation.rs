@@ -166,6 +166,9 @@ fn run_locus(
     (param, k): (Param, usize),
     (param2, k2): (Param, usize),
 ) -> Result<(), Error> {
+    if args.device.backend == super::BackendArg::Gpu && !args.quiet {
+        eprintln!("gyroscan: --locus follows its curves on the CPU threads (f64); --backend gpu is not used for them");
+    }
     let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".locus.csv"));
     let record = super::outputs_of_grid(&args.grid, &out)?;
     let start = Instant::now();
