@@ -20,6 +20,7 @@ pub mod model;
 pub mod observables;
 pub mod output;
 pub mod plan;
+pub mod refine;
 pub mod response;
 pub mod scan;
 pub mod settle;

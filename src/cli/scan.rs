@@ -35,6 +35,9 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
             )));
         }
     }
+    if grid.refine.is_some() {
+        return run_refined(&args, &name, &grid, &out, &manifest_path);
+    }
     let shard = args.shard.unwrap_or(Shard::WHOLE);
     if shard.count > 1 && grid.plan.sweep != Sweep::None {
         return Err(Error::Usage(
@@ -241,4 +244,82 @@ fn ring_sizes(grid: &Grid) -> String {
         big if big == small => big.to_string(),
         big => format!("{small}..{big}"),
     }
+}
+
+/// `scan` of a grid with `[refine]`: the refined map's long CSV and its record.
+fn run_refined(
+    args: &ScanArgs,
+    name: &str,
+    grid: &Grid,
+    out: &Path,
+    record: &Path,
+) -> Result<(), Error> {
+    let refused = [
+        (args.resume, "--resume"),
+        (args.shard.is_some(), "--shard"),
+        (!args.heatmap.is_empty(), "--heatmap"),
+        (args.png, "--png"),
+        (!args.wheres.is_empty(), "--where"),
+        (args.chunk_points.is_some(), "--chunk-points"),
+    ];
+    if let Some((_, flag)) = refused.iter().find(|(on, _)| *on) {
+        return Err(Error::Usage(format!(
+            "{flag} does not work with [refine] yet: drop it (the refined map is written whole, as its long CSV)"
+        )));
+    }
+    let (lattice, _) = crate::refine::check(grid)
+        .map_err(|source| Error::Grid { path: name.to_string(), source })?;
+    check_outputs(&[out, record])?;
+    let backend = args.device.open(args.quiet)?;
+    let finest: u64 = lattice.fine.iter().map(|a| a.steps as u64).product();
+    if !args.quiet {
+        eprintln!(
+            "gyroscan: grid {name}: {} points at level 0, refined {} levels ({finest} points on the finest lattice), N = {}, on {}",
+            grid.len(),
+            grid.refine.as_ref().map_or(0, |r| r.levels),
+            ring_sizes(grid),
+            backend.describe()
+        );
+    }
+    let start = std::time::Instant::now();
+    let refined = crate::refine::refine(backend.as_ref(), grid).map_err(super::flags)?;
+    let table = refined.table(grid);
+    let mut provenance = crate::output::manifest::Provenance::of_grid("scan", name, grid, out, &[]);
+    let evaluated = refined.points.len();
+    provenance.notes = refined
+        .per_level
+        .iter()
+        .enumerate()
+        .map(|(l, k)| format!("level {l}: {k} points"))
+        .collect();
+    provenance.notes.push(format!(
+        "{evaluated} points of the finest lattice's {finest} evaluated, {:.3e} ring-steps",
+        ring_steps(&grid.plan, evaluated)
+    ));
+    if let Some(s) = &refined.stopped {
+        provenance.notes.push(format!("stopped: {s}"));
+    }
+    let outputs: Vec<Box<dyn Output>> = vec![
+        Box::new(crate::output::csv::LongCsv { path: out.to_path_buf() }),
+        Box::new((record.to_path_buf(), provenance.clone())),
+    ];
+    write_all(&outputs, grid, &table)?;
+    if !args.quiet {
+        for w in backend.warnings() {
+            eprintln!("gyroscan: warning: {w}");
+        }
+        for n in &provenance.notes {
+            eprintln!("  {n}");
+        }
+        eprintln!(
+            "gyroscan: wrote {} and {} in {:.2} s",
+            out.display(),
+            record.display(),
+            start.elapsed().as_secs_f64()
+        );
+    }
+    if let Some(s) = refined.stopped {
+        return Err(Error::Usage(format!("[refine] {s}")));
+    }
+    Ok(())
 }

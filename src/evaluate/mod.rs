@@ -37,16 +37,25 @@ pub fn points(
     if grid.plan.sweep != Sweep::None {
         return sweep::points(integrator, grid, range);
     }
+    let models: Vec<Physical> = range.map(|i| grid.point(i).model).collect();
+    points_of(integrator, grid, &models)
+}
+
+/// [`points`] of any parameter points of `grid` (no sweep), given as their models: what a
+/// refining map computes at the points each level adds.
+pub fn points_of(
+    integrator: &dyn Integrator,
+    grid: &Grid,
+    points: &[Physical],
+) -> Result<Vec<Observables>, Error> {
     let plan = &grid.plan;
     let runs = runs_per_point(plan) as usize;
     let per_chunk = (CHUNK_RINGS / runs).max(1);
-    let mut rows = Vec::with_capacity(range.len());
-    let mut start = range.start;
-    while start < range.end {
-        let end = range.end.min(start + per_chunk);
+    let mut rows = Vec::with_capacity(points.len());
+    for chunk_points in points.chunks(per_chunk) {
         let (mut models, mut states) = (Vec::new(), Vec::new());
-        for i in start..end {
-            for (m, s) in runs_of(grid, i) {
+        for point in chunk_points {
+            for (m, s) in runs_of_model(grid, point) {
                 models.push(m);
                 states.push(s);
             }
@@ -54,10 +63,9 @@ pub fn points(
         let out = integrator.run_rings(plan, &models, &states)?;
         let mut chunk: Vec<Observables> = out.chunks(runs).map(|r| summarize(plan, r)).collect();
         if plan.floquet {
-            add_floquet(integrator, grid, start, &mut chunk)?;
+            add_floquet_of(integrator, plan, chunk_points, &mut chunk)?;
         }
         rows.extend(chunk);
-        start = end;
     }
     Ok(rows)
 }
@@ -74,8 +82,12 @@ pub fn describe(integrator: &dyn Integrator, grid: &Grid) -> String {
 /// seeded with [`Plan::realization_seed`]) each with its starts s = 0..K (seeded with
 /// [`Plan::start_seed`]), then with `compare_uncoupled` realization r again at λ = 0.
 pub fn runs_of(grid: &Grid, i: usize) -> Vec<(Physical, Vec<f64>)> {
+    runs_of_model(grid, &grid.point(i).model)
+}
+
+/// [`runs_of`] the point whose model is `point`.
+pub fn runs_of_model(grid: &Grid, point: &Physical) -> Vec<(Physical, Vec<f64>)> {
     let plan = &grid.plan;
-    let point = grid.point(i).model;
     let explicit = grid.initial.as_ref();
     let mut out = Vec::new();
     let seeded = |r: u32| Physical { mass_seed: plan.realization_seed(r), ..point.clone() };
@@ -126,12 +138,22 @@ pub fn add_floquet(
     rows: &mut [Observables],
 ) -> Result<(), Error> {
     let models: Vec<Physical> = (start..start + rows.len()).map(|i| grid.point(i).model).collect();
+    add_floquet_of(integrator, &grid.plan, &models, rows)
+}
+
+/// [`add_floquet`] of rows whose models are `models`.
+pub fn add_floquet_of(
+    integrator: &dyn Integrator,
+    plan: &Plan,
+    models: &[Physical],
+    rows: &mut [Observables],
+) -> Result<(), Error> {
     let due: Vec<usize> = (0..rows.len())
         .filter(|&k| rows[k].status == Status::Ok && models[k].noise_d == 0.0)
         .collect();
     let ms: Vec<Physical> = due.iter().map(|&k| models[k].clone()).collect();
     let states: Vec<&[f64]> = due.iter().map(|&k| &rows[k].final_state[..]).collect();
-    let found = integrator.multipliers(&grid.plan, &ms, &states)?;
+    let found = integrator.multipliers(plan, &ms, &states)?;
     for (k, f) in due.into_iter().zip(found) {
         rows[k].floquet = Some(f);
     }

@@ -71,7 +71,36 @@ pub struct Grid {
     pub initial: Option<InitialState>,
     /// `[boundary] tolerance`: bracket width in λ at which `gyroscan boundary` stops.
     pub boundary_tolerance: f64,
+    /// `[refine]`: the map refines itself where the region changes (`gyroscan scan`).
+    pub refine: Option<Refine>,
 }
+
+/// `[refine]` of a grid file: how a map refines itself.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refine {
+    /// Levels beyond the grid's axes (level 0); each halves the spacing of every refined axis.
+    pub levels: u32,
+    /// What a cell is refined on.
+    pub on: RefineOn,
+    /// Most points evaluated in all.
+    pub max_points: Option<u64>,
+}
+
+/// What makes a cell worth refining: its corner points differ in it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RefineOn {
+    Class,
+    /// The class or the pattern.
+    Pattern,
+    /// A numeric column crossing a threshold between corners.
+    Column {
+        name: String,
+        threshold: f64,
+    },
+}
+
+/// Most refinement levels.
+pub const MAX_REFINE_LEVELS: u32 = 12;
 
 /// Default of `[boundary] tolerance`.
 pub const DEFAULT_BOUNDARY_TOLERANCE: f64 = 1e-5;

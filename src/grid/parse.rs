@@ -15,7 +15,9 @@ pub const MAX_N: usize = 1024;
 pub const MAX_AXIS_STEPS: u64 = 1_000_000;
 
 /// Keys the grid file accepts (see README, "Grid file").
-pub const SECTIONS: [&str; 5] = ["model", "axes", "integration", "initial", "boundary"];
+pub const SECTIONS: [&str; 6] = ["model", "axes", "integration", "initial", "boundary", "refine"];
+/// Keys of `[refine]`.
+pub const REFINE_KEYS: [&str; 4] = ["levels", "on", "threshold", "max_points"];
 /// Keys the grid file accepts in `[model]`: every [`Param`], and `masses` (one mass per
 /// gyroscope, instead of `mass` and `mass_spread`).
 pub const MODEL_KEYS: [&str; Param::ALL.len() + 1] = {
@@ -117,7 +119,88 @@ fn parse_table(text: &str) -> Result<Grid> {
             ));
         }
     }
-    Ok(Grid { base, axes, plan: integration, initial, boundary_tolerance })
+    let refine = parse_refine(&root)?;
+    if refine.is_some() && integration.sweep != crate::plan::Sweep::None {
+        return Err(GridError::key(
+            "refine",
+            "a map cannot refine itself along a sweep (its points depend on their neighbours along the last axis): drop [refine] or integration.sweep",
+        ));
+    }
+    Ok(Grid { base, axes, plan: integration, initial, boundary_tolerance, refine })
+}
+
+/// `[refine]`, where the file has it. What `on` names and which axes are refined is checked
+/// against the grid by [`crate::refine`].
+fn parse_refine(root: &Table) -> Result<Option<super::Refine>> {
+    let Some(v) = root.get("refine") else { return Ok(None) };
+    let Value::Table(t) = v else {
+        return Err(GridError::key(
+            "refine",
+            format!("must be a table ([refine]), got {}", type_name(v)),
+        ));
+    };
+    for key in t.keys() {
+        if !REFINE_KEYS.contains(&key.as_str()) {
+            return Err(unknown_key("refine", key, &REFINE_KEYS));
+        }
+    }
+    let levels = match t.get("levels") {
+        Some(Value::Integer(k)) if (1..=super::MAX_REFINE_LEVELS as i64).contains(k) => *k as u32,
+        Some(v) => {
+            return Err(GridError::key(
+                "refine.levels",
+                format!("must be an integer from 1 to {}, got {v}", super::MAX_REFINE_LEVELS),
+            ))
+        }
+        None => {
+            return Err(GridError::key(
+                "refine.levels",
+                "is required: how many times to halve the spacing (1 to 12)",
+            ))
+        }
+    };
+    let on = match t.get("on") {
+        None => "class".to_string(),
+        Some(Value::String(s)) => s.clone(),
+        Some(v) => {
+            return Err(GridError::key(
+                "refine.on",
+                format!(
+                    "must be a string (\"class\", \"pattern\" or a numeric column), got {}",
+                    type_name(v)
+                ),
+            ))
+        }
+    };
+    let threshold = t.get("threshold").map(|v| number("refine.threshold", v)).transpose()?;
+    let on = match (on.as_str(), threshold) {
+        ("class", None) => super::RefineOn::Class,
+        ("pattern", None) => super::RefineOn::Pattern,
+        ("class" | "pattern" | "status" | "floquet_kind" | "settled", Some(_)) => {
+            return Err(GridError::key(
+                "refine.threshold",
+                format!("`{on}` is a categorical column: refine on it without a threshold, or name a numeric column"),
+            ))
+        }
+        (name, Some(threshold)) => super::RefineOn::Column { name: name.to_string(), threshold },
+        (name, None) => {
+            return Err(GridError::key(
+                "refine.threshold",
+                format!("refining on the numeric column `{name}` needs a threshold (refine where it crosses it), e.g. threshold = 1e-3"),
+            ))
+        }
+    };
+    let max_points = match t.get("max_points") {
+        None => None,
+        Some(Value::Integer(k)) if *k >= 1 => Some(*k as u64),
+        Some(v) => {
+            return Err(GridError::key(
+                "refine.max_points",
+                format!("must be an integer >= 1, got {v}"),
+            ))
+        }
+    };
+    Ok(Some(super::Refine { levels, on, max_points }))
 }
 
 fn syntax_error(text: &str, e: &toml::de::Error) -> GridError {

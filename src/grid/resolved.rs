@@ -84,6 +84,19 @@ impl Grid {
             }
         }
         writeln!(w, "\n[boundary]\ntolerance = {}", float(self.boundary_tolerance)).unwrap();
+        if let Some(r) = &self.refine {
+            writeln!(w, "\n[refine]\nlevels = {}", r.levels).unwrap();
+            match &r.on {
+                super::RefineOn::Class => writeln!(w, "on = \"class\"").unwrap(),
+                super::RefineOn::Pattern => writeln!(w, "on = \"pattern\"").unwrap(),
+                super::RefineOn::Column { name, threshold } => {
+                    writeln!(w, "on = \"{name}\"\nthreshold = {}", float(*threshold)).unwrap()
+                }
+            }
+            if let Some(m) = r.max_points {
+                writeln!(w, "max_points = {m}").unwrap();
+            }
+        }
         s
     }
 }

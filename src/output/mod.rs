@@ -101,9 +101,14 @@ impl Table {
 
 /// The cells of point `i` of `grid` with observables `o`, in the order of [`columns`].
 pub fn row(grid: &Grid, i: usize, o: &Observables) -> Vec<String> {
+    row_at(grid, &grid.point(i).coords, o)
+}
+
+/// [`row`] of the parameter point at `coords` (its axis values, in axis order).
+pub fn row_at(grid: &Grid, coords: &[f64], o: &Observables) -> Vec<String> {
     let max_n = grid.max_n();
     let mut r: Vec<String> =
-        grid.axes.iter().zip(grid.point(i).coords).map(|(a, v)| axis_cell(a.param, v)).collect();
+        grid.axes.iter().zip(coords).map(|(a, &v)| axis_cell(a.param, v)).collect();
     let numeric: Vec<f64> = match &o.ensemble {
         Some(e) => e.mean.clone(),
         None => o.numeric().into_iter().map(|(x, _)| x).collect(),

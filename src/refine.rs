@@ -1,0 +1,307 @@
+//! Maps that refine themselves where the region changes (`[refine]` in a grid file): the
+//! grid's axes are level 0; every level halves the spacing of the two or three refined axes
+//! (the numeric ones with `from`, `to`, `steps`), and only the cells whose corner points differ
+//! (in class, in class or pattern, or on either side of a threshold of a numeric column) are
+//! split, their new points computed as one batch per level. Axes that are lists of values (`n`,
+//! `coupling`, a handful of Ω_z) are not refined: each combination of their values is a
+//! refinement of its own.
+//!
+//! A point is named by its index on the finest lattice (every refined axis with
+//! (steps − 1) · 2^levels + 1 values, the others with their own): its model, its seed and its
+//! noise key depend on that index alone (the model's `point` is the index flattened over the
+//! finest lattice), so its row is the same whichever level first needed it, and whatever
+//! threads, chunks or backend batches computed it. A point's level is the coarsest level whose
+//! lattice holds it.
+
+use std::collections::{HashMap, HashSet};
+
+use crate::backend::Integrator;
+use crate::classify::{classify, pattern};
+use crate::error::{Error, GridError};
+use crate::evaluate::points_of;
+use crate::grid::{Axis, Grid, Param, Refine, RefineOn, Scale};
+use crate::model::Physical;
+use crate::observables::{Observables, Status};
+use crate::output::{columns, row_at, Table};
+
+/// A refinement's lattice: which axes are refined, the finest lattice of every axis.
+pub struct Lattice {
+    /// The grid's axes on the finest level (refined ones with more values).
+    pub fine: Vec<Axis>,
+    /// Positions (in the grid's axis order) of the refined axes.
+    pub refined: Vec<usize>,
+    /// 2^levels: the spacing of level 0 on the finest lattice.
+    pub stride: usize,
+}
+
+impl Lattice {
+    /// The lattice of `grid`'s `[refine]`, or the key error that makes it impossible.
+    pub fn of(grid: &Grid, refine: &Refine) -> Result<Lattice, GridError> {
+        let refined: Vec<usize> = (0..grid.axes.len())
+            .filter(|&k| {
+                let a = &grid.axes[k];
+                a.steps >= 2
+                    && !matches!(a.scale, Scale::List(_))
+                    && !matches!(a.param, Param::N | Param::Coupling)
+            })
+            .collect();
+        if !(2..=3).contains(&refined.len()) {
+            return Err(GridError::key(
+                "refine",
+                format!(
+                    "refines two or three numeric axes given by from, to and steps; this grid has {} ({}): give the map two or three such axes, or drop [refine]",
+                    refined.len(),
+                    refined.iter().map(|&k| grid.axes[k].param.key()).collect::<Vec<_>>().join(", ")
+                ),
+            ));
+        }
+        let stride = 1usize << refine.levels;
+        let fine: Vec<Axis> = grid
+            .axes
+            .iter()
+            .enumerate()
+            .map(|(k, a)| match refined.contains(&k) {
+                true => Axis { steps: (a.steps - 1) * stride + 1, ..a.clone() },
+                false => a.clone(),
+            })
+            .collect();
+        let points: u128 = fine.iter().map(|a| a.steps as u128).product();
+        if points > u64::MAX as u128 / 2 {
+            return Err(GridError::key(
+                "refine.levels",
+                format!("{} levels make a finest lattice of {points} points, too many to index: use fewer", refine.levels),
+            ));
+        }
+        Ok(Lattice { fine, refined, stride })
+    }
+
+    /// The axis values of the finest-lattice point `index` (one index per axis).
+    pub fn coords(&self, index: &[usize]) -> Vec<f64> {
+        self.fine.iter().zip(index).map(|(a, &i)| a.value(i)).collect()
+    }
+
+    /// The index flattened over the finest lattice (row-major, the last axis fastest).
+    pub fn flat(&self, index: &[usize]) -> u64 {
+        self.fine.iter().zip(index).fold(0u64, |f, (a, &i)| f * a.steps as u64 + i as u64)
+    }
+
+    /// The level of the point `index`: the coarsest whose lattice holds it.
+    pub fn level(&self, index: &[usize]) -> u32 {
+        let levels = self.stride.trailing_zeros();
+        let finest = self.refined.iter().map(|&k| index[k].trailing_zeros().min(levels)).min();
+        levels - finest.unwrap_or(levels)
+    }
+}
+
+/// A refined map: every evaluated point (finest-lattice index and row), in lattice order,
+/// the points each level added, and why it stopped early, if it did.
+pub struct Refined {
+    pub points: Vec<(Vec<usize>, Observables)>,
+    pub per_level: Vec<usize>,
+    pub stopped: Option<String>,
+    /// Cells split, per level: (level, lower corner).
+    pub split: HashSet<(u32, Vec<usize>)>,
+    pub lattice: Lattice,
+}
+
+/// What the corners of a cell are compared on.
+fn key_of(on: &RefineOn, o: &Observables, column: Option<usize>) -> String {
+    let class = classify(o).name();
+    match on {
+        RefineOn::Class => class.to_string(),
+        RefineOn::Pattern => {
+            let p = if o.status == Status::Ok { pattern(o) } else { String::new() };
+            format!("{class} {p}")
+        }
+        RefineOn::Column { threshold, .. } => {
+            let v = column.and_then(|c| o.numeric().get(c).map(|x| x.0)).unwrap_or(f64::NAN);
+            match v.is_nan() {
+                true => "none".to_string(),
+                false => (v > *threshold).to_string(),
+            }
+        }
+    }
+}
+
+/// The numeric column `name` of a ring of `n`, or the key error listing those there are.
+fn column_index(name: &str, n: usize) -> Result<usize, GridError> {
+    let names = Observables::numeric_names(n);
+    names.iter().position(|c| c == name).ok_or_else(|| {
+        GridError::key(
+            "refine.on",
+            format!(
+                "`{name}` is no column to refine on: \"class\", \"pattern\", or a numeric column with a threshold ({})",
+                names.join(", ")
+            ),
+        )
+    })
+}
+
+/// The model of the finest-lattice point `index`.
+fn model_at(grid: &Grid, lattice: &Lattice, index: &[usize]) -> Physical {
+    let mut m = grid.base.clone();
+    for (a, v) in lattice.fine.iter().zip(lattice.coords(index)) {
+        a.param.set(&mut m, v);
+    }
+    m.point = lattice.flat(index);
+    m
+}
+
+/// The lattice of `grid`'s `[refine]` and the column it refines on, or the key error.
+pub fn check(grid: &Grid) -> Result<(Lattice, Option<usize>), GridError> {
+    let refine = grid.refine.as_ref().expect("a grid with [refine]");
+    let lattice = Lattice::of(grid, refine)?;
+    let column = match &refine.on {
+        RefineOn::Column { name, .. } => Some(column_index(name, grid.base.n)?),
+        _ => None,
+    };
+    if grid.axes.iter().any(|a| a.param == Param::N && a.steps > 1) && column.is_some() {
+        return Err(GridError::key(
+            "refine.on",
+            "a numeric column to refine on is per ring size; with an `n` axis refine on \"class\" or \"pattern\"",
+        ));
+    }
+    Ok((lattice, column))
+}
+
+/// Refine the map of `grid` on `integrator`: level 0 (the grid's own points), then each level's
+/// new points in one call of the point pipeline.
+pub fn refine(integrator: &dyn Integrator, grid: &Grid) -> Result<Refined, Error> {
+    let refine = grid.refine.as_ref().expect("a grid with [refine]");
+    let (lattice, column) =
+        check(grid).map_err(|source| Error::Grid { path: "the grid".into(), source })?;
+    let d = lattice.refined.len();
+    let s0 = lattice.stride;
+    let mut done: HashMap<Vec<usize>, Observables> = HashMap::new();
+    let mut per_level = Vec::new();
+    let mut stopped = None;
+    let mut split = HashSet::new();
+    // Level 0: every point of the grid, at its place on the finest lattice.
+    let mut due: Vec<Vec<usize>> = (0..grid.len())
+        .map(|i| {
+            let mut k = i;
+            let mut index = vec![0; grid.axes.len()];
+            for (a, axis) in grid.axes.iter().enumerate().rev() {
+                let j = k % axis.steps;
+                k /= axis.steps;
+                index[a] = if lattice.refined.contains(&a) { j * s0 } else { j };
+            }
+            index
+        })
+        .collect();
+    // Level 0's cells: each lower corner of the level-0 lattice, its cell of size s0.
+    let mut cells: Vec<Vec<usize>> = due
+        .iter()
+        .filter(|ix| lattice.refined.iter().all(|&k| ix[k] + s0 < lattice.fine[k].steps))
+        .cloned()
+        .collect();
+    let mut size = s0;
+    for level in 0..=refine.levels {
+        due.sort();
+        due.dedup();
+        due.retain(|ix| !done.contains_key(ix));
+        if let Some(max) = refine.max_points {
+            if (done.len() + due.len()) as u64 > max {
+                stopped = Some(format!(
+                    "level {level} needs {} more points, past refine.max_points = {max} ({} computed): the levels before it are written",
+                    due.len(),
+                    done.len()
+                ));
+                break;
+            }
+        }
+        let models: Vec<Physical> = due.iter().map(|ix| model_at(grid, &lattice, ix)).collect();
+        let rows = points_of(integrator, grid, &models)?;
+        per_level.push(due.len());
+        done.extend(due.drain(..).zip(rows));
+        if level == refine.levels {
+            break;
+        }
+        // Split the cells whose corners differ; their 3^d points are the next level's.
+        let half = size / 2;
+        let mut next = Vec::new();
+        for c in &cells {
+            let corners: Vec<String> = (0..1usize << d)
+                .map(|bits| {
+                    let mut ix = c.clone();
+                    for (b, &k) in lattice.refined.iter().enumerate() {
+                        ix[k] += size * ((bits >> b) & 1);
+                    }
+                    key_of(&refine.on, &done[&ix], column)
+                })
+                .collect();
+            if corners.iter().all(|k| *k == corners[0]) {
+                continue;
+            }
+            split.insert((level, c.clone()));
+            for m in 0..3usize.pow(d as u32) {
+                let mut ix = c.clone();
+                let mut r = m;
+                for &k in &lattice.refined {
+                    ix[k] += half * (r % 3);
+                    r /= 3;
+                }
+                due.push(ix);
+            }
+            for bits in 0..1usize << d {
+                let mut ix = c.clone();
+                for (b, &k) in lattice.refined.iter().enumerate() {
+                    ix[k] += half * ((bits >> b) & 1);
+                }
+                next.push(ix);
+            }
+        }
+        cells = next;
+        size = half;
+    }
+    let mut points: Vec<(Vec<usize>, Observables)> = done.into_iter().collect();
+    points.sort_by(|a, b| a.0.cmp(&b.0));
+    Ok(Refined { points, per_level, stopped, split, lattice })
+}
+
+impl Refined {
+    /// The long CSV: the scan's columns, then `level` and the finest-lattice index of every
+    /// axis (`i_KEY`).
+    pub fn table(&self, grid: &Grid) -> Table {
+        let mut header = columns(grid);
+        header.push("level".into());
+        header.extend(grid.axes.iter().map(|a| format!("i_{}", a.param.key())));
+        let rows = self
+            .points
+            .iter()
+            .map(|(ix, o)| {
+                let mut r = row_at(grid, &self.lattice.coords(ix), o);
+                r.push(self.lattice.level(ix).to_string());
+                r.extend(ix.iter().map(|i| i.to_string()));
+                r
+            })
+            .collect();
+        Table { header, rows }
+    }
+
+    /// The evaluated point that owns the finest-lattice point `index`: itself where it was
+    /// evaluated, else the lower corner of the smallest cell holding it (a cell left whole has
+    /// corners that agree in what the map refines on).
+    pub fn owner(&self, index: &[usize]) -> Option<&Observables> {
+        let find = |ix: &[usize]| {
+            self.points.binary_search_by(|p| p.0.as_slice().cmp(ix)).ok().map(|k| &self.points[k].1)
+        };
+        if let Some(o) = find(index) {
+            return Some(o);
+        }
+        let mut size = self.lattice.stride;
+        let mut level = 0;
+        loop {
+            let mut corner = index.to_vec();
+            for &k in &self.lattice.refined {
+                let last = self.lattice.fine[k].steps - 1;
+                corner[k] = (index[k] / size * size).min(last - size);
+            }
+            if size == 1 || !self.split.contains(&(level, corner.clone())) {
+                return find(&corner);
+            }
+            size /= 2;
+            level += 1;
+        }
+    }
+}

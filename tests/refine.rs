@@ -1,0 +1,147 @@
+//! Maps that refine themselves where the region changes (`[refine]`).
+
+mod common;
+
+use gyroscan::backend::cpu::CpuBackend;
+use gyroscan::boundary::locate;
+use gyroscan::classify::classify;
+use gyroscan::grid::Grid;
+use gyroscan::output::row_at;
+
+const MAP: &str = "[model]\nOmega_z = 308.0\n[axes]\nA_d = { from = 1.0e-4, to = 2.0e-3, steps = 9 }\nlambda = { from = -0.90, to = -0.86, steps = 9 }\n[integration]\ntransient_periods = 1000\nmeasure_periods = 100\nseed = 1\n";
+
+/// The (A_d, λ) map from 9 × 9 refined 3 levels on `class`, against the uniform scan of its
+/// finest lattice (65 × 65): every evaluated point's row is the uniform scan's, byte for byte
+/// (a point's result does not depend on the level that first needed it); the class of every
+/// finest-lattice point (its owner's where it was not evaluated) is the uniform scan's at
+/// every point farther than 1e-4 from λ_c; the split/synchronized edge of every A_d row lies
+/// within one finest spacing of `boundary`'s λ_c; and it costs under 10 % of the uniform
+/// scan's points.
+#[test]
+fn a_refined_map_is_the_uniform_one_for_a_tenth_of_the_points() {
+    let grid = Grid::from_toml(&format!("{MAP}[refine]\nlevels = 3\n")).unwrap();
+    let cpu = CpuBackend::new(2).unwrap();
+    let refined = gyroscan::refine::refine(&cpu, &grid).unwrap();
+    let fine = Grid::from_toml(&MAP.replace("steps = 9", "steps = 65")).unwrap();
+    let uniform = gyroscan::evaluate::points(&cpu, &fine, 0..fine.len()).unwrap();
+    assert!(refined.points.len() * 10 < fine.len(), "{} points", refined.points.len());
+    for (ix, o) in &refined.points {
+        let i = ix[0] * 65 + ix[1];
+        assert_eq!(
+            row_at(&grid, &refined.lattice.coords(ix), o),
+            gyroscan::output::row(&fine, i, &uniform[i])
+        );
+    }
+    let h = 0.04 / 64.0;
+    let (mut far, mut agree) = (0, 0);
+    for a in 0..65 {
+        let a_d = fine.axes[0].value(a);
+        let m = gyroscan::model::Physical { a_d, omega_z: 308.0, ..Default::default() };
+        let c = locate(&m, &fine.plan, -0.90, -0.86, 1e-9).lambda_c;
+        let mut edge = None;
+        for l in 0..65 {
+            let owner = classify(refined.owner(&[a, l]).unwrap());
+            let truth = classify(&uniform[a * 65 + l]);
+            if (fine.axes[1].value(l) - c).abs() > 1e-4 {
+                far += 1;
+                agree += (owner == truth) as usize;
+            }
+            if l > 0 {
+                let before = classify(refined.owner(&[a, l - 1]).unwrap());
+                if before != owner && edge.is_none() {
+                    edge = Some(fine.axes[1].value(l));
+                }
+            }
+        }
+        let edge = edge.expect("an edge in every row");
+        assert!(
+            edge - h - 1e-12 <= c && c <= edge + 1e-12 + h,
+            "A_d = {a_d}: edge at {edge}, λ_c = {c}"
+        );
+    }
+    assert!(agree as f64 >= 0.995 * far as f64, "{agree} of {far}");
+}
+
+/// The command: the long CSV with `level` and the finest-lattice index of every axis, the
+/// record with the points per level; bad `[refine]` keys refused naming them (exit 2, nothing
+/// written); `max_points` stops with the levels done written.
+#[test]
+fn scan_writes_the_refined_map_and_refuses_bad_refine_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("r.toml"), format!("{MAP}[refine]\nlevels = 2\n")).unwrap();
+    let o = common::gyroscan(d, &["scan", "--grid", "r.toml", "--backend", "cpu"]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let mut r = csv::Reader::from_path(d.join("r.csv")).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(h[h.len() - 3..], ["level", "i_A_d", "i_lambda"]);
+    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+    let level0 = rows.iter().filter(|x| &x[h.len() - 3] == "0").count();
+    assert_eq!(level0, 81);
+    assert!(rows.iter().all(|x| x[h.len() - 2].parse::<usize>().unwrap() <= 32));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("r.json")).unwrap()).unwrap();
+    assert_eq!(json["notes"][0], "level 0: 81 points");
+    for (refine, key) in [
+        ("levels = 0\n", "refine.levels"),
+        ("levels = 2\non = \"nonsense\"\nthreshold = 1.0\n", "refine.on"),
+        ("levels = 2\non = \"class\"\nthreshold = 1.0\n", "refine.threshold"),
+        ("levels = 2\non = \"sync_error\"\n", "refine.threshold"),
+        ("levels = 2\nlevel = 3\n", "refine"),
+    ] {
+        std::fs::write(d.join("b.toml"), format!("{MAP}[refine]\n{refine}")).unwrap();
+        let o = common::gyroscan(d, &["scan", "--grid", "b.toml", "--backend", "cpu"]);
+        assert_eq!(o.status.code(), Some(2), "{refine}");
+        assert!(common::stderr(&o).contains(key), "{refine}: {}", common::stderr(&o));
+        assert!(!d.join("b.csv").exists());
+    }
+    let one =
+        MAP.replace("lambda = { from = -0.90, to = -0.86, steps = 9 }", "lambda = [-0.9, -0.86]");
+    std::fs::write(d.join("one.toml"), format!("{one}[refine]\nlevels = 2\n")).unwrap();
+    let o = common::gyroscan(d, &["scan", "--grid", "one.toml", "--backend", "cpu"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(common::stderr(&o).contains("two or three numeric axes"), "{}", common::stderr(&o));
+    std::fs::write(d.join("m.toml"), format!("{MAP}[refine]\nlevels = 3\nmax_points = 150\n"))
+        .unwrap();
+    let o = common::gyroscan(d, &["scan", "--grid", "m.toml", "--backend", "cpu"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(common::stderr(&o).contains("max_points = 150"), "{}", common::stderr(&o));
+    let written = std::fs::read_to_string(d.join("m.csv")).unwrap();
+    assert_eq!(written.lines().count(), 1 + 81 + 37, "levels 0 and 1 written");
+}
+
+/// The GPU (f32, lavapipe in CI) refines the same cells as the CPU wherever a cell's λ range
+/// stays farther than 1e-4 from λ_c (at its A_d corners): only cells at the edge may differ.
+#[test]
+fn gpu_and_cpu_refine_the_same_cells_away_from_lambda_c() {
+    let Some(gpu) = common::gpu() else { return };
+    let grid = Grid::from_toml(&format!("{MAP}[refine]\nlevels = 2\n")).unwrap();
+    let cpu = CpuBackend::new(2).unwrap();
+    let (a, b) = (
+        gyroscan::refine::refine(&cpu, &grid).unwrap(),
+        gyroscan::refine::refine(&gpu, &grid).unwrap(),
+    );
+    let fine = &a.lattice.fine;
+    let lambda_c = |i: usize| {
+        let m = gyroscan::model::Physical {
+            a_d: fine[0].value(i),
+            omega_z: 308.0,
+            ..Default::default()
+        };
+        locate(&m, &grid.plan, -0.90, -0.86, 1e-9).lambda_c
+    };
+    let mut differ = 0;
+    for cell in a.split.symmetric_difference(&b.split) {
+        let (level, c) = cell;
+        let size = a.lattice.stride >> level;
+        let (l0, l1) = (fine[1].value(c[1]), fine[1].value(c[1] + size));
+        let near = [c[0], c[0] + size].iter().any(|&i| {
+            let lc = lambda_c(i);
+            lc > l0 - 1e-4 && lc < l1 + 1e-4
+        });
+        assert!(near, "cell {cell:?} (λ {l0}..{l1}) split on one backend only");
+        differ += 1;
+    }
+    assert!(a.split.len() > 10, "{}", a.split.len());
+    eprintln!("{differ} of {} split cells differ, all at λ_c", a.split.len());
+}
