@@ -145,3 +145,55 @@ fn gpu_and_cpu_refine_the_same_cells_away_from_lambda_c() {
     assert!(a.split.len() > 10, "{}", a.split.len());
     eprintln!("{differ} of {} split cells differ, all at λ_c", a.split.len());
 }
+
+/// The README's measurement (run by hand: `cargo test --release --test refine -- --ignored
+/// --nocapture`): the example map's axes from 33 × 33 refined 5 levels on `class`, against
+/// 20,000 points of its 1025 × 1025 finest lattice drawn at random (seeded) and computed
+/// uniformly; prints the agreement away from λ_c and the cost of each.
+#[test]
+#[ignore]
+fn measure_the_example_map_refined_five_levels() {
+    let map = "[model]\nOmega_z = 308.0\n[axes]\nA_d = { from = 1.0e-4, to = 2.0e-3, steps = 33 }\nlambda = { from = -0.90, to = -0.86, steps = 33 }\n[integration]\ntransient_periods = 1000\nmeasure_periods = 100\nseed = 1\n";
+    let grid = Grid::from_toml(&format!("{map}[refine]\nlevels = 5\n")).unwrap();
+    let cpu = CpuBackend::new(2).unwrap();
+    let t = std::time::Instant::now();
+    let refined = gyroscan::refine::refine(&cpu, &grid).unwrap();
+    let refine_s = t.elapsed().as_secs_f64();
+    let fine = Grid::from_toml(&map.replace("steps = 33", "steps = 1025")).unwrap();
+    let mut picks: Vec<usize> = (0..20_000u64)
+        .map(|k| {
+            (gyroscan::model::random::uniform(7, k).abs() * fine.len() as f64) as usize % fine.len()
+        })
+        .collect();
+    picks.sort();
+    picks.dedup();
+    let models: Vec<_> = picks.iter().map(|&i| fine.point(i).model).collect();
+    let t = std::time::Instant::now();
+    let uniform = gyroscan::evaluate::points_of(&cpu, &fine, &models).unwrap();
+    let sample_s = t.elapsed().as_secs_f64();
+    let (mut far, mut agree) = (0, 0);
+    let mut lambda_c = std::collections::HashMap::new();
+    for (&i, u) in picks.iter().zip(&uniform) {
+        let (a, l) = (i / 1025, i % 1025);
+        let c = *lambda_c.entry(a).or_insert_with(|| {
+            let m = gyroscan::model::Physical {
+                a_d: fine.axes[0].value(a),
+                omega_z: 308.0,
+                ..Default::default()
+            };
+            locate(&m, &fine.plan, -0.90, -0.86, 1e-9).lambda_c
+        });
+        if (fine.axes[1].value(l) - c).abs() > 1e-4 {
+            far += 1;
+            agree += (classify(refined.owner(&[a, l]).unwrap()) == classify(u)) as usize;
+        }
+    }
+    eprintln!(
+        "refined: {} points ({:?} per level) in {refine_s:.1} s; finest lattice {} points; sample {} points in {sample_s:.1} s; agreement {agree} of {far} ({:.4})",
+        refined.points.len(),
+        refined.per_level,
+        fine.len(),
+        picks.len(),
+        agree as f64 / far as f64
+    );
+}
