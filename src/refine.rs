@@ -283,11 +283,59 @@ impl Refined {
     /// evaluated, else the lower corner of the smallest cell holding it (a cell left whole has
     /// corners that agree in what the map refines on).
     pub fn owner(&self, index: &[usize]) -> Option<&Observables> {
-        let find = |ix: &[usize]| {
-            self.points.binary_search_by(|p| p.0.as_slice().cmp(ix)).ok().map(|k| &self.points[k].1)
-        };
-        if let Some(o) = find(index) {
-            return Some(o);
+        self.owner_of(index).map(|k| &self.points[k].1)
+    }
+
+    /// The finest lattice as a grid of its own and a table of it, one row per finest-lattice
+    /// point in that grid's order: its axis values and, of `columns` (the long CSV's), its
+    /// owner's cells. What `--heatmap` and `--png` of a refined map draw.
+    pub fn fine_table(&self, grid: &Grid, columns_wanted: &[String]) -> (Grid, Table) {
+        let fine = Grid { axes: self.lattice.fine.clone(), refine: None, ..grid.clone() };
+        let header_all = columns(grid);
+        let picked: Vec<usize> = columns_wanted
+            .iter()
+            .filter_map(|c| header_all.iter().position(|h| h == c))
+            .filter(|&k| k >= grid.axes.len())
+            .collect();
+        let cells: Vec<Vec<String>> = self
+            .points
+            .iter()
+            .map(|(ix, o)| {
+                let r = row_at(grid, &self.lattice.coords(ix), o);
+                picked.iter().map(|&k| r[k].clone()).collect()
+            })
+            .collect();
+        let mut header: Vec<String> = fine.axes.iter().map(|a| a.param.key().to_string()).collect();
+        header.extend(picked.iter().map(|&k| header_all[k].clone()));
+        let rows = (0..fine.len())
+            .map(|i| {
+                let mut k = i;
+                let mut index = vec![0; fine.axes.len()];
+                for (a, axis) in fine.axes.iter().enumerate().rev() {
+                    index[a] = k % axis.steps;
+                    k /= axis.steps;
+                }
+                let mut r: Vec<String> = fine
+                    .axes
+                    .iter()
+                    .zip(self.lattice.coords(&index))
+                    .map(|(a, v)| crate::output::axis_cell(a.param, v))
+                    .collect();
+                match self.owner_of(&index) {
+                    Some(o) => r.extend(cells[o].iter().cloned()),
+                    None => r.extend(picked.iter().map(|_| String::new())),
+                }
+                r
+            })
+            .collect();
+        (fine, Table { header, rows })
+    }
+
+    /// The position in `points` of the owner of `index` (see [`Refined::owner`]).
+    fn owner_of(&self, index: &[usize]) -> Option<usize> {
+        let find = |ix: &[usize]| self.points.binary_search_by(|p| p.0.as_slice().cmp(ix)).ok();
+        if let Some(k) = find(index) {
+            return Some(k);
         }
         let mut size = self.lattice.stride;
         let mut level = 0;

@@ -149,7 +149,8 @@ fn gpu_and_cpu_refine_the_same_cells_away_from_lambda_c() {
 /// The README's measurement (run by hand: `cargo test --release --test refine -- --ignored
 /// --nocapture`): the example map's axes from 33 × 33 refined 5 levels on `class`, against
 /// 20,000 points of its 1025 × 1025 finest lattice drawn at random (seeded) and computed
-/// uniformly; prints the agreement away from λ_c and the cost of each.
+/// uniformly; prints the agreement away from λ_c and the cost of each, and holds them to the
+/// issue's ≥ 99.5 % for ≤ 10 % of the ring-steps (too slow for every run: 27 s here).
 #[test]
 #[ignore]
 fn measure_the_example_map_refined_five_levels() {
@@ -196,4 +197,35 @@ fn measure_the_example_map_refined_five_levels() {
         picks.len(),
         agree as f64 / far as f64
     );
+    // The check: ≥ 99.5 % agreement away from λ_c for ≤ 10 % of the ring-steps.
+    assert!(agree as f64 >= 0.995 * far as f64 && far > 19_000, "{agree} of {far}");
+    assert!(refined.points.len() * 10 <= fine.len());
+}
+
+/// `--heatmap` and `--png` of a refined map are of its finest lattice: a 33 × 33 matrix for
+/// 9 × 9 refined 2 levels, every cell its owner's class, evaluated cells their own.
+#[test]
+fn heatmaps_of_a_refined_map_are_of_its_finest_lattice() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("r.toml"), format!("{MAP}[refine]\nlevels = 2\n")).unwrap();
+    let o = common::gyroscan(
+        d,
+        &["scan", "--grid", "r.toml", "--backend", "cpu", "--heatmap", "class", "--png"],
+    );
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    assert_eq!(&std::fs::read(d.join("r.png")).unwrap()[1..4], b"PNG");
+    let text = std::fs::read_to_string(d.join("r.class.csv")).unwrap();
+    let m: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!((m.len(), m[0].len()), (34, 34));
+    let mut r = csv::Reader::from_path(d.join("r.csv")).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let class = h.iter().position(|c| c == "class").unwrap();
+    let n = h.len();
+    for x in r.records().map(|x| x.unwrap()) {
+        let (a, l): (usize, usize) = (x[n - 2].parse().unwrap(), x[n - 1].parse().unwrap());
+        assert_eq!(m[a + 1][l + 1], &x[class], "cell ({a}, {l})");
+    }
+    let split = m[1..].iter().flat_map(|r| &r[1..]).filter(|c| **c == "split").count();
+    assert!(split > 300 && split < 33 * 33 - 300, "{split}");
 }

@@ -257,9 +257,6 @@ fn run_refined(
     let refused = [
         (args.resume, "--resume"),
         (args.shard.is_some(), "--shard"),
-        (!args.heatmap.is_empty(), "--heatmap"),
-        (args.png, "--png"),
-        (!args.wheres.is_empty(), "--where"),
         (args.chunk_points.is_some(), "--chunk-points"),
     ];
     if let Some((_, flag)) = refused.iter().find(|(on, _)| *on) {
@@ -269,7 +266,32 @@ fn run_refined(
     }
     let (lattice, _) = crate::refine::check(grid)
         .map_err(|source| Error::Grid { path: name.to_string(), source })?;
-    check_outputs(&[out, record])?;
+    if !args.wheres.is_empty() && args.heatmap.is_empty() && !args.png {
+        return Err(Error::Usage(
+            "--where chooses what --heatmap and --png show: give one of them".into(),
+        ));
+    }
+    // Heatmaps and the picture are of the finest lattice, each cell its owner's value.
+    let fine_grid = Grid { axes: lattice.fine.clone(), refine: None, ..grid.clone() };
+    let slice = super::slice(&fine_grid, &args.wheres)?;
+    let picture = match args.png {
+        true => Some((class_map(&fine_grid, &slice, &args.wheres)?, out.with_extension("png"))),
+        false => None,
+    };
+    let mut heatmaps: Vec<Box<dyn Output>> = Vec::new();
+    for z in &args.heatmap {
+        let hs = HeatmapCsv::for_slice(out, &fine_grid, z, &slice).map_err(|e| match e {
+            Error::Usage(m) => Error::Usage(format!("--heatmap {z}: {m}")),
+            e => e,
+        })?;
+        heatmaps.extend(hs.into_iter().map(|h| Box::new(h) as Box<dyn Output>));
+    }
+    let mut paths: Vec<&Path> = heatmaps.iter().map(|o| o.path()).collect();
+    paths.extend([out, record]);
+    if let Some((_, p)) = &picture {
+        paths.push(p);
+    }
+    check_outputs(&paths)?;
     let backend = args.device.open(args.quiet)?;
     let finest: u64 = lattice.fine.iter().map(|a| a.steps as u64).product();
     if !args.quiet {
@@ -304,6 +326,17 @@ fn run_refined(
         Box::new((record.to_path_buf(), provenance.clone())),
     ];
     write_all(&outputs, grid, &table)?;
+    if !heatmaps.is_empty() || picture.is_some() {
+        let mut wanted = args.heatmap.clone();
+        wanted.push("class".into());
+        let (fine, fine_table) = refined.fine_table(grid, &wanted);
+        write_all(&heatmaps, &fine, &fine_table)?;
+        if let Some((spec, path)) = &picture {
+            write_picture(path, |tmp| {
+                picture::render_table(&fine_table, out, spec, tmp).map(|_| ())
+            })?;
+        }
+    }
     if !args.quiet {
         for w in backend.warnings() {
             eprintln!("gyroscan: warning: {w}");
