@@ -229,3 +229,32 @@ fn heatmaps_of_a_refined_map_are_of_its_finest_lattice() {
     let split = m[1..].iter().flat_map(|r| &r[1..]).filter(|c| **c == "split").count();
     assert!(split > 300 && split < 33 * 33 - 300, "{split}");
 }
+
+/// The edge of a two-axis refined map (`OUT.edge.csv`): curves through the midpoints of the
+/// finest lattice's sides between cells of differing class, spanning the A_d range, every point
+/// within one finest spacing of `boundary`'s λ_c at its A_d.
+#[test]
+fn the_edge_of_a_refined_map_follows_lambda_c() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("r.toml"), format!("{MAP}[refine]\nlevels = 3\n")).unwrap();
+    let o = common::gyroscan(d, &["scan", "--grid", "r.toml", "--backend", "cpu"]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let mut r = csv::Reader::from_path(d.join("r.edge.csv")).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(h, ["curve", "A_d", "lambda"]);
+    let pts: Vec<(f64, f64)> = r
+        .records()
+        .map(|x| x.unwrap())
+        .map(|x| (x[1].parse().unwrap(), x[2].parse().unwrap()))
+        .collect();
+    let plan = Grid::from_toml(MAP).unwrap().plan;
+    let h = 0.04 / 64.0;
+    for &(a_d, l) in &pts {
+        let m = gyroscan::model::Physical { a_d, omega_z: 308.0, ..Default::default() };
+        let c = locate(&m, &plan, -0.90, -0.86, 1e-9).lambda_c;
+        assert!((l - c).abs() <= h, "edge point ({a_d}, {l}), λ_c = {c}");
+    }
+    let (lo, hi) = pts.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
+    assert_eq!((lo, hi), (1e-4, 2e-3));
+}

@@ -286,8 +286,11 @@ fn run_refined(
         })?;
         heatmaps.extend(hs.into_iter().map(|h| Box::new(h) as Box<dyn Output>));
     }
+    // The edge of a two-axis map as curves.
+    let edge_path = (lattice.refined.len() == 2).then(|| out.with_extension("edge.csv"));
     let mut paths: Vec<&Path> = heatmaps.iter().map(|o| o.path()).collect();
     paths.extend([out, record]);
+    paths.extend(edge_path.as_deref());
     if let Some((_, p)) = &picture {
         paths.push(p);
     }
@@ -321,11 +324,24 @@ fn run_refined(
     if let Some(s) = &refined.stopped {
         provenance.notes.push(format!("stopped: {s}"));
     }
+    let edge = edge_path.as_ref().and_then(|_| refined.edge_table(grid));
+    if let Some(e) = &edge {
+        let curves =
+            e.rows.iter().map(|r| &r[r.len() - 3]).collect::<std::collections::HashSet<_>>();
+        provenance.notes.push(format!("edge: {} curves, {} points", curves.len(), e.rows.len()));
+    }
     let outputs: Vec<Box<dyn Output>> = vec![
         Box::new(crate::output::csv::LongCsv { path: out.to_path_buf() }),
         Box::new((record.to_path_buf(), provenance.clone())),
     ];
     write_all(&outputs, grid, &table)?;
+    if let (Some(path), Some(e)) = (&edge_path, &edge) {
+        write_all(
+            &[Box::new(crate::output::csv::LongCsv { path: path.clone() }) as Box<dyn Output>],
+            grid,
+            e,
+        )?;
+    }
     if !heatmaps.is_empty() || picture.is_some() {
         let mut wanted = args.heatmap.clone();
         wanted.push("class".into());

@@ -13,6 +13,8 @@
 //! threads, chunks or backend batches computed it. A point's level is the coarsest level whose
 //! lattice holds it.
 
+mod edge;
+
 use std::collections::{HashMap, HashSet};
 
 use crate::backend::Integrator;
@@ -329,6 +331,67 @@ impl Refined {
             })
             .collect();
         (fine, Table { header, rows })
+    }
+
+    /// The edge of a two-axis refined map as curves over its finest lattice (marching squares
+    /// between cells whose owners differ in what the map refines on), one table row per curve
+    /// point: the other axes' values, `curve`, the two refined axes' values (the midpoints of
+    /// lattice sides, halfway between their values). None for three refined axes.
+    pub fn edge_table(&self, grid: &Grid) -> Option<Table> {
+        let [ra, ca] = self.lattice.refined[..] else { return None };
+        let refine = grid.refine.as_ref()?;
+        let (_, column) = check(grid).ok()?;
+        let fine = &self.lattice.fine;
+        let others: Vec<usize> = (0..fine.len()).filter(|&k| k != ra && k != ca).collect();
+        let mut header: Vec<String> =
+            others.iter().map(|&k| fine[k].param.key().to_string()).collect();
+        header.push("curve".into());
+        header.extend([ra, ca].iter().map(|&k| fine[k].param.key().to_string()));
+        let (rows, cols) = (fine[ra].steps, fine[ca].steps);
+        let mut out = Vec::new();
+        let mut curve = 0;
+        // One map per combination of the other axes.
+        let combos: usize = others.iter().map(|&k| fine[k].steps).product();
+        for combo in 0..combos {
+            let mut index = vec![0; fine.len()];
+            let mut c = combo;
+            for &k in others.iter().rev() {
+                index[k] = c % fine[k].steps;
+                c /= fine[k].steps;
+            }
+            let mut names: HashMap<String, u32> = HashMap::new();
+            let mut key = Vec::with_capacity(rows * cols);
+            for i in 0..rows {
+                for j in 0..cols {
+                    index[ra] = i;
+                    index[ca] = j;
+                    let name =
+                        self.owner(&index).map_or(String::new(), |o| key_of(&refine.on, o, column));
+                    let next = names.len() as u32;
+                    key.push(*names.entry(name).or_insert(next));
+                }
+            }
+            let at = |k: usize, h: i64| {
+                let a = &fine[k];
+                let (lo, hi) = (a.value((h / 2) as usize), a.value(((h + 1) / 2) as usize));
+                0.5 * (lo + hi)
+            };
+            let fixed: Vec<String> = others
+                .iter()
+                .map(|&k| crate::output::axis_cell(fine[k].param, fine[k].value(index[k])))
+                .collect();
+            for points in edge::curves(&key, rows, cols) {
+                for (hi, hj) in points {
+                    let mut r = fixed.clone();
+                    r.push(curve.to_string());
+                    r.push(crate::output::cell(at(ra, hi)));
+                    r.push(crate::output::cell(at(ca, hj)));
+                    out.push(r);
+                }
+                curve += 1;
+            }
+        }
+        Some(Table { header, rows: out })
     }
 
     /// The position in `points` of the owner of `index` (see [`Refined::owner`]).
