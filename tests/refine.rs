@@ -108,6 +108,18 @@ fn scan_writes_the_refined_map_and_refuses_bad_refine_keys() {
     assert!(common::stderr(&o).contains("max_points = 150"), "{}", common::stderr(&o));
     let written = std::fs::read_to_string(d.join("m.csv")).unwrap();
     assert_eq!(written.lines().count(), 1 + 81 + 37, "levels 0 and 1 written");
+    // A map the cost estimate puts past a day (10^9 transient periods a point) stops before
+    // level 0, writing nothing.
+    let huge = MAP.replace("transient_periods = 1000", "transient_periods = 1000000000");
+    std::fs::write(d.join("h.toml"), format!("{huge}[refine]\nlevels = 2\n")).unwrap();
+    let o = common::gyroscan(d, &["scan", "--grid", "h.toml", "--backend", "cpu"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = common::stderr(&o);
+    assert!(
+        e.contains("more than a day") && e.contains("--force") && e.contains("nothing is written"),
+        "{e}"
+    );
+    assert!(!d.join("h.csv").exists() && !d.join("h.json").exists());
 }
 
 /// The GPU (f32, lavapipe in CI) refines the same cells as the CPU wherever a cell's λ range
@@ -257,4 +269,38 @@ fn the_edge_of_a_refined_map_follows_lambda_c() {
     }
     let (lo, hi) = pts.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
     assert_eq!((lo, hi), (1e-4, 2e-3));
+}
+
+/// A three-axis refinement over (A_d, λ, Ω_z) (an octree) finds the surface `boundary` finds
+/// over (A_d, Ω_z): along λ, every (A_d, Ω_z) line of the finest lattice changes class within
+/// one finest λ spacing of λ_c there.
+#[test]
+fn a_three_axis_refinement_finds_the_boundary_surface() {
+    let map = "[axes]\nA_d = { from = 1.0e-4, to = 2.0e-3, steps = 5 }\nlambda = { from = -0.90, to = -0.86, steps = 5 }\nOmega_z = { from = 0.0, to = 1000.0, steps = 3 }\n[integration]\ntransient_periods = 1000\nmeasure_periods = 100\n[refine]\nlevels = 2\n";
+    let grid = Grid::from_toml(map).unwrap();
+    let cpu = CpuBackend::new(2).unwrap();
+    let refined = gyroscan::refine::refine(&cpu, &grid).unwrap();
+    let fine = &refined.lattice.fine;
+    assert_eq!((fine[0].steps, fine[1].steps, fine[2].steps), (17, 17, 9));
+    let h = 0.04 / 16.0;
+    for a in 0..17 {
+        for w in 0..9 {
+            let m = gyroscan::model::Physical {
+                a_d: fine[0].value(a),
+                omega_z: fine[2].value(w),
+                ..Default::default()
+            };
+            let c = locate(&m, &grid.plan, -0.90, -0.86, 1e-9).lambda_c;
+            let class = |l: usize| classify(refined.owner(&[a, l, w]).unwrap());
+            let edge = (1..17).find(|&l| class(l) != class(l - 1)).expect("an edge");
+            let (l0, l1) = (fine[1].value(edge - 1), fine[1].value(edge));
+            assert!(
+                l0 - h <= c && c <= l1 + h,
+                "A_d {}, Ω_z {}: edge {l0}..{l1}, λ_c {c}",
+                m.a_d,
+                m.omega_z
+            );
+        }
+    }
+    assert!(refined.points.len() < 17 * 17 * 9 / 2, "{}", refined.points.len());
 }

@@ -307,7 +307,22 @@ fn run_refined(
         );
     }
     let start = std::time::Instant::now();
-    let refined = crate::refine::refine(backend.as_ref(), grid).map_err(super::flags)?;
+    // The cost estimate bounds the points a refinement may compute, as it bounds a scan.
+    let device = backend.device();
+    let (per_point, rate) = crate::scan::estimate(grid, 1, &device);
+    let cost = (!args.force && per_point > 0.0).then(|| {
+        let most = (crate::scan::MAX_SECONDS / per_point) as u64;
+        let why = format!(
+            "more than a day on {} at a rough {rate:.0e} gyroscope-steps/s ({most} points)",
+            backend.describe()
+        );
+        (most, why)
+    });
+    let refined =
+        crate::refine::refine_within(backend.as_ref(), grid, cost).map_err(super::flags)?;
+    if let (true, Some(s)) = (refined.points.is_empty(), &refined.stopped) {
+        return Err(Error::Usage(format!("[refine] {s}")));
+    }
     let table = refined.table(grid);
     let mut provenance = crate::output::manifest::Provenance::of_grid("scan", name, grid, out, &[]);
     let evaluated = refined.points.len();

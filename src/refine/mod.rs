@@ -169,6 +169,16 @@ pub fn check(grid: &Grid) -> Result<(Lattice, Option<usize>), GridError> {
 /// Refine the map of `grid` on `integrator`: level 0 (the grid's own points), then each level's
 /// new points in one call of the point pipeline.
 pub fn refine(integrator: &dyn Integrator, grid: &Grid) -> Result<Refined, Error> {
+    refine_within(integrator, grid, None)
+}
+
+/// [`refine`], stopping before a level that would take the points computed past `cost`:
+/// (the most points, what that many points would cost, in words for the message).
+pub fn refine_within(
+    integrator: &dyn Integrator,
+    grid: &Grid,
+    cost: Option<(u64, String)>,
+) -> Result<Refined, Error> {
     let refine = grid.refine.as_ref().expect("a grid with [refine]");
     let (lattice, column) =
         check(grid).map_err(|source| Error::Grid { path: "the grid".into(), source })?;
@@ -198,6 +208,10 @@ pub fn refine(integrator: &dyn Integrator, grid: &Grid) -> Result<Refined, Error
         .cloned()
         .collect();
     let mut size = s0;
+    let kept = |level: u32| match level {
+        0 => "nothing is written",
+        _ => "the levels before it are written",
+    };
     for level in 0..=refine.levels {
         due.sort();
         due.dedup();
@@ -205,9 +219,21 @@ pub fn refine(integrator: &dyn Integrator, grid: &Grid) -> Result<Refined, Error
         if let Some(max) = refine.max_points {
             if (done.len() + due.len()) as u64 > max {
                 stopped = Some(format!(
-                    "level {level} needs {} more points, past refine.max_points = {max} ({} computed): the levels before it are written",
+                    "level {level} needs {} more points, past refine.max_points = {max} ({} computed): {}",
                     due.len(),
-                    done.len()
+                    done.len(),
+                    kept(level)
+                ));
+                break;
+            }
+        }
+        if let Some((most, why)) = &cost {
+            if (done.len() + due.len()) as u64 > *most {
+                stopped = Some(format!(
+                    "level {level} needs {} more points, {} in all: {why}; {} (pass --force to go on)",
+                    due.len(),
+                    done.len() + due.len(),
+                    kept(level)
                 ));
                 break;
             }
