@@ -268,13 +268,9 @@ fn the_bifurcation_diagram_draws_every_branch_and_its_branch_point() {
     assert!(!d.join("b.svg").exists());
     let o = common::gyroscan(d, &[&plot[..], &["--where", "A_d=1e-3"]].concat());
     assert!(o.status.success(), "{}", common::stderr(&o));
+    let texts = common::svg_texts(&d.join("b.svg"));
     let text = std::fs::read_to_string(d.join("b.svg")).unwrap();
     let doc = roxmltree::Document::parse(&text).unwrap();
-    let texts: Vec<String> = doc
-        .descendants()
-        .filter(|n| n.has_tag_name("text"))
-        .map(|n| n.text().unwrap_or("").trim().to_string())
-        .collect();
     for want in [
         "λ (N/m)",
         "mean_x_2 (m)",

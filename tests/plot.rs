@@ -375,13 +375,9 @@ fn svg_and_pdf_carry_the_labels_and_the_cells() {
     let png = render(&csv, &spec, &d.join("m.png")).unwrap();
     let svg = render(&csv, &spec, &d.join("m.svg")).unwrap();
     assert_eq!(svg.panels[0].centers, png.panels[0].centers);
+    let texts = common::svg_texts(&d.join("m.svg"));
     let text = fs::read_to_string(d.join("m.svg")).unwrap();
     let doc = roxmltree::Document::parse(&text).unwrap();
-    let texts: Vec<String> = doc
-        .descendants()
-        .filter(|n| n.has_tag_name("text"))
-        .map(|n| n.text().unwrap_or("").trim().to_string())
-        .collect();
     for want in ["λ (N/m)", "A_d (N)", "class over λ and A_d, Ω_z = 308 rad/s", "-0.80", "split"]
     {
         assert!(texts.iter().any(|t| t == want), "no text `{want}` in the SVG: {texts:?}");

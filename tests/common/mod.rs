@@ -63,3 +63,14 @@ pub fn tool(name: &str) -> bool {
     }
     found
 }
+
+/// The text of every `<text>` element of the SVG at `path`, trimmed.
+#[allow(dead_code)]
+pub fn svg_texts(path: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    doc.descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .map(|n| n.text().unwrap_or("").trim().to_string())
+        .collect()
+}

@@ -8,6 +8,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::axis::linear_label;
+use super::legend_and_present;
 use super::{
     category_color, column, drawable, err, label, on_backend, read_csv, register_font,
     unique_sorted, PlotSpec, Px, HEIGHT, WIDTH,
@@ -204,12 +205,5 @@ where
                 + Text::new(p.4.clone(), (dx, dy), font.clone())
         }))
         .map_err(|e| fail(&e))?;
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font(px.font(15))
-        .draw()
-        .map_err(|e| fail(&e))?;
-    root.present().map_err(|e| fail(&e))
+    legend_and_present(&mut chart, root, px, fail)
 }

@@ -15,6 +15,7 @@ mod trace;
 
 use std::path::{Path, PathBuf};
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 pub use branches::{is_branches, render_branches};
@@ -333,6 +334,27 @@ fn unique_sorted(mut v: Vec<f64>) -> Vec<f64> {
     v.sort_by(|a, b| a.total_cmp(b));
     v.dedup();
     v
+}
+
+/// The legend of a chart of curves (branches, resonance curves) in its box, and the picture
+/// finished; `fail` words a backend error.
+fn legend_and_present<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    px: Px,
+    fail: impl Fn(&dyn std::fmt::Display) -> Error,
+) -> Result<(), Error>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(px.font(15))
+        .draw()
+        .map_err(|e| fail(&e))?;
+    root.present().map_err(|e| fail(&e))
 }
 
 /// The header and the records of the CSV at `path`.

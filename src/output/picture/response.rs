@@ -5,6 +5,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::axis::linear_label;
+use super::legend_and_present;
 use super::{
     column, drawable, err, label, on_backend, read_csv, register_font, symbol, unique_sorted,
     PlotSpec, Px, HEIGHT, WIDTH,
@@ -215,12 +216,5 @@ where
         .map_err(|e| draw(&e))?
         .label("sweep down")
         .legend(move |(x, y)| Cross::new((x, y), px.n(4), down.stroke_width(px.n(2))));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font(px.font(15))
-        .draw()
-        .map_err(|e| draw(&e))?;
-    root.present().map_err(|e| draw(&e))
+    legend_and_present(&mut chart, root, px, draw)
 }
