@@ -6,7 +6,6 @@ use gyroscan::backend::cpu::CpuBackend;
 use gyroscan::boundary::locate;
 use gyroscan::classify::classify;
 use gyroscan::grid::Grid;
-use gyroscan::output::row_at;
 
 const MAP: &str = "[model]\nOmega_z = 308.0\n[axes]\nA_d = { from = 1.0e-4, to = 2.0e-3, steps = 9 }\nlambda = { from = -0.90, to = -0.86, steps = 9 }\n[integration]\ntransient_periods = 1000\nmeasure_periods = 100\nseed = 1\n";
 
@@ -25,12 +24,9 @@ fn a_refined_map_is_the_uniform_one_for_a_tenth_of_the_points() {
     let fine = Grid::from_toml(&MAP.replace("steps = 9", "steps = 65")).unwrap();
     let uniform = gyroscan::evaluate::points(&cpu, &fine, 0..fine.len()).unwrap();
     assert!(refined.points.len() * 10 < fine.len(), "{} points", refined.points.len());
-    for (ix, o) in &refined.points {
+    for (ix, r) in &refined.points {
         let i = ix[0] * 65 + ix[1];
-        assert_eq!(
-            row_at(&grid, &refined.lattice.coords(ix), o),
-            gyroscan::output::row(&fine, i, &uniform[i])
-        );
+        assert_eq!(r[..r.len() - 3], gyroscan::output::row(&fine, i, &uniform[i])[..]);
     }
     let h = 0.04 / 64.0;
     let (mut far, mut agree) = (0, 0);
@@ -40,14 +36,14 @@ fn a_refined_map_is_the_uniform_one_for_a_tenth_of_the_points() {
         let c = locate(&m, &fine.plan, -0.90, -0.86, 1e-9).lambda_c;
         let mut edge = None;
         for l in 0..65 {
-            let owner = classify(refined.owner(&[a, l]).unwrap());
-            let truth = classify(&uniform[a * 65 + l]);
+            let owner = refined.class_at(&[a, l]).unwrap();
+            let truth = classify(&uniform[a * 65 + l]).name();
             if (fine.axes[1].value(l) - c).abs() > 1e-4 {
                 far += 1;
                 agree += (owner == truth) as usize;
             }
             if l > 0 {
-                let before = classify(refined.owner(&[a, l - 1]).unwrap());
+                let before = refined.class_at(&[a, l - 1]).unwrap();
                 if before != owner && edge.is_none() {
                     edge = Some(fine.axes[1].value(l));
                 }
@@ -198,7 +194,7 @@ fn measure_the_example_map_refined_five_levels() {
         });
         if (fine.axes[1].value(l) - c).abs() > 1e-4 {
             far += 1;
-            agree += (classify(refined.owner(&[a, l]).unwrap()) == classify(u)) as usize;
+            agree += (refined.class_at(&[a, l]).unwrap() == classify(u).name()) as usize;
         }
     }
     eprintln!(
@@ -291,7 +287,7 @@ fn a_three_axis_refinement_finds_the_boundary_surface() {
                 ..Default::default()
             };
             let c = locate(&m, &grid.plan, -0.90, -0.86, 1e-9).lambda_c;
-            let class = |l: usize| classify(refined.owner(&[a, l, w]).unwrap());
+            let class = |l: usize| refined.class_at(&[a, l, w]).unwrap();
             let edge = (1..17).find(|&l| class(l) != class(l - 1)).expect("an edge");
             let (l0, l1) = (fine[1].value(edge - 1), fine[1].value(edge));
             assert!(
@@ -303,4 +299,54 @@ fn a_three_axis_refinement_finds_the_boundary_surface() {
         }
     }
     assert!(refined.points.len() < 17 * 17 * 9 / 2, "{}", refined.points.len());
+}
+
+/// A refined scan killed (SIGKILL) in the middle resumes with `--resume` to the bytes of an
+/// uninterrupted one: its rows go to the partial CSV a chunk at a time, and the resumed run
+/// makes the same decisions from them; without `--resume` the unfinished run is not
+/// overwritten.
+#[test]
+fn a_killed_refinement_resumes_to_the_same_bytes() {
+    use std::time::{Duration, Instant};
+    let slow = MAP.replace("transient_periods = 1000", "transient_periods = 8000");
+    let grid = format!("{slow}[refine]\nlevels = 3\n");
+    let (whole, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    for d in [whole.path(), cut.path()] {
+        std::fs::write(d.join("r.toml"), &grid).unwrap();
+    }
+    let args = ["scan", "--grid", "r.toml", "--backend", "cpu", "--chunk-points", "4", "--quiet"];
+    let o = common::gyroscan(whole.path(), &args);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let d = cut.path();
+    let mut child = common::bin()
+        .current_dir(d)
+        .args(args)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let partial = d.join(".r.csv.partial");
+    let t0 = Instant::now();
+    loop {
+        let rows = std::fs::read_to_string(&partial).map(|t| t.lines().count()).unwrap_or(0);
+        if rows > 100 {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "no rows after 120 s");
+        assert!(child.try_wait().unwrap().is_none(), "the scan ended before it could be killed");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!d.join("r.csv").exists());
+    let o = common::gyroscan(d, &args);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(common::stderr(&o).contains("--resume"), "{}", common::stderr(&o));
+    let o = common::gyroscan(d, &[&args[..], &["--resume"]].concat());
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    for f in ["r.csv", "r.edge.csv"] {
+        let (a, b) =
+            (std::fs::read(whole.path().join(f)).unwrap(), std::fs::read(d.join(f)).unwrap());
+        assert!(a == b, "{f} differs after the resume");
+    }
+    assert!(!partial.exists(), "the partial is gone once the map is written");
 }

@@ -254,11 +254,7 @@ fn run_refined(
     out: &Path,
     record: &Path,
 ) -> Result<(), Error> {
-    let refused = [
-        (args.resume, "--resume"),
-        (args.shard.is_some(), "--shard"),
-        (args.chunk_points.is_some(), "--chunk-points"),
-    ];
+    let refused = [(args.shard.is_some(), "--shard")];
     if let Some((_, flag)) = refused.iter().find(|(on, _)| *on) {
         return Err(Error::Usage(format!(
             "{flag} does not work with [refine] yet: drop it (the refined map is written whole, as its long CSV)"
@@ -318,12 +314,75 @@ fn run_refined(
         );
         (most, why)
     });
-    let refined =
-        crate::refine::refine_within(backend.as_ref(), grid, cost).map_err(super::flags)?;
+    // The rows of every chunk go to the partial CSV as they are computed: a killed run resumes
+    // from them (`--resume`) to the same bytes.
+    let partial = crate::scan::partial_path(out);
+    let meta = crate::scan::partial_meta_path(out);
+    let fingerprint = crate::output::manifest::sha256_hex(grid.resolved_toml().as_bytes());
+    let resumed = match (partial.exists(), args.resume) {
+        (true, false) => {
+            return Err(Error::Usage(format!(
+                "an unfinished refined scan of {} is at {}: pass --resume to finish it, or delete that file to start again",
+                out.display(),
+                partial.display()
+            )))
+        }
+        (true, true) => {
+            let same = std::fs::read_to_string(&meta).is_ok_and(|m| m.trim() == fingerprint);
+            if !same {
+                return Err(Error::Usage(format!(
+                    "--resume: the unfinished scan at {} is of another grid (or its {} is missing): delete both to start again",
+                    partial.display(),
+                    meta.display()
+                )));
+            }
+            read_rows(&partial)?
+        }
+        (false, _) => Vec::new(),
+    };
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| Error::Io { what: "cannot write", path: path.clone(), source }
+    };
+    if resumed.is_empty() {
+        std::fs::write(&meta, format!("{fingerprint}\n")).map_err(io(&meta))?;
+        let mut w = ::csv::Writer::from_path(&partial).map_err(|e| Error::Io {
+            what: "cannot write",
+            path: partial.clone(),
+            source: e.into(),
+        })?;
+        w.write_record(crate::refine::header(grid))
+            .and_then(|_| w.flush().map_err(Into::into))
+            .map_err(|e| Error::Io {
+                what: "cannot write",
+                path: partial.clone(),
+                source: e.into(),
+            })?;
+    } else if !args.quiet {
+        eprintln!("gyroscan: {} rows kept from the unfinished run", resumed.len());
+    }
+    let mut append =
+        std::fs::OpenOptions::new().append(true).open(&partial).map_err(io(&partial))?;
+    let mut keep = |rows: &[Vec<String>]| -> Result<(), Error> {
+        let mut w = ::csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
+        for r in rows {
+            w.write_record(r).map_err(|e| Error::Backend(e.to_string()))?;
+        }
+        let bytes = w.into_inner().map_err(|e| Error::Backend(e.to_string()))?;
+        use std::io::Write;
+        append.write_all(&bytes).and_then(|_| append.sync_data()).map_err(io(&partial))
+    };
+    let within =
+        crate::refine::Within { cost, chunk: args.chunk_points.map(|k| k as usize), resumed };
+    let refined = crate::refine::refine_within(backend.as_ref(), grid, within, &mut keep)
+        .map_err(super::flags)?;
     if let (true, Some(s)) = (refined.points.is_empty(), &refined.stopped) {
+        for p in [&partial, &meta] {
+            let _ = std::fs::remove_file(p);
+        }
         return Err(Error::Usage(format!("[refine] {s}")));
     }
-    let table = refined.table(grid);
+    let table = refined.table();
     let mut provenance = crate::output::manifest::Provenance::of_grid("scan", name, grid, out, &[]);
     let evaluated = refined.points.len();
     provenance.notes = refined
@@ -350,6 +409,10 @@ fn run_refined(
         Box::new((record.to_path_buf(), provenance.clone())),
     ];
     write_all(&outputs, grid, &table)?;
+    // The refined map is written: its unfinished run is no more.
+    for p in [&partial, &meta] {
+        let _ = std::fs::remove_file(p);
+    }
     if let (Some(path), Some(e)) = (&edge_path, &edge) {
         write_all(
             &[Box::new(crate::output::csv::LongCsv { path: path.clone() }) as Box<dyn Output>],
@@ -386,4 +449,25 @@ fn run_refined(
         return Err(Error::Usage(format!("[refine] {s}")));
     }
     Ok(())
+}
+
+/// The rows of a partial refined CSV (its header left out); a last line cut short by a kill is
+/// dropped.
+fn read_rows(path: &Path) -> Result<Vec<Vec<String>>, Error> {
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        what: "cannot read",
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let whole = match text.rfind('\n') {
+        Some(k) => &text[..=k],
+        None => "",
+    };
+    let mut r = ::csv::Reader::from_reader(whole.as_bytes());
+    let width = r.headers().map(|h| h.len()).unwrap_or(0);
+    Ok(r.records()
+        .filter_map(|x| x.ok())
+        .filter(|x| x.len() == width)
+        .map(|x| x.iter().map(String::from).collect())
+        .collect())
 }

@@ -18,12 +18,11 @@ mod edge;
 use std::collections::{HashMap, HashSet};
 
 use crate::backend::Integrator;
-use crate::classify::{classify, pattern};
 use crate::error::{Error, GridError};
 use crate::evaluate::points_of;
 use crate::grid::{Axis, Grid, Param, Refine, RefineOn, Scale};
 use crate::model::Physical;
-use crate::observables::{Observables, Status};
+use crate::observables::Observables;
 use crate::output::{columns, row_at, Table};
 
 /// A refinement's lattice: which axes are refined, the finest lattice of every axis.
@@ -95,10 +94,12 @@ impl Lattice {
     }
 }
 
-/// A refined map: every evaluated point (finest-lattice index and row), in lattice order,
-/// the points each level added, and why it stopped early, if it did.
+/// A refined map: every evaluated point (finest-lattice index and its CSV row), in lattice
+/// order, the points each level holds, and why it stopped early, if it did.
 pub struct Refined {
-    pub points: Vec<(Vec<usize>, Observables)>,
+    /// The long CSV's header: the scan's columns, `level`, `i_KEY` of every axis.
+    pub header: Vec<String>,
+    pub points: Vec<(Vec<usize>, Vec<String>)>,
     pub per_level: Vec<usize>,
     pub stopped: Option<String>,
     /// Cells split, per level: (level, lower corner).
@@ -106,23 +107,35 @@ pub struct Refined {
     pub lattice: Lattice,
 }
 
-/// What the corners of a cell are compared on.
-fn key_of(on: &RefineOn, o: &Observables, column: Option<usize>) -> String {
-    let class = classify(o).name();
+/// Where in a row the refinement looks: the `class` and `pattern` cells, the numeric column's.
+struct Cells {
+    class: usize,
+    pattern: usize,
+    column: Option<usize>,
+}
+
+/// What the corners of a cell are compared on, from a point's CSV row (so that a resumed run,
+/// which has only the rows, decides as the first did).
+fn key_of(on: &RefineOn, row: &[String], at: &Cells) -> String {
     match on {
-        RefineOn::Class => class.to_string(),
-        RefineOn::Pattern => {
-            let p = if o.status == Status::Ok { pattern(o) } else { String::new() };
-            format!("{class} {p}")
-        }
+        RefineOn::Class => row[at.class].clone(),
+        RefineOn::Pattern => format!("{} {}", row[at.class], row[at.pattern]),
         RefineOn::Column { threshold, .. } => {
-            let v = column.and_then(|c| o.numeric().get(c).map(|x| x.0)).unwrap_or(f64::NAN);
+            let v: f64 = at.column.and_then(|c| row[c].parse().ok()).unwrap_or(f64::NAN);
             match v.is_nan() {
                 true => "none".to_string(),
                 false => (v > *threshold).to_string(),
             }
         }
     }
+}
+
+/// The header of a refined map's long CSV.
+pub fn header(grid: &Grid) -> Vec<String> {
+    let mut header = columns(grid);
+    header.push("level".into());
+    header.extend(grid.axes.iter().map(|a| format!("i_{}", a.param.key())));
+    header
 }
 
 /// The numeric column `name` of a ring of `n`, or the key error listing those there are.
@@ -169,22 +182,53 @@ pub fn check(grid: &Grid) -> Result<(Lattice, Option<usize>), GridError> {
 /// Refine the map of `grid` on `integrator`: level 0 (the grid's own points), then each level's
 /// new points in one call of the point pipeline.
 pub fn refine(integrator: &dyn Integrator, grid: &Grid) -> Result<Refined, Error> {
-    refine_within(integrator, grid, None)
+    refine_within(integrator, grid, Within::default(), &mut |_| Ok(()))
 }
 
-/// [`refine`], stopping before a level that would take the points computed past `cost`:
-/// (the most points, what that many points would cost, in words for the message).
+/// What takes each chunk's rows as they are computed.
+pub type Keep<'a> = dyn FnMut(&[Vec<String>]) -> Result<(), Error> + 'a;
+
+/// What bounds and resumes a refinement.
+#[derive(Default)]
+pub struct Within {
+    /// The most points, and what that many would cost in words (the cost estimate).
+    pub cost: Option<(u64, String)>,
+    /// Points per call of the point pipeline (each call's rows go to `done` as they come).
+    pub chunk: Option<usize>,
+    /// Rows of an unfinished run of the same grid (its partial CSV), kept as they are.
+    pub resumed: Vec<Vec<String>>,
+}
+
+/// [`refine`] within `within`; `done` is given the rows of every chunk of new points as soon
+/// as they are computed (what a killed run leaves to resume from).
 pub fn refine_within(
     integrator: &dyn Integrator,
     grid: &Grid,
-    cost: Option<(u64, String)>,
+    within: Within,
+    done_rows: &mut Keep<'_>,
 ) -> Result<Refined, Error> {
     let refine = grid.refine.as_ref().expect("a grid with [refine]");
     let (lattice, column) =
         check(grid).map_err(|source| Error::Grid { path: "the grid".into(), source })?;
+    let header = header(grid);
+    let find = |name: &str| header.iter().position(|h| h == name).expect("a column");
+    let at = Cells {
+        class: find("class"),
+        pattern: find("pattern"),
+        column: column.map(|c| grid.axes.len() + c),
+    };
+    let axes = grid.axes.len();
+    let index_of = |row: &[String]| -> Option<Vec<usize>> {
+        row[row.len() - axes..].iter().map(|c| c.parse().ok()).collect()
+    };
     let d = lattice.refined.len();
     let s0 = lattice.stride;
-    let mut done: HashMap<Vec<usize>, Observables> = HashMap::new();
+    let mut done: HashMap<Vec<usize>, Vec<String>> = HashMap::new();
+    for row in within.resumed {
+        if let Some(ix) = index_of(&row).filter(|_| row.len() == header.len()) {
+            done.insert(ix, row);
+        }
+    }
     let mut per_level = Vec::new();
     let mut stopped = None;
     let mut split = HashSet::new();
@@ -192,7 +236,7 @@ pub fn refine_within(
     let mut due: Vec<Vec<usize>> = (0..grid.len())
         .map(|i| {
             let mut k = i;
-            let mut index = vec![0; grid.axes.len()];
+            let mut index = vec![0; axes];
             for (a, axis) in grid.axes.iter().enumerate().rev() {
                 let j = k % axis.steps;
                 k /= axis.steps;
@@ -215,33 +259,44 @@ pub fn refine_within(
     for level in 0..=refine.levels {
         due.sort();
         due.dedup();
-        due.retain(|ix| !done.contains_key(ix));
-        if let Some(max) = refine.max_points {
-            if (done.len() + due.len()) as u64 > max {
-                stopped = Some(format!(
-                    "level {level} needs {} more points, past refine.max_points = {max} ({} computed): {}",
-                    due.len(),
-                    done.len(),
-                    kept(level)
-                ));
-                break;
-            }
+        // The points of this level (those of earlier ones are there already).
+        due.retain(|ix| lattice.level(ix) == level);
+        let before: usize = per_level.iter().sum();
+        let total = (before + due.len()) as u64;
+        if let Some(max) = refine.max_points.filter(|&m| total > m) {
+            stopped = Some(format!(
+                "level {level} needs {} more points, past refine.max_points = {max} ({before} computed): {}",
+                due.len(),
+                kept(level)
+            ));
+            break;
         }
-        if let Some((most, why)) = &cost {
-            if (done.len() + due.len()) as u64 > *most {
-                stopped = Some(format!(
-                    "level {level} needs {} more points, {} in all: {why}; {} (pass --force to go on)",
-                    due.len(),
-                    done.len() + due.len(),
-                    kept(level)
-                ));
-                break;
-            }
+        if let Some((_, why)) = within.cost.as_ref().filter(|c| total > c.0) {
+            stopped = Some(format!(
+                "level {level} needs {} more points, {total} in all: {why}; {} (pass --force to go on)",
+                due.len(),
+                kept(level)
+            ));
+            break;
         }
-        let models: Vec<Physical> = due.iter().map(|ix| model_at(grid, &lattice, ix)).collect();
-        let rows = points_of(integrator, grid, &models)?;
         per_level.push(due.len());
-        done.extend(due.drain(..).zip(rows));
+        let todo: Vec<Vec<usize>> = due.drain(..).filter(|ix| !done.contains_key(ix)).collect();
+        for part in todo.chunks(within.chunk.unwrap_or(usize::MAX).max(1)) {
+            let models: Vec<Physical> =
+                part.iter().map(|ix| model_at(grid, &lattice, ix)).collect();
+            let rows: Vec<Vec<String>> = points_of(integrator, grid, &models)?
+                .iter()
+                .zip(part)
+                .map(|(o, ix)| {
+                    let mut r = row_at(grid, &lattice.coords(ix), o);
+                    r.push(lattice.level(ix).to_string());
+                    r.extend(ix.iter().map(|i| i.to_string()));
+                    r
+                })
+                .collect();
+            done_rows(&rows)?;
+            done.extend(part.iter().cloned().zip(rows));
+        }
         if level == refine.levels {
             break;
         }
@@ -255,7 +310,7 @@ pub fn refine_within(
                     for (b, &k) in lattice.refined.iter().enumerate() {
                         ix[k] += size * ((bits >> b) & 1);
                     }
-                    key_of(&refine.on, &done[&ix], column)
+                    key_of(&refine.on, &done[&ix], &at)
                 })
                 .collect();
             if corners.iter().all(|k| *k == corners[0]) {
@@ -282,36 +337,35 @@ pub fn refine_within(
         cells = next;
         size = half;
     }
-    let mut points: Vec<(Vec<usize>, Observables)> = done.into_iter().collect();
+    // The points of the levels done (a resumed run may hold some of a level it stopped before).
+    let levels = per_level.len() as u32;
+    let mut points: Vec<(Vec<usize>, Vec<String>)> =
+        done.into_iter().filter(|(ix, _)| lattice.level(ix) < levels).collect();
     points.sort_by(|a, b| a.0.cmp(&b.0));
-    Ok(Refined { points, per_level, stopped, split, lattice })
+    Ok(Refined { header, points, per_level, stopped, split, lattice })
 }
 
 impl Refined {
     /// The long CSV: the scan's columns, then `level` and the finest-lattice index of every
     /// axis (`i_KEY`).
-    pub fn table(&self, grid: &Grid) -> Table {
-        let mut header = columns(grid);
-        header.push("level".into());
-        header.extend(grid.axes.iter().map(|a| format!("i_{}", a.param.key())));
-        let rows = self
-            .points
-            .iter()
-            .map(|(ix, o)| {
-                let mut r = row_at(grid, &self.lattice.coords(ix), o);
-                r.push(self.lattice.level(ix).to_string());
-                r.extend(ix.iter().map(|i| i.to_string()));
-                r
-            })
-            .collect();
-        Table { header, rows }
+    pub fn table(&self) -> Table {
+        Table {
+            header: self.header.clone(),
+            rows: self.points.iter().map(|p| p.1.clone()).collect(),
+        }
     }
 
     /// The evaluated point that owns the finest-lattice point `index`: itself where it was
     /// evaluated, else the lower corner of the smallest cell holding it (a cell left whole has
     /// corners that agree in what the map refines on).
-    pub fn owner(&self, index: &[usize]) -> Option<&Observables> {
-        self.owner_of(index).map(|k| &self.points[k].1)
+    pub fn owner(&self, index: &[usize]) -> Option<&[String]> {
+        self.owner_of(index).map(|k| self.points[k].1.as_slice())
+    }
+
+    /// The `class` of the owner of `index`.
+    pub fn class_at(&self, index: &[usize]) -> Option<&str> {
+        let c = self.header.iter().position(|h| h == "class")?;
+        self.owner(index).map(|r| r[c].as_str())
     }
 
     /// The finest lattice as a grid of its own and a table of it, one row per finest-lattice
@@ -319,22 +373,18 @@ impl Refined {
     /// owner's cells. What `--heatmap` and `--png` of a refined map draw.
     pub fn fine_table(&self, grid: &Grid, columns_wanted: &[String]) -> (Grid, Table) {
         let fine = Grid { axes: self.lattice.fine.clone(), refine: None, ..grid.clone() };
-        let header_all = columns(grid);
         let picked: Vec<usize> = columns_wanted
             .iter()
-            .filter_map(|c| header_all.iter().position(|h| h == c))
+            .filter_map(|c| self.header.iter().position(|h| h == c))
             .filter(|&k| k >= grid.axes.len())
             .collect();
         let cells: Vec<Vec<String>> = self
             .points
             .iter()
-            .map(|(ix, o)| {
-                let r = row_at(grid, &self.lattice.coords(ix), o);
-                picked.iter().map(|&k| r[k].clone()).collect()
-            })
+            .map(|(_, r)| picked.iter().map(|&k| r[k].clone()).collect())
             .collect();
         let mut header: Vec<String> = fine.axes.iter().map(|a| a.param.key().to_string()).collect();
-        header.extend(picked.iter().map(|&k| header_all[k].clone()));
+        header.extend(picked.iter().map(|&k| self.header[k].clone()));
         let rows = (0..fine.len())
             .map(|i| {
                 let mut k = i;
@@ -367,6 +417,12 @@ impl Refined {
         let [ra, ca] = self.lattice.refined[..] else { return None };
         let refine = grid.refine.as_ref()?;
         let (_, column) = check(grid).ok()?;
+        let find = |name: &str| self.header.iter().position(|h| h == name);
+        let at = Cells {
+            class: find("class")?,
+            pattern: find("pattern")?,
+            column: column.map(|c| grid.axes.len() + c),
+        };
         let fine = &self.lattice.fine;
         let others: Vec<usize> = (0..fine.len()).filter(|&k| k != ra && k != ca).collect();
         let mut header: Vec<String> =
@@ -392,7 +448,7 @@ impl Refined {
                     index[ra] = i;
                     index[ca] = j;
                     let name =
-                        self.owner(&index).map_or(String::new(), |o| key_of(&refine.on, o, column));
+                        self.owner(&index).map_or(String::new(), |r| key_of(&refine.on, r, &at));
                     let next = names.len() as u32;
                     key.push(*names.entry(name).or_insert(next));
                 }
