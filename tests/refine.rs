@@ -78,6 +78,10 @@ fn scan_writes_the_refined_map_and_refuses_bad_refine_keys() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("r.json")).unwrap()).unwrap();
     assert_eq!(json["notes"][0], "level 0: 81 points");
+    // `plot` of a refined CSV says how to draw it.
+    let o = common::gyroscan(d, &["plot", "r.csv", "--x", "lambda", "--y", "A_d"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(common::stderr(&o).contains("refined map") && common::stderr(&o).contains("--png"));
     for (refine, key) in [
         ("levels = 0\n", "refine.levels"),
         ("levels = 2\non = \"nonsense\"\nthreshold = 1.0\n", "refine.on"),

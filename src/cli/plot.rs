@@ -35,6 +35,13 @@ pub fn run(args: PlotArgs) -> Result<(), Error> {
     let header: Vec<String> = ::csv::Reader::from_path(&args.csv)
         .and_then(|mut r| r.headers().map(|h| h.iter().map(String::from).collect()))
         .unwrap_or_default();
+    // A refined map's CSV holds only the points it computed, at several spacings.
+    if header.iter().any(|h| h == "level") && header.iter().any(|h| h.starts_with("i_")) {
+        return Err(Error::Usage(format!(
+            "{} is a refined map (its rows are the points computed at every level, not a lattice): `gyroscan scan --grid GRID --png` (or `--heatmap COLUMN`) draws it at its finest lattice as it computes it",
+            args.csv.display()
+        )));
+    }
     let response = picture::is_response(&header);
     let branches = picture::is_branches(&header);
     let column = if response || branches { &args.y } else { &args.z };
