@@ -273,7 +273,7 @@ fn the_edge_of_a_refined_map_follows_lambda_c() {
 
 /// A three-axis refinement over (A_d, λ, Ω_z) (an octree) finds the surface `boundary` finds
 /// over (A_d, Ω_z): along λ, every (A_d, Ω_z) line of the finest lattice changes class within
-/// one finest λ spacing of λ_c there.
+/// one finest λ spacing of λ_c there, and so do the corners of its edge's triangles.
 #[test]
 fn a_three_axis_refinement_finds_the_boundary_surface() {
     let map = "[axes]\nA_d = { from = 1.0e-4, to = 2.0e-3, steps = 5 }\nlambda = { from = -0.90, to = -0.86, steps = 5 }\nOmega_z = { from = 0.0, to = 1000.0, steps = 3 }\n[integration]\ntransient_periods = 1000\nmeasure_periods = 100\n[refine]\nlevels = 2\n";
@@ -303,6 +303,17 @@ fn a_three_axis_refinement_finds_the_boundary_surface() {
         }
     }
     assert!(refined.points.len() < 17 * 17 * 9 / 2, "{}", refined.points.len());
+    // The edge as a surface of triangles (marching tetrahedra): every 25th corner within one
+    // finest λ spacing of λ_c at its (A_d, Ω_z).
+    let surface = refined.surface_table(&grid).unwrap();
+    assert_eq!(surface.header, ["triangle", "A_d", "lambda", "Omega_z"]);
+    assert!(surface.rows.len() > 300 && surface.rows.len() % 3 == 0, "{}", surface.rows.len());
+    for r in surface.rows.iter().step_by(25) {
+        let v: Vec<f64> = r[1..].iter().map(|c| c.parse().unwrap()).collect();
+        let m = gyroscan::model::Physical { a_d: v[0], omega_z: v[2], ..Default::default() };
+        let c = locate(&m, &grid.plan, -0.90, -0.86, 1e-9).lambda_c;
+        assert!((v[1] - c).abs() <= h, "surface corner {v:?}, λ_c = {c}");
+    }
 }
 
 /// A refined scan killed (SIGKILL) in the middle resumes with `--resume` to the bytes of an

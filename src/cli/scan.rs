@@ -282,8 +282,8 @@ fn run_refined(
         })?;
         heatmaps.extend(hs.into_iter().map(|h| Box::new(h) as Box<dyn Output>));
     }
-    // The edge of a two-axis map as curves.
-    let edge_path = (lattice.refined.len() == 2).then(|| out.with_extension("edge.csv"));
+    // The edge of the map: curves over two axes, a surface of triangles over three.
+    let edge_path = Some(out.with_extension("edge.csv"));
     let mut paths: Vec<&Path> = heatmaps.iter().map(|o| o.path()).collect();
     paths.extend([out, record]);
     paths.extend(edge_path.as_deref());
@@ -398,11 +398,18 @@ fn run_refined(
     if let Some(s) = &refined.stopped {
         provenance.notes.push(format!("stopped: {s}"));
     }
-    let edge = edge_path.as_ref().and_then(|_| refined.edge_table(grid));
+    let edge = match lattice.refined.len() {
+        2 => refined.edge_table(grid),
+        _ => refined.surface_table(grid),
+    };
     if let Some(e) = &edge {
-        let curves =
-            e.rows.iter().map(|r| &r[r.len() - 3]).collect::<std::collections::HashSet<_>>();
-        provenance.notes.push(format!("edge: {} curves, {} points", curves.len(), e.rows.len()));
+        let d = lattice.refined.len();
+        let pieces: std::collections::HashSet<&String> =
+            e.rows.iter().map(|r| &r[r.len() - d - 1]).collect();
+        provenance.notes.push(match d {
+            2 => format!("edge: {} curves, {} points", pieces.len(), e.rows.len()),
+            _ => format!("edge: a surface of {} triangles", pieces.len()),
+        });
     }
     let outputs: Vec<Box<dyn Output>> = vec![
         Box::new(crate::output::csv::LongCsv { path: out.to_path_buf() }),

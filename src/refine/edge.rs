@@ -101,4 +101,77 @@ mod tests {
         assert_eq!(c[0].first(), c[0].last(), "closed: {c:?}");
         assert_eq!(c[0].len(), 5);
     }
+
+    /// A flat interface between two halves of a 3 × 3 × 4 lattice is triangles in the plane
+    /// of edge midpoints between them, covering it: 2 × 2 lattice squares, area 16 in
+    /// half-lattice units, the triangles' sum.
+    #[test]
+    fn a_flat_interface_is_a_plane_of_triangles() {
+        let n = [3, 3, 4];
+        let inside: Vec<bool> = (0..36).map(|p| p % 4 >= 2).collect();
+        let t = triangles(&inside, n);
+        assert!(!t.is_empty());
+        assert!(t.iter().all(|tr| tr.iter().all(|p| p[2] == 3)), "{t:?}");
+        let area: f64 = t
+            .iter()
+            .map(|[a, b, c]| {
+                let (u, v) = ([b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]);
+                0.5 * ((u[0] * v[1] - u[1] * v[0]) as f64).abs()
+            })
+            .sum();
+        assert_eq!(area, 16.0);
+    }
+}
+
+/// A point on the half-lattice of three axes.
+type Half3 = [i64; 3];
+
+/// The surface between the points labelled `true` and those labelled `false` on an
+/// `n[0]` × `n[1]` × `n[2]` lattice (`inside[(i * n[1] + j) * n[2] + k]`), as triangles of
+/// half-lattice points: marching tetrahedra, every cube of the lattice cut into the six
+/// tetrahedra around its main diagonal, each tetrahedron with both labels crossed by one
+/// triangle (one corner apart) or two (two and two) through the midpoints of its edges that
+/// join differing corners.
+pub fn triangles(inside: &[bool], n: [usize; 3]) -> Vec<[Half3; 3]> {
+    const TETRAHEDRA: [[usize; 4]; 6] =
+        [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]];
+    let at = |i: usize, j: usize, k: usize| inside[(i * n[1] + j) * n[2] + k];
+    let mut out = Vec::new();
+    for i in 0..n[0].saturating_sub(1) {
+        for j in 0..n[1].saturating_sub(1) {
+            for k in 0..n[2].saturating_sub(1) {
+                let corner = |v: usize| [i + (v & 1), j + ((v >> 1) & 1), k + ((v >> 2) & 1)];
+                let label: Vec<bool> = (0..8)
+                    .map(|v| {
+                        let c = corner(v);
+                        at(c[0], c[1], c[2])
+                    })
+                    .collect();
+                if label.iter().all(|&l| l == label[0]) {
+                    continue;
+                }
+                let mid = |a: usize, b: usize| -> Half3 {
+                    let (p, q) = (corner(a), corner(b));
+                    [0, 1, 2].map(|d| (p[d] + q[d]) as i64)
+                };
+                for t in TETRAHEDRA {
+                    let (ins, outs): (Vec<usize>, Vec<usize>) = t.iter().partition(|&&v| label[v]);
+                    match (ins.len(), outs.len()) {
+                        (1, 3) | (3, 1) => {
+                            let (lone, rest) =
+                                if ins.len() == 1 { (ins[0], outs) } else { (outs[0], ins) };
+                            out.push([mid(lone, rest[0]), mid(lone, rest[1]), mid(lone, rest[2])]);
+                        }
+                        (2, 2) => {
+                            let (a, b, c, d) = (ins[0], ins[1], outs[0], outs[1]);
+                            out.push([mid(a, c), mid(a, d), mid(b, d)]);
+                            out.push([mid(a, c), mid(b, d), mid(b, c)]);
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+    }
+    out
 }

@@ -476,6 +476,74 @@ impl Refined {
         Some(Table { header, rows: out })
     }
 
+    /// The edge of a three-axis refined map as a surface over its finest lattice (marching
+    /// tetrahedra): the boundary of the region of the kind most of the evaluated points carry
+    /// (of the two kinds of a map such as synchronized and split, the surface between them),
+    /// three rows per triangle: the other axes' values, `triangle`, the three refined axes'
+    /// values at the triangle's corners (midpoints of lattice edges). None for two axes.
+    pub fn surface_table(&self, grid: &Grid) -> Option<Table> {
+        let [a0, a1, a2] = self.lattice.refined[..] else { return None };
+        let refine = grid.refine.as_ref()?;
+        let (_, column) = check(grid).ok()?;
+        let find = |name: &str| self.header.iter().position(|h| h == name);
+        let at = Cells {
+            class: find("class")?,
+            pattern: find("pattern")?,
+            column: column.map(|c| grid.axes.len() + c),
+        };
+        let mut counts: HashMap<String, usize> = HashMap::new();
+        for (_, r) in &self.points {
+            *counts.entry(key_of(&refine.on, r, &at)).or_default() += 1;
+        }
+        let most = counts.into_iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?.0;
+        let fine = &self.lattice.fine;
+        let axes = [a0, a1, a2];
+        let others: Vec<usize> = (0..fine.len()).filter(|k| !axes.contains(k)).collect();
+        let mut header: Vec<String> =
+            others.iter().map(|&k| fine[k].param.key().to_string()).collect();
+        header.push("triangle".into());
+        header.extend(axes.iter().map(|&k| fine[k].param.key().to_string()));
+        let n = axes.map(|k| fine[k].steps);
+        let combos: usize = others.iter().map(|&k| fine[k].steps).product();
+        let value = |k: usize, h: i64| {
+            let a = &fine[k];
+            0.5 * (a.value((h / 2) as usize) + a.value(((h + 1) / 2) as usize))
+        };
+        let (mut out, mut id) = (Vec::new(), 0);
+        for combo in 0..combos {
+            let mut index = vec![0; fine.len()];
+            let mut c = combo;
+            for &k in others.iter().rev() {
+                index[k] = c % fine[k].steps;
+                c /= fine[k].steps;
+            }
+            let mut inside = Vec::with_capacity(n[0] * n[1] * n[2]);
+            for i in 0..n[0] {
+                for j in 0..n[1] {
+                    for k in 0..n[2] {
+                        (index[a0], index[a1], index[a2]) = (i, j, k);
+                        let key = self.owner(&index).map(|r| key_of(&refine.on, r, &at));
+                        inside.push(key.as_deref() == Some(most.as_str()));
+                    }
+                }
+            }
+            let fixed: Vec<String> = others
+                .iter()
+                .map(|&k| crate::output::axis_cell(fine[k].param, fine[k].value(index[k])))
+                .collect();
+            for t in edge::triangles(&inside, n) {
+                for p in t {
+                    let mut r = fixed.clone();
+                    r.push(id.to_string());
+                    r.extend((0..3).map(|d| crate::output::cell(value(axes[d], p[d]))));
+                    out.push(r);
+                }
+                id += 1;
+            }
+        }
+        Some(Table { header, rows: out })
+    }
+
     /// The position in `points` of the owner of `index` (see [`Refined::owner`]).
     fn owner_of(&self, index: &[usize]) -> Option<usize> {
         let find = |ix: &[usize]| self.points.binary_search_by(|p| p.0.as_slice().cmp(ix)).ok();
