@@ -307,7 +307,11 @@ fn a_three_axis_refinement_finds_the_boundary_surface() {
     // finest λ spacing of λ_c at its (A_d, Ω_z).
     let surface = refined.surface_table(&grid).unwrap();
     assert_eq!(surface.header, ["triangle", "A_d", "lambda", "Omega_z"]);
-    assert!(surface.rows.len() > 300 && surface.rows.len() % 3 == 0, "{}", surface.rows.len());
+    assert!(
+        surface.rows.len() > 300 && surface.rows.len().is_multiple_of(3),
+        "{}",
+        surface.rows.len()
+    );
     for r in surface.rows.iter().step_by(25) {
         let v: Vec<f64> = r[1..].iter().map(|c| c.parse().unwrap()).collect();
         let m = gyroscan::model::Physical { a_d: v[0], omega_z: v[2], ..Default::default() };

@@ -81,48 +81,6 @@ fn chain(segments: &[(Half, Half)]) -> Vec<Vec<Half>> {
     out
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A straight edge between two halves of a 3 × 4 lattice is one curve down the middle
-    /// column of side midpoints; a single odd point is a closed curve around it.
-    #[test]
-    fn an_edge_is_one_curve_and_an_island_a_closed_one() {
-        let key = [0, 0, 1, 1, 0, 0, 1, 1, 0, 0, 1, 1];
-        let c = curves(&key, 3, 4);
-        assert_eq!(c.len(), 1);
-        assert!(c[0].iter().all(|p| p.1 == 3), "{c:?}");
-        assert_eq!(c[0].len(), 3);
-        let mut island = vec![0; 25];
-        island[12] = 1;
-        let c = curves(&island, 5, 5);
-        assert_eq!(c.len(), 1);
-        assert_eq!(c[0].first(), c[0].last(), "closed: {c:?}");
-        assert_eq!(c[0].len(), 5);
-    }
-
-    /// A flat interface between two halves of a 3 × 3 × 4 lattice is triangles in the plane
-    /// of edge midpoints between them, covering it: 2 × 2 lattice squares, area 16 in
-    /// half-lattice units, the triangles' sum.
-    #[test]
-    fn a_flat_interface_is_a_plane_of_triangles() {
-        let n = [3, 3, 4];
-        let inside: Vec<bool> = (0..36).map(|p| p % 4 >= 2).collect();
-        let t = triangles(&inside, n);
-        assert!(!t.is_empty());
-        assert!(t.iter().all(|tr| tr.iter().all(|p| p[2] == 3)), "{t:?}");
-        let area: f64 = t
-            .iter()
-            .map(|[a, b, c]| {
-                let (u, v) = ([b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]);
-                0.5 * ((u[0] * v[1] - u[1] * v[0]) as f64).abs()
-            })
-            .sum();
-        assert_eq!(area, 16.0);
-    }
-}
-
 /// A point on the half-lattice of three axes.
 type Half3 = [i64; 3];
 
@@ -174,4 +132,46 @@ pub fn triangles(inside: &[bool], n: [usize; 3]) -> Vec<[Half3; 3]> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A straight edge between two halves of a 3 × 4 lattice is one curve down the middle
+    /// column of side midpoints; a single odd point is a closed curve around it.
+    #[test]
+    fn an_edge_is_one_curve_and_an_island_a_closed_one() {
+        let key = [0, 0, 1, 1, 0, 0, 1, 1, 0, 0, 1, 1];
+        let c = curves(&key, 3, 4);
+        assert_eq!(c.len(), 1);
+        assert!(c[0].iter().all(|p| p.1 == 3), "{c:?}");
+        assert_eq!(c[0].len(), 3);
+        let mut island = vec![0; 25];
+        island[12] = 1;
+        let c = curves(&island, 5, 5);
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].first(), c[0].last(), "closed: {c:?}");
+        assert_eq!(c[0].len(), 5);
+    }
+
+    /// A flat interface between two halves of a 3 × 3 × 4 lattice is triangles in the plane
+    /// of edge midpoints between them, covering it: 2 × 2 lattice squares, area 16 in
+    /// half-lattice units, the triangles' sum.
+    #[test]
+    fn a_flat_interface_is_a_plane_of_triangles() {
+        let n = [3, 3, 4];
+        let inside: Vec<bool> = (0..36).map(|p| p % 4 >= 2).collect();
+        let t = triangles(&inside, n);
+        assert!(!t.is_empty());
+        assert!(t.iter().all(|tr| tr.iter().all(|p| p[2] == 3)), "{t:?}");
+        let area: f64 = t
+            .iter()
+            .map(|[a, b, c]| {
+                let (u, v) = ([b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]);
+                0.5 * ((u[0] * v[1] - u[1] * v[0]) as f64).abs()
+            })
+            .sum();
+        assert_eq!(area, 16.0);
+    }
 }
