@@ -95,6 +95,12 @@ fn scan_writes_the_refined_map_and_refuses_bad_refine_keys() {
         assert!(common::stderr(&o).contains(key), "{refine}: {}", common::stderr(&o));
         assert!(!d.join("b.csv").exists());
     }
+    let swept = MAP.replace("seed = 1\n", "seed = 1\nsweep = \"up\"\n");
+    std::fs::write(d.join("s.toml"), format!("{swept}[refine]\nlevels = 2\n")).unwrap();
+    let o = common::gyroscan(d, &["scan", "--grid", "s.toml", "--backend", "cpu"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = common::stderr(&o);
+    assert!(e.contains("`refine`") && e.contains("sweep"), "{e}");
     let one =
         MAP.replace("lambda = { from = -0.90, to = -0.86, steps = 9 }", "lambda = [-0.9, -0.86]");
     std::fs::write(d.join("one.toml"), format!("{one}[refine]\nlevels = 2\n")).unwrap();
@@ -368,4 +374,40 @@ fn a_killed_refinement_resumes_to_the_same_bytes() {
         assert!(a == b, "{f} differs after the resume");
     }
     assert!(!partial.exists(), "the partial is gone once the map is written");
+    // Nor do the chunks or the threads change a byte.
+    let other =
+        ["scan", "--grid", "r.toml", "--backend", "cpu", "--threads", "1", "--out", "t.csv"];
+    let o = common::gyroscan(d, &other);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    assert!(std::fs::read(d.join("t.csv")).unwrap() == std::fs::read(d.join("r.csv")).unwrap());
+}
+
+/// An axis that is a list of values (Ω_z = [0, 308]) is not refined: each of its values is a
+/// refinement of its own, the same as the grid at that value alone (the same points and
+/// classes), and the edge has curves at each value.
+#[test]
+fn a_list_axis_splits_the_map_into_refinements_of_their_own() {
+    let two = MAP
+        .replace("Omega_z = 308.0\n", "")
+        .replace("[axes]\n", "[axes]\nOmega_z = [0.0, 308.0]\n");
+    let grid = Grid::from_toml(&format!("{two}[refine]\nlevels = 2\n")).unwrap();
+    let alone = Grid::from_toml(&format!("{MAP}[refine]\nlevels = 2\n")).unwrap();
+    let cpu = CpuBackend::new(2).unwrap();
+    let (both, one) = (
+        gyroscan::refine::refine(&cpu, &grid).unwrap(),
+        gyroscan::refine::refine(&cpu, &alone).unwrap(),
+    );
+    assert_eq!(both.lattice.refined, [1, 2]);
+    let at308: Vec<_> = both.points.iter().filter(|p| p.0[0] == 1).collect();
+    assert_eq!(at308.len(), one.points.len());
+    let class = |h: &[String]| h.iter().position(|c| c == "class").unwrap();
+    let (c2, c1) = (class(&both.header), class(&one.header));
+    for (a, b) in at308.iter().zip(&one.points) {
+        assert_eq!(a.0[1..], b.0[..]);
+        assert_eq!(a.1[c2], b.1[c1]);
+    }
+    assert!(both.points.iter().any(|p| p.0[0] == 0));
+    let edge = both.edge_table(&grid).unwrap();
+    assert_eq!(edge.header, ["Omega_z", "curve", "A_d", "lambda"]);
+    assert!(edge.rows.iter().any(|r| r[0] == "0") && edge.rows.iter().any(|r| r[0] == "308"));
 }
