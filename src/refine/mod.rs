@@ -107,6 +107,52 @@ pub struct Refined {
     pub lattice: Lattice,
 }
 
+/// The maps an edge table is drawn over (see [`Refined::edge_maps`]).
+struct EdgeMaps<'g, 'r> {
+    on: &'g RefineOn,
+    at: Cells,
+    /// The axes that are not refined.
+    others: Vec<usize>,
+    header: Vec<String>,
+    fine: &'r [Axis],
+}
+
+impl EdgeMaps<'_, '_> {
+    /// How many maps: one per combination of the other axes' values.
+    fn combos(&self) -> usize {
+        self.others.iter().map(|&k| self.fine[k].steps).product()
+    }
+
+    /// A finest-lattice index with the other axes at combination `combo` (row-major).
+    fn index(&self, combo: usize) -> Vec<usize> {
+        let mut index = vec![0; self.fine.len()];
+        let mut c = combo;
+        for &k in self.others.iter().rev() {
+            index[k] = c % self.fine[k].steps;
+            c /= self.fine[k].steps;
+        }
+        index
+    }
+
+    /// The other axes' cells at `index`.
+    fn fixed(&self, index: &[usize]) -> Vec<String> {
+        let cell =
+            |k: usize| crate::output::axis_cell(self.fine[k].param, self.fine[k].value(index[k]));
+        self.others.iter().map(|&k| cell(k)).collect()
+    }
+
+    /// The value of axis `k` at half-lattice point `h`: halfway between its neighbours.
+    fn half(&self, k: usize, h: i64) -> f64 {
+        let a = &self.fine[k];
+        0.5 * (a.value((h / 2) as usize) + a.value(((h + 1) / 2) as usize))
+    }
+
+    /// What a row's cell is compared on.
+    fn key(&self, row: &[String]) -> String {
+        key_of(self.on, row, &self.at)
+    }
+}
+
 /// Where in a row the refinement looks: the `class` and `pattern` cells, the numeric column's.
 struct Cells {
     class: usize,
@@ -409,12 +455,10 @@ impl Refined {
         (fine, Table { header, rows })
     }
 
-    /// The edge of a two-axis refined map as curves over its finest lattice (marching squares
-    /// between cells whose owners differ in what the map refines on), one table row per curve
-    /// point: the other axes' values, `curve`, the two refined axes' values (the midpoints of
-    /// lattice sides, halfway between their values). None for three refined axes.
-    pub fn edge_table(&self, grid: &Grid) -> Option<Table> {
-        let [ra, ca] = self.lattice.refined[..] else { return None };
+    /// What both edge tables start from: the cells to compare on, the axes that are not
+    /// refined (one map per combination of their values) and the header of a table of pieces
+    /// named `piece` (`curve`, `triangle`) over the refined axes.
+    fn edge_maps<'g>(&self, grid: &'g Grid, piece: &str) -> Option<EdgeMaps<'g, '_>> {
         let refine = grid.refine.as_ref()?;
         let (_, column) = check(grid).ok()?;
         let find = |name: &str| self.header.iter().position(|h| h == name);
@@ -424,56 +468,49 @@ impl Refined {
             column: column.map(|c| grid.axes.len() + c),
         };
         let fine = &self.lattice.fine;
-        let others: Vec<usize> = (0..fine.len()).filter(|&k| k != ra && k != ca).collect();
+        let refined = &self.lattice.refined;
+        let others: Vec<usize> = (0..fine.len()).filter(|k| !refined.contains(k)).collect();
         let mut header: Vec<String> =
             others.iter().map(|&k| fine[k].param.key().to_string()).collect();
-        header.push("curve".into());
-        header.extend([ra, ca].iter().map(|&k| fine[k].param.key().to_string()));
-        let (rows, cols) = (fine[ra].steps, fine[ca].steps);
-        let mut out = Vec::new();
-        let mut curve = 0;
-        // One map per combination of the other axes.
-        let combos: usize = others.iter().map(|&k| fine[k].steps).product();
-        for combo in 0..combos {
-            let mut index = vec![0; fine.len()];
-            let mut c = combo;
-            for &k in others.iter().rev() {
-                index[k] = c % fine[k].steps;
-                c /= fine[k].steps;
-            }
+        header.push(piece.into());
+        header.extend(refined.iter().map(|&k| fine[k].param.key().to_string()));
+        Some(EdgeMaps { on: &refine.on, at, others, header, fine })
+    }
+
+    /// The edge of a two-axis refined map as curves over its finest lattice (marching squares
+    /// between cells whose owners differ in what the map refines on), one table row per curve
+    /// point: the other axes' values, `curve`, the two refined axes' values (the midpoints of
+    /// lattice sides, halfway between their values). None for three refined axes.
+    pub fn edge_table(&self, grid: &Grid) -> Option<Table> {
+        let [ra, ca] = self.lattice.refined[..] else { return None };
+        let maps = self.edge_maps(grid, "curve")?;
+        let (rows, cols) = (maps.fine[ra].steps, maps.fine[ca].steps);
+        let (mut out, mut curve) = (Vec::new(), 0);
+        for combo in 0..maps.combos() {
+            let mut index = maps.index(combo);
             let mut names: HashMap<String, u32> = HashMap::new();
             let mut key = Vec::with_capacity(rows * cols);
             for i in 0..rows {
                 for j in 0..cols {
-                    index[ra] = i;
-                    index[ca] = j;
-                    let name =
-                        self.owner(&index).map_or(String::new(), |r| key_of(&refine.on, r, &at));
+                    (index[ra], index[ca]) = (i, j);
+                    let name = self.owner(&index).map_or(String::new(), |r| maps.key(r));
                     let next = names.len() as u32;
                     key.push(*names.entry(name).or_insert(next));
                 }
             }
-            let at = |k: usize, h: i64| {
-                let a = &fine[k];
-                let (lo, hi) = (a.value((h / 2) as usize), a.value(((h + 1) / 2) as usize));
-                0.5 * (lo + hi)
-            };
-            let fixed: Vec<String> = others
-                .iter()
-                .map(|&k| crate::output::axis_cell(fine[k].param, fine[k].value(index[k])))
-                .collect();
+            let fixed = maps.fixed(&index);
             for points in edge::curves(&key, rows, cols) {
                 for (hi, hj) in points {
                     let mut r = fixed.clone();
                     r.push(curve.to_string());
-                    r.push(crate::output::cell(at(ra, hi)));
-                    r.push(crate::output::cell(at(ca, hj)));
+                    r.push(crate::output::cell(maps.half(ra, hi)));
+                    r.push(crate::output::cell(maps.half(ca, hj)));
                     out.push(r);
                 }
                 curve += 1;
             }
         }
-        Some(Table { header, rows: out })
+        Some(Table { header: maps.header, rows: out })
     }
 
     /// The edge of a three-axis refined map as a surface over its finest lattice (marching
@@ -483,65 +520,39 @@ impl Refined {
     /// values at the triangle's corners (midpoints of lattice edges). None for two axes.
     pub fn surface_table(&self, grid: &Grid) -> Option<Table> {
         let [a0, a1, a2] = self.lattice.refined[..] else { return None };
-        let refine = grid.refine.as_ref()?;
-        let (_, column) = check(grid).ok()?;
-        let find = |name: &str| self.header.iter().position(|h| h == name);
-        let at = Cells {
-            class: find("class")?,
-            pattern: find("pattern")?,
-            column: column.map(|c| grid.axes.len() + c),
-        };
+        let maps = self.edge_maps(grid, "triangle")?;
         let mut counts: HashMap<String, usize> = HashMap::new();
         for (_, r) in &self.points {
-            *counts.entry(key_of(&refine.on, r, &at)).or_default() += 1;
+            *counts.entry(maps.key(r)).or_default() += 1;
         }
         let most = counts.into_iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?.0;
-        let fine = &self.lattice.fine;
         let axes = [a0, a1, a2];
-        let others: Vec<usize> = (0..fine.len()).filter(|k| !axes.contains(k)).collect();
-        let mut header: Vec<String> =
-            others.iter().map(|&k| fine[k].param.key().to_string()).collect();
-        header.push("triangle".into());
-        header.extend(axes.iter().map(|&k| fine[k].param.key().to_string()));
-        let n = axes.map(|k| fine[k].steps);
-        let combos: usize = others.iter().map(|&k| fine[k].steps).product();
-        let value = |k: usize, h: i64| {
-            let a = &fine[k];
-            0.5 * (a.value((h / 2) as usize) + a.value(((h + 1) / 2) as usize))
-        };
+        let n = axes.map(|k| maps.fine[k].steps);
         let (mut out, mut id) = (Vec::new(), 0);
-        for combo in 0..combos {
-            let mut index = vec![0; fine.len()];
-            let mut c = combo;
-            for &k in others.iter().rev() {
-                index[k] = c % fine[k].steps;
-                c /= fine[k].steps;
-            }
+        for combo in 0..maps.combos() {
+            let mut index = maps.index(combo);
             let mut inside = Vec::with_capacity(n[0] * n[1] * n[2]);
             for i in 0..n[0] {
                 for j in 0..n[1] {
                     for k in 0..n[2] {
                         (index[a0], index[a1], index[a2]) = (i, j, k);
-                        let key = self.owner(&index).map(|r| key_of(&refine.on, r, &at));
+                        let key = self.owner(&index).map(|r| maps.key(r));
                         inside.push(key.as_deref() == Some(most.as_str()));
                     }
                 }
             }
-            let fixed: Vec<String> = others
-                .iter()
-                .map(|&k| crate::output::axis_cell(fine[k].param, fine[k].value(index[k])))
-                .collect();
+            let fixed = maps.fixed(&index);
             for t in edge::triangles(&inside, n) {
                 for p in t {
                     let mut r = fixed.clone();
                     r.push(id.to_string());
-                    r.extend((0..3).map(|d| crate::output::cell(value(axes[d], p[d]))));
+                    r.extend((0..3).map(|d| crate::output::cell(maps.half(axes[d], p[d]))));
                     out.push(r);
                 }
                 id += 1;
             }
         }
-        Some(Table { header, rows: out })
+        Some(Table { header: maps.header, rows: out })
     }
 
     /// The position in `points` of the owner of `index` (see [`Refined::owner`]).
