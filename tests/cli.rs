@@ -306,3 +306,34 @@ fn robustness_scan_writes_statistics_and_the_mass_draws() {
     let m = 1e-9 * (1.0 + 0.1 * u[2][3].as_f64().unwrap());
     assert_eq!(r2.mass_of(3), m);
 }
+
+#[test]
+fn axis_values_on_a_round_lattice_read_back_as_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = "[model]\nn = 3\n[axes]\nA_d = { from = 1.0e-4, to = 5.0e-4, steps = 5 }\n\
+                lambda = { from = -0.9, to = -0.5, steps = 41 }\n\
+                [integration]\ntransient_periods = 4\nmeasure_periods = 2\n";
+    fs::write(dir.path().join("round.toml"), grid).unwrap();
+    let o = gyroscan(
+        dir.path(),
+        &["scan", "--grid", "round.toml", "--out", "round.csv", "--backend", "cpu", "--quiet"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut r = csv::Reader::from_path(dir.path().join("round.csv")).unwrap();
+    let (mut a_d, mut lambda) = (Vec::new(), Vec::new());
+    for row in r.records() {
+        let row = row.unwrap();
+        a_d.push(row[0].to_string());
+        lambda.push(row[1].to_string());
+    }
+    // What pandas' df[df["lambda"] == -0.68] compares: the text reads back as the literal.
+    assert_eq!(lambda[22], "-0.68");
+    assert_eq!(lambda[22].parse::<f64>().unwrap(), -0.68);
+    assert_eq!(a_d[41], "0.0002");
+    // Every value is the decimal of its lattice point, none carries round-off digits.
+    for (i, v) in lambda[..41].iter().enumerate() {
+        let want = (-900 + 10 * i as i64) as f64 / 1000.0;
+        assert_eq!(v.parse::<f64>().unwrap(), want, "lambda[{i}] = {v}");
+        assert!(v.len() <= 5, "lambda[{i}] = {v}");
+    }
+}

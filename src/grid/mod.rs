@@ -40,7 +40,13 @@ pub struct Axis {
 }
 
 impl Axis {
-    /// Value number `i` of `steps`; the ends are exactly `from` and `to`.
+    /// Value number `i` of `steps`; the ends are exactly `from` and `to`. An interior value
+    /// of a linear axis is `from + i·(to − from)/(steps − 1)` computed in decimal from the
+    /// shortest decimals of `from` and `to` and rounded once to the nearest f64 when that
+    /// decimal terminates ([`linear_decimal`]), so a value on a round lattice prints and
+    /// compares as that value: `lambda` from −0.9 to −0.5 in 41 steps has −0.68, not
+    /// −0.6799999999999999. Other values (thirds, log axes) are the f64 formula moved to the
+    /// shortest decimal within one ulp of it ([`clean`]).
     pub fn value(&self, i: usize) -> f64 {
         if self.steps == 1 {
             return self.from;
@@ -50,8 +56,9 @@ impl Axis {
         }
         let t = i as f64 / (self.steps - 1) as f64;
         match &self.scale {
-            Scale::Linear => self.from + (self.to - self.from) * t,
-            Scale::Log => self.from * (self.to / self.from).powf(t),
+            Scale::Linear => linear_decimal(self.from, self.to, i, self.steps - 1)
+                .unwrap_or_else(|| clean(self.from + (self.to - self.from) * t)),
+            Scale::Log => clean(self.from * (self.to / self.from).powf(t)),
             Scale::List(v) => v[i],
         }
     }
@@ -60,6 +67,76 @@ impl Axis {
         (0..self.steps).map(|i| self.value(i)).collect()
     }
 }
+
+/// `(from·(n − i) + to·i)/n` computed exactly from the shortest decimals of `from` and `to`,
+/// then rounded once to the nearest f64, when that quotient is a terminating decimal (`n`'s
+/// part left after cancelling has no prime factors but 2 and 5); `None` otherwise, or when the
+/// digits do not fit in 128 bits.
+pub fn linear_decimal(from: f64, to: f64, i: usize, n: usize) -> Option<f64> {
+    // x = m·10^p from its shortest round-trip digits ("-6.8e-1": m = -68, p = -2).
+    let decimal = |x: f64| -> Option<(i128, i32)> {
+        let e = format!("{x:e}");
+        let (mantissa, exp) = e.split_once('e')?;
+        let exp: i32 = exp.parse().ok()?;
+        let fraction = mantissa.split_once('.').map_or(0, |(_, f)| f.len()) as i32;
+        Some((mantissa.replace('.', "").parse().ok()?, exp - fraction))
+    };
+    let (f, pf) = decimal(from)?;
+    let (t, pt) = decimal(to)?;
+    let p = pf.min(pt);
+    let up = |m: i128, by: i32| m.checked_mul(10i128.checked_pow(u32::try_from(by).ok()?)?);
+    let (f, t) = (up(f, pf - p)?, up(t, pt - p)?);
+    let (n, i) = (n as i128, i as i128);
+    let mut num = f.checked_mul(n - i)?.checked_add(t.checked_mul(i)?)?;
+    let gcd = |mut a: i128, mut b: i128| {
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a.abs()
+    };
+    let g = gcd(num, n).max(1);
+    num /= g;
+    let mut den = n / g;
+    // den = 2^a·5^b: multiply num and den by what makes den a power of ten.
+    let (mut twos, mut fives) = (0u32, 0u32);
+    while den % 2 == 0 {
+        den /= 2;
+        twos += 1;
+    }
+    while den % 5 == 0 {
+        den /= 5;
+        fives += 1;
+    }
+    if den != 1 {
+        return None;
+    }
+    let k = twos.max(fives);
+    num = num
+        .checked_mul(2i128.checked_pow(k - twos)?)?
+        .checked_mul(5i128.checked_pow(k - fives)?)?;
+    format!("{num}e{}", p - k as i32).parse().ok()
+}
+
+/// `v`, or the neighbour of `v` (one ulp below or above) whose shortest decimal is round: at
+/// most [`ROUND_DIGITS`] significant digits, fewer than `v`'s own. A value with no round
+/// neighbour (a third, a seventh) is left as computed. The digits are Rust's shortest
+/// round-trip ones, the same on every platform.
+pub fn clean(v: f64) -> f64 {
+    if !v.is_finite() || v == 0.0 {
+        return v;
+    }
+    let digits = |x: f64| {
+        let e = format!("{:e}", x.abs());
+        e.split('e').next().map_or(usize::MAX, |m| m.chars().filter(char::is_ascii_digit).count())
+    };
+    [v.next_down(), v.next_up()]
+        .into_iter()
+        .filter(|x| digits(*x) <= ROUND_DIGITS)
+        .fold(v, |best, x| if digits(x) < digits(best) { x } else { best })
+}
+
+/// Most significant digits of a decimal [`clean`] calls round.
+pub const ROUND_DIGITS: usize = 12;
 
 /// A parsed, validated grid.
 #[derive(Clone, Debug, PartialEq)]
@@ -213,6 +290,51 @@ mod tests {
         assert_eq!(pts[5], vec![2.0, 0.5]);
         assert_eq!(g.point(3).model.a_d, 1.5);
         assert_eq!(g.point(3).model.lambda, 0.5);
+    }
+
+    #[test]
+    fn interior_values_on_a_round_lattice_print_as_that_decimal() {
+        let g = grid("[axes]\nlambda = { from = -0.9, to = -0.5, steps = 41 }\n");
+        assert_eq!(g.axes[0].value(22), -0.68);
+        assert_eq!(crate::output::cell(g.axes[0].value(22)), "-0.68");
+        // Every lattice (a + i·b)/10^k with a round step: each value is the f64 nearest its
+        // decimal, whatever the ends and the number of steps.
+        for k in 1..=6 {
+            let scale = 10f64.powi(k);
+            for (a, b, steps) in
+                [(-900, 10, 41), (0, 1, 101), (3, 7, 64), (-5, 3, 33), (1, 1, 1000)]
+            {
+                let value = |i: i64| (a + i * b) as f64 / scale;
+                let axis = Axis {
+                    param: Param::Lambda,
+                    from: value(0),
+                    to: value(steps - 1),
+                    steps: steps as usize,
+                    scale: Scale::Linear,
+                };
+                for i in 0..steps {
+                    assert_eq!(
+                        axis.value(i as usize),
+                        value(i),
+                        "k = {k}, a = {a}, b = {b}, i = {i}"
+                    );
+                }
+            }
+        }
+        // A value off any round lattice is not moved: thirds and sevenths stay as computed,
+        // though -0.882857142857143 (15 digits) is one ulp from -0.8828571428571429.
+        let third =
+            Axis { param: Param::Lambda, from: 0.0, to: 1.0, steps: 4, scale: Scale::Linear };
+        assert_eq!(third.value(1), 1.0 / 3.0);
+        assert_eq!(third.value(2), 2.0 / 3.0);
+        let seventh =
+            Axis { param: Param::Lambda, from: -0.9, to: -0.86, steps: 8, scale: Scale::Linear };
+        assert_eq!(seventh.value(3), -0.9 + (-0.86 - -0.9) * (3.0 / 7.0));
+        assert_eq!(crate::output::cell(seventh.value(3)), "-0.8828571428571429");
+        // A log axis through a round value lands on it: 1e-4 · 100^0.5.
+        let log = Axis { param: Param::AD, from: 1e-4, to: 1e-2, steps: 3, scale: Scale::Log };
+        assert_eq!(log.value(1), 1e-3);
+        assert_eq!(clean(0.0010000000000000002), 0.001);
     }
 
     #[test]
