@@ -49,6 +49,10 @@ pub enum Error {
     /// exit code 2.
     #[error("{0}")]
     Unfinished(Unfinished),
+    /// Stopped by a signal (`signal`: its name) at a chunk boundary: exit code 128 + `number`
+    /// (130 for SIGINT, 143 for SIGTERM).
+    #[error("stopped by {signal}: {message}")]
+    Interrupted { signal: &'static str, number: u8, message: String },
 }
 
 /// Why a scan will not write over, or continue, the partial CSV beside its output.
@@ -63,6 +67,9 @@ pub enum Unfinished {
     /// Resuming, but it was written for another grid or shard.
     #[error("{} was written for another grid or shard ({recorded} against {expected}); delete it or run the grid it belongs to", partial.display())]
     Foreign { partial: PathBuf, recorded: String, expected: String },
+    /// Resuming on another backend, adapter or precision than the rows already there.
+    #[error("{} holds {rows} rows computed on {recorded}, and this run computes on {now}; resume on {recorded}, or allow the mix (the manifest then records which rows came from which)", partial.display())]
+    Mixed { partial: PathBuf, rows: usize, recorded: String, now: String },
     /// Resuming, but it does not start with this scan's header.
     #[error("{} does not start with this scan's header; delete it to start again", partial.display())]
     Header { partial: PathBuf },
@@ -78,6 +85,7 @@ impl Error {
             | Error::NeedsWhere { .. }
             | Error::Unfinished(_) => 2,
             Error::Io { .. } | Error::Backend(_) => 1,
+            Error::Interrupted { number, .. } => 128 + number,
         }
     }
 }

@@ -18,7 +18,9 @@ use crate::error::{Error, Unfinished};
 use crate::grid::Grid;
 use crate::observables::Status;
 pub use crate::output::manifest::{file_sha256, fingerprint, sha256_hex};
-use crate::output::manifest::{DeviceRecord, Manifest, RandomDraws, ShardRecord};
+use crate::output::manifest::{
+    DeviceRecord, Manifest, RandomDraws, RowSource, ShardRecord, Source,
+};
 use crate::plan::{point_ring_steps, ring_steps, Sweep};
 
 /// `--shard i/n`: part `index` (0-based) of `count` contiguous parts of the grid.
@@ -143,6 +145,17 @@ pub struct Outcome {
     /// Where the CSV goes, and the points per chunk it was computed in.
     pub csv: PathBuf,
     pub chunk_points: usize,
+    /// The rows of each backend, when a resume mixed them (`--allow-mixed`); else empty.
+    pub mixed: Vec<RowSource>,
+}
+
+/// How `run` treats a partial CSV beside its output.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Resume {
+    /// Continue it (else its presence is an error).
+    pub on: bool,
+    /// Continue it even when its rows came from another backend, adapter or precision.
+    pub allow_mixed: bool,
 }
 
 impl Outcome {
@@ -188,25 +201,41 @@ impl Outcome {
             csv_sha256: self.csv_sha256.clone(),
             outputs: std::iter::once(self.csv.display().to_string()).chain(outputs).collect(),
             shards: Vec::new(),
+            mixed: self.mixed.clone(),
         }
     }
 }
 
-/// The partial CSV, opened for appending after its last complete row; how many rows it holds.
+/// Which source computed the rows of a partial CSV: each from its first row on.
+type Sources = Vec<(usize, Source)>;
+
+/// The partial CSV, opened for appending after its last complete row; how many rows it holds,
+/// and which source computed which of them (each entry from its first row on). `meta` is what
+/// it must belong to (grid, shard); `source` what computes the rows now.
 fn open_partial(
     out: &Path,
     meta: &serde_json::Value,
+    source: &Source,
     header: &str,
-    resume: bool,
-) -> Result<(File, usize), Error> {
+    resume: Resume,
+) -> Result<(File, usize, Sources), Error> {
     let (path, meta_path) = (partial_path(out), partial_meta_path(out));
-    if path.exists() && !resume {
+    if path.exists() && !resume.on {
         return Err(Error::Unfinished(Unfinished::Exists {
             out: out.to_path_buf(),
             partial: path.clone(),
         }));
     }
-    if resume && path.exists() {
+    let write_meta = |sources: &[(usize, Source)]| {
+        let mut m = meta.clone();
+        m["sources"] = serde_json::json!(sources
+            .iter()
+            .map(|(from, s)| serde_json::json!({"from_row": from, "source": s}))
+            .collect::<Vec<_>>());
+        let io = |e| Error::Usage(format!("cannot write output {}: {e}", meta_path.display()));
+        std::fs::write(&meta_path, serde_json::to_string_pretty(&m).unwrap() + "\n").map_err(io)
+    };
+    if resume.on && path.exists() {
         let recorded: serde_json::Value = std::fs::read_to_string(&meta_path)
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
@@ -216,66 +245,110 @@ fn open_partial(
                     partial: path.clone(),
                 })
             })?;
-        if recorded != *meta {
+        let mut what = recorded.clone();
+        if let Some(o) = what.as_object_mut() {
+            o.remove("sources");
+        }
+        if what != *meta {
             return Err(Error::Unfinished(Unfinished::Foreign {
                 partial: path.clone(),
-                recorded: recorded.to_string(),
+                recorded: what.to_string(),
                 expected: meta.to_string(),
             }));
         }
-        let mut f = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .open(&path)
-            .map_err(|e| Error::Io { what: "cannot open", path: path.clone(), source: e })?;
-        // Keep the complete lines: the header and every row ended by a newline.
-        let (mut kept, mut lines) = (0u64, 0usize);
-        let mut reader = BufReader::new(&mut f);
-        let mut line = Vec::new();
-        let mut first = None;
-        loop {
-            line.clear();
-            let k = reader.read_until(b'\n', &mut line).map_err(|e| Error::Io {
-                what: "cannot read",
-                path: path.clone(),
-                source: e,
-            })?;
-            if k == 0 || line.last() != Some(&b'\n') {
-                break;
+        // A partial file from before sources were recorded has none: its rows' source is not
+        // known, and it is not taken as this one's.
+        let mut sources: Vec<(usize, Source)> = recorded["sources"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|e| {
+                let from = e["from_row"].as_u64()? as usize;
+                Some((from, serde_json::from_value(e["source"].clone()).ok()?))
+            })
+            .collect();
+        let f = OpenOptions::new().read(true).write(true).open(&path).map_err(|e| Error::Io {
+            what: "cannot open",
+            path: path.clone(),
+            source: e,
+        })?;
+        let (f, rows) = keep_whole_rows(f, &path, header)?;
+        let last = sources.last().map(|(_, s)| s.clone());
+        if rows > 0 && last.as_ref() != Some(source) {
+            if !resume.allow_mixed {
+                return Err(Error::Unfinished(Unfinished::Mixed {
+                    partial: path.clone(),
+                    rows,
+                    recorded: last.map_or("an unrecorded backend".into(), |s| s.to_string()),
+                    now: source.to_string(),
+                }));
             }
-            if first.is_none() {
-                first = Some(String::from_utf8_lossy(&line).trim_end().to_string());
+            if sources.is_empty() {
+                sources.push((
+                    0,
+                    Source { kind: "unknown".into(), precision: "unknown".into(), adapter: None },
+                ));
             }
-            kept += k as u64;
-            lines += 1;
+            sources.push((rows, source.clone()));
+            write_meta(&sources)?;
+        } else if sources.is_empty() {
+            sources.push((0, source.clone()));
+            write_meta(&sources)?;
         }
-        drop(reader);
-        if first.as_deref() != Some(header) {
-            return Err(Error::Unfinished(Unfinished::Header { partial: path.clone() }));
-        }
-        f.set_len(kept)
-            .and_then(|_| f.seek(std::io::SeekFrom::End(0)).map(|_| ()))
-            .map_err(|e| Error::Io { what: "cannot truncate", path: path.clone(), source: e })?;
-        return Ok((f, lines - 1));
+        return Ok((f, rows, sources));
     }
+    let sources = vec![(0, source.clone())];
+    write_meta(&sources)?;
     let io = |p: &Path, e| Error::Usage(format!("cannot write output {}: {e}", p.display()));
-    std::fs::write(&meta_path, serde_json::to_string_pretty(meta).unwrap() + "\n")
-        .map_err(|e| io(&meta_path, e))?;
     let mut f = File::create(&path).map_err(|e| io(&path, e))?;
     writeln!(f, "{header}").and_then(|_| f.sync_all()).map_err(|e| io(&path, e))?;
-    Ok((f, 0))
+    Ok((f, 0, sources))
+}
+
+/// The partial CSV `f` cut after its last complete line and positioned at its end: the header
+/// (which must be `header`) and every row ended by a newline; how many rows it keeps.
+fn keep_whole_rows(mut f: File, path: &Path, header: &str) -> Result<(File, usize), Error> {
+    let (mut kept, mut lines) = (0u64, 0usize);
+    let mut reader = BufReader::new(&mut f);
+    let mut line = Vec::new();
+    let mut first = None;
+    loop {
+        line.clear();
+        let k = reader.read_until(b'\n', &mut line).map_err(|e| Error::Io {
+            what: "cannot read",
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        if k == 0 || line.last() != Some(&b'\n') {
+            break;
+        }
+        if first.is_none() {
+            first = Some(String::from_utf8_lossy(&line).trim_end().to_string());
+        }
+        kept += k as u64;
+        lines += 1;
+    }
+    drop(reader);
+    if first.as_deref() != Some(header) {
+        return Err(Error::Unfinished(Unfinished::Header { partial: path.to_path_buf() }));
+    }
+    f.set_len(kept)
+        .and_then(|_| f.seek(std::io::SeekFrom::End(0)).map(|_| ()))
+        .map_err(|e| Error::Io { what: "cannot truncate", path: path.to_path_buf(), source: e })?;
+    Ok((f, lines - 1))
 }
 
 /// Compute `shard` of `grid` into `out` (see the module docs). `progress` is told the rows
-/// done after every chunk.
+/// done, of all, and the rate after every chunk, once the chunk is on disk; an error from it
+/// (an interrupt) stops the scan there, the partial file resumable.
 pub fn run(
     grid: &Grid,
     integrator: &dyn Integrator,
     shard: Shard,
     out: &Path,
-    resume: bool,
+    resume: Resume,
     chunk: usize,
-    progress: &mut dyn FnMut(usize, usize, f64),
+    progress: &mut dyn FnMut(usize, usize, f64) -> Result<(), Error>,
 ) -> Result<Outcome, Error> {
     let range = shard.range(grid.len());
     let header = {
@@ -288,7 +361,8 @@ pub fn run(
         "shard": shard.to_string(),
         "points": [range.start, range.end],
     });
-    let (mut file, done) = open_partial(out, &meta, &header, resume)?;
+    let source = Source::of(&integrator.device());
+    let (mut file, done, sources) = open_partial(out, &meta, &source, &header, resume)?;
     let path = partial_path(out);
     let io = |e| Error::Io { what: "cannot write", path: path.clone(), source: e };
     // A sweep continues along its rows: it runs as one chunk.
@@ -296,7 +370,7 @@ pub fn run(
     let start = Instant::now();
     let (mut diverged, mut steps) = (0, 0.0);
     let mut at = range.start + done.min(range.len());
-    progress(at - range.start, range.len(), 0.0);
+    progress(at - range.start, range.len(), 0.0)?;
     while at < range.end {
         let end = range.end.min(at + per_chunk);
         let rows = crate::evaluate::points(integrator, grid, at..end)?;
@@ -313,7 +387,7 @@ pub fn run(
         file.sync_data().map_err(io)?;
         at = end;
         let secs = start.elapsed().as_secs_f64();
-        progress(at - range.start, range.len(), steps / secs.max(1e-9));
+        progress(at - range.start, range.len(), steps / secs.max(1e-9))?;
     }
     file.sync_all().map_err(io)?;
     drop(file);
@@ -328,6 +402,15 @@ pub fn run(
         csv_sha256,
         csv: out.to_path_buf(),
         chunk_points: chunk,
+        mixed: match sources.len() {
+            1 => Vec::new(),
+            k => (0..k)
+                .map(|i| RowSource {
+                    rows: [sources[i].0, sources.get(i + 1).map_or(range.len(), |s| s.0)],
+                    source: sources[i].1.clone(),
+                })
+                .collect(),
+        },
     })
 }
 

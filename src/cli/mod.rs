@@ -6,6 +6,7 @@ mod boundary;
 mod continuation;
 mod equilibria;
 mod plot;
+mod progress;
 mod response;
 mod scan;
 mod trace;
@@ -321,6 +322,10 @@ fn flags(e: Error) -> Error {
                 out.display(),
                 partial.display()
             ),
+            Unfinished::Mixed { partial, rows, recorded, now } => format!(
+                "--resume: {} holds {rows} rows computed on {recorded}, and this run computes on {now}; resume with the backend and adapter of those rows, or pass --allow-mixed to add rows of {now} (the manifest then records which rows came from which)",
+                partial.display()
+            ),
             other => format!("--resume: {other}"),
         }),
         e => e,
@@ -365,9 +370,19 @@ pub struct ScanArgs {
     /// --png map (repeatable).
     #[arg(long = "where", value_name = "KEY=VALUE")]
     pub wheres: Vec<Where>,
-    /// Finish the unfinished scan of the same grid into the same --out, keeping its rows.
+    /// Finish the unfinished scan of the same grid into the same --out, keeping its rows (on
+    /// the backend, adapter and precision that computed them); a finished scan whose CSV
+    /// matches its manifest is left as it is.
     #[arg(long)]
     pub resume: bool,
+    /// With --resume: go on even on another backend, adapter or precision than the rows
+    /// already computed; the manifest records which rows came from which.
+    #[arg(long, requires = "resume")]
+    pub allow_mixed: bool,
+    /// Seconds between progress lines when stderr is not a terminal (a log file, a batch
+    /// job); a terminal gets a progress bar.
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, value_parser = positive_seconds)]
+    pub progress_interval: f64,
     /// Compute part I of N contiguous parts of the grid (0 <= I < N); join them with
     /// `gyroscan merge`.
     #[arg(long, value_name = "I/N")]
@@ -425,6 +440,16 @@ pub struct BenchArgs {
     /// Skip the CPU backend.
     #[arg(long)]
     pub no_cpu: bool,
+}
+
+/// `--progress-interval`: a finite number of seconds above 0.
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!(
+            "`{s}`: give the seconds between progress lines as a number above 0, e.g. 30"
+        )),
+    }
 }
 
 /// Run a parsed command line.

@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use super::progress::Progress;
 use super::{check_outputs, default_out, flags, read_grid, ScanArgs};
 use crate::error::Error;
 use crate::grid::{Grid, Param};
@@ -13,7 +14,7 @@ use crate::output::picture::{self, write_picture, PlotSpec};
 use crate::output::slice::{axis_cells, GridSlice, Where};
 use crate::output::{write_all, Output};
 use crate::plan::{ring_steps, Sweep};
-use crate::scan::Shard;
+use crate::scan::{Resume, Shard};
 
 pub fn run(args: ScanArgs) -> Result<(), Error> {
     let (name, grid) = match &args.manifest {
@@ -77,6 +78,9 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
         paths.push(p);
     }
     check_outputs(&paths)?;
+    if args.resume && finished(&grid, shard, &out, &manifest_path, &paths, args.quiet) {
+        return Ok(());
+    }
     let backend = args.device.open(args.quiet)?;
 
     let range = shard.range(grid.len());
@@ -109,22 +113,22 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
             crate::scan::MEMORY_BOUND_MB,
         )));
     }
-    let chunk = crate::scan::chunk_points(&grid, &device, args.chunk_points.map(|k| k as usize));
-    let bar = progress_bar(points, args.quiet);
-    let mut report = |done: usize, _total: usize, rate: f64| {
-        if let Some(b) = &bar {
-            b.set_position(done as u64);
-            if rate > 0.0 {
-                b.set_message(format!("{rate:.2e} ring-steps/s"));
-            }
-        }
-    };
-    let outcome =
-        crate::scan::run(&grid, backend.as_ref(), shard, &out, args.resume, chunk, &mut report)
-            .map_err(super::flags)?;
-    if let Some(b) = bar {
-        b.finish_and_clear();
+    if !args.quiet {
+        eprintln!(
+            "gyroscan: estimate: about {} on {on} (at a rough {rate:.0e} gyroscope-steps/s)",
+            crate::scan::duration(seconds)
+        );
     }
+    let chunk = crate::scan::chunk_points(&grid, &device, args.chunk_points.map(|k| k as usize));
+    let mut progress = Progress::new(points, args.quiet, args.progress_interval);
+    let partial = crate::scan::partial_path(&out);
+    let mut report =
+        |done: usize, total: usize, rate: f64| progress.report(done, total, rate, &partial);
+    let resume = Resume { on: args.resume, allow_mixed: args.allow_mixed };
+    let outcome =
+        crate::scan::run(&grid, backend.as_ref(), shard, &out, resume, chunk, &mut report)
+            .map_err(super::flags)?;
+    progress.finish();
     if !args.quiet {
         for w in backend.warnings() {
             eprintln!("gyroscan: warning: {w}");
@@ -175,6 +179,57 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     Ok(())
 }
 
+/// `--resume` of a scan that has no partial file left: whether it finished already, that is
+/// its manifest at `record` is of this grid and shard, its CSV `out` still has the checksum the
+/// manifest recorded, and every output asked for now (`paths`) is there. Says which on stderr
+/// (unless `quiet`): nothing to do, or why it is computed again.
+fn finished(
+    grid: &Grid,
+    shard: Shard,
+    out: &Path,
+    record: &Path,
+    paths: &[&Path],
+    quiet: bool,
+) -> bool {
+    if crate::scan::partial_path(out).exists() || !out.exists() {
+        return false;
+    }
+    let say = |why: String| {
+        if !quiet {
+            eprintln!("gyroscan: --resume: {why}; computing the scan again");
+        }
+        false
+    };
+    let Ok(m) = Manifest::read(record) else {
+        return say(format!("{} has no readable manifest at {}", out.display(), record.display()));
+    };
+    if m.grid_sha256 != crate::scan::fingerprint(grid)
+        || (m.shard.index, m.shard.count) != (shard.index, shard.count)
+    {
+        return say(format!("{} was written for another grid or shard", out.display()));
+    }
+    match crate::scan::file_sha256(out) {
+        Ok(sha) if sha == m.csv_sha256 => {}
+        _ => {
+            return say(format!(
+                "{} does not match the SHA-256 its manifest recorded",
+                out.display()
+            ))
+        }
+    }
+    if let Some(p) = paths.iter().find(|p| !p.exists()) {
+        return say(format!("{} is not there yet", p.display()));
+    }
+    if !quiet {
+        eprintln!(
+            "gyroscan: --resume: {} is finished (its SHA-256 matches {}); nothing to do",
+            out.display(),
+            record.display()
+        );
+    }
+    true
+}
+
 /// The grid recorded in a scan manifest.
 fn read_manifest(path: &Path) -> Result<(String, Grid), Error> {
     let name = path.display().to_string();
@@ -212,22 +267,6 @@ fn class_map(grid: &Grid, slice: &GridSlice, wheres: &[Where]) -> Result<PlotSpe
             slice.free.len()
         ))),
     }
-}
-
-/// A progress bar on stderr when it is a terminal (points done, ETA, ring-steps/s).
-fn progress_bar(points: usize, quiet: bool) -> Option<indicatif::ProgressBar> {
-    use std::io::IsTerminal;
-    if quiet || !std::io::stderr().is_terminal() {
-        return None;
-    }
-    let bar = indicatif::ProgressBar::new(points as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} points, {elapsed} elapsed, ETA {eta}, {msg}",
-        )
-        .expect("a valid template"),
-    );
-    Some(bar)
 }
 
 /// "3" or "3..8": the ring sizes of a grid.
@@ -306,6 +345,14 @@ fn run_refined(
     // The cost estimate bounds the points a refinement may compute, as it bounds a scan.
     let device = backend.device();
     let (per_point, rate) = crate::scan::estimate(grid, 1, &device);
+    if !args.quiet {
+        eprintln!(
+            "gyroscan: estimate: about {} for level 0 on {} (at a rough {rate:.0e} gyroscope-steps/s), {} more at most if every cell refined",
+            crate::scan::duration(per_point * grid.len() as f64),
+            backend.describe(),
+            crate::scan::duration(per_point * (finest as f64 - grid.len() as f64).max(0.0)),
+        );
+    }
     let cost = (!args.force && per_point > 0.0).then(|| {
         let most = (crate::scan::MAX_SECONDS / per_point) as u64;
         let why = format!(
@@ -363,6 +410,10 @@ fn run_refined(
     }
     let mut append =
         std::fs::OpenOptions::new().append(true).open(&partial).map_err(io(&partial))?;
+    // Signals stop the refinement once a chunk's rows are on disk (no bar: the points of the
+    // levels to come are not known).
+    let mut stop = Progress::signals_only(args.quiet);
+    let mut kept = resumed.len();
     let mut keep = |rows: &[Vec<String>]| -> Result<(), Error> {
         let mut w = ::csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
         for r in rows {
@@ -370,7 +421,14 @@ fn run_refined(
         }
         let bytes = w.into_inner().map_err(|e| Error::Backend(e.to_string()))?;
         use std::io::Write;
-        append.write_all(&bytes).and_then(|_| append.sync_data()).map_err(io(&partial))
+        append.write_all(&bytes).and_then(|_| append.sync_data()).map_err(io(&partial))?;
+        kept += rows.len();
+        stop.stopped(|| {
+            format!(
+                "{kept} points are finished in {}; run the same command with --resume to compute the rest",
+                partial.display()
+            )
+        })
     };
     let within =
         crate::refine::Within { cost, chunk: args.chunk_points.map(|k| k as usize), resumed };

@@ -87,6 +87,46 @@ pub struct Manifest {
     /// For a merged manifest: the run of each shard, in grid order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub shards: Vec<ShardRun>,
+    /// Rows of this CSV computed on different backends (a `--resume --allow-mixed` on another
+    /// backend, adapter or precision): which rows came from which, in row order. Empty when
+    /// every row came from `backend`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mixed: Vec<RowSource>,
+}
+
+/// What computed a run of rows: the backend, adapter and precision a resume must not mix
+/// silently (threads and chunking do not change a byte, so they are left out).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Source {
+    pub kind: String,
+    pub precision: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adapter: Option<String>,
+}
+
+impl Source {
+    pub fn of(device: &Device) -> Source {
+        let r = DeviceRecord::from(device);
+        Source { kind: r.kind, precision: r.precision, adapter: r.adapter }
+    }
+}
+
+impl std::fmt::Display for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match &self.adapter {
+            Some(a) => write!(f, "{} {a} ({})", self.kind, self.precision),
+            None => write!(f, "{} ({})", self.kind, self.precision),
+        }
+    }
+}
+
+/// Rows `rows[0]..rows[1]` of a shard's CSV (0-based, header not counted), computed on
+/// `source`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RowSource {
+    pub rows: [usize; 2],
+    #[serde(flatten)]
+    pub source: Source,
 }
 
 /// `--shard i/n` and the points it covers.
@@ -178,6 +218,9 @@ pub struct ShardRun {
     pub seconds: f64,
     pub ring_steps_per_second: f64,
     pub warnings: Vec<String>,
+    /// Its rows from different backends, if it was resumed on another one.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mixed: Vec<RowSource>,
 }
 
 impl Manifest {
@@ -218,6 +261,7 @@ impl Manifest {
             csv: csv.display().to_string(),
             csv_sha256,
             outputs: vec![csv.display().to_string()],
+            mixed: Vec::new(),
             shards: parts
                 .iter()
                 .map(|(path, m)| ShardRun {
@@ -229,6 +273,7 @@ impl Manifest {
                     seconds: m.seconds,
                     ring_steps_per_second: m.ring_steps_per_second,
                     warnings: m.warnings.clone(),
+                    mixed: m.mixed.clone(),
                 })
                 .collect(),
             ..first.clone()

@@ -4,6 +4,7 @@
 pub mod atomic;
 pub mod csv;
 pub mod manifest;
+
 pub mod picture;
 pub mod response_csv;
 pub mod slice;

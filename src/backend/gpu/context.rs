@@ -51,13 +51,16 @@ pub fn describe_adapter(info: &wgpu::AdapterInfo) -> String {
     format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type)
 }
 
-impl Context {
-    pub(super) fn open(
-        adapter: Option<&str>,
-        read_backs: Arc<AtomicUsize>,
-        fault: Option<Fault>,
-    ) -> Result<Context, Error> {
-        let backends = wgpu::Backends::all().with_env();
+/// The adapters with compute shaders, of the native APIs (Vulkan, Metal, DX12) when any has
+/// one, else of OpenGL: GL is not even initialized when a native API has an adapter, so Mesa's
+/// start-up warnings (such as "XDG_RUNTIME_DIR is invalid") print once, not once per API.
+/// `WGPU_BACKEND` narrows the APIs tried.
+fn compute_adapters() -> Result<Vec<wgpu::Adapter>, Error> {
+    let allowed = wgpu::Backends::all().with_env();
+    for backends in [allowed & wgpu::Backends::PRIMARY, allowed & wgpu::Backends::SECONDARY] {
+        if backends.is_empty() {
+            continue;
+        }
         let instance = wgpu::Instance::new(
             wgpu::InstanceDescriptor {
                 backends,
@@ -65,7 +68,7 @@ impl Context {
             }
             .with_env(),
         );
-        let mut adapters: Vec<wgpu::Adapter> =
+        let adapters: Vec<wgpu::Adapter> =
             pollster::block_on(instance.enumerate_adapters(backends))
                 .into_iter()
                 .filter(|a| {
@@ -74,25 +77,41 @@ impl Context {
                         .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
                 })
                 .collect();
-        if adapters.is_empty() {
-            return Err(Error::Backend(
-                "no GPU adapter with compute shaders found (on Linux without a GPU, install Mesa's \
-                 lavapipe: apt-get install mesa-vulkan-drivers libvulkan1)"
-                    .into(),
-            ));
+        if !adapters.is_empty() {
+            return Ok(adapters);
         }
+    }
+    Err(Error::Backend(
+        "no GPU adapter with compute shaders found (on Linux without a GPU, install Mesa's \
+         lavapipe: apt-get install mesa-vulkan-drivers libvulkan1)"
+            .into(),
+    ))
+}
+
+impl Context {
+    pub(super) fn open(
+        adapter: Option<&str>,
+        read_backs: Arc<AtomicUsize>,
+        fault: Option<Fault>,
+    ) -> Result<Context, Error> {
+        let adapters = compute_adapters()?;
+        let mut adapters = adapters;
         adapters.sort_by_key(|a| rank(a.get_info().device_type));
         let chosen = match adapter {
             None => adapters.swap_remove(0),
             Some(want) => {
-                let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
-                let i = names.iter().position(|n| n.to_lowercase().contains(&want.to_lowercase()));
+                let i = adapters
+                    .iter()
+                    .position(|a| a.get_info().name.to_lowercase().contains(&want.to_lowercase()));
                 match i {
                     Some(i) => adapters.swap_remove(i),
                     None => {
                         return Err(Error::NoSuchAdapter {
                             want: want.to_string(),
-                            adapters: names,
+                            adapters: adapters
+                                .iter()
+                                .map(|a| describe_adapter(&a.get_info()))
+                                .collect(),
                         })
                     }
                 }
