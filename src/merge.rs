@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use crate::error::Error;
 use crate::output::atomic::{self, same_file};
 use crate::output::manifest::Manifest;
+use crate::output::parquet::{is_parquet, write_rows, Reader};
+use crate::output::Format;
 use crate::scan::file_sha256;
 
 /// One shard's CSV and its manifest.
@@ -48,8 +50,9 @@ fn short(sha: &str) -> String {
     sha.chars().take(12).collect()
 }
 
-/// Merge `shards` into `out` and its manifest.
-pub fn merge(shards: &[PathBuf], out: &Path) -> Result<Merged, Error> {
+/// Merge `shards` (CSV or Parquet, each with its manifest) into `out` in `format`, and its
+/// manifest.
+pub fn merge(shards: &[PathBuf], out: &Path, format: Format) -> Result<Merged, Error> {
     let usage = |m: String| Error::Usage(format!("merge: {m}"));
     if let Some(s) = shards.iter().find(|s| same_file(s, out)) {
         return Err(usage(format!(
@@ -108,39 +111,38 @@ pub fn merge(shards: &[PathBuf], out: &Path) -> Result<Merged, Error> {
     let io =
         |path: &Path, e| Error::Io { what: "cannot read", path: path.to_path_buf(), source: e };
     let mut staged = atomic::Staged::new();
-    let mut header: Option<String> = None;
     let mut refused = None;
-    staged
-        .write(out, |w| {
-            for p in &parts {
-                let mut r = BufReader::new(std::fs::File::open(&p.csv)?);
-                let mut line = String::new();
-                r.read_line(&mut line)?;
-                match &header {
-                    None => {
-                        w.write_all(line.as_bytes())?;
-                        header = Some(line);
-                    }
-                    Some(h) if *h != line => {
-                        refused = Some(p.csv.clone());
-                        return Err(std::io::Error::other("another header"));
-                    }
-                    Some(_) => {}
-                }
-                std::io::copy(&mut r, w)?;
-            }
-            Ok(())
-        })
-        .map_err(|e| match &refused {
-            Some(csv) => {
-                usage(format!("{} has another header than the first shard", csv.display()))
-            }
-            None => e,
-        })?;
-    let sha = file_sha256(&atomic::temp_path(out)).map_err(|e| io(out, e))?;
     let records: Vec<(PathBuf, Manifest)> =
-        parts.into_iter().map(|p| (p.csv, p.manifest)).collect();
-    let mut manifest = Manifest::merged(&records, out, sha);
+        parts.iter().map(|p| (p.csv.clone(), p.manifest.clone())).collect();
+    let mut manifest = Manifest::merged(&records, out, String::new());
+    manifest.format = format.extension().into();
+    let all_csv = parts.iter().all(|p| !is_parquet(&p.csv));
+    let written = match (format, all_csv) {
+        // CSV shards into a CSV: their bytes after the header, copied.
+        (Format::Csv, true) => staged.write(out, |w| copy_csv(&parts, w, &mut refused)),
+        _ => {
+            let metadata = manifest.metadata();
+            staged.write(out, |w| {
+                let (header, rows) = joined_rows(&parts, &mut refused)?;
+                match format {
+                    Format::Csv => {
+                        let mut csv = ::csv::Writer::from_writer(w);
+                        csv.write_record(&header)?;
+                        for r in rows {
+                            csv.write_record(r.map_err(std::io::Error::other)?)?;
+                        }
+                        csv.flush()
+                    }
+                    Format::Parquet => write_rows(&header, rows, &metadata, w),
+                }
+            })
+        }
+    };
+    written.map_err(|e| match &refused {
+        Some(csv) => usage(format!("{} has another header than the first shard", csv.display())),
+        None => e,
+    })?;
+    manifest.csv_sha256 = file_sha256(&atomic::temp_path(out)).map_err(|e| io(out, e))?;
     // The settle warning of the whole grid, from the joined rows.
     if let Ok(grid) = crate::grid::Grid::from_toml(&manifest.grid_toml) {
         let u = crate::scan::Unsettled::of(&grid, &atomic::temp_path(out))
@@ -151,4 +153,68 @@ pub fn merge(shards: &[PathBuf], out: &Path) -> Result<Merged, Error> {
     staged.write(&mpath, |w| manifest.write_to(w))?;
     staged.commit()?;
     Ok(Merged { shards: count, points: manifest.points, manifest: mpath })
+}
+
+/// The CSV shards' header once and every row after it, byte for byte; `refused` names a shard
+/// whose header differs.
+fn copy_csv(
+    parts: &[Part],
+    w: &mut dyn std::io::Write,
+    refused: &mut Option<PathBuf>,
+) -> std::io::Result<()> {
+    let mut header: Option<String> = None;
+    for p in parts {
+        let mut r = BufReader::new(std::fs::File::open(&p.csv)?);
+        let mut line = String::new();
+        r.read_line(&mut line)?;
+        match &header {
+            None => {
+                w.write_all(line.as_bytes())?;
+                header = Some(line);
+            }
+            Some(h) if *h != line => {
+                *refused = Some(p.csv.clone());
+                return Err(std::io::Error::other("another header"));
+            }
+            Some(_) => {}
+        }
+        std::io::copy(&mut r, w)?;
+    }
+    Ok(())
+}
+
+/// Rows of a table, one at a time.
+type Rows = Box<dyn Iterator<Item = Result<Vec<String>, String>>>;
+
+/// The shards' common header and their rows in order, each shard CSV or Parquet; `refused`
+/// names a shard whose header differs.
+fn joined_rows(
+    parts: &[Part],
+    refused: &mut Option<PathBuf>,
+) -> std::io::Result<(Vec<String>, Rows)> {
+    let mut header: Option<Vec<String>> = None;
+    let mut all: Vec<Rows> = Vec::new();
+    for p in parts {
+        let (h, rows): (Vec<String>, Rows) = if is_parquet(&p.csv) {
+            let r = Reader::open(&p.csv).map_err(std::io::Error::other)?;
+            (r.header.clone(), Box::new(r))
+        } else {
+            let mut r = ::csv::Reader::from_path(&p.csv)?;
+            let h = r.headers()?.iter().map(String::from).collect();
+            let rows = r.into_records().map(|rec| {
+                rec.map(|rec| rec.iter().map(String::from).collect()).map_err(|e| e.to_string())
+            });
+            (h, Box::new(rows))
+        };
+        match &header {
+            None => header = Some(h),
+            Some(first) if *first != h => {
+                *refused = Some(p.csv.clone());
+                return Err(std::io::Error::other("another header"));
+            }
+            Some(_) => {}
+        }
+        all.push(rows);
+    }
+    Ok((header.unwrap_or_default(), Box::new(all.into_iter().flatten())))
 }

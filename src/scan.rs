@@ -202,6 +202,7 @@ impl Outcome {
             outputs: std::iter::once(self.csv.display().to_string()).chain(outputs).collect(),
             shards: Vec::new(),
             mixed: self.mixed.clone(),
+            format: crate::output::Format::Csv.extension().into(),
         }
     }
 }
@@ -487,6 +488,32 @@ impl Unsettled {
             self.points,
             ranges.join(", ")
         ))
+    }
+}
+
+/// Convert the finished partial CSV of `out` into the Parquet file `out` (atomically), with
+/// the deterministic part of `manifest` in its metadata, and record the file's checksum and
+/// format in `manifest`. The partial files stay until [`drop_partial`], so a run killed in
+/// between resumes with nothing left to compute.
+pub fn finish_parquet(out: &Path, manifest: &mut Manifest) -> Result<(), Error> {
+    let csv = partial_path(out);
+    manifest.format = crate::output::Format::Parquet.extension().into();
+    let metadata = manifest.metadata();
+    crate::output::atomic::write_file(out, |w| {
+        crate::output::parquet::write_csv_rows(&csv, &metadata, w)
+    })?;
+    manifest.csv_sha256 = file_sha256(out).map_err(|e| Error::Io {
+        what: "cannot read",
+        path: out.to_path_buf(),
+        source: e,
+    })?;
+    Ok(())
+}
+
+/// Remove the partial CSV of `out` and its sidecar (the scan is written).
+pub fn drop_partial(out: &Path) {
+    for p in [partial_path(out), partial_meta_path(out)] {
+        let _ = std::fs::remove_file(p);
     }
 }
 

@@ -7,7 +7,6 @@ use super::{default_out, read_grid, BoundaryArgs};
 use crate::boundary::{locus_along, BoundaryError};
 use crate::error::Error;
 use crate::grid::Param;
-use crate::output::csv::LongCsv;
 use crate::output::manifest::Provenance;
 use crate::output::{write_all, Output};
 
@@ -22,7 +21,9 @@ pub fn run(args: BoundaryArgs) -> Result<(), Error> {
         }
         Some(p) => p,
     };
-    let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".boundary.csv"));
+    let (format, out) = args.format.resolve(args.out.as_deref(), |ext| {
+        default_out(Some(&args.grid), &format!(".boundary.{ext}"))
+    })?;
     let record = super::outputs_of_grid(&args.grid, &out)?;
     let backend = args.device.open(args.quiet)?;
     let start = Instant::now();
@@ -34,8 +35,10 @@ pub fn run(args: BoundaryArgs) -> Result<(), Error> {
         })?;
     let table = crate::boundary::table_along(param, &others, &rows);
     let provenance = Provenance::of_grid("boundary", &name, &grid, &out, &[param]);
-    let outputs: Vec<Box<dyn Output>> =
-        vec![Box::new(LongCsv { path: out.clone() }), Box::new((record.clone(), provenance))];
+    let outputs: Vec<Box<dyn Output>> = vec![
+        format.long_table(&out, provenance.metadata()),
+        Box::new((record.clone(), provenance)),
+    ];
     write_all(&outputs, &grid, &table)?;
     if !args.quiet {
         for w in backend.warnings() {

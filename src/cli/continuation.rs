@@ -13,7 +13,6 @@ use crate::continuation::{
 };
 use crate::error::{Error, GridError};
 use crate::grid::{Grid, Param};
-use crate::output::csv::LongCsv;
 use crate::output::manifest::Provenance;
 use crate::output::picture::{render_branches, write_picture, PlotSpec};
 use crate::output::slice::Where;
@@ -40,7 +39,9 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
         }
         return run_locus(&args, &name, &grid, (param, k), (param2, k2));
     }
-    let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".branches.csv"));
+    let (format, out) = args.format.resolve(args.out.as_deref(), |ext| {
+        default_out(Some(&args.grid), &format!(".branches.{ext}"))
+    })?;
     let record = super::outputs_of_grid(&args.grid, &out)?;
     let start = Instant::now();
     // One row per combination of the other axes: the points at the axis's first value.
@@ -75,7 +76,7 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
         .map(|(id, b)| format!("branch {id} (from the {} orbit): ended at {}", b.start, b.end))
         .collect();
     let outputs: Vec<Box<dyn Output>> = vec![
-        Box::new(LongCsv { path: out.clone() }),
+        format.long_table(&out, provenance.metadata()),
         Box::new((record.clone(), provenance.clone())),
     ];
     write_all(&outputs, &grid, &table)?;
@@ -169,7 +170,9 @@ fn run_locus(
     if args.device.backend == super::BackendArg::Gpu && !args.quiet {
         eprintln!("gyroscan: --locus follows its curves on the CPU threads (f64); --backend gpu is not used for them");
     }
-    let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".locus.csv"));
+    let (format, out) = args.format.resolve(args.out.as_deref(), |ext| {
+        default_out(Some(&args.grid), &format!(".locus.{ext}"))
+    })?;
     let record = super::outputs_of_grid(&args.grid, &out)?;
     let start = Instant::now();
     let (a, a2) = (&grid.axes[k], &grid.axes[k2]);
@@ -237,7 +240,7 @@ fn run_locus(
         })
         .collect();
     let outputs: Vec<Box<dyn Output>> = vec![
-        Box::new(LongCsv { path: out.clone() }),
+        format.long_table(&out, provenance.metadata()),
         Box::new((record.clone(), provenance.clone())),
     ];
     write_all(&outputs, grid, &table)?;

@@ -6,6 +6,8 @@ use crate::output::atomic;
 use crate::output::cell;
 use crate::output::csv::write_table;
 use crate::output::manifest::Provenance;
+use crate::output::Format;
+use std::path::PathBuf;
 
 pub fn run(args: EquilibriaArgs) -> Result<(), Error> {
     for (key, v) in
@@ -23,7 +25,12 @@ pub fn run(args: EquilibriaArgs) -> Result<(), Error> {
     let n = args.n as usize;
     let found = crate::equilibria::solve(n, args.stiffness, args.cubic, args.lambda);
     let table = crate::equilibria::table(n, &found);
+    let (format, _) = args.format.resolve(args.out.as_deref(), |_| PathBuf::new())?;
     match &args.out {
+        None if format == Format::Parquet => Err(Error::Usage(
+            "--format parquet needs --out FILE.parquet (a Parquet file is not written to stdout)"
+                .into(),
+        )),
         None => write_table(&table, &mut std::io::stdout().lock()).map_err(|source| Error::Io {
             what: "cannot write",
             path: "stdout".into(),
@@ -51,7 +58,12 @@ pub fn run(args: EquilibriaArgs) -> Result<(), Error> {
                 notes: Vec::new(),
             };
             let mut staged = atomic::Staged::new();
-            staged.write(path, |w| write_table(&table, w))?;
+            staged.write(path, |w| match format {
+                Format::Csv => write_table(&table, w),
+                Format::Parquet => {
+                    crate::output::parquet::write_table(&table, &provenance.metadata(), w)
+                }
+            })?;
             staged.write(&record, |w| provenance.write_to(w))?;
             staged.commit()
         }

@@ -5,6 +5,7 @@ mod bench;
 mod boundary;
 mod continuation;
 mod equilibria;
+mod merge;
 mod plot;
 mod progress;
 mod response;
@@ -21,8 +22,8 @@ use crate::backend::{self, Choice, Integrator, Passed};
 use crate::error::{Error, Unfinished};
 use crate::grid::{Grid, DEFAULT_GRID};
 use crate::output::atomic::same_file;
-use crate::output::check_paths;
 use crate::output::slice::{GridSlice, Where};
+use crate::output::{check_paths, Format};
 use crate::scan::Shard;
 
 #[derive(Parser, Debug)]
@@ -75,9 +76,12 @@ pub struct ResponseArgs {
     /// Grid file (TOML) whose last axis is drive_frequency (rad/s); at most one other axis.
     #[arg(long, value_name = "FILE")]
     pub grid: PathBuf,
-    /// Output CSV [default: the grid file's name with .response.csv, in the current directory].
+    /// Output table [default: the grid file's name with .response.csv (.response.parquet with
+    /// --format parquet), in the current directory].
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub format: FormatArgs,
     /// Also integrate an up- and a down-sweep of w_d (each point from the previous point's
     /// final state) with the grid's [integration] settings.
     #[arg(long)]
@@ -131,9 +135,11 @@ pub struct EquilibriaArgs {
     /// λ: coupling (N/m).
     #[arg(long, default_value_t = -0.883, allow_hyphen_values = true)]
     pub lambda: f64,
-    /// Output CSV [default: stdout].
+    /// Output table [default: CSV on stdout].
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub format: FormatArgs,
 }
 
 #[derive(Args, Debug)]
@@ -186,9 +192,12 @@ pub struct BoundaryArgs {
     /// (A_d, Omega_z, drive_frequency, …), whose axis brackets the search.
     #[arg(long, value_name = "KEY")]
     pub along: String,
-    /// Output CSV [default: the grid file's name with .boundary.csv, in the current directory].
+    /// Output table [default: the grid file's name with .boundary.csv (.boundary.parquet with
+    /// --format parquet), in the current directory].
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub format: FormatArgs,
     #[command(flatten)]
     pub device: DeviceArgs,
     /// Print nothing on stderr but errors.
@@ -206,9 +215,12 @@ pub struct ContinueArgs {
     /// drive_frequency, …).
     #[arg(long, value_name = "PARAM")]
     pub along: String,
-    /// Output CSV [default: the grid file's name with .branches.csv, in the current directory].
+    /// Output table [default: the grid file's name with .branches.csv (or .locus.csv; .parquet
+    /// with --format parquet), in the current directory].
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub format: FormatArgs,
     /// Continue each branch point found at the first value of the PARAM2 axis in (PARAM,
     /// PARAM2) across that axis: its curve, such as lambda_c over A_d, to FILE.locus.csv (laid
     /// out as a `gyroscan boundary` CSV, for `plot --boundary`) instead of the branches.
@@ -232,6 +244,55 @@ pub struct ContinueArgs {
     /// Print nothing on stderr but errors.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// `--format`: the file format of the table a command writes.
+#[derive(Args, Debug, Clone, Copy)]
+pub struct FormatArgs {
+    /// Table format: csv, or parquet (typed columns, zstd, the grid in its metadata)
+    /// [default: by the extension of --out (.parquet or .pq), else csv].
+    #[arg(long, value_enum, value_name = "FORMAT")]
+    pub format: Option<FormatArg>,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FormatArg {
+    Csv,
+    Parquet,
+}
+
+impl FormatArgs {
+    /// The format, and the output path: `out`, or `default` called with the format's
+    /// extension. A --format that --out's extension contradicts is refused.
+    pub fn resolve(
+        &self,
+        out: Option<&Path>,
+        default: impl FnOnce(&str) -> PathBuf,
+    ) -> Result<(Format, PathBuf), Error> {
+        let asked = self.format.map(|f| match f {
+            FormatArg::Csv => Format::Csv,
+            FormatArg::Parquet => Format::Parquet,
+        });
+        let named = out.and_then(Format::of_path);
+        let format = match (asked, named) {
+            (Some(a), Some(n)) if a != n => {
+                return Err(Error::Usage(format!(
+                    "--format {} but --out {} names {}: drop one, or make them agree",
+                    a.extension(),
+                    out.map(|p| p.display().to_string()).unwrap_or_default(),
+                    n.extension()
+                )))
+            }
+            (Some(a), _) => a,
+            (None, Some(n)) => n,
+            (None, None) => Format::Csv,
+        };
+        let path = match out {
+            Some(p) => p.to_path_buf(),
+            None => default(format.extension()),
+        };
+        Ok((format, path))
+    }
 }
 
 /// Where to integrate: `--backend`, `--adapter`, `--threads`.
@@ -356,10 +417,13 @@ pub struct ScanArgs {
     /// Run the grid recorded in this manifest (of an earlier scan) again.
     #[arg(long, value_name = "FILE.json")]
     pub manifest: Option<PathBuf>,
-    /// Output CSV [default: the grid file's name with .csv, in the current directory; with
-    /// --manifest, its name with .rerun.csv]; a JSON manifest goes beside it (same name, .json).
+    /// Output table, CSV or Parquet [default: the grid file's name with .csv (.parquet with
+    /// --format parquet), in the current directory; with --manifest, its name with .rerun.csv];
+    /// a JSON manifest goes beside it (same name, .json).
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub format: FormatArgs,
     #[command(flatten)]
     pub device: DeviceArgs,
     /// Also write the matrix CSV of observable Z over the grid's first two swept axes
@@ -404,12 +468,16 @@ pub struct ScanArgs {
 
 #[derive(Args, Debug)]
 pub struct MergeArgs {
-    /// Shard CSVs of one grid (each with its manifest beside it), in any order.
+    /// Shard tables (CSV or Parquet) of one grid, each with its manifest beside it, in any
+    /// order.
     #[arg(required = true, value_name = "SHARD.csv")]
     pub shards: Vec<PathBuf>,
-    /// The merged CSV; its manifest goes beside it.
+    /// The merged table (CSV or Parquet, by --format or its extension); its manifest goes
+    /// beside it.
     #[arg(long, value_name = "FILE.csv")]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub format: FormatArgs,
     /// Print nothing on stderr but errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -460,28 +528,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Command::Bench(args) => bench::run(args),
         Command::Boundary(args) => boundary::run(args),
         Command::Continue(args) => continuation::run(args),
-        Command::Merge(args) => {
-            if let Some(s) = args.shards.iter().find(|s| same_file(s, &args.out)) {
-                return Err(Error::Usage(format!(
-                    "merge: --out {} is the shard {}; choose another path",
-                    args.out.display(),
-                    s.display()
-                )));
-            }
-            let manifest = record_path(&args.out)?;
-            check_outputs(&[&args.out, &manifest])?;
-            let merged = crate::merge::merge(&args.shards, &args.out)?;
-            if !args.quiet {
-                eprintln!(
-                    "gyroscan: merged {} shards, {} points: wrote {} and {}",
-                    merged.shards,
-                    merged.points,
-                    args.out.display(),
-                    merged.manifest.display()
-                );
-            }
-            Ok(())
-        }
+        Command::Merge(args) => merge::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Response(args) => response::run(args),
         Command::Equilibria(args) => equilibria::run(args),

@@ -32,9 +32,7 @@ fn draw(
 pub fn run(args: PlotArgs) -> Result<(), Error> {
     // A response CSV is drawn as resonance curves of --y over drive_frequency, a scan's as a
     // map of --z.
-    let header: Vec<String> = ::csv::Reader::from_path(&args.csv)
-        .and_then(|mut r| r.headers().map(|h| h.iter().map(String::from).collect()))
-        .unwrap_or_default();
+    let header = crate::output::csv::read_header(&args.csv).unwrap_or_default();
     // A refined map's CSV holds only the points it computed, at several spacings.
     if header.iter().any(|h| h == "level") && header.iter().any(|h| h.starts_with("i_")) {
         return Err(Error::Usage(format!(

@@ -40,15 +40,21 @@ impl Progress {
         Progress { bar, lines, stop: Stop::catch(quiet), start: Instant::now(), first: None }
     }
 
-    /// No bar and no lines, only the signals caught (said on stderr unless `quiet`): for a
-    /// run whose points are not known in advance.
-    pub fn signals_only(quiet: bool) -> Progress {
-        Progress {
-            bar: None,
-            lines: None,
-            stop: Stop::catch(quiet),
-            start: Instant::now(),
-            first: None,
+    /// For a run whose points are not known in advance: no bar, lines of [`Progress::say`]
+    /// every `interval` seconds (none with `quiet`), the signals caught.
+    pub fn open_ended(quiet: bool, interval: f64) -> Progress {
+        let lines = (!quiet).then(|| (Duration::from_secs_f64(interval), Instant::now()));
+        Progress { bar: None, lines, stop: Stop::catch(quiet), start: Instant::now(), first: None }
+    }
+
+    /// Print `line(seconds since the start)` as a progress line if the interval has passed
+    /// since the last one.
+    pub fn say(&mut self, line: impl FnOnce(f64) -> String) {
+        if let Some((every, last)) = &mut self.lines {
+            if last.elapsed() >= *every {
+                *last = Instant::now();
+                eprintln!("gyroscan: {}", line(self.start.elapsed().as_secs_f64()));
+            }
         }
     }
 

@@ -5,7 +5,6 @@ use std::time::Instant;
 
 use super::{default_out, read_grid, ResponseArgs};
 use crate::error::{Error, GridError};
-use crate::output::csv::LongCsv;
 use crate::output::manifest::Provenance;
 use crate::output::{write_all, Output};
 
@@ -15,14 +14,18 @@ pub fn run(args: ResponseArgs) -> Result<(), Error> {
         path: name.clone(),
         source: GridError::key(key, message),
     })?;
-    let out = args.out.clone().unwrap_or_else(|| default_out(Some(&args.grid), ".response.csv"));
+    let (format, out) = args.format.resolve(args.out.as_deref(), |ext| {
+        default_out(Some(&args.grid), &format!(".response.{ext}"))
+    })?;
     let record = super::outputs_of_grid(&args.grid, &out)?;
     let start = Instant::now();
     let backend = if args.sweeps { Some(args.device.open(args.quiet)?) } else { None };
     let table = crate::response::table(&grid, backend.as_deref())?;
     let provenance = Provenance::of_grid("response", &name, &grid, &out, &[]);
-    let outputs: Vec<Box<dyn Output>> =
-        vec![Box::new(LongCsv { path: out.clone() }), Box::new((record.clone(), provenance))];
+    let outputs: Vec<Box<dyn Output>> = vec![
+        format.long_table(&out, provenance.metadata()),
+        Box::new((record.clone(), provenance)),
+    ];
     write_all(&outputs, &grid, &table)?;
     if !args.quiet {
         if let Some(b) = &backend {

@@ -12,7 +12,7 @@ use crate::output::csv::HeatmapCsv;
 use crate::output::manifest::{Manifest, ManifestFile};
 use crate::output::picture::{self, write_picture, PlotSpec};
 use crate::output::slice::{axis_cells, GridSlice, Where};
-use crate::output::{write_all, Output};
+use crate::output::{write_all, Format, Output};
 use crate::plan::{ring_steps, Sweep};
 use crate::scan::{Resume, Shard};
 
@@ -21,11 +21,10 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
         Some(m) => read_manifest(m)?,
         None => read_grid(args.grid.as_deref())?,
     };
-    let out = match (&args.out, &args.manifest) {
-        (Some(o), _) => o.clone(),
-        (None, Some(m)) => m.with_extension("rerun.csv"),
-        (None, None) => default_out(args.grid.as_deref(), ".csv"),
-    };
+    let (format, out) = args.format.resolve(args.out.as_deref(), |ext| match &args.manifest {
+        Some(m) => m.with_extension(format!("rerun.{ext}")),
+        None => default_out(args.grid.as_deref(), &format!(".{ext}")),
+    })?;
     let manifest_path = super::record_path(&out)?;
     for input in args.grid.iter().chain(&args.manifest) {
         if same_file(input, &out) || same_file(input, &manifest_path) {
@@ -37,7 +36,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
         }
     }
     if grid.refine.is_some() {
-        return run_refined(&args, &name, &grid, &out, &manifest_path);
+        return run_refined(&args, (&name, &grid), (format, &out), &manifest_path);
     }
     let shard = args.shard.unwrap_or(Shard::WHOLE);
     if shard.count > 1 && grid.plan.sweep != Sweep::None {
@@ -134,25 +133,44 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
             eprintln!("gyroscan: warning: {w}");
         }
     }
-    crate::scan::finish(&out)?;
+    // The rows are in the partial CSV: renamed onto a CSV --out, read for the heatmaps and the
+    // picture, and converted at the end for a Parquet one.
+    let rows = match format {
+        Format::Csv => {
+            crate::scan::finish(&out)?;
+            out.clone()
+        }
+        Format::Parquet => partial.clone(),
+    };
     if let Some((spec, path)) = &picture {
-        write_picture(path, |tmp| picture::render(&out, spec, tmp).map(|_| ()))?;
+        write_picture(path, |tmp| {
+            let names = picture::columns_of(&rows, spec)?;
+            let table = crate::output::csv::read_columns(&rows, &names)
+                .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", rows.display())))?;
+            picture::render_table(&table, &out, spec, tmp).map(|_| ())
+        })?;
     }
-    let table = crate::output::csv::read_columns(&out, &args.heatmap)
-        .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", out.display())))?;
+    let table = crate::output::csv::read_columns(&rows, &args.heatmap)
+        .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", rows.display())))?;
     let written: Vec<String> = picture
         .iter()
         .map(|(_, p)| p.display().to_string())
         .chain(outputs.iter().map(|o| o.path().display().to_string()))
         .collect();
-    let unsettled = crate::scan::Unsettled::of(&grid, &out)
-        .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", out.display())))?;
+    let unsettled = crate::scan::Unsettled::of(&grid, &rows)
+        .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", rows.display())))?;
     let mut manifest = outcome.manifest(&name, &grid, shard, backend.as_ref(), written);
     manifest.unsettled = unsettled.count;
     let warning = unsettled.warning(&grid.plan);
     manifest.settle_warning = warning.clone();
+    if format == Format::Parquet {
+        crate::scan::finish_parquet(&out, &mut manifest)?;
+    }
     outputs.push(Box::new(ManifestFile { path: manifest_path, manifest }));
     write_all(&outputs, &grid, &table)?;
+    if format == Format::Parquet {
+        crate::scan::drop_partial(&out);
+    }
     if !args.quiet {
         let resumed = match outcome.resumed_rows {
             0 => String::new(),
@@ -288,9 +306,8 @@ fn ring_sizes(grid: &Grid) -> String {
 /// `scan` of a grid with `[refine]`: the refined map's long CSV and its record.
 fn run_refined(
     args: &ScanArgs,
-    name: &str,
-    grid: &Grid,
-    out: &Path,
+    (name, grid): (&str, &Grid),
+    (format, out): (Format, &Path),
     record: &Path,
 ) -> Result<(), Error> {
     let refused = [(args.shard.is_some(), "--shard")];
@@ -322,7 +339,7 @@ fn run_refined(
         heatmaps.extend(hs.into_iter().map(|h| Box::new(h) as Box<dyn Output>));
     }
     // The edge of the map: curves over two axes, a surface of triangles over three.
-    let edge_path = Some(out.with_extension("edge.csv"));
+    let edge_path = Some(out.with_extension(format!("edge.{}", format.extension())));
     let mut paths: Vec<&Path> = heatmaps.iter().map(|o| o.path()).collect();
     paths.extend([out, record]);
     paths.extend(edge_path.as_deref());
@@ -410,10 +427,11 @@ fn run_refined(
     }
     let mut append =
         std::fs::OpenOptions::new().append(true).open(&partial).map_err(io(&partial))?;
-    // Signals stop the refinement once a chunk's rows are on disk (no bar: the points of the
-    // levels to come are not known).
-    let mut stop = Progress::signals_only(args.quiet);
+    // A line every --progress-interval (no bar: the points of the levels to come are not
+    // known); signals stop the refinement once a chunk's rows are on disk.
+    let mut stop = Progress::open_ended(args.quiet, args.progress_interval);
     let mut kept = resumed.len();
+    let (first, level) = (kept, crate::refine::header(grid).iter().position(|h| h == "level"));
     let mut keep = |rows: &[Vec<String>]| -> Result<(), Error> {
         let mut w = ::csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
         for r in rows {
@@ -423,6 +441,14 @@ fn run_refined(
         use std::io::Write;
         append.write_all(&bytes).and_then(|_| append.sync_data()).map_err(io(&partial))?;
         kept += rows.len();
+        let at =
+            rows.last().zip(level).map_or(String::new(), |(r, k)| format!(" (level {})", r[k]));
+        stop.say(|secs| {
+            format!(
+                "{kept} points of the refined map computed{at}, {:.3e} points/s",
+                (kept - first) as f64 / secs.max(1e-9)
+            )
+        });
         stop.stopped(|| {
             format!(
                 "{kept} points are finished in {}; run the same command with --resume to compute the rest",
@@ -470,7 +496,7 @@ fn run_refined(
         });
     }
     let outputs: Vec<Box<dyn Output>> = vec![
-        Box::new(crate::output::csv::LongCsv { path: out.to_path_buf() }),
+        format.long_table(out, provenance.metadata()),
         Box::new((record.to_path_buf(), provenance.clone())),
     ];
     write_all(&outputs, grid, &table)?;
@@ -479,11 +505,7 @@ fn run_refined(
         let _ = std::fs::remove_file(p);
     }
     if let (Some(path), Some(e)) = (&edge_path, &edge) {
-        write_all(
-            &[Box::new(crate::output::csv::LongCsv { path: path.clone() }) as Box<dyn Output>],
-            grid,
-            e,
-        )?;
+        write_all(&[format.long_table(path, provenance.metadata())], grid, e)?;
     }
     if !heatmaps.is_empty() || picture.is_some() {
         let mut wanted = args.heatmap.clone();

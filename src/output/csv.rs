@@ -1,5 +1,5 @@
 //! CSV writers: the long table (one row per point) and the matrix of one observable over a
-//! two-axis grid (heatmap form).
+//! two-axis grid (heatmap form); the readers of a long table, CSV or Parquet.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -24,25 +24,48 @@ impl Output for LongCsv {
     }
 }
 
-/// Columns `names` of the CSV at `path`, as a table (only those cells are kept in memory).
-pub fn read_columns(path: &Path, names: &[String]) -> Result<Table, String> {
+/// The header of the table at `path`: a CSV, or a Parquet file (told by its first bytes).
+pub fn read_header(path: &Path) -> Result<Vec<String>, String> {
+    if super::parquet::is_parquet(path) {
+        return Ok(super::parquet::Reader::open(path)?.header);
+    }
     let mut rdr = ::csv::Reader::from_path(path).map_err(|e| e.to_string())?;
-    let header = rdr.headers().map_err(|e| e.to_string())?.clone();
+    Ok(rdr.headers().map_err(|e| e.to_string())?.iter().map(String::from).collect())
+}
+
+/// Columns `names` of the table at `path` (CSV or Parquet), as cells (only those are kept in
+/// memory; a Parquet float as its CSV text).
+pub fn read_columns(path: &Path, names: &[String]) -> Result<Table, String> {
+    let header = read_header(path)?;
     let index = names
         .iter()
         .map(|n| {
-            header.iter().position(|h| h == n).ok_or_else(|| {
-                let all: Vec<&str> = header.iter().collect();
-                format!("no column `{n}`; columns: {}", all.join(", "))
-            })
+            header
+                .iter()
+                .position(|h| h == n)
+                .ok_or_else(|| format!("no column `{n}`; columns: {}", header.join(", ")))
         })
         .collect::<Result<Vec<usize>, String>>()?;
+    let pick = |rec: &[String]| index.iter().map(|&k| rec[k].clone()).collect::<Vec<String>>();
     let mut rows = Vec::new();
-    for rec in rdr.records() {
-        let rec = rec.map_err(|e| e.to_string())?;
-        rows.push(index.iter().map(|&k| rec[k].to_string()).collect());
+    if super::parquet::is_parquet(path) {
+        for rec in super::parquet::Reader::open(path)? {
+            rows.push(pick(&rec?));
+        }
+    } else {
+        let mut rdr = ::csv::Reader::from_path(path).map_err(|e| e.to_string())?;
+        for rec in rdr.records() {
+            let rec = rec.map_err(|e| e.to_string())?;
+            rows.push(index.iter().map(|&k| rec[k].to_string()).collect());
+        }
     }
     Ok(Table { header: names.to_vec(), rows })
+}
+
+/// Every column of the table at `path` (CSV or Parquet).
+pub fn read_table(path: &Path) -> Result<Table, String> {
+    let header = read_header(path)?;
+    read_columns(path, &header)
 }
 
 /// `table` as CSV, header first.

@@ -92,6 +92,17 @@ pub struct Manifest {
     /// every row came from `backend`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub mixed: Vec<RowSource>,
+    /// The format of the table `csv` names: "csv", or "parquet".
+    #[serde(default = "csv_format", skip_serializing_if = "is_csv")]
+    pub format: String,
+}
+
+fn csv_format() -> String {
+    "csv".into()
+}
+
+fn is_csv(f: &str) -> bool {
+    f == "csv"
 }
 
 /// What computed a run of rows: the backend, adapter and precision a resume must not mix
@@ -224,6 +235,33 @@ pub struct ShardRun {
 }
 
 impl Manifest {
+    /// The key-value metadata of the scan's Parquet file: the resolved grid, and this manifest
+    /// without what differs from run to run of the same grid (timings, memory, chunking,
+    /// threads, resumed rows, the paths written), so that the same rows give the same bytes
+    /// and the merge of shards the unsharded file's.
+    pub fn metadata(&self) -> super::parquet::Metadata {
+        let record = serde_json::json!({
+            "gyroscan": self.gyroscan,
+            "grid": self.grid,
+            "grid_sha256": self.grid_sha256,
+            "shard": self.shard,
+            "points": self.points,
+            "n": self.n,
+            "diverged": self.diverged,
+            "unsettled": self.unsettled,
+            "backend": Source { kind: self.backend.kind.clone(), precision: self.backend.precision.clone(), adapter: self.backend.adapter.clone() },
+            "mixed": self.mixed,
+            "sweep": self.sweep,
+            "seed": self.seed,
+            "realizations": self.realizations,
+            "random_draws": self.random_draws,
+        });
+        vec![
+            ("gyroscan.grid_toml".into(), self.grid_toml.clone()),
+            ("gyroscan.record".into(), record.to_string()),
+        ]
+    }
+
     /// `scan.csv` → `scan.json`.
     pub fn path_for(long_path: &Path) -> PathBuf {
         long_path.with_extension("json")
@@ -262,6 +300,7 @@ impl Manifest {
             csv_sha256,
             outputs: vec![csv.display().to_string()],
             mixed: Vec::new(),
+            format: first.format.clone(),
             shards: parts
                 .iter()
                 .map(|(path, m)| ShardRun {
@@ -336,6 +375,15 @@ pub struct Provenance {
 }
 
 impl Provenance {
+    /// The key-value metadata of its table as a Parquet file: the resolved grid and this
+    /// record as JSON.
+    pub fn metadata(&self) -> super::parquet::Metadata {
+        let mut m: super::parquet::Metadata =
+            self.grid_toml.iter().map(|t| ("gyroscan.grid_toml".to_string(), t.clone())).collect();
+        m.push(("gyroscan.record".into(), serde_json::to_string(self).expect("serializable")));
+        m
+    }
+
     /// The record of `command`'s CSV `csv` from `grid` (named `name`): its fixed parameters are
     /// those without an axis, but for `output` (the parameter the command solves for, such as
     /// `lambda` of `boundary`, whose axis is a search range).

@@ -5,6 +5,7 @@ pub mod atomic;
 pub mod csv;
 pub mod manifest;
 
+pub mod parquet;
 pub mod picture;
 pub mod response_csv;
 pub mod slice;
@@ -161,6 +162,42 @@ fn padded(values: &[f64], n: usize, max_n: usize) -> Vec<String> {
         }
     }
     out
+}
+
+/// The file format of a long table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Csv,
+    /// Typed columns, zstd ([`parquet`]).
+    Parquet,
+}
+
+impl Format {
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Csv => "csv",
+            Format::Parquet => "parquet",
+        }
+    }
+
+    /// The format a path's extension names (`.csv`, `.parquet`, `.pq`), if any.
+    pub fn of_path(path: &Path) -> Option<Format> {
+        match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
+            "csv" => Some(Format::Csv),
+            "parquet" | "pq" => Some(Format::Parquet),
+            _ => None,
+        }
+    }
+
+    /// The long table at `path` in this format; a Parquet file carries `metadata`.
+    pub fn long_table(self, path: &Path, metadata: parquet::Metadata) -> Box<dyn Output> {
+        match self {
+            Format::Csv => Box::new(csv::LongCsv { path: path.to_path_buf() }),
+            Format::Parquet => {
+                Box::new(parquet::ParquetFile { path: path.to_path_buf(), metadata })
+            }
+        }
+    }
 }
 
 /// One output file of a scan.

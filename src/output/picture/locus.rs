@@ -76,9 +76,8 @@ pub(super) fn read_locus(
     held: &[(String, f64)],
 ) -> Result<Vec<(f64, f64)>, Error> {
     let bad = |m: String| Error::Usage(format!("plot: the boundary CSV {}: {m}", path.display()));
-    let mut rdr = ::csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
-    let header: Vec<String> =
-        rdr.headers().map_err(|e| bad(e.to_string()))?.iter().map(String::from).collect();
+    let table = crate::output::csv::read_table(path).map_err(bad)?;
+    let header = table.header;
     let find = |n: &str| header.iter().position(|h| h == n);
     let lc = find("lambda_c")
         .ok_or_else(|| bad("no column `lambda_c`: is it a `gyroscan boundary` CSV?".into()))?;
@@ -91,7 +90,7 @@ pub(super) fn read_locus(
     };
     let oc = find(&other).ok_or_else(|| bad(format!("no column `{other}`")))?;
     let records: Vec<::csv::StringRecord> =
-        rdr.records().collect::<Result<_, _>>().map_err(|e| bad(e.to_string()))?;
+        table.rows.into_iter().map(::csv::StringRecord::from).collect();
     // The locus's other parameter columns, matched to the panel's.
     let mut keep = vec![true; records.len()];
     for (k, key) in header.iter().enumerate().take(lc) {

@@ -23,17 +23,22 @@ use crate::output::{axis_cell, Table};
 /// Draw `spec` from the long CSV `csv` into `out` (PNG, SVG or PDF): its x, y and z columns and its other
 /// parameter columns read into a table, then [`render_table`].
 pub fn render(csv: &Path, spec: &PlotSpec, png: &Path) -> Result<Layout, Error> {
-    let header = ::csv::Reader::from_path(csv)
-        .and_then(|mut r| r.headers().map(|h| h.iter().map(String::from).collect::<Vec<_>>()))
-        .map_err(|e| err(csv, e))?;
+    let names = columns_of(csv, spec)?;
+    let table = read_columns(csv, &names).map_err(|e| err(csv, e))?;
+    render_table(&table, csv, spec, png)
+}
+
+/// The columns of the table at `csv` that drawing `spec` reads: x, y, z and every parameter
+/// column.
+pub fn columns_of(csv: &Path, spec: &PlotSpec) -> Result<Vec<String>, Error> {
+    let header = crate::output::csv::read_header(csv).map_err(|e| err(csv, e))?;
     let mut names = vec![spec.x.clone(), spec.y.clone(), spec.z.clone()];
     for h in header {
         if Param::from_key(&h).is_some() && !names.contains(&h) {
             names.push(h);
         }
     }
-    let table = read_columns(csv, &names).map_err(|e| err(csv, e))?;
-    render_table(&table, csv, spec, png)
+    Ok(names)
 }
 
 /// Draw `spec` from `table` (its columns `spec.x`, `spec.y` and `spec.z`, and the parameter

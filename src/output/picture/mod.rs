@@ -19,7 +19,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 pub use branches::{is_branches, render_branches};
-pub use map::{render, render_table};
+pub use map::{columns_of, render, render_table};
 pub use response::{is_response, render_response};
 pub use trace::{render_trace, Waveforms};
 
@@ -359,10 +359,8 @@ where
 
 /// The header and the records of the CSV at `path`.
 fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<::csv::StringRecord>), Error> {
-    let mut rdr = ::csv::Reader::from_path(path).map_err(|e| err(path, e))?;
-    let header = rdr.headers().map_err(|e| err(path, e))?.iter().map(String::from).collect();
-    let records = rdr.records().collect::<Result<_, _>>().map_err(|e| err(path, e))?;
-    Ok((header, records))
+    let table = crate::output::csv::read_table(path).map_err(|e| err(path, e))?;
+    Ok((table.header, table.rows.into_iter().map(::csv::StringRecord::from).collect()))
 }
 
 /// The index of column `name` in `header`, or an error listing the columns there are.
