@@ -90,8 +90,8 @@ pub fn chunk_points(grid: &Grid, device: &Device, forced: Option<usize>) -> usiz
 
 /// Largest automatic chunk: what bounds a scan's memory, whatever the size of the grid.
 pub const MAX_CHUNK_POINTS: usize = 1 << 16;
-/// The memory a scan stays within at the largest chunk, as README measured it (157 MB peak
-/// for a 10⁶-point N = 3 grid) with room for larger rings.
+/// The memory a scan stays within at the largest chunk, as README measured it (358 MB peak
+/// for a 10⁶-point N = 3 grid) with some room.
 pub const MEMORY_BOUND_MB: u64 = 400;
 
 /// Peak resident memory of this process (bytes), where the OS tells it (Linux: VmHWM).

@@ -47,7 +47,19 @@ impl Axis {
     /// compares as that value: `lambda` from −0.9 to −0.5 in 41 steps has −0.68, not
     /// −0.6799999999999999. Other values (thirds, log axes) are the f64 formula moved to the
     /// shortest decimal within one ulp of it ([`clean`]).
+    ///
+    /// The values of an axis are computed once per thread and kept ([`cached`]): a scan asks
+    /// for them at every point.
     pub fn value(&self, i: usize) -> f64 {
+        match &self.scale {
+            Scale::List(v) => v[i],
+            _ if self.steps == 1 => self.from,
+            _ => cached(self, i),
+        }
+    }
+
+    /// [`Axis::value`] computed afresh.
+    fn compute(&self, i: usize) -> f64 {
         if self.steps == 1 {
             return self.from;
         }
@@ -66,6 +78,29 @@ impl Axis {
     pub fn values(&self) -> Vec<f64> {
         (0..self.steps).map(|i| self.value(i)).collect()
     }
+}
+
+/// Value `i` of `axis` (linear or log) from this thread's table of the values of the last few
+/// axes asked for, keyed by everything the values depend on (scale, ends, steps).
+fn cached(axis: &Axis, i: usize) -> f64 {
+    type Key = (bool, u64, u64, usize);
+    thread_local! {
+        static TABLES: std::cell::RefCell<Vec<(Key, std::rc::Rc<Vec<f64>>)>> =
+            const { std::cell::RefCell::new(Vec::new()) };
+    }
+    let key = (axis.scale == Scale::Log, axis.from.to_bits(), axis.to.to_bits(), axis.steps);
+    let table = TABLES.with_borrow_mut(|tables| {
+        if let Some((_, t)) = tables.iter().find(|(k, _)| *k == key) {
+            return t.clone();
+        }
+        let t = std::rc::Rc::new((0..axis.steps).map(|k| axis.compute(k)).collect::<Vec<f64>>());
+        if tables.len() == 16 {
+            tables.remove(0);
+        }
+        tables.push((key, t.clone()));
+        t
+    });
+    table[i]
 }
 
 /// `(from·(n − i) + to·i)/n` computed exactly from the shortest decimals of `from` and `to`,
