@@ -366,6 +366,28 @@ fn a_killed_refinement_resumes_to_the_same_bytes() {
     let o = common::gyroscan(d, &args);
     assert_eq!(o.status.code(), Some(2));
     assert!(common::stderr(&o).contains("--resume"), "{}", common::stderr(&o));
+    // Rows recorded as another backend's: the resume is refused, naming both.
+    let meta = d.join(".r.csv.partial.json");
+    let recorded = std::fs::read_to_string(&meta).unwrap();
+    assert!(recorded.contains(r#"{"kind":"cpu","precision":"f64"}"#), "{recorded}");
+    std::fs::write(
+        &meta,
+        recorded.replace(
+            r#""kind":"cpu","precision":"f64""#,
+            r#""kind":"gpu","precision":"f32","adapter":"X""#,
+        ),
+    )
+    .unwrap();
+    let o = common::gyroscan(d, &[&args[..], &["--resume"]].concat());
+    assert_eq!(o.status.code(), Some(2), "{}", common::stderr(&o));
+    let e = common::stderr(&o);
+    assert!(
+        e.contains("computed on gpu X (f32)")
+            && e.contains("cpu (f64)")
+            && e.contains("--allow-mixed"),
+        "{e}"
+    );
+    std::fs::write(&meta, recorded).unwrap();
     let o = common::gyroscan(d, &[&args[..], &["--resume"]].concat());
     assert!(o.status.success(), "{}", common::stderr(&o));
     for f in ["r.csv", "r.edge.csv"] {
