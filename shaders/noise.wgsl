@@ -51,12 +51,12 @@ fn rng_check(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let r = threefry(vec2<u32>(id.x, keys[2]), vec2<u32>(keys[0], keys[1]));
-    let z = box_muller(r);
+    let z = vec2<real>(box_muller(r));
     let o = 6u * id.x;
-    sums[o] = f32(r.x & 0xffffu);
-    sums[o + 1u] = f32(r.x >> 16u);
-    sums[o + 2u] = f32(r.y & 0xffffu);
-    sums[o + 3u] = f32(r.y >> 16u);
+    sums[o] = real(r.x & 0xffffu);
+    sums[o + 1u] = real(r.x >> 16u);
+    sums[o + 2u] = real(r.y & 0xffffu);
+    sums[o + 3u] = real(r.y >> 16u);
     sums[o + 4u] = z.x;
     sums[o + 5u] = z.y;
 }

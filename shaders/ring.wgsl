@@ -10,6 +10,10 @@
 // follow the Rust: gyroscope j is `g{j}` = (X, X', Y, Y'), its coefficients `c{j}` =
 // (damping γ, stiffness k, cubic β, force f) and `l{j}` (coupling λ), all dimensionless.
 
+// The float type of the ring's arithmetic and buffers: f32, or f64 where the adapter has
+// SHADER_F64 (`--precision f64`); one template for both.
+alias real = {{REAL}};
+
 const N: u32 = {{N}}u;
 // Floats per ring in `params`: c_j (4N), l_j (N), coriolis, the step h, then with noise q_j
 // (N), the OU half-step decay and kick; padding.
@@ -49,11 +53,11 @@ struct Chunk {
 }
 
 @group(0) @binding(0) var<uniform> chunk: Chunk;
-@group(0) @binding(1) var<storage, read> params: array<f32>;
-@group(0) @binding(2) var<storage, read_write> state: array<f32>;
+@group(0) @binding(1) var<storage, read> params: array<real>;
+@group(0) @binding(2) var<storage, read_write> state: array<real>;
 // sin(π i / P) for i = 0..2P (2P + 1 entries, the last one wraps), then cos(2π k / P), k < P.
-@group(0) @binding(3) var<storage, read> drive: array<f32>;
-@group(0) @binding(4) var<storage, read_write> sums: array<f32>;
+@group(0) @binding(3) var<storage, read> drive: array<real>;
+@group(0) @binding(4) var<storage, read_write> sums: array<real>;
 // The noise key of each ring (two words), with noise only.
 @group(0) @binding(5) var<storage, read> keys: array<u32>;
 
@@ -67,21 +71,21 @@ struct Noise {
 }
 
 {{PARAM_VARS}}
-var<private> coriolis: f32;
-var<private> ring_h: f32;
+var<private> coriolis: real;
+var<private> ring_h: real;
 
 // One gyroscope's derivative; `stencil` is the coupling term without λ.
-fn gyro_rhs(s: vec4<f32>, c: vec4<f32>, l: f32, drive: f32, stencil: f32) -> vec4<f32> {
+fn gyro_rhs(s: vec4<real>, c: vec4<real>, l: real, drive: real, stencil: real) -> vec4<real> {
     let x = s.x;
     let vx = s.y;
     let y = s.z;
     let vy = s.w;
     let ax = c.w * drive - c.x * vx - c.y * x - c.z * x * x * x + coriolis * vy + l * stencil;
     let ay = -c.x * vy - c.y * y - c.z * y * y * y - coriolis * vx;
-    return vec4<f32>(vx, ax, vy, ay);
+    return vec4<real>(vx, ax, vy, ay);
 }
 
-fn ring_rhs(s: Ring, drive: f32, w: Noise) -> Ring {
+fn ring_rhs(s: Ring, drive: real, w: Noise) -> Ring {
     var d: Ring;
 {{RHS}}
     return d;
@@ -89,10 +93,10 @@ fn ring_rhs(s: Ring, drive: f32, w: Noise) -> Ring {
 
 // One gyroscope's linearized derivative along the tangent `v`; `stencil` is the coupling of
 // the tangent. Keep in sync with `ring_jvp` in src/model/ring.rs.
-fn gyro_jvp(s: vec4<f32>, v: vec4<f32>, c: vec4<f32>, l: f32, stencil: f32) -> vec4<f32> {
+fn gyro_jvp(s: vec4<real>, v: vec4<real>, c: vec4<real>, l: real, stencil: real) -> vec4<real> {
     let dax = -c.x * v.y - c.y * v.x - 3.0 * c.z * s.x * s.x * v.x + coriolis * v.w + l * stencil;
     let day = -c.x * v.w - c.y * v.z - 3.0 * c.z * s.z * s.z * v.z - coriolis * v.y;
-    return vec4<f32>(v.y, dax, v.w, day);
+    return vec4<real>(v.y, dax, v.w, day);
 }
 
 fn ring_jvp(s: Ring, v: Ring) -> Ring {
@@ -102,20 +106,20 @@ fn ring_jvp(s: Ring, v: Ring) -> Ring {
 }
 
 // a + t b
-fn axpy(a: Ring, t: f32, b: Ring) -> Ring {
+fn axpy(a: Ring, t: real, b: Ring) -> Ring {
     var r: Ring;
 {{AXPY}}
     return r;
 }
 
 // s + sixth (k1 + 2 (k2 + k3) + k4)
-fn rk4_combine(s: Ring, sixth: f32, k1: Ring, k2: Ring, k3: Ring, k4: Ring) -> Ring {
+fn rk4_combine(s: Ring, sixth: real, k1: Ring, k2: Ring, k3: Ring, k4: Ring) -> Ring {
     var r: Ring;
 {{COMBINE}}
     return r;
 }
 
-fn rk4_step(s: Ring, h: f32, d0: f32, d1: f32, d2: f32, w0: Noise, w1: Noise, w2: Noise) -> Ring {
+fn rk4_step(s: Ring, h: real, d0: real, d1: real, d2: real, w0: Noise, w1: Noise, w2: Noise) -> Ring {
     let k1 = ring_rhs(s, d0, w0);
     let k2 = ring_rhs(axpy(s, 0.5 * h, k1), d1, w1);
     let k3 = ring_rhs(axpy(s, 0.5 * h, k2), d1, w1);
@@ -138,13 +142,14 @@ fn load_state(r: u32) -> Ring {
     return s;
 }
 
-// Inf or NaN, tested on the bits (a compiler may assume comparisons never see NaN).
-fn not_finite(v: f32) -> bool {
-    return (bitcast<u32>(v) & 0x7f800000u) == 0x7f800000u;
+// Inf or NaN, tested on the bits of the exponent (a compiler may assume comparisons never see
+// NaN).
+fn not_finite(v: real) -> bool {
+{{NOT_FINITE}}
 }
 
-fn out_of_bounds(v: f32) -> bool {
-    return not_finite(v) || abs(v) > chunk.bound;
+fn out_of_bounds(v: real) -> bool {
+    return not_finite(v) || abs(v) > real(chunk.bound);
 }
 
 fn store_state(r: u32, s: Ring) {
@@ -154,7 +159,7 @@ fn store_state(r: u32, s: Ring) {
 {{CHECK_STATE}}
     // The flag records the drive periods integrated by the end of this chunk (at least 1).
     if bad {
-        state[b + S_FLAG] = f32((chunk.step0 + chunk.steps + chunk.steps_per_period - 1u) / chunk.steps_per_period);
+        state[b + S_FLAG] = real((chunk.step0 + chunk.steps + chunk.steps_per_period - 1u) / chunk.steps_per_period);
     }
 }
 
@@ -176,7 +181,7 @@ fn transient(@builtin(global_invocation_id) id: vec3<u32>) {
     var i = chunk.phase0;
     // The largest residual of a period (the change of every X, Y over it) in this chunk, for
     // the settle check (keep in sync with `crate::integrate::residual`).
-    var period_diff = 0.0;
+    var period_diff: real = 0.0;
     var have_start = i == 0u;
 {{PERIOD_DECL}}
 {{NOISE_LOAD}}
@@ -217,7 +222,7 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
     let cos0 = 2u * period + 1u;
     // The X, Y of the last period start in this chunk, to compare one period later
     // (keep in sync with `Sums::add_period`).
-    var period_diff = 0.0;
+    var period_diff: real = 0.0;
     var have_start = i == 0u;
 {{PERIOD_DECL}}
 {{NOISE_LOAD}}

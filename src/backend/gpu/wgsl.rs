@@ -20,7 +20,7 @@ fn acc_groups() -> impl Iterator<Item = std::ops::Range<usize>> {
 
 /// The WGSL type of an accumulator of `width` sums.
 fn vector(width: usize) -> &'static str {
-    ["f32", "vec2<f32>", "vec3<f32>", "vec4<f32>"][width - 1]
+    ["real", "vec2<real>", "vec3<real>", "vec4<real>"][width - 1]
 }
 
 /// The pairs j < k, in the order of `Sums::diff2`.
@@ -28,16 +28,56 @@ fn pairs(n: usize) -> Vec<(usize, usize)> {
     crate::observables::pairs(n).collect()
 }
 
-/// Shader source for rings of `n` gyroscopes coupled by `coupling`, with or without noise.
+/// The float type of a shader's ring arithmetic and buffers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Precision {
+    F32,
+    /// Needs wgpu's `SHADER_F64`.
+    F64,
+}
+
+impl Precision {
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        }
+    }
+
+    /// The body of `not_finite(v)`.
+    fn not_finite(self) -> &'static str {
+        match self {
+            Precision::F32 => "    return (bitcast<u32>(v) & 0x7f800000u) == 0x7f800000u;\n",
+            // naga takes no bitcast of an f64; NaN fails every comparison, so it is not <= the
+            // largest finite f64, nor is an infinity.
+            Precision::F64 => "    return !(abs(v) <= 1.7976931348623157e308);\n",
+        }
+    }
+}
+
+/// Shader source for rings of `n` gyroscopes coupled by `coupling`, with or without noise, in
+/// f32.
 pub fn generate(n: usize, coupling: Coupling, noisy: bool) -> String {
+    generate_in(Precision::F32, n, coupling, noisy)
+}
+
+/// [`generate`] in `precision`: the same template with `real` the chosen type. (The noise's
+/// Box–Muller stays f32 in both: an f64 noisy ring would not follow the f64 CPU path, and the
+/// backend does not run one.)
+pub fn generate_in(precision: Precision, n: usize, coupling: Coupling, noisy: bool) -> String {
     let mut out = String::with_capacity(TEMPLATE.len() + NOISE.len() + 400 * n);
     for line in TEMPLATE.lines() {
         let key = line.trim();
         if !(key.starts_with("{{") && key.ends_with("}}")) || key.len() < 5 {
-            writeln!(out, "{}", expand_inline(line, n, noisy)).unwrap();
+            let line = line.replace("{{REAL}}", precision.name());
+            writeln!(out, "{}", expand_inline(&line, n, noisy)).unwrap();
             continue;
         }
         let name = &key[2..key.len() - 2];
+        if name == "NOT_FINITE" {
+            out.push_str(precision.not_finite());
+            continue;
+        }
         let body = match name.strip_prefix("NOISE_") {
             Some(part) => noise_block(part, n, noisy),
             None => block(name, n, coupling, noisy),
@@ -77,7 +117,7 @@ fn noise_block(part: &str, n: usize, noisy: bool) -> String {
     let at = Layout::new(n, noisy);
     let z_at = |j: usize| format!("state[r * STATE + {}u]", at.ou_state(j));
     match (part, noisy) {
-        ("FIELDS", _) => each(w, &|j| format!("    w{j}: f32,")),
+        ("FIELDS", _) => each(w, &|j| format!("    w{j}: real,")),
         ("PARAMS", true) => {
             each(w, &|j| format!("    q{j} = params[p + {}u];", at.noise_gain(j)));
             writeln!(
@@ -100,7 +140,7 @@ fn noise_block(part: &str, n: usize, noisy: bool) -> String {
             writeln!(w, "        let step = chunk.step0 + k;").unwrap();
             each(w, &|j| {
                 format!(
-                    "        let n{j} = box_muller(threefry(vec2<u32>(step, {j}u), key));\n        let zm{j} = ou_decay * z{j} + ou_kick * n{j}.x;\n        let ze{j} = ou_decay * zm{j} + ou_kick * n{j}.y;"
+                    "        let n{j} = vec2<real>(box_muller(threefry(vec2<u32>(step, {j}u), key)));\n        let zm{j} = ou_decay * z{j} + ou_kick * n{j}.x;\n        let ze{j} = ou_decay * zm{j} + ou_kick * n{j}.y;"
                 )
             });
             writeln!(
@@ -128,14 +168,14 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
     let prev = |j: usize| (j + n - 1) % n;
     let next = |j: usize| (j + 1) % n;
     match name {
-        "RING_FIELDS" => (0..n).for_each(|j| writeln!(w, "    g{j}: vec4<f32>,").unwrap()),
+        "RING_FIELDS" => (0..n).for_each(|j| writeln!(w, "    g{j}: vec4<real>,").unwrap()),
         "PARAM_VARS" => {
             (0..n).for_each(|j| {
-                writeln!(w, "var<private> c{j}: vec4<f32>;\nvar<private> l{j}: f32;").unwrap()
+                writeln!(w, "var<private> c{j}: vec4<real>;\nvar<private> l{j}: real;").unwrap()
             });
             if noisy {
-                (0..n).for_each(|j| writeln!(w, "var<private> q{j}: f32;").unwrap());
-                writeln!(w, "var<private> ou_decay: f32;\nvar<private> ou_kick: f32;").unwrap();
+                (0..n).for_each(|j| writeln!(w, "var<private> q{j}: real;").unwrap());
+                writeln!(w, "var<private> ou_decay: real;\nvar<private> ou_kick: real;").unwrap();
             }
         }
         "RHS" => (0..n).for_each(|j| {
@@ -165,7 +205,7 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
         "UNIT_TANGENT" => (0..n).for_each(|j| {
             writeln!(
                 w,
-                "    v.g{j} = vec4<f32>(f32(c == {j}u), f32(c == {}u), f32(c == {}u), f32(c == {}u));",
+                "    v.g{j} = vec4<real>(real(c == {j}u), real(c == {}u), real(c == {}u), real(c == {}u));",
                 n + j,
                 2 * n + j,
                 3 * n + j
@@ -194,7 +234,7 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
             let c = at.coefficients(j);
             writeln!(
                 w,
-                "    c{j} = vec4<f32>(params[p + {c}u], params[p + {}u], params[p + {}u], params[p + {}u]);\n    l{j} = params[p + {}u];",
+                "    c{j} = vec4<real>(params[p + {c}u], params[p + {}u], params[p + {}u], params[p + {}u]);\n    l{j} = params[p + {}u];",
                 c + 1,
                 c + 2,
                 c + 3,
@@ -205,7 +245,7 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
         "LOAD_STATE" => (0..n).for_each(|j| {
             writeln!(
                 w,
-                "    s.g{j} = vec4<f32>(state[b + {j}u], state[b + {}u], state[b + {}u], state[b + {}u]);",
+                "    s.g{j} = vec4<real>(state[b + {j}u], state[b + {}u], state[b + {}u], state[b + {}u]);",
                 n + j,
                 2 * n + j,
                 3 * n + j
@@ -233,7 +273,7 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
                 }
             });
             for (j, k) in pairs(n) {
-                writeln!(w, "    var d{j}_{k} = 0.0;").unwrap();
+                writeln!(w, "    var d{j}_{k}: real = 0.0;").unwrap();
             }
         }
         "ACC_ADD" => {
@@ -316,6 +356,34 @@ mod tests {
         }
     }
 
+    /// The f64 shaders validate with naga's FLOAT64 capability (what wgpu's SHADER_F64 gives),
+    /// and hold no f32 but the chunk's bound and the noise draws.
+    #[test]
+    fn f64_shaders_validate_with_naga() {
+        for (n, noisy) in [(2, false), (3, false), (3, true), (8, false), (16, false)] {
+            let src = generate_in(Precision::F64, n, Coupling::Bidirectional, noisy);
+            assert!(src.contains("alias real = f64;"));
+            let module = naga::front::wgsl::parse_str(&src)
+                .unwrap_or_else(|e| panic!("N = {n}: {}", e.emit_to_string(&src)));
+            naga::valid::Validator::new(
+                naga::valid::ValidationFlags::all(),
+                naga::valid::Capabilities::FLOAT64,
+            )
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("N = {n}: {}", e.emit_to_string(&src)));
+            let f32_lines: Vec<&str> = src
+                .lines()
+                .filter(|l| l.contains("f32") && !l.trim_start().starts_with("//"))
+                .filter(|l| !l.contains("bound: f32"))
+                .collect();
+            assert!(noisy || f32_lines.is_empty(), "N = {n}: {f32_lines:?}");
+        }
+        // The f32 shader is the f32 template as before: the alias is its only difference.
+        let f32 = generate(3, Coupling::Bidirectional, false);
+        assert!(f32.contains("alias real = f32;"));
+        assert!(f32.contains("bitcast<u32>(v) & 0x7f800000u"));
+    }
+
     #[test]
     fn stencils_are_unrolled_with_ring_indices() {
         let src = generate(3, Coupling::Bidirectional, false);
@@ -326,7 +394,7 @@ mod tests {
         let uni = generate(3, Coupling::Unidirectional, false);
         assert!(uni.contains("d.g0 = gyro_rhs(s.g0, c0, l0, drive, s.g2.x - s.g0.x);"));
         // No dynamically indexed per-invocation array anywhere.
-        assert!(!src.contains("array<f32, "));
+        assert!(!src.contains("array<real, ") && !src.contains("array<f32, "));
         assert!(!src.contains("threefry"));
         let noisy = generate(3, Coupling::Bidirectional, true);
         assert!(noisy.contains("    d.g2.w += w.w2;"));
