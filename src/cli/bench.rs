@@ -1,35 +1,77 @@
-//! `gyroscan bench`: ring-steps per second of every backend here on the fixed workload.
+//! `gyroscan bench`: ring-steps per second of every backend here on the fixed workload, as
+//! text or (`--json`) one JSON document for scripts such as `benches/device_check.sh`.
 
 use super::BenchArgs;
 use crate::backend::cpu::CpuBackend;
 use crate::backend::Integrator;
 use crate::bench::{bench_grid, time};
 use crate::error::Error;
+use crate::output::manifest::DeviceRecord;
 
 pub fn run(args: BenchArgs) -> Result<(), Error> {
     let mut backends: Vec<Box<dyn Integrator>> = Vec::new();
     if !args.no_cpu {
         backends.push(Box::new(CpuBackend::new(args.adapter.threads())?));
     }
+    let mut skipped = Vec::new();
     match args.adapter.open_gpu() {
         Ok(g) => backends.push(Box::new(g)),
+        Err(e) if args.json => skipped.push(format!("gpu: {e}")),
         Err(e) => println!("gpu: not benchmarked: {e}"),
     }
-    println!(
-        "workload: {} rings x {} periods x 64 steps (N = 3 and N = 8, observables over half)",
-        args.rings, args.periods
+    let ns: Vec<usize> = match args.ns.is_empty() {
+        true => vec![3, 8],
+        false => args.ns.iter().map(|&n| n as usize).collect(),
+    };
+    let workload = format!(
+        "{} rings x {} periods x 64 steps (N = {}, observables over half)",
+        args.rings,
+        args.periods,
+        ns.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", ")
     );
+    if !args.json {
+        println!("workload: {workload}");
+    }
+    let mut runs = Vec::new();
     for b in &backends {
-        for n in [3, 8] {
+        for &n in &ns {
             let t = time(b.as_ref(), &bench_grid(n, args.rings, args.periods))?;
-            println!(
-                "{:<4} N = {n}: {:.3e} ring-steps/s  ({:.3} s)  on {}",
-                b.device().kind(),
-                t.rate(),
-                t.seconds,
-                b.describe()
-            );
+            if args.json {
+                runs.push(serde_json::json!({
+                    "device": DeviceRecord::from(&b.device()),
+                    "describe": b.describe(),
+                    "n": n,
+                    "rings": args.rings,
+                    "periods": args.periods,
+                    "steps_per_period": 64,
+                    "ring_steps": t.ring_steps,
+                    "seconds": t.seconds,
+                    "ring_steps_per_second": t.rate(),
+                    "gyroscope_steps_per_second": t.rate() * n as f64,
+                    // Wall time of the whole pipeline (upload, dispatches, read-back, the
+                    // observables on the host): kernel and transfer time are not separated yet.
+                    "kernel_seconds": null,
+                    "transfer_seconds": null,
+                }));
+            } else {
+                println!(
+                    "{:<4} N = {n}: {:.3e} ring-steps/s  ({:.3} s)  on {}",
+                    b.device().kind(),
+                    t.rate(),
+                    t.seconds,
+                    b.describe()
+                );
+            }
         }
+    }
+    if args.json {
+        let doc = serde_json::json!({
+            "gyroscan": env!("CARGO_PKG_VERSION"),
+            "workload": workload,
+            "runs": runs,
+            "not_benchmarked": skipped,
+        });
+        println!("{}", serde_json::to_string_pretty(&doc).expect("serializable"));
     }
     Ok(())
 }

@@ -508,6 +508,13 @@ pub struct BenchArgs {
     /// Skip the CPU backend.
     #[arg(long)]
     pub no_cpu: bool,
+    /// Ring sizes to time (repeatable) [default: 3 and 8].
+    #[arg(long = "n", value_name = "N", value_parser = clap::value_parser!(u64).range(2..=1024))]
+    pub ns: Vec<u64>,
+    /// Print the results as one JSON document on stdout (device, adapter, driver, precision,
+    /// N, rings, ring-steps/s, seconds) instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `--progress-interval`: a finite number of seconds above 0.

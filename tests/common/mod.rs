@@ -3,9 +3,13 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-/// The binary, to be given arguments (and environment) by the caller.
+/// The binary, to be given arguments (and environment) by the caller: the one cargo built, or
+/// `GYROSCAN_BIN` where the test binary runs on another machine (`benches/device_check.sh`).
 pub fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_gyroscan"))
+    match std::env::var_os("GYROSCAN_BIN") {
+        Some(path) => Command::new(path),
+        None => Command::new(env!("CARGO_BIN_EXE_gyroscan")),
+    }
 }
 
 /// stderr of a run, which must never show a panic, whatever the input.
