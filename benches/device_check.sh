@@ -3,32 +3,30 @@
 # README's speed table and GPU sections need, everything under one folder.
 #
 #   benches/device_check.sh prepare     # here, where cargo and the crates are: builds the
-#                                       # binary and the GPU test binary into target/device/
-#                                       # (33 MB; carry that folder to the device machine)
+#                                       # binary and the GPU test binaries into target/device/
+#                                       # (about 45 MB; carry that folder to the device machine)
 #   benches/device_check.sh run [OUT]   # on the device: bench, validate, the GPU tests, into
 #                                       # OUT (default: $OUT, else ./device_check)
 #
 # `run` uses target/device/ when it is there and builds with cargo otherwise (a device machine
 # without the crates cannot). Each step has its own time limit; the whole is meant to take
-# under 5 minutes on a data-centre GPU. f64 on the GPU (`--precision f64`) is not built yet
-# (issue 19); its steps will be added here when it is. DEVICE_CHECK_RINGS sets the large
-# batch (default 2^20) for a try on a slow adapter such as lavapipe.
+# under 5 minutes on a data-centre GPU. DEVICE_CHECK_RINGS sets the large batch (default 2^20)
+# for a try on a slow adapter such as lavapipe.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 
 prepare() {
     set -e
     cargo build --release
-    local test_bin
-    test_bin=$(cargo test --release --test gpu --no-run --message-format=json 2>/dev/null \
-        | python3 -c 'import json,sys
-for l in sys.stdin:
-    m = json.loads(l)
-    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "gpu" and m.get("executable"):
-        print(m["executable"])')
     mkdir -p target/device
     cp target/release/gyroscan target/device/gyroscan
-    cp "$test_bin" target/device/gpu_tests
+    # The test binaries of the GPU tests, f32 and f64, by the names cargo gives them.
+    cargo test --release --test gpu --test gpu_f64 --no-run --message-format=json 2>/dev/null \
+        | python3 -c 'import json, shutil, sys
+for l in sys.stdin:
+    m = json.loads(l)
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] in ("gpu", "gpu_f64"):
+        shutil.copy(m["executable"], "target/device/" + m["target"]["name"] + "_tests")'
     ls -la target/device
 }
 
@@ -56,12 +54,16 @@ run() {
     # The GPU alone on a batch that fills it (2^20 rings, N = 3, 8, 16), then CPU and GPU side
     # by side on the README's workload.
     step bench_gpu_large 180 "$bin" bench --no-cpu --rings "${DEVICE_CHECK_RINGS:-1048576}" --periods 100 --n 3 --n 8 --n 16 --json
+    step bench_gpu_large_f64 180 "$bin" bench --no-cpu --precision f64 --rings "${DEVICE_CHECK_RINGS:-1048576}" --periods 100 --n 3 --n 8 --json
     step bench_both 120 "$bin" bench --rings 4096 --periods 100 --json
     step validate_f32 120 "$bin" validate --grid examples/adlambda.toml
+    step validate_f64 120 "$bin" validate --grid examples/adlambda.toml --precision f64
     if [ -x target/device/gpu_tests ]; then
-        step gpu_tests 240 env GYROSCAN_BIN="$PWD/$bin" GYROSCAN_REQUIRE_GPU=1 target/device/gpu_tests
+        for t in gpu gpu_f64; do
+            step "${t}_tests" 240 env GYROSCAN_BIN="$PWD/$bin" GYROSCAN_REQUIRE_GPU=1 "target/device/${t}_tests"
+        done
     else
-        step gpu_tests 600 env GYROSCAN_REQUIRE_GPU=1 cargo test --release --test gpu
+        step gpu_tests 600 env GYROSCAN_REQUIRE_GPU=1 cargo test --release --test gpu --test gpu_f64
     fi
 
 }

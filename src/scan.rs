@@ -115,8 +115,8 @@ pub fn estimate(grid: &Grid, points: usize, device: &Device) -> (f64, f64) {
     let rate = match device {
         Device::Cpu { threads } if grid.has_noise() => 4e6 * *threads as f64,
         Device::Cpu { threads } => 8e7 * *threads as f64,
-        Device::Gpu(_) if !device.is_hardware_gpu() => 1e8,
-        Device::Gpu(_) => 5e9,
+        Device::Gpu(..) if !device.is_hardware_gpu() => 1e8,
+        Device::Gpu(..) => 5e9,
     };
     (gyro_steps / rate, rate)
 }

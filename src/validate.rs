@@ -1,5 +1,6 @@
-//! GPU (f32) against the CPU reference (f64) on the same points: the largest deviation of each
-//! observable and pass/fail against the tolerances documented in README.
+//! GPU (f32 or f64) against the CPU reference (f64) on the same points: the largest deviation
+//! of each observable and pass/fail against the tolerances of the GPU's precision, documented
+//! in README.
 
 use crate::backend::gpu::GpuBackend;
 use crate::error::Error;
@@ -40,7 +41,7 @@ pub fn compare_backends(
     }
     let cpu_rows: Vec<Observables> = crate::backend::cpu::pool(threads)?
         .install(|| index.par_iter().map(|&i| reference_point(grid, i)).collect());
-    Ok(Report::compare(&cpu_rows, &gpu_rows, index))
+    Ok(Report::compare(&cpu_rows, &gpu_rows, index).within(Tolerances::of(gpu.precision())))
 }
 
 /// Amplitudes: |Δamp_j| / max_k amp_k (same axis, same point).
@@ -58,6 +59,32 @@ pub const MEAN_TOL: f64 = 1e-3;
 /// A point is synchronized when sync_error is below this.
 pub const SYNC_THRESHOLD: f64 = 1e-3;
 
+/// What `validate` holds the GPU rows to.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tolerances {
+    pub amp: f64,
+    pub phase: f64,
+    pub mean: f64,
+    /// Whether every point must have the CPU's class and pattern (the buckled pattern's
+    /// orientation included) and each gyroscope's mean be within `mean`: in f64, where no
+    /// round-off moves the nearly neutral orientation; not in f32 (README, "GPU tolerances").
+    pub exact_classes: bool,
+}
+
+impl Tolerances {
+    /// f32: [`AMP_TOL`], [`PHASE_TOL`], [`MEAN_TOL`]; f64: 1e-9 for each, and the classes.
+    pub fn of(precision: crate::backend::gpu::Precision) -> Tolerances {
+        match precision {
+            crate::backend::gpu::Precision::F32 => {
+                Tolerances { amp: AMP_TOL, phase: PHASE_TOL, mean: MEAN_TOL, exact_classes: false }
+            }
+            crate::backend::gpu::Precision::F64 => {
+                Tolerances { amp: 1e-9, phase: 1e-9, mean: 1e-9, exact_classes: true }
+            }
+        }
+    }
+}
+
 /// Largest deviations over a set of points.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Report {
@@ -74,6 +101,16 @@ pub struct Report {
     pub verdicts: Vec<usize>,
     /// Points diverged on one backend only.
     pub statuses: Vec<usize>,
+    /// Points whose class or pattern differs.
+    pub classes: Vec<usize>,
+    /// What it is held to.
+    pub tolerances: Tolerances,
+}
+
+impl Default for Tolerances {
+    fn default() -> Tolerances {
+        Tolerances::of(crate::backend::gpu::Precision::F32)
+    }
 }
 
 fn rms(v: &[f64]) -> f64 {
@@ -98,6 +135,10 @@ impl Report {
             }
             if (c.sync_error < SYNC_THRESHOLD) != (g.sync_error < SYNC_THRESHOLD) {
                 r.verdicts.push(i);
+            }
+            use crate::classify::{classify, pattern};
+            if classify(c) != classify(g) || pattern(c) != pattern(g) {
+                r.classes.push(i);
             }
             let scale_x = max_of(&c.amp_x);
             for (ca, ga, cp, gp, scale) in [
@@ -129,34 +170,56 @@ impl Report {
         r
     }
 
+    /// Held to `tolerances` instead of f32's.
+    pub fn within(self, tolerances: Tolerances) -> Report {
+        Report { tolerances, ..self }
+    }
+
     pub fn passed(&self) -> bool {
-        self.amp <= AMP_TOL
-            && self.phase <= PHASE_TOL
-            && self.mean_rms <= MEAN_TOL
+        let t = &self.tolerances;
+        self.amp <= t.amp
+            && self.phase <= t.phase
+            && self.mean_rms <= t.mean
+            && (!t.exact_classes || (self.mean <= t.mean && self.classes.is_empty()))
             && self.verdicts.is_empty()
             && self.statuses.is_empty()
     }
 
     /// Lines for the terminal.
     pub fn render(&self) -> String {
+        let t = &self.tolerances;
         let mark = |ok: bool| if ok { "ok" } else { "FAIL" };
+        let per = match t.exact_classes {
+            true => format!("(tolerance {:e})  {}", t.mean, mark(self.mean <= t.mean)),
+            false => "(per gyroscope, not held to a tolerance)".to_string(),
+        };
+        let classes = match t.exact_classes {
+            true => mark(self.classes.is_empty()),
+            false => "(not held: f32 moves the nearly neutral orientation)",
+        };
         format!(
             "points compared: {}\n\
-             amplitude  max |Δ|/max amp   {:.3e}  (tolerance {AMP_TOL:e})  {}\n\
-             phase      max |Δ| (rad)     {:.3e}  (tolerance {PHASE_TOL:e})  {}\n\
-             means      max |Δ rms|/max amp {:.3e}  (tolerance {MEAN_TOL:e}; {} unsettled points not held to it)  {}\n\
-             means      max |Δ|/max amp   {:.3e}  (per gyroscope, not held to a tolerance)\n\
+             amplitude  max |Δ|/max amp   {:.3e}  (tolerance {:e})  {}\n\
+             phase      max |Δ| (rad)     {:.3e}  (tolerance {:e})  {}\n\
+             means      max |Δ rms|/max amp {:.3e}  (tolerance {:e}; {} unsettled points not held to it)  {}\n\
+             means      max |Δ|/max amp   {:.3e}  {per}\n\
+             class or pattern differs at {} points {:?}  {classes}\n\
              sync verdict (sync_error < {SYNC_THRESHOLD:e}) differs at {} points {:?}  {}\n\
              diverged on one backend only at {} points {:?}  {}\n",
             self.points,
             self.amp,
-            mark(self.amp <= AMP_TOL),
+            t.amp,
+            mark(self.amp <= t.amp),
             self.phase,
-            mark(self.phase <= PHASE_TOL),
+            t.phase,
+            mark(self.phase <= t.phase),
             self.mean_rms,
+            t.mean,
             self.unsettled,
-            mark(self.mean_rms <= MEAN_TOL),
+            mark(self.mean_rms <= t.mean),
             self.mean,
+            self.classes.len(),
+            &self.classes[..self.classes.len().min(10)],
             self.verdicts.len(),
             &self.verdicts[..self.verdicts.len().min(10)],
             mark(self.verdicts.is_empty()),

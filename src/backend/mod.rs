@@ -65,21 +65,21 @@ pub trait Integrator: Sync {
 pub enum Device {
     /// The f64 reference integrator on `threads` threads.
     Cpu { threads: usize },
-    /// A wgpu adapter (f32).
-    Gpu(Box<wgpu::AdapterInfo>),
+    /// A wgpu adapter, and the precision its shaders compute in.
+    Gpu(Box<wgpu::AdapterInfo>, gpu::Precision),
 }
 
 impl Device {
     pub fn kind(&self) -> &'static str {
         match self {
             Device::Cpu { .. } => "cpu",
-            Device::Gpu(_) => "gpu",
+            Device::Gpu(..) => "gpu",
         }
     }
 
     /// Whether this is a GPU adapter of real hardware (not lavapipe, WARP or the like).
     pub fn is_hardware_gpu(&self) -> bool {
-        matches!(self, Device::Gpu(info) if info.device_type != wgpu::DeviceType::Cpu)
+        matches!(self, Device::Gpu(info, _) if info.device_type != wgpu::DeviceType::Cpu)
     }
 }
 
@@ -112,7 +112,12 @@ pub enum Passed {
 
 /// Open the backend `choice` asks for: the CPU on `threads` threads, or the GPU adapter whose
 /// name contains `adapter` (the best one without), with the CPU behind it ([`fallback`]).
-pub fn select(choice: Choice, adapter: Option<&str>, threads: usize) -> Result<Selection, Error> {
+pub fn select(
+    choice: Choice,
+    adapter: Option<&str>,
+    threads: usize,
+    precision: gpu::Precision,
+) -> Result<Selection, Error> {
     let cpu =
         || -> Result<Box<dyn Integrator>, Error> { Ok(Box::new(cpu::CpuBackend::new(threads)?)) };
     let gpu = |g: gpu::GpuBackend| -> Result<Box<dyn Integrator>, Error> {
@@ -121,9 +126,10 @@ pub fn select(choice: Choice, adapter: Option<&str>, threads: usize) -> Result<S
     match choice {
         Choice::Cpu => Ok(Selection { integrator: cpu()?, fallback: None }),
         Choice::Gpu => {
-            Ok(Selection { integrator: gpu(gpu::GpuBackend::new(adapter)?)?, fallback: None })
+            let g = gpu::GpuBackend::new_in(adapter, precision)?;
+            Ok(Selection { integrator: gpu(g)?, fallback: None })
         }
-        Choice::Auto => match gpu::GpuBackend::new(adapter) {
+        Choice::Auto => match gpu::GpuBackend::new_in(adapter, precision) {
             // A software rasterizer runs on the same cores as the CPU backend, slower and in
             // f32: auto takes it only when named.
             Ok(g) if g.adapter_info().device_type == wgpu::DeviceType::Cpu && adapter.is_none() => {

@@ -314,6 +314,25 @@ pub struct AdapterArgs {
     /// CPU threads [default: all cores].
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=4096))]
     pub threads: Option<u32>,
+    /// The GPU's arithmetic: f32, or f64 on an adapter with SHADER_F64 (the CPU backend is
+    /// always f64).
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
+    pub precision: PrecisionArg,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PrecisionArg {
+    F32,
+    F64,
+}
+
+impl PrecisionArg {
+    pub fn precision(self) -> crate::backend::gpu::Precision {
+        match self {
+            PrecisionArg::F32 => crate::backend::gpu::Precision::F32,
+            PrecisionArg::F64 => crate::backend::gpu::Precision::F64,
+        }
+    }
 }
 
 /// `--backend` on the command line.
@@ -336,6 +355,19 @@ impl AdapterArgs {
 }
 
 impl DeviceArgs {
+    /// Refuse `--precision f64` on the GPU for a grid with noise: the shaders draw the noise
+    /// in f32, so its rows would not follow the f64 CPU paths (the CPU backend computes it).
+    pub fn check_grid(&self, grid: &Grid) -> Result<(), Error> {
+        let f64_gpu =
+            self.adapter.precision == PrecisionArg::F64 && self.backend != BackendArg::Cpu;
+        if f64_gpu && grid.has_noise() {
+            return Err(Error::Usage(
+                "--precision f64: the GPU shaders draw the noise in f32 (f64 sin, log and exp are not written for them yet), so a noisy grid in f64 runs on the CPU: pass --backend cpu, or --precision f32".into(),
+            ));
+        }
+        Ok(())
+    }
+
     /// The backend these arguments ask for; says on stderr (unless `quiet`) when `auto` took
     /// the CPU and why.
     pub fn open(&self, quiet: bool) -> Result<Box<dyn Integrator>, Error> {
@@ -344,8 +376,13 @@ impl DeviceArgs {
             BackendArg::Cpu => Choice::Cpu,
             BackendArg::Gpu => Choice::Gpu,
         };
-        let sel = backend::select(choice, self.adapter.adapter.as_deref(), self.adapter.threads())
-            .map_err(flags)?;
+        let sel = backend::select(
+            choice,
+            self.adapter.adapter.as_deref(),
+            self.adapter.threads(),
+            self.adapter.precision.precision(),
+        )
+        .map_err(flags)?;
         match (&sel.fallback, quiet) {
             (Some(Passed::Software(adapter)), false) => eprintln!(
                 "gyroscan: the only GPU adapter is the software one {adapter} (slower here than the CPU backend, and f32; --backend gpu uses it); computing on the CPU"
@@ -362,7 +399,7 @@ impl DeviceArgs {
 impl AdapterArgs {
     /// The GPU backend on the `--adapter` asked for (the best adapter without one).
     pub fn open_gpu(&self) -> Result<GpuBackend, Error> {
-        GpuBackend::new(self.adapter.as_deref()).map_err(flags)
+        GpuBackend::new_in(self.adapter.as_deref(), self.precision.precision()).map_err(flags)
     }
 }
 

@@ -1,4 +1,4 @@
-//! `gyroscan validate`: grid points on the GPU (f32) against the CPU reference (f64).
+//! `gyroscan validate`: grid points on the GPU (f32 or f64) against the CPU reference (f64).
 
 use super::{read_grid, ValidateArgs};
 use crate::backend::Integrator;

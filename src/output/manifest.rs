@@ -177,9 +177,9 @@ impl From<&Device> for DeviceRecord {
                 device_type: None,
                 driver: None,
             },
-            Device::Gpu(info) => DeviceRecord {
+            Device::Gpu(info, precision) => DeviceRecord {
                 kind: "gpu".into(),
-                precision: "f32".into(),
+                precision: precision.name().into(),
                 threads: None,
                 adapter: Some(info.name.clone()),
                 api: Some(format!("{:?}", info.backend)),

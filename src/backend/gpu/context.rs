@@ -10,6 +10,7 @@ use crate::error::Error;
 use super::fault::Fault;
 use super::layout::{Chunk, Layout, MAX_BATCH, WORKGROUP};
 use super::pipelines::{Pipelines, ShaderKey};
+use super::wgsl::Precision;
 
 /// One opened device with its layouts and compiled pipelines.
 pub(super) struct Context {
@@ -34,6 +35,8 @@ pub(super) struct Context {
     pub(super) uncaptured: Arc<Mutex<Option<String>>>,
     /// Why the device was lost, once it was.
     pub(super) lost: Arc<Mutex<Option<String>>>,
+    /// The float type of the shaders and buffers.
+    pub(super) precision: Precision,
 }
 
 fn rank(t: wgpu::DeviceType) -> u8 {
@@ -91,6 +94,7 @@ fn compute_adapters() -> Result<Vec<wgpu::Adapter>, Error> {
 impl Context {
     pub(super) fn open(
         adapter: Option<&str>,
+        precision: Precision,
         read_backs: Arc<AtomicUsize>,
         fault: Option<Fault>,
     ) -> Result<Context, Error> {
@@ -119,8 +123,21 @@ impl Context {
         };
         let info = chosen.get_info();
         let limits = chosen.limits();
+        let required_features = match precision {
+            Precision::F32 => wgpu::Features::empty(),
+            Precision::F64 if chosen.features().contains(wgpu::Features::SHADER_F64) => {
+                wgpu::Features::SHADER_F64
+            }
+            Precision::F64 => {
+                return Err(Error::Backend(format!(
+                    "{} has no SHADER_F64 (f64 arithmetic in shaders), so it cannot compute in f64: compute in f32 on it, or on the CPU (f64)",
+                    describe_adapter(&info)
+                )))
+            }
+        };
         let (device, queue) = pollster::block_on(chosen.request_device(&wgpu::DeviceDescriptor {
             label: Some("gyroscan"),
+            required_features,
             required_limits: limits.clone(),
             ..Default::default()
         }))
@@ -193,12 +210,13 @@ impl Context {
             fault,
             uncaptured,
             lost,
+            precision,
         })
     }
 
     /// Largest number of rings per submission that the device's buffer limits allow.
     pub(super) fn batch_size(&self, n: usize, slots: usize, residuals: usize) -> usize {
-        let per_ring = 4
+        let per_ring = self.precision.bytes()
             * (slots * Layout::new(n, true).sums_len() + residuals)
                 .max(Layout::new(n, true).params_len())
                 .max(Layout::new(n, true).state_len());

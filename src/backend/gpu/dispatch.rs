@@ -9,16 +9,17 @@ use crate::error::Error;
 use crate::model::{Coupling, Physical};
 use crate::observables::{self, Observables, Sums};
 use crate::plan::{Plan, Transient, DIVERGENCE_BOUND};
-use crate::settle::{f32_floor, Settling};
+use crate::settle::Settling;
 
 use super::context::Context;
 use super::fault::{injected, Fault};
 use super::layout::{
-    add_partial, drive_values, pack_params, ring_noise, Chunk, Layout, NoiseDraw, MAX_BATCH,
-    NO_RESIDUAL, WORKGROUP,
+    add_partial, drive_values, pack_params, ring_noise, Chunk, GpuFloat, Layout, NoiseDraw,
+    MAX_BATCH, NO_RESIDUAL, WORKGROUP,
 };
 use super::pipelines::{Pipelines, ShaderKey};
 use super::schedule::{pieces, Piece};
+use super::wgsl::Precision;
 
 /// Buffer usages of the kept buffers (see [`Context::buffer`]).
 pub(super) const UNIFORM: wgpu::BufferUsages =
@@ -57,7 +58,14 @@ impl Context {
             for part in index.chunks(batch) {
                 let ms: Vec<Physical> = part.iter().map(|&i| models[i].clone()).collect();
                 let ss: Vec<&[f64]> = part.iter().map(|&i| &states[i][..]).collect();
-                let rows = self.run_batch(plan, &ms, &ss, &pipelines, &schedule, slots)?;
+                let rows = match self.precision {
+                    Precision::F32 => {
+                        self.run_batch::<f32>(plan, &ms, &ss, &pipelines, &schedule, slots)?
+                    }
+                    Precision::F64 => {
+                        self.run_batch::<f64>(plan, &ms, &ss, &pipelines, &schedule, slots)?
+                    }
+                };
                 for (&i, o) in part.iter().zip(rows) {
                     out[i] = Some(o);
                 }
@@ -66,7 +74,7 @@ impl Context {
         Ok(out.into_iter().map(|o| o.expect("every ring is in one group")).collect())
     }
 
-    fn run_batch(
+    fn run_batch<T: GpuFloat>(
         &self,
         plan: &Plan,
         models: &[Physical],
@@ -82,22 +90,25 @@ impl Context {
         let at = Layout::new(n, noisy);
         let (sl, ul) = (at.state_len(), at.sums_len());
 
-        let params = pack_params(models, plan, noisy);
-        let mut state = vec![0f32; rings * sl];
+        let params = pack_params::<T>(models, plan, noisy);
+        let mut state = vec![T::ZERO; rings * sl];
         let mut keys = vec![0u32; 2 * rings];
         let mut scales = Vec::with_capacity(rings);
         for (r, model) in models.iter().enumerate() {
             for (d, v) in state[r * sl..r * sl + 4 * n].iter_mut().zip(states[r]) {
-                *d = *v as f32;
+                *d = T::from_f64(*v);
             }
             if let Some(noise) = ring_noise(model, plan) {
-                state[r * sl + at.ou_state(0)..r * sl + at.ou_state(n)]
-                    .copy_from_slice(&noise.start(n));
+                let z = &mut state[r * sl + at.ou_state(0)..r * sl + at.ou_state(n)];
+                for (d, v) in z.iter_mut().zip(noise.start(n)) {
+                    *d = T::from_f64(v as f64);
+                }
                 keys[2 * r..2 * r + 2].copy_from_slice(&noise.key);
             }
             scales.push(model.scales());
         }
-        let drive = drive_values(plan);
+        let drive = drive_values::<T>(plan);
+        let bytes = std::mem::size_of::<T>();
 
         // Each transient chunk of whole periods writes its residuals after the partial sums,
         // one row of `rings` floats per chunk, for the settle check.
@@ -137,9 +148,9 @@ impl Context {
         let state_buf = self.upload("state", bytemuck::cast_slice(&state), STORAGE);
         let drive_buf = self.upload("drive", bytemuck::cast_slice(&drive), STORAGE);
         let keys_buf = self.upload("keys", bytemuck::cast_slice(&keys), STORAGE);
-        let sums_bytes = ((resid_base + resid_rows.len() * rings) * 4) as u64;
+        let sums_bytes = ((resid_base + resid_rows.len() * rings) * bytes) as u64;
         let sums_buf = self.buffer("sums", sums_bytes, STORAGE);
-        let state_bytes = (rings * sl * 4) as u64;
+        let state_bytes = (rings * sl * bytes) as u64;
 
         let bind = self.bind_group([
             &uniform_buf,
@@ -160,7 +171,7 @@ impl Context {
                 (pipeline, (k * align) as u32, groups)
             })
             .collect();
-        let [sums, state] = self.submit(
+        let [sums, state] = self.submit::<T, 2>(
             "ring chunks",
             &bind,
             &dispatches,
@@ -172,7 +183,7 @@ impl Context {
         let windows: Vec<usize> = schedule.iter().filter_map(|p| p.measure.map(|m| m.1)).collect();
         Ok((0..rings)
             .map(|r| {
-                let flag = state[r * sl + at.diverged_flag()];
+                let flag = state[r * sl + at.diverged_flag()].to_f64();
                 if flag != 0.0 {
                     return observables::diverged(n, flag as u64);
                 }
@@ -182,17 +193,17 @@ impl Context {
                     add_partial(&mut per_window[windows[slot]], &sums[o..o + ul], counts[slot]);
                 }
                 let end: Vec<f64> =
-                    state[r * sl..r * sl + 4 * n].iter().map(|&v| v as f64).collect();
+                    state[r * sl..r * sl + 4 * n].iter().map(|&v| v.to_f64()).collect();
                 // The settle check of the fixed transient, from the residuals of its chunks
                 // (none for chunks that are not whole periods: then not settled).
                 let mut settling = Settling::new(plan);
                 let mut judged = true;
                 let scale = end.iter().fold(0.0f64, |m: f64, v: &f64| m.max(v.abs()));
-                settling.set_floor(f32_floor(scale, plan.steps_per_period));
+                settling.set_floor(T::settle_floor(scale, plan.steps_per_period));
                 for &(periods, row) in &resid_rows {
                     match row {
                         Some(o) => {
-                            settling.block(periods, sums[o + r] as f64);
+                            settling.block(periods, sums[o + r].to_f64());
                         }
                         None => judged = false,
                     }
@@ -212,7 +223,7 @@ impl Context {
         plan: &Plan,
         states: &[&[f64]],
         steps: u32,
-    ) -> Result<Vec<Vec<f32>>, Error> {
+    ) -> Result<Vec<Vec<f64>>, Error> {
         let _one_at_a_time = self.busy.lock().unwrap();
         let Some(first) = models.first() else { return Ok(Vec::new()) };
         let dim = 4 * first.n;
@@ -221,28 +232,33 @@ impl Context {
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
         let by_dispatch =
             self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize / dim;
-        let batch = (max / (4 * dim * dim)).min(by_dispatch).clamp(1, MAX_BATCH);
+        let batch =
+            (max / (self.precision.bytes() * dim * dim)).min(by_dispatch).clamp(1, MAX_BATCH);
         let mut out = Vec::with_capacity(models.len());
         for (m, s) in models.chunks(batch).zip(states.chunks(batch)) {
-            out.extend(self.monodromy_batch(m, plan, s, steps, &pipelines.variational)?);
+            let v = &pipelines.variational;
+            out.extend(match self.precision {
+                Precision::F32 => self.monodromy_batch::<f32>(m, plan, s, steps, v)?,
+                Precision::F64 => self.monodromy_batch::<f64>(m, plan, s, steps, v)?,
+            });
         }
         Ok(out)
     }
 
-    fn monodromy_batch(
+    fn monodromy_batch<T: GpuFloat>(
         &self,
         models: &[Physical],
         plan: &Plan,
         states: &[&[f64]],
         steps: u32,
         pipeline: &wgpu::ComputePipeline,
-    ) -> Result<Vec<Vec<f32>>, Error> {
+    ) -> Result<Vec<Vec<f64>>, Error> {
         let n = models[0].n;
         let (dim, sl, rings) = (4 * n, Layout::new(n, false).state_len(), models.len());
-        let mut state = vec![0f32; rings * sl];
+        let mut state = vec![T::ZERO; rings * sl];
         for (r, s) in states.iter().enumerate() {
             for (d, v) in state[r * sl..r * sl + dim].iter_mut().zip(s.iter()) {
-                *d = *v as f32;
+                *d = T::from_f64(*v);
             }
         }
         let chunk = Chunk {
@@ -256,23 +272,24 @@ impl Context {
             resid: NO_RESIDUAL,
         };
         let uniform_buf = self.upload("chunk", bytemuck::bytes_of(&chunk), UNIFORM);
-        let params =
-            self.upload("params", bytemuck::cast_slice(&pack_params(models, plan, false)), STORAGE);
+        let params = pack_params::<T>(models, plan, false);
+        let params = self.upload("params", bytemuck::cast_slice(&params), STORAGE);
         let state_buf = self.upload("state", bytemuck::cast_slice(&state), STORAGE);
-        let drive_buf = self.upload("drive", bytemuck::cast_slice(&drive_values(plan)), STORAGE);
-        let bytes = (rings * dim * dim * 4) as u64;
+        let drive = drive_values::<T>(plan);
+        let drive_buf = self.upload("drive", bytemuck::cast_slice(&drive), STORAGE);
+        let bytes = (rings * dim * dim * std::mem::size_of::<T>()) as u64;
         let out_buf = self.buffer("monodromy", bytes, STORAGE);
         let keys_buf = self.upload("keys", bytemuck::cast_slice(&[0u32; 2]), STORAGE);
         let bind =
             self.bind_group([&uniform_buf, &params, &state_buf, &drive_buf, &out_buf, &keys_buf]);
         let groups = ((rings * dim) as u32).div_ceil(WORKGROUP);
-        let [m] = self.submit(
+        let [m] = self.submit::<T, 1>(
             "variational",
             &bind,
             &[(pipeline, 0, groups)],
             [("monodromy readback", &out_buf, bytes)],
         )?;
-        Ok(m.chunks(dim * dim).map(|c| c.to_vec()).collect())
+        Ok(m.chunks(dim * dim).map(|c| c.iter().map(|v| v.to_f64()).collect()).collect())
     }
 
     pub(super) fn noise_draws(
@@ -281,6 +298,11 @@ impl Context {
         j: u32,
         count: u32,
     ) -> Result<Vec<NoiseDraw>, Error> {
+        if self.precision != Precision::F32 {
+            return Err(Error::Backend(
+                "the noise is drawn in f32: check its draws on an f32 device".into(),
+            ));
+        }
         let _one_at_a_time = self.busy.lock().unwrap();
         let pipelines = self.pipelines((2, Coupling::Bidirectional, true))?;
         let pipeline = pipelines.rng_check.as_ref().expect("a noisy shader has rng_check");
@@ -293,7 +315,7 @@ impl Context {
         let out_buf = self.buffer("draws", bytes, STORAGE);
         let bind = self.bind_group([&uniform_buf, &dummy, &state_buf, &dummy, &out_buf, &keys_buf]);
         let groups = count.div_ceil(WORKGROUP);
-        let [v] = self.submit(
+        let [v] = self.submit::<f32, 1>(
             "rng_check",
             &bind,
             &[(pipeline, 0, groups)],
@@ -312,14 +334,14 @@ impl Context {
     /// buffer and read back, in order. A submission the device rejects is an error, and so is a
     /// failed read-back ([`Context::read_back`]); after any error the kept buffers are dropped,
     /// so that a retry starts from fresh ones.
-    pub(super) fn submit<const K: usize>(
+    pub(super) fn submit<T: GpuFloat, const K: usize>(
         &self,
         label: &str,
         bind: &wgpu::BindGroup,
         dispatches: &[Dispatch],
         outputs: [(&'static str, &wgpu::Buffer, u64); K],
-    ) -> Result<[Vec<f32>; K], Error> {
-        let run = || -> Result<[Vec<f32>; K], Error> {
+    ) -> Result<[Vec<T>; K], Error> {
+        let run = || -> Result<[Vec<T>; K], Error> {
             let reads = outputs.map(|(role, _, size)| (self.buffer(role, size, READBACK), size));
             let mut encoder = self
                 .device
@@ -343,7 +365,7 @@ impl Context {
             if let Some(e) = pollster::block_on(scope.pop()) {
                 return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
             }
-            let mut out: [Vec<f32>; K] = std::array::from_fn(|_| Vec::new());
+            let mut out: [Vec<T>; K] = std::array::from_fn(|_| Vec::new());
             for (o, (read, size)) in out.iter_mut().zip(&reads) {
                 *o = self.read_back(read, *size)?;
             }
@@ -424,7 +446,7 @@ impl Context {
     }
 
     /// The first `size` bytes of a mappable `buffer`, after the work submitted so far.
-    fn read_back(&self, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<f32>, Error> {
+    fn read_back<T: GpuFloat>(&self, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<T>, Error> {
         let call = self.read_backs.fetch_add(1, Ordering::Relaxed);
         let name = &self.info.name;
         match self.fault {
@@ -468,7 +490,7 @@ impl Context {
             .map_err(|e| failed("buffer map lost", &e))?
             .map_err(|e| failed("cannot read results back", &e))?;
         let view = slice.get_mapped_range().map_err(|e| failed("cannot read results back", &e))?;
-        let data = bytemuck::cast_slice::<u8, f32>(&view).to_vec();
+        let data = bytemuck::cast_slice::<u8, T>(&view).to_vec();
         drop(view);
         buffer.unmap();
         Ok(data)

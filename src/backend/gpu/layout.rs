@@ -4,9 +4,10 @@
 //! once, in [`Layout`]: the packer and unpacker here index through it, and the shader
 //! generator emits its offsets as the shader's `const`s and unrolled indices.
 
-use crate::model::{DriveTable, Noise, Physical, RingParams};
+use crate::model::{DriveTable, Noise, Physical, Real, RingParams};
 use crate::observables::{Sums, PER_GYROSCOPE};
 use crate::plan::{lock_in_table, step, Plan};
+use crate::settle::f32_floor;
 
 /// Offsets (in f32s) into one ring's slice of the buffers, for rings of `n` gyroscopes with or
 /// without noise.
@@ -124,14 +125,34 @@ pub(super) fn ring_noise(model: &Physical, plan: &Plan) -> Option<Noise<f32>> {
     model.noise(&ring, step(&ring, plan))
 }
 
-/// Parameters of `models` as the shader reads them (see [`Layout`]).
-pub(super) fn pack_params(models: &[Physical], plan: &Plan, noisy: bool) -> Vec<f32> {
+/// A float the shaders compute and store in: f32, or f64 on an adapter with SHADER_F64.
+pub(super) trait GpuFloat: Real + bytemuck::Pod {
+    /// The residual rounding leaves of one period (the settle check's floor), for a ring whose
+    /// largest displacement is `scale`: f32's ([`f32_floor`]), or none in f64, as on the CPU.
+    fn settle_floor(scale: f64, steps_per_period: u32) -> f64;
+}
+
+impl GpuFloat for f32 {
+    fn settle_floor(scale: f64, steps_per_period: u32) -> f64 {
+        f32_floor(scale, steps_per_period)
+    }
+}
+
+impl GpuFloat for f64 {
+    fn settle_floor(_scale: f64, _steps_per_period: u32) -> f64 {
+        0.0
+    }
+}
+
+/// Parameters of `models` as the shader reads them (see [`Layout`]), in `T`. Noise parameters
+/// are f32 (the noise is drawn in f32; an f64 noisy ring is not run).
+pub(super) fn pack_params<T: GpuFloat>(models: &[Physical], plan: &Plan, noisy: bool) -> Vec<T> {
     let n = models.first().map_or(2, |m| m.n);
     let at = Layout::new(n, noisy);
     let pl = at.params_len();
-    let mut params = vec![0f32; models.len() * pl];
+    let mut params = vec![T::ZERO; models.len() * pl];
     for (r, model) in models.iter().enumerate() {
-        let ring: RingParams<f32> = model.ring();
+        let ring: RingParams<T> = model.ring();
         let dst = &mut params[r * pl..(r + 1) * pl];
         for j in 0..n {
             let c = at.coefficients(j);
@@ -144,35 +165,38 @@ pub(super) fn pack_params(models: &[Physical], plan: &Plan, noisy: bool) -> Vec<
             dst[at.lambda(j)] = ring.lambda[j];
         }
         dst[at.coriolis()] = ring.coriolis;
-        dst[at.step()] = step(&ring, plan) as f32;
+        dst[at.step()] = T::from_f64(step(&ring, plan));
         if let Some(noise) = ring_noise(model, plan).filter(|_| noisy) {
-            dst[at.noise_gain(0)..at.noise_gain(n)].copy_from_slice(&noise.gain);
-            dst[at.ou_decay()] = noise.decay;
-            dst[at.ou_kick()] = noise.kick;
+            let f = |v: f32| T::from_f64(v as f64);
+            for (d, &g) in dst[at.noise_gain(0)..at.noise_gain(n)].iter_mut().zip(&noise.gain) {
+                *d = f(g);
+            }
+            dst[at.ou_decay()] = f(noise.decay);
+            dst[at.ou_kick()] = f(noise.kick);
         }
     }
     params
 }
 
 /// The model's drive table with its wrap-around entry (sin 2π = sin 0), then cos θ_k.
-pub(super) fn drive_values(plan: &Plan) -> Vec<f32> {
-    let mut drive = DriveTable::<f32>::new(plan.steps_per_period as usize).sin_half;
+pub(super) fn drive_values<T: GpuFloat>(plan: &Plan) -> Vec<T> {
+    let mut drive = DriveTable::<T>::new(plan.steps_per_period as usize).sin_half;
     drive.push(drive[0]);
-    drive.extend(lock_in_table(plan.steps_per_period).iter().map(|&(_, c)| c as f32));
+    drive.extend(lock_in_table(plan.steps_per_period).iter().map(|&(_, c)| T::from_f64(c)));
     drive
 }
 
 /// Add one chunk's partial sums (laid out as [`Layout`] says) to a window's f64 sums.
-pub(super) fn add_partial(s: &mut Sums, part: &[f32], count: u64) {
+pub(super) fn add_partial<T: GpuFloat>(s: &mut Sums, part: &[T], count: u64) {
     let at = Layout::new(s.n, false);
     s.count += count;
     for (k, field) in s.per.iter_mut().enumerate() {
         for (j, v) in field.iter_mut().enumerate() {
-            *v += part[at.sum(k, j)] as f64;
+            *v += part[at.sum(k, j)].to_f64();
         }
     }
     for (p, d) in s.diff2.iter_mut().enumerate() {
-        *d += part[at.diff2(p)] as f64;
+        *d += part[at.diff2(p)].to_f64();
     }
-    s.period_diff = s.period_diff.max(part[at.period_diff()] as f64);
+    s.period_diff = s.period_diff.max(part[at.period_diff()].to_f64());
 }

@@ -25,6 +25,7 @@ pub use context::describe_adapter;
 use context::Context;
 pub use layout::{Chunk, NoiseDraw};
 pub use schedule::{pieces, Piece, CHUNK_STEPS};
+pub use wgsl::Precision;
 
 use super::{groups, Device, Integrator};
 use crate::error::Error;
@@ -41,19 +42,33 @@ pub struct GpuBackend {
     info: wgpu::AdapterInfo,
     /// The open device; replaced by [`GpuBackend::recover`] when the device was lost.
     context: RwLock<Arc<Context>>,
+    /// The float type of its shaders and buffers.
+    precision: Precision,
 }
 
 impl GpuBackend {
     /// The best adapter that can run compute shaders (discrete GPU first, software last), or the
     /// first whose name contains `adapter` (case-insensitive). `WGPU_BACKEND` limits the APIs.
     pub fn new(adapter: Option<&str>) -> Result<GpuBackend, Error> {
-        let context =
-            Context::open(adapter, Arc::new(AtomicUsize::new(0)), fault::Fault::from_env())?;
+        GpuBackend::new_in(adapter, Precision::F32)
+    }
+
+    /// [`GpuBackend::new`] computing in `precision`; f64 needs an adapter with SHADER_F64
+    /// (an error naming the adapter otherwise).
+    pub fn new_in(adapter: Option<&str>, precision: Precision) -> Result<GpuBackend, Error> {
+        let fault = fault::Fault::from_env();
+        let context = Context::open(adapter, precision, Arc::new(AtomicUsize::new(0)), fault)?;
         Ok(GpuBackend {
             adapter: adapter.map(String::from),
             info: context.info.clone(),
             context: RwLock::new(Arc::new(context)),
+            precision,
         })
+    }
+
+    /// The float type it computes in.
+    pub fn precision(&self) -> Precision {
+        self.precision
     }
 
     fn context(&self) -> Arc<Context> {
@@ -65,7 +80,12 @@ impl GpuBackend {
     pub fn recover(&self) -> Result<Option<String>, Error> {
         let old = self.context();
         let Some(why) = old.lost.lock().unwrap().clone() else { return Ok(None) };
-        let fresh = Context::open(self.adapter.as_deref(), old.read_backs.clone(), old.fault)?;
+        let fresh = Context::open(
+            self.adapter.as_deref(),
+            self.precision,
+            old.read_backs.clone(),
+            old.fault,
+        )?;
         *self.context.write().unwrap() = Arc::new(fresh);
         Ok(Some(format!("the device was lost ({why}); opened {} again", self.info.name)))
     }
@@ -74,7 +94,7 @@ impl GpuBackend {
         &self.info
     }
 
-    /// Monodromy matrices (column-major, 4N × 4N, f32 arithmetic) of `models` (one ring size
+    /// Monodromy matrices (column-major, 4N × 4N, in the backend's precision) of `models` (one ring size
     /// and topology) over one drive period from their dimensionless `states` (at a period
     /// start), one invocation per column. Keep in sync with `monodromy` in src/floquet.rs.
     pub fn monodromies(
@@ -82,7 +102,7 @@ impl GpuBackend {
         models: &[Physical],
         plan: &Plan,
         states: &[&[f64]],
-    ) -> Result<Vec<Vec<f32>>, Error> {
+    ) -> Result<Vec<Vec<f64>>, Error> {
         self.context().monodromies(models, plan, states, plan.steps_per_period)
     }
 
@@ -103,11 +123,17 @@ impl Integrator for GpuBackend {
         models: &[Physical],
         states: &[Vec<f64>],
     ) -> Result<Vec<Observables>, Error> {
+        if self.precision == Precision::F64 && models.iter().any(|m| m.noise_d > 0.0) {
+            return Err(Error::Backend(format!(
+                "{}: the noise is drawn in f32 in the shaders, so noisy rings are not run in f64 on the GPU",
+                self.info.name
+            )));
+        }
         self.context().run_rings(plan, models, states)
     }
 
-    /// The monodromy matrices integrated on the GPU (f32, one shader per ring size and
-    /// topology), their eigenvalues taken on the CPU with the f32 tolerance.
+    /// The monodromy matrices integrated on the GPU (one shader per ring size and topology),
+    /// their eigenvalues taken on the CPU with the tolerance of the precision.
     fn multipliers(
         &self,
         plan: &Plan,
@@ -120,12 +146,15 @@ impl Integrator for GpuBackend {
             let ss: Vec<&[f64]> = group.iter().map(|&i| states[i]).collect();
             let dim = 4 * key.0;
             let m = self.monodromies(&ms, plan, &ss)?;
+            let tolerance = match self.precision {
+                Precision::F32 => floquet::REAL_TOL_F32,
+                Precision::F64 => floquet::REAL_TOL,
+            };
             let f: Vec<_> = m
                 .par_iter()
                 .map(|m| {
-                    let m: Vec<f64> = m.iter().map(|&v| v as f64).collect();
-                    let m = nalgebra::DMatrix::from_column_slice(dim, dim, &m);
-                    floquet::leading_within(m, floquet::REAL_TOL_F32)
+                    let m = nalgebra::DMatrix::from_column_slice(dim, dim, m);
+                    floquet::leading_within(m, tolerance)
                 })
                 .collect();
             for (i, f) in group.into_iter().zip(f) {
@@ -150,7 +179,6 @@ impl Integrator for GpuBackend {
             let dim = 4 * key.0;
             let m = self.context().monodromies(&ms, plan, &ss, steps)?;
             for (i, m) in group.into_iter().zip(m) {
-                let m: Vec<f64> = m.iter().map(|&v| v as f64).collect();
                 out[i] = Some(nalgebra::DMatrix::from_column_slice(dim, dim, &m));
             }
         }
@@ -158,10 +186,10 @@ impl Integrator for GpuBackend {
     }
 
     fn describe(&self) -> String {
-        format!("gpu {} (f32)", describe_adapter(&self.info))
+        format!("gpu {} ({})", describe_adapter(&self.info), self.precision.name())
     }
 
     fn device(&self) -> Device {
-        Device::Gpu(Box::new(self.info.clone()))
+        Device::Gpu(Box::new(self.info.clone()), self.precision)
     }
 }

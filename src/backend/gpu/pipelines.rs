@@ -33,7 +33,9 @@ impl Context {
         // measurable difference on lavapipe (1.0-1.2e8 ring-steps/s either way, N = 3).
         let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("ring.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(wgsl::generate(n, coupling, noisy).into()),
+            source: wgpu::ShaderSource::Wgsl(
+                wgsl::generate_in(self.precision, n, coupling, noisy).into(),
+            ),
         });
         let make = |entry: &str| {
             self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {

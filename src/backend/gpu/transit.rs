@@ -10,16 +10,17 @@ use crate::error::Error;
 use crate::model::Physical;
 use crate::observables::{self, Observables};
 use crate::plan::{block_periods, Plan, Transient, DIVERGENCE_BOUND};
-use crate::settle::{f32_floor, Settling};
+use crate::settle::Settling;
 
 use super::context::Context;
 use super::dispatch::{STORAGE, UNIFORM};
-use super::layout::{drive_values, pack_params, Chunk, Layout, WORKGROUP};
+use super::layout::{drive_values, pack_params, Chunk, GpuFloat, Layout, WORKGROUP};
 use super::pipelines::Pipelines;
+use super::wgsl::Precision;
 
 /// How a ring's transient ended.
 enum Ended {
-    /// Its f32 state at the end and its settle check.
+    /// Its state at the end (f32 or f64, as the device computes) and its settle check.
     Done(Vec<f64>, Settling),
     /// Diverged after this many periods.
     Diverged(u64),
@@ -40,7 +41,14 @@ impl Context {
                 let pipelines = self.pipelines(key)?;
                 let batch = self.batch_size(key.0, 0, 1);
                 for part in index.chunks(batch) {
-                    self.transit_batch(plan, models, states, part, &pipelines, &mut ended)?;
+                    match self.precision {
+                        Precision::F32 => self.transit_batch::<f32>(
+                            plan, models, states, part, &pipelines, &mut ended,
+                        )?,
+                        Precision::F64 => self.transit_batch::<f64>(
+                            plan, models, states, part, &pipelines, &mut ended,
+                        )?,
+                    }
                 }
             }
         }
@@ -69,7 +77,7 @@ impl Context {
     }
 
     /// The transients of rings `part` of `models` (one size and topology), block by block.
-    fn transit_batch(
+    fn transit_batch<T: GpuFloat>(
         &self,
         plan: &Plan,
         models: &[Physical],
@@ -83,20 +91,21 @@ impl Context {
         let sl = at.state_len();
         let p = plan.steps_per_period as u64;
         let block = block_periods(plan);
-        let drive_buf = self.upload("drive", bytemuck::cast_slice(&drive_values(plan)), STORAGE);
+        let drive_buf =
+            self.upload("drive", bytemuck::cast_slice(&drive_values::<T>(plan)), STORAGE);
         let keys_buf =
             self.upload("keys", bytemuck::cast_slice(&vec![0u32; 2 * part.len()]), STORAGE);
-        // The rings under way: index into `models`, f32 state, settle check.
-        let mut going: Vec<(usize, Vec<f32>, Settling)> = part
+        // The rings under way: index into `models`, state in T, settle check.
+        let mut going: Vec<(usize, Vec<T>, Settling)> = part
             .iter()
-            .map(|&i| (i, states[i].iter().map(|&v| v as f32).collect(), Settling::new(plan)))
+            .map(|&i| (i, states[i].iter().map(|&v| T::from_f64(v)).collect(), Settling::new(plan)))
             .collect();
         let mut periods = 0;
         while !going.is_empty() {
             let rings = going.len();
             let len = block.min(plan.max_transient_periods - periods);
             let ms: Vec<Physical> = going.iter().map(|g| models[g.0].clone()).collect();
-            let mut state = vec![0f32; rings * sl];
+            let mut state = vec![T::ZERO; rings * sl];
             for (r, g) in going.iter().enumerate() {
                 state[r * sl..r * sl + 4 * n].copy_from_slice(&g.1);
             }
@@ -111,10 +120,11 @@ impl Context {
                 resid: 0,
             };
             let uniform_buf = self.upload("chunk", bytemuck::bytes_of(&chunk), UNIFORM);
-            let params = pack_params(&ms, plan, false);
+            let params = pack_params::<T>(&ms, plan, false);
             let params_buf = self.upload("params", bytemuck::cast_slice(&params), STORAGE);
             let state_buf = self.upload("state", bytemuck::cast_slice(&state), STORAGE);
-            let resid_bytes = (rings * 4) as u64;
+            let bytes = std::mem::size_of::<T>();
+            let resid_bytes = (rings * bytes) as u64;
             let resid_buf = self.buffer("sums", resid_bytes, STORAGE);
             let bind = self.bind_group([
                 &uniform_buf,
@@ -125,28 +135,28 @@ impl Context {
                 &keys_buf,
             ]);
             let groups = (rings as u32).div_ceil(WORKGROUP);
-            let [resid, state] = self.submit(
+            let [resid, state] = self.submit::<T, 2>(
                 "transient block",
                 &bind,
                 &[(&pipelines.transient, 0, groups)],
                 [
                     ("sums readback", &resid_buf, resid_bytes),
-                    ("state readback", &state_buf, (rings * sl * 4) as u64),
+                    ("state readback", &state_buf, (rings * sl * bytes) as u64),
                 ],
             )?;
             periods += len;
             let mut next = Vec::with_capacity(rings);
             for (r, (i, mut s, mut settling)) in going.into_iter().enumerate() {
-                let flag = state[r * sl + at.diverged_flag()];
+                let flag = state[r * sl + at.diverged_flag()].to_f64();
                 if flag != 0.0 {
                     ended[i] = Some(Ended::Diverged(flag as u64));
                     continue;
                 }
                 s.copy_from_slice(&state[r * sl..r * sl + 4 * n]);
-                let scale = s.iter().fold(0.0f32, |m, v| m.max(v.abs())) as f64;
-                settling.set_floor(f32_floor(scale, plan.steps_per_period));
-                if settling.block(len, resid[r] as f64) {
-                    ended[i] = Some(Ended::Done(s.iter().map(|&v| v as f64).collect(), settling));
+                let scale = s.iter().fold(0.0f64, |m, v| m.max(v.to_f64().abs()));
+                settling.set_floor(T::settle_floor(scale, plan.steps_per_period));
+                if settling.block(len, resid[r].to_f64()) {
+                    ended[i] = Some(Ended::Done(s.iter().map(|&v| v.to_f64()).collect(), settling));
                 } else {
                     next.push((i, s, settling));
                 }

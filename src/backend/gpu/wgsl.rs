@@ -44,6 +44,14 @@ impl Precision {
         }
     }
 
+    /// Bytes of one float.
+    pub fn bytes(self) -> usize {
+        match self {
+            Precision::F32 => 4,
+            Precision::F64 => 8,
+        }
+    }
+
     /// The body of `not_finite(v)`.
     fn not_finite(self) -> &'static str {
         match self {

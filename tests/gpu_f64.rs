@@ -1,0 +1,150 @@
+//! The GPU in f64 (`--precision f64`, wgpu's SHADER_F64; lavapipe has it) against the f64 CPU
+//! reference: the same template as f32 with `real = f64`, so the rows follow the CPU's paths
+//! to round-off: amplitudes, phases, means and Floquet multipliers within 1e-9, the same
+//! class and pattern at every point. Without an adapter these tests print why and pass,
+//! unless GYROSCAN_REQUIRE_GPU=1 (CI), where they fail.
+
+mod common;
+
+use std::fs;
+use std::path::Path;
+
+use common::{gyroscan, stderr};
+use gyroscan::backend::gpu::{GpuBackend, Precision};
+use gyroscan::backend::Integrator;
+
+/// The f64 GPU backend, or `None` with a printed reason (a failure under GYROSCAN_REQUIRE_GPU=1).
+fn gpu_f64() -> Option<GpuBackend> {
+    match GpuBackend::new_in(None, Precision::F64) {
+        Ok(g) => {
+            eprintln!("f64 GPU tests on {}", g.describe());
+            Some(g)
+        }
+        Err(e) if std::env::var("GYROSCAN_REQUIRE_GPU").as_deref() == Ok("1") => {
+            panic!("GYROSCAN_REQUIRE_GPU=1 but no adapter computes in f64: {e}")
+        }
+        Err(e) => {
+            eprintln!("skipping f64 GPU test: {e}");
+            None
+        }
+    }
+}
+
+fn table(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let header = r.headers().unwrap().iter().map(String::from).collect();
+    (header, r.records().map(|x| x.unwrap().iter().map(String::from).collect()).collect())
+}
+
+/// Every cell of `gpu` against `cpu`: text equal (class, pattern, status, floquet_kind,
+/// settled), numbers within `tol` of the largest magnitude of their column (NaN for NaN).
+fn assert_within(cpu: &Path, gpu: &Path, tol: f64) {
+    let (header, c) = table(cpu);
+    let (h2, g) = table(gpu);
+    assert_eq!(header, h2);
+    assert_eq!(c.len(), g.len());
+    for (k, name) in header.iter().enumerate() {
+        let nums: Vec<Option<(f64, f64)>> = c
+            .iter()
+            .zip(&g)
+            .map(|(a, b)| Some((a[k].parse::<f64>().ok()?, b[k].parse::<f64>().ok()?)))
+            .collect();
+        if nums.iter().all(|x| x.is_none()) {
+            for (i, (a, b)) in c.iter().zip(&g).enumerate() {
+                assert_eq!(a[k], b[k], "row {i}, column {name}");
+            }
+            continue;
+        }
+        let scale = nums.iter().flatten().fold(0.0f64, |m, (a, _)| m.max(a.abs())).max(1e-300);
+        for (i, x) in nums.iter().enumerate() {
+            let (a, b) = x.unwrap_or_else(|| {
+                panic!("row {i}, column {name}: `{}` against `{}`", c[i][k], g[i][k])
+            });
+            if a.is_nan() || b.is_nan() {
+                assert!(a.is_nan() && b.is_nan(), "row {i}, column {name}: {a} against {b}");
+                continue;
+            }
+            let d = (a - b).abs() / scale;
+            // Phases wrap at ±π.
+            let d = if name.contains("phase") {
+                d.min(((a - b).abs() - 2.0 * std::f64::consts::PI).abs())
+            } else {
+                d
+            };
+            assert!(
+                d <= tol,
+                "row {i}, column {name}: {b} against the CPU's {a} ({d:e} of the column's scale)"
+            );
+        }
+    }
+}
+
+#[test]
+fn f64_scans_follow_the_cpu_within_1e_9() {
+    if gpu_f64().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A map across the pitchfork with multipliers, and N = 8 with adaptive transients.
+    let map = "[axes]\nA_d = [5.0e-4, 1.0e-3]\nlambda = { from = -0.90, to = -0.86, steps = 9 }\n\
+               [integration]\ntransient_periods = 600\nmeasure_periods = 40\n";
+    let auto = "[model]\nn = 8\n[axes]\nlambda = { from = -0.9, to = -0.3, steps = 12 }\n\
+                [integration]\ntransient = \"auto\"\nmax_transient_periods = 3000\nmeasure_periods = 20\n";
+    for (name, grid) in [("map", map), ("auto", auto)] {
+        fs::write(d.join(format!("{name}.toml")), grid).unwrap();
+        let g = format!("{name}.toml");
+        let (c, p) = (format!("{name}.cpu.csv"), format!("{name}.f64.csv"));
+        let o = gyroscan(d, &["scan", "--grid", &g, "--out", &c, "--backend", "cpu", "-q"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let args = ["scan", "--grid", &g, "--out", &p, "--backend", "gpu", "--precision", "f64"];
+        let o = gyroscan(d, &args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(stderr(&o).contains("(f64)"), "{}", stderr(&o));
+        assert_within(&d.join(&c), &d.join(&p), 1e-9);
+        let m: serde_json::Value =
+            serde_json::from_str(&fs::read_to_string(d.join(&p).with_extension("json")).unwrap())
+                .unwrap();
+        assert_eq!(m["backend"]["precision"], "f64", "{name}");
+        assert_eq!(m["backend"]["kind"], "gpu", "{name}");
+    }
+}
+
+#[test]
+fn validate_in_f64_holds_the_rows_to_1e_9_and_the_classes() {
+    if gpu_f64().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let o = gyroscan(dir.path(), &["validate", "--precision", "f64", "--sample", "256"]);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{out}{}", stderr(&o));
+    assert!(out.contains("(tolerance 1e-9)  ok"), "{out}");
+    assert!(out.contains("class or pattern differs at 0 points []  ok"), "{out}");
+    assert!(out.contains("validate: PASS"), "{out}");
+}
+
+#[test]
+fn noisy_grids_in_f64_on_the_gpu_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("noisy.toml"), "[model]\nnoise_D = 1e-12\n[axes]\nlambda = [-0.9, -0.5]\n")
+        .unwrap();
+    let o =
+        gyroscan(d, &["scan", "--grid", "noisy.toml", "--backend", "gpu", "--precision", "f64"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--precision f64") && stderr(&o).contains("--backend cpu"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!d.join("noisy.csv").exists());
+    // The library says so too, whoever calls it.
+    if let Some(g) = gpu_f64() {
+        let grid =
+            gyroscan::grid::Grid::from_toml("[model]\nnoise_D = 1e-12\n[axes]\nlambda = [-0.9]\n")
+                .unwrap();
+        let e = g.run_rings(&grid.plan, &[grid.point(0).model], &[vec![0.0; 12]]).unwrap_err();
+        assert!(e.to_string().contains("not run in f64"), "{e}");
+    }
+}
