@@ -17,16 +17,17 @@ cd "$(dirname "$0")/.."
 
 prepare() {
     set -e
-    cargo build --release
     mkdir -p target/device
-    cp target/release/gyroscan target/device/gyroscan
-    # The test binaries of the GPU tests, f32 and f64, by the names cargo gives them.
+    # The test binaries of the GPU tests, f32 and f64, by the names cargo gives them; the
+    # binary after them, as the tests build it (with the fault-injection feature, which reads
+    # GYROSCAN_INJECT_GPU_FAULT only when it is set), since some GPU tests inject faults.
     cargo test --release --test gpu --test gpu_f64 --no-run --message-format=json 2>/dev/null \
         | python3 -c 'import json, shutil, sys
 for l in sys.stdin:
     m = json.loads(l)
     if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] in ("gpu", "gpu_f64"):
         shutil.copy(m["executable"], "target/device/" + m["target"]["name"] + "_tests")'
+    cp target/release/gyroscan target/device/gyroscan
     ls -la target/device
 }
 
