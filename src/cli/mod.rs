@@ -5,6 +5,7 @@ mod bench;
 mod boundary;
 mod continuation;
 mod equilibria;
+mod format;
 mod merge;
 mod plot;
 mod progress;
@@ -22,9 +23,10 @@ use crate::backend::{self, Choice, Integrator, Passed};
 use crate::error::{Error, Unfinished};
 use crate::grid::{Grid, DEFAULT_GRID};
 use crate::output::atomic::same_file;
+use crate::output::check_paths;
 use crate::output::slice::{GridSlice, Where};
-use crate::output::{check_paths, Format};
 use crate::scan::Shard;
+pub use format::{FormatArg, FormatArgs};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -244,55 +246,6 @@ pub struct ContinueArgs {
     /// Print nothing on stderr but errors.
     #[arg(long, short)]
     pub quiet: bool,
-}
-
-/// `--format`: the file format of the table a command writes.
-#[derive(Args, Debug, Clone, Copy)]
-pub struct FormatArgs {
-    /// Table format: csv, or parquet (typed columns, zstd, the grid in its metadata)
-    /// [default: by the extension of --out (.parquet or .pq), else csv].
-    #[arg(long, value_enum, value_name = "FORMAT")]
-    pub format: Option<FormatArg>,
-}
-
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum FormatArg {
-    Csv,
-    Parquet,
-}
-
-impl FormatArgs {
-    /// The format, and the output path: `out`, or `default` called with the format's
-    /// extension. A --format that --out's extension contradicts is refused.
-    pub fn resolve(
-        &self,
-        out: Option<&Path>,
-        default: impl FnOnce(&str) -> PathBuf,
-    ) -> Result<(Format, PathBuf), Error> {
-        let asked = self.format.map(|f| match f {
-            FormatArg::Csv => Format::Csv,
-            FormatArg::Parquet => Format::Parquet,
-        });
-        let named = out.and_then(Format::of_path);
-        let format = match (asked, named) {
-            (Some(a), Some(n)) if a != n => {
-                return Err(Error::Usage(format!(
-                    "--format {} but --out {} names {}: drop one, or make them agree",
-                    a.extension(),
-                    out.map(|p| p.display().to_string()).unwrap_or_default(),
-                    n.extension()
-                )))
-            }
-            (Some(a), _) => a,
-            (None, Some(n)) => n,
-            (None, None) => Format::Csv,
-        };
-        let path = match out {
-            Some(p) => p.to_path_buf(),
-            None => default(format.extension()),
-        };
-        Ok((format, path))
-    }
 }
 
 /// Where to integrate: `--backend`, `--adapter`, `--threads`.
