@@ -24,6 +24,8 @@ pub fn bench_grid(n: usize, rings: u64, periods: u64) -> Grid {
 pub struct Timing {
     pub ring_steps: f64,
     pub seconds: f64,
+    /// Of `seconds`, those the device spent in compute passes, where it measures them.
+    pub kernel_seconds: Option<f64>,
 }
 
 impl Timing {
@@ -36,10 +38,10 @@ impl Timing {
 /// compilation, thread start).
 pub fn time(integrator: &dyn Integrator, grid: &Grid) -> Result<Timing, Error> {
     crate::evaluate::points(integrator, grid, 0..grid.len().min(64))?;
+    let before = integrator.kernel_seconds();
     let start = Instant::now();
     crate::evaluate::points(integrator, grid, 0..grid.len())?;
-    Ok(Timing {
-        ring_steps: ring_steps(&grid.plan, grid.len()),
-        seconds: start.elapsed().as_secs_f64(),
-    })
+    let seconds = start.elapsed().as_secs_f64();
+    let kernel_seconds = integrator.kernel_seconds().zip(before).map(|(a, b)| a - b);
+    Ok(Timing { ring_steps: ring_steps(&grid.plan, grid.len()), seconds, kernel_seconds })
 }

@@ -523,3 +523,30 @@ fn a_sweep_names_the_device_it_runs_on() {
     let err = common::stderr(&o);
     assert!(err.contains("on cpu (f64 reference integrator"), "{err}");
 }
+
+/// `bench --json` separates the compute passes (timestamp queries) from the rest where the
+/// adapter measures them (lavapipe does): 0 < kernel ≤ wall.
+#[test]
+fn bench_json_times_the_compute_passes() {
+    let Some(gpu) = gpu() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let o = common::gyroscan(
+        dir.path(),
+        &["bench", "--no-cpu", "--rings", "256", "--periods", "10", "--n", "3", "--json"],
+    );
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let run = &doc["runs"][0];
+    assert_eq!(run["n"], 3);
+    assert_eq!(run["device"]["kind"], "gpu");
+    let seconds = run["seconds"].as_f64().unwrap();
+    let measures = gpu.adapter_info().name.contains("llvmpipe");
+    match run["kernel_seconds"].as_f64() {
+        Some(k) => {
+            assert!(k > 0.0 && k <= seconds, "{run}");
+            let other = run["other_seconds"].as_f64().unwrap();
+            assert!((k + other - seconds).abs() < 1e-9, "{run}");
+        }
+        None => assert!(!measures, "lavapipe has TIMESTAMP_QUERY, yet no kernel time: {run}"),
+    }
+}

@@ -117,6 +117,10 @@ impl Integrator for Fallback {
         self.gpu.device()
     }
 
+    fn kernel_seconds(&self) -> Option<f64> {
+        self.gpu.kernel_seconds()
+    }
+
     fn warnings(&self) -> Vec<String> {
         self.warnings.lock().unwrap().clone()
     }

@@ -58,6 +58,12 @@ pub trait Integrator: Sync {
     fn warnings(&self) -> Vec<String> {
         Vec::new()
     }
+
+    /// Seconds the device spent in compute passes so far, where it measures them (a GPU
+    /// adapter with TIMESTAMP_QUERY); `None` elsewhere.
+    fn kernel_seconds(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// What a backend computes on.

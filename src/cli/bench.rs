@@ -48,14 +48,21 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
                     "seconds": t.seconds,
                     "ring_steps_per_second": t.rate(),
                     "gyroscope_steps_per_second": t.rate() * n as f64,
-                    // Wall time of the whole pipeline (upload, dispatches, read-back, the
-                    // observables on the host): kernel and transfer time are not separated yet.
-                    "kernel_seconds": null,
-                    "transfer_seconds": null,
+                    // `seconds` is the wall time of the whole pipeline; of it, the compute
+                    // passes (timestamp queries, where the adapter has them) and the rest:
+                    // uploads, read-backs and the host's work on the observables.
+                    "kernel_seconds": t.kernel_seconds,
+                    "other_seconds": t.kernel_seconds.map(|k| t.seconds - k),
                 }));
             } else {
+                let kernel = t.kernel_seconds.map_or(String::new(), |k| {
+                    format!(
+                        ", {k:.3} s of it in compute passes ({:.3e} ring-steps/s)",
+                        t.ring_steps / k
+                    )
+                });
                 println!(
-                    "{:<4} N = {n}: {:.3e} ring-steps/s  ({:.3} s)  on {}",
+                    "{:<4} N = {n}: {:.3e} ring-steps/s  ({:.3} s{kernel})  on {}",
                     b.device().kind(),
                     t.rate(),
                     t.seconds,

@@ -2,7 +2,7 @@
 //! pipelines ([`super::pipelines`]), built once and reused by every batch.
 
 use std::collections::HashMap;
-use std::sync::atomic::AtomicUsize;
+use std::sync::atomic::{AtomicU64, AtomicUsize};
 use std::sync::{Arc, Mutex};
 
 use crate::error::Error;
@@ -37,6 +37,10 @@ pub(super) struct Context {
     pub(super) lost: Arc<Mutex<Option<String>>>,
     /// The float type of the shaders and buffers.
     pub(super) precision: Precision,
+    /// Where the adapter has TIMESTAMP_QUERY: a query set of two timestamps (start and end of
+    /// each compute pass) and the nanoseconds per tick; the kernel time measured so far.
+    pub(super) timestamps: Option<(wgpu::QuerySet, f64)>,
+    pub(super) kernel_ns: AtomicU64,
 }
 
 fn rank(t: wgpu::DeviceType) -> u8 {
@@ -123,6 +127,7 @@ impl Context {
         };
         let info = chosen.get_info();
         let limits = chosen.limits();
+        let timing = chosen.features().contains(wgpu::Features::TIMESTAMP_QUERY);
         let required_features = match precision {
             Precision::F32 => wgpu::Features::empty(),
             Precision::F64 if chosen.features().contains(wgpu::Features::SHADER_F64) => {
@@ -137,7 +142,10 @@ impl Context {
         };
         let (device, queue) = pollster::block_on(chosen.request_device(&wgpu::DeviceDescriptor {
             label: Some("gyroscan"),
-            required_features,
+            required_features: match timing {
+                true => required_features | wgpu::Features::TIMESTAMP_QUERY,
+                false => required_features,
+            },
             required_limits: limits.clone(),
             ..Default::default()
         }))
@@ -196,6 +204,14 @@ impl Context {
             };
             slot.lock().unwrap().get_or_insert(why);
         });
+        let timestamps = timing.then(|| {
+            let set = device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("pass timestamps"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2,
+            });
+            (set, queue.get_timestamp_period() as f64)
+        });
         Ok(Context {
             device,
             queue,
@@ -211,6 +227,8 @@ impl Context {
             uncaptured,
             lost,
             precision,
+            timestamps,
+            kernel_ns: AtomicU64::new(0),
         })
     }
 

@@ -29,6 +29,8 @@ pub(super) const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
     .union(wgpu::BufferUsages::COPY_DST);
 const READBACK: wgpu::BufferUsages =
     wgpu::BufferUsages::MAP_READ.union(wgpu::BufferUsages::COPY_DST);
+const TIMESTAMPS: wgpu::BufferUsages =
+    wgpu::BufferUsages::QUERY_RESOLVE.union(wgpu::BufferUsages::COPY_SRC);
 
 /// One dispatch of a pass: pipeline, offset into the uniform buffer, workgroups.
 type Dispatch<'a> = (&'a wgpu::ComputePipeline, u32, u32);
@@ -349,7 +351,13 @@ impl Context {
             {
                 let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                     label: Some(label),
-                    timestamp_writes: None,
+                    timestamp_writes: self.timestamps.as_ref().map(|(set, _)| {
+                        wgpu::ComputePassTimestampWrites {
+                            query_set: set,
+                            beginning_of_pass_write_index: Some(0),
+                            end_of_pass_write_index: Some(1),
+                        }
+                    }),
                 });
                 for &(pipeline, offset, groups) in dispatches {
                     pass.set_pipeline(pipeline);
@@ -360,6 +368,13 @@ impl Context {
             for ((_, source, size), (read, _)) in outputs.iter().zip(&reads) {
                 encoder.copy_buffer_to_buffer(source, 0, read, 0, *size);
             }
+            let times = self.timestamps.as_ref().map(|(set, _)| {
+                let resolve = self.buffer("timestamps", 16, TIMESTAMPS);
+                let read = self.buffer("timestamps readback", 16, READBACK);
+                encoder.resolve_query_set(set, 0..2, &resolve, 0);
+                encoder.copy_buffer_to_buffer(&resolve, 0, &read, 0, 16);
+                read
+            });
             let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
             self.queue.submit([encoder.finish()]);
             if let Some(e) = pollster::block_on(scope.pop()) {
@@ -368,6 +383,13 @@ impl Context {
             let mut out: [Vec<T>; K] = std::array::from_fn(|_| Vec::new());
             for (o, (read, size)) in out.iter_mut().zip(&reads) {
                 *o = self.read_back(read, *size)?;
+            }
+            if let (Some(read), Some((_, period))) = (times, &self.timestamps) {
+                // After the read-backs above the work is done: mapping waits for nothing.
+                if let Some([start, end]) = self.timestamps_of(&read) {
+                    let ns = (end.saturating_sub(start) as f64 * period) as u64;
+                    self.kernel_ns.fetch_add(ns, Ordering::Relaxed);
+                }
             }
             Ok(out)
         };
@@ -443,6 +465,24 @@ impl Context {
                 entry(5, keys, None),
             ],
         })
+    }
+
+    /// The two timestamps in the mappable `buffer` (ticks), or `None` where mapping fails (the
+    /// timing is then left out, never the results).
+    fn timestamps_of(&self, buffer: &wgpu::Buffer) -> Option<[u64; 2]> {
+        let slice = buffer.slice(..16);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device.poll(wgpu::PollType::wait_indefinitely()).ok()?;
+        rx.recv().ok()?.ok()?;
+        let view = slice.get_mapped_range().ok()?;
+        let t = bytemuck::cast_slice::<u8, u64>(&view);
+        let out = [t[0], t[1]];
+        drop(view);
+        buffer.unmap();
+        Some(out)
     }
 
     /// The first `size` bytes of a mappable `buffer`, after the work submitted so far.

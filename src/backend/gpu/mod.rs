@@ -192,4 +192,12 @@ impl Integrator for GpuBackend {
     fn device(&self) -> Device {
         Device::Gpu(Box::new(self.info.clone()), self.precision)
     }
+
+    /// From timestamp queries at the start and end of every compute pass of the device opened
+    /// now (a device opened again after a loss starts from 0).
+    fn kernel_seconds(&self) -> Option<f64> {
+        let c = self.context();
+        let ns = c.kernel_ns.load(std::sync::atomic::Ordering::Relaxed);
+        c.timestamps.as_ref().map(|_| ns as f64 * 1e-9)
+    }
 }
