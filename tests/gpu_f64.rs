@@ -15,19 +15,7 @@ use gyroscan::backend::Integrator;
 
 /// The f64 GPU backend, or `None` with a printed reason (a failure under GYROSCAN_REQUIRE_GPU=1).
 fn gpu_f64() -> Option<GpuBackend> {
-    match GpuBackend::new_in(None, Precision::F64) {
-        Ok(g) => {
-            eprintln!("f64 GPU tests on {}", g.describe());
-            Some(g)
-        }
-        Err(e) if std::env::var("GYROSCAN_REQUIRE_GPU").as_deref() == Ok("1") => {
-            panic!("GYROSCAN_REQUIRE_GPU=1 but no adapter computes in f64: {e}")
-        }
-        Err(e) => {
-            eprintln!("skipping f64 GPU test: {e}");
-            None
-        }
-    }
+    common::gpu_in(Precision::F64)
 }
 
 fn table(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {

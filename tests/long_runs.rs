@@ -7,7 +7,7 @@ mod common;
 use std::fs;
 use std::path::Path;
 use std::process::Stdio;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use common::{bin, gyroscan, stderr};
 
@@ -41,13 +41,7 @@ fn interrupted(d: &Path, signal: &str, rows: usize) -> (Option<i32>, String) {
         .stderr(Stdio::from(log))
         .spawn()
         .unwrap();
-    let partial = d.join(".k.csv.partial");
-    let t0 = Instant::now();
-    while rows_in(&partial) < rows {
-        assert!(t0.elapsed() < Duration::from_secs(120), "no rows after 120 s");
-        assert!(child.try_wait().unwrap().is_none(), "the scan ended before the signal");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    common::wait_for_lines(&mut child, &d.join(".k.csv.partial"), rows + 1);
     // Progress lines come every 0.2 s; let at least one print.
     std::thread::sleep(Duration::from_millis(500));
     let k = std::process::Command::new("kill")

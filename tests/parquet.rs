@@ -8,7 +8,6 @@ mod common;
 use std::fs;
 use std::path::Path;
 use std::process::Stdio;
-use std::time::{Duration, Instant};
 
 use common::{bin, gyroscan, stderr};
 use parquet::basic::{LogicalType, Type as Physical};
@@ -184,12 +183,7 @@ fn a_killed_parquet_scan_resumes_to_the_same_bytes() {
         .spawn()
         .unwrap();
     let partial = d.join(".k.parquet.partial");
-    let t0 = Instant::now();
-    while fs::read_to_string(&partial).map(|t| t.lines().count()).unwrap_or(0) < 4 {
-        assert!(t0.elapsed() < Duration::from_secs(120), "no rows after 120 s");
-        assert!(child.try_wait().unwrap().is_none(), "the scan ended before it could be killed");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    common::wait_for_lines(&mut child, &partial, 4);
     child.kill().unwrap();
     child.wait().unwrap();
     let mut left: Vec<String> =

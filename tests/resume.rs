@@ -5,7 +5,6 @@ mod common;
 
 use std::fs;
 use std::process::Stdio;
-use std::time::{Duration, Instant};
 
 use common::{bin, gyroscan, stderr};
 
@@ -32,16 +31,7 @@ fn killed_scan_resumes_to_the_same_bytes() {
         .unwrap();
     // Kill it (SIGKILL) once a few rows are on disk.
     let partial = d.join(".k.csv.partial");
-    let t0 = Instant::now();
-    loop {
-        let rows = fs::read_to_string(&partial).map(|t| t.lines().count()).unwrap_or(0);
-        if rows >= 4 {
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(120), "no rows after 120 s");
-        assert!(child.try_wait().unwrap().is_none(), "the scan ended before it could be killed");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    common::wait_for_lines(&mut child, &partial, 4);
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(!d.join("k.csv").exists(), "a killed scan must not leave its final CSV");

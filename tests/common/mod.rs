@@ -35,8 +35,16 @@ pub fn gyroscan(dir: &Path, args: &[&str]) -> Output {
 /// `GYROSCAN_REQUIRE_GPU=1` (CI) a missing adapter is a failure, never a skip.
 #[allow(dead_code)]
 pub fn gpu() -> Option<gyroscan::backend::gpu::GpuBackend> {
+    gpu_in(gyroscan::backend::gpu::Precision::F32)
+}
+
+/// [`gpu`] computing in `precision` (f64 needs an adapter with SHADER_F64).
+#[allow(dead_code)]
+pub fn gpu_in(
+    precision: gyroscan::backend::gpu::Precision,
+) -> Option<gyroscan::backend::gpu::GpuBackend> {
     use gyroscan::backend::Integrator;
-    match gyroscan::backend::gpu::GpuBackend::new(None) {
+    match gyroscan::backend::gpu::GpuBackend::new_in(None, precision) {
         Ok(g) => {
             eprintln!("GPU tests on {}", g.describe());
             Some(g)
@@ -77,4 +85,16 @@ pub fn svg_texts(path: &Path) -> Vec<String> {
         .filter(|n| n.has_tag_name("text"))
         .map(|n| n.text().unwrap_or("").trim().to_string())
         .collect()
+}
+
+/// Wait until the partial CSV at `partial` holds at least `lines` lines (header included),
+/// while `child` (the scan writing it) still runs: at most 120 s.
+#[allow(dead_code)]
+pub fn wait_for_lines(child: &mut std::process::Child, partial: &Path, lines: usize) {
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(partial).map(|t| t.lines().count()).unwrap_or(0) < lines {
+        assert!(t0.elapsed() < std::time::Duration::from_secs(120), "no rows after 120 s");
+        assert!(child.try_wait().unwrap().is_none(), "the scan ended before it could be stopped");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
 }
