@@ -1,15 +1,14 @@
 //! Parquet output: the CSV's values typed (f64 bits, integers, booleans, strings, nulls for
 //! empty cells), the grid in the metadata, byte-deterministic whatever the chunks and threads,
-//! shards merged to the unsharded file's bytes, a killed scan resumed to the same bytes, read
-//! back by `plot` and by pyarrow.
+//! shards merged to the unsharded file's bytes, read back by `plot` and by pyarrow (a killed
+//! Parquet scan resumed to the same bytes: tests/resume.rs).
 
 mod common;
 
 use std::fs;
 use std::path::Path;
-use std::process::Stdio;
 
-use common::{bin, gyroscan, stderr};
+use common::{gyroscan, stderr};
 use parquet::basic::{LogicalType, Type as Physical};
 use parquet::file::reader::{FileReader, SerializedFileReader};
 use parquet::record::Field;
@@ -18,10 +17,6 @@ use parquet::record::Field;
 const SMALL: &str =
     "[axes]\nA_d = [5.0e-4, 1.0e-3]\nlambda = { from = -0.90, to = -0.86, steps = 9 }\n\
      [integration]\ntransient_periods = 300\nmeasure_periods = 20\n";
-
-/// 96 rings of 16 gyroscopes, one point per chunk when asked: a few seconds of work.
-const SLOW: &str = "[model]\nn = 16\n[axes]\nlambda = { from = -0.9, to = -0.3, steps = 96 }\n\
-                    [integration]\ntransient_periods = 1500\nmeasure_periods = 20\nfloquet = false\n";
 
 fn run(d: &Path, args: &[&str]) {
     let o = gyroscan(d, args);
@@ -167,35 +162,6 @@ fn parquet_bytes_depend_on_the_rows_only_and_shards_merge_to_them() {
     scan("whole.csv", &[]);
     run(d, &["merge", "s0.parquet", "s1.parquet", "s2.parquet", "--out", "merged.csv", "-q"]);
     assert_eq!(fs::read(d.join("whole.csv")).unwrap(), fs::read(d.join("merged.csv")).unwrap());
-}
-
-#[test]
-fn a_killed_parquet_scan_resumes_to_the_same_bytes() {
-    let dir = tempfile::tempdir().unwrap();
-    let d = dir.path();
-    fs::write(d.join("slow.toml"), SLOW).unwrap();
-    let args = ["scan", "--grid", "slow.toml", "--out", "k.parquet", "--backend", "cpu", "--quiet"];
-    let mut child = bin()
-        .current_dir(d)
-        .args(args)
-        .args(["--chunk-points", "1"])
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let partial = d.join(".k.parquet.partial");
-    common::wait_for_lines(&mut child, &partial, 4);
-    child.kill().unwrap();
-    child.wait().unwrap();
-    let mut left: Vec<String> =
-        fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
-    left.sort();
-    assert_eq!(left, [".k.parquet.partial", ".k.parquet.partial.json", "slow.toml"]);
-    run(d, &args.into_iter().chain(["--resume"]).collect::<Vec<_>>());
-    run(d, &["scan", "--grid", "slow.toml", "--out", "whole.parquet", "--backend", "cpu", "-q"]);
-    assert_eq!(fs::read(d.join("k.parquet")).unwrap(), fs::read(d.join("whole.parquet")).unwrap());
-    // A finished Parquet scan is recognized by its checksum.
-    let o = gyroscan(d, &args.into_iter().chain(["--resume"]).collect::<Vec<_>>());
-    assert!(o.status.success(), "{}", stderr(&o));
 }
 
 #[test]

@@ -1,4 +1,5 @@
-//! Long scans that survive: chunked writing, `--resume` after `kill -9`, shards and `merge`,
+//! Long scans that survive: chunked writing, `--resume` after `kill -9` (CSV and Parquet),
+//! shards and `merge`,
 //! and `--manifest` reruns, all byte for byte against one uninterrupted scan.
 
 mod common;
@@ -16,12 +17,20 @@ const SMALL: &str =
     "[axes]\nA_d = [5.0e-4, 1.0e-3]\nlambda = { from = -0.90, to = -0.86, steps = 9 }\n\
                      [integration]\ntransient_periods = 300\nmeasure_periods = 20\n";
 
+/// In CSV and in Parquet (whose scan converts its partial CSV at the end).
 #[test]
 fn killed_scan_resumes_to_the_same_bytes() {
+    for ext in ["csv", "parquet"] {
+        killed_scan_resumes_in(ext);
+    }
+}
+
+fn killed_scan_resumes_in(ext: &str) {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     fs::write(d.join("slow.toml"), SLOW).unwrap();
-    let args = ["scan", "--grid", "slow.toml", "--out", "k.csv", "--backend", "cpu", "--quiet"];
+    let (out, whole) = (format!("k.{ext}"), format!("whole.{ext}"));
+    let args = ["scan", "--grid", "slow.toml", "--out", &out, "--backend", "cpu", "--quiet"];
     let mut child = bin()
         .current_dir(d)
         .args(args)
@@ -30,17 +39,17 @@ fn killed_scan_resumes_to_the_same_bytes() {
         .spawn()
         .unwrap();
     // Kill it (SIGKILL) once a few rows are on disk.
-    let partial = d.join(".k.csv.partial");
-    common::wait_for_lines(&mut child, &partial, 4);
+    let (partial, record) = (format!(".k.{ext}.partial"), format!(".k.{ext}.partial.json"));
+    common::wait_for_lines(&mut child, &d.join(&partial), 4);
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(!d.join("k.csv").exists(), "a killed scan must not leave its final CSV");
+    assert!(!d.join(&out).exists(), "a killed scan must not leave its final {ext}");
     // Nothing but the unfinished scan's own two files: no temporary output or manifest.
     let mut left: Vec<String> =
         fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     left.sort();
-    assert_eq!(left, [".k.csv.partial", ".k.csv.partial.json", "slow.toml"]);
-    let kept = fs::read_to_string(&partial).unwrap().lines().count() - 1;
+    assert_eq!(left, [partial.as_str(), record.as_str(), "slow.toml"]);
+    let kept = fs::read_to_string(d.join(&partial)).unwrap().lines().count() - 1;
     assert!(kept < 96, "killed after {kept} rows");
 
     // Without --resume the unfinished scan is not overwritten.
@@ -48,23 +57,24 @@ fn killed_scan_resumes_to_the_same_bytes() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--resume"), "{}", stderr(&o));
 
-    let o = gyroscan(
-        d,
-        &["scan", "--grid", "slow.toml", "--out", "k.csv", "--backend", "cpu", "--resume"],
-    );
+    let resume = ["scan", "--grid", "slow.toml", "--out", &out, "--backend", "cpu", "--resume"];
+    let o = gyroscan(d, &resume);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("rows kept from the unfinished run"), "{}", stderr(&o));
-    assert!(!partial.exists() && !d.join(".k.csv.partial.json").exists());
+    assert!(!d.join(&partial).exists() && !d.join(&record).exists());
     let manifest: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(d.join("k.json")).unwrap()).unwrap();
     assert!(manifest["resumed_rows"].as_u64().unwrap() >= kept as u64);
 
     let o = gyroscan(
         d,
-        &["scan", "--grid", "slow.toml", "--out", "whole.csv", "--backend", "cpu", "--quiet"],
+        &["scan", "--grid", "slow.toml", "--out", &whole, "--backend", "cpu", "--quiet"],
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(fs::read(d.join("k.csv")).unwrap(), fs::read(d.join("whole.csv")).unwrap());
+    assert_eq!(fs::read(d.join(&out)).unwrap(), fs::read(d.join(&whole)).unwrap(), "{ext}");
+    // A finished scan is recognized by its checksum, and left alone.
+    let o = gyroscan(d, &resume);
+    assert!(stderr(&o).contains("nothing to do"), "{}", stderr(&o));
 }
 
 #[test]
