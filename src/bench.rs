@@ -45,3 +45,9 @@ pub fn time(integrator: &dyn Integrator, grid: &Grid) -> Result<Timing, Error> {
     let kernel_seconds = integrator.kernel_seconds().zip(before).map(|(a, b)| a - b);
     Ok(Timing { ring_steps: ring_steps(&grid.plan, grid.len()), seconds, kernel_seconds })
 }
+
+/// A short measured rate (ring-steps/s) of `integrator` for rings of `n`: the workload with
+/// 1024 rings and 20 periods, after its warm-up (which compiles a GPU's shader).
+pub fn calibrate(integrator: &dyn Integrator, n: usize) -> Result<f64, Error> {
+    Ok(time(integrator, &bench_grid(n, 1024, 20))?.rate())
+}

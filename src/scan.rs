@@ -121,13 +121,14 @@ pub fn estimate(grid: &Grid, points: usize, device: &Device) -> (f64, f64) {
     (gyro_steps / rate, rate)
 }
 
-/// "3.2 h", "5 d".
+/// "about 3.2 h", "about 5 days", "under a second".
 pub fn duration(seconds: f64) -> String {
     match seconds {
-        s if s < 120.0 => format!("{s:.0} s"),
-        s if s < 7200.0 => format!("{:.0} min", s / 60.0),
-        s if s < 172_800.0 => format!("{:.1} h", s / 3600.0),
-        s => format!("{:.0} days", s / 86_400.0),
+        s if s < 0.5 => "under a second".to_string(),
+        s if s < 120.0 => format!("about {s:.0} s"),
+        s if s < 7200.0 => format!("about {:.0} min", s / 60.0),
+        s if s < 172_800.0 => format!("about {:.1} h", s / 3600.0),
+        s => format!("about {:.0} days", s / 86_400.0),
     }
 }
 

@@ -186,6 +186,8 @@ fn scan_records_the_adapter_and_auto_skips_software_adapters() {
     assert!(o.status.success(), "{err}");
     let name = &gpu.adapter_info().name;
     assert!(err.contains(&format!("on gpu {name}")), "{err}");
+    // The estimate on a GPU comes from a short run there, not from a table.
+    assert!(err.contains("gyroscan: estimate: ") && err.contains("(at a measured "), "{err}");
     let manifest = std::fs::read_to_string(dir.path().join("gpu.json")).unwrap();
     assert!(
         manifest.contains("\"kind\": \"gpu\"") && manifest.contains(name.as_str()),

@@ -63,7 +63,7 @@ fn a_signal_stops_at_a_chunk_boundary_and_resume_gives_the_same_bytes() {
     let (code, log) = interrupted(d, "-INT", 3);
     assert_eq!(code, Some(130), "{log}");
     // Off a terminal: the estimate before the work, then progress lines.
-    assert!(log.contains("gyroscan: estimate: about "), "{log}");
+    assert!(log.contains("gyroscan: estimate: "), "{log}");
     assert!(log.contains(" of 96 points (") && log.contains("ring-steps/s, ETA "), "{log}");
     assert!(log.contains("SIGINT: stopping after the chunk in flight"), "{log}");
     assert!(log.contains("stopped by SIGINT") && log.contains("--resume"), "{log}");

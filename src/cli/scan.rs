@@ -5,6 +5,7 @@ use std::path::Path;
 
 use super::progress::Progress;
 use super::{check_outputs, default_out, flags, read_grid, ScanArgs};
+use crate::backend::{Device, Integrator};
 use crate::error::Error;
 use crate::grid::{Grid, Param};
 use crate::output::atomic::same_file;
@@ -102,11 +103,11 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
         );
     }
     let device = backend.device();
-    let (seconds, rate) = crate::scan::estimate(&grid, points, &device);
+    let (seconds, rate, how) = estimate(backend.as_ref(), &grid, points)?;
     if seconds > crate::scan::MAX_SECONDS && !args.force {
         return Err(Error::Usage(format!(
-            "grid {name}: {points} points, {steps:.2e} ring-steps of N <= {}, about {} on {on} \
-             (at a rough {rate:.0e} gyroscope-steps/s) and {} MB of memory at most: more than a \
+            "grid {name}: {points} points, {steps:.2e} ring-steps of N <= {}, {} on {on} \
+             (at a {how} {rate:.0e} gyroscope-steps/s) and {} MB of memory at most: more than a \
              day; shrink the grid or pass --force",
             grid.max_n(),
             crate::scan::duration(seconds),
@@ -115,7 +116,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     }
     if !args.quiet {
         eprintln!(
-            "gyroscan: estimate: about {} on {on} (at a rough {rate:.0e} gyroscope-steps/s)",
+            "gyroscan: estimate: {} on {on} (at a {how} {rate:.0e} gyroscope-steps/s)",
             crate::scan::duration(seconds)
         );
     }
@@ -288,6 +289,29 @@ fn class_map(grid: &Grid, slice: &GridSlice, wheres: &[Where]) -> Result<PlotSpe
     }
 }
 
+/// The time `points` of `grid` take on `backend`: (seconds, gyroscope-steps/s, how that rate
+/// was found). On a GPU it is measured, on the bench workload (1024 rings, 20 periods) with
+/// the grid's largest ring, which also compiles the shader the scan then uses; on the CPU, and
+/// for noisy rings, it is the rough rate of [`crate::scan::estimate`] (README's "Speed"), and
+/// so it is while the tests inject GPU faults (`GYROSCAN_INJECT_GPU_FAULT` counts the device's
+/// read-backs, which a measuring run would take its share of).
+fn estimate(
+    backend: &dyn Integrator,
+    grid: &Grid,
+    points: usize,
+) -> Result<(f64, f64, &'static str), Error> {
+    let device = backend.device();
+    let faults = std::env::var_os("GYROSCAN_INJECT_GPU_FAULT").is_some();
+    if matches!(device, Device::Gpu(..)) && !grid.has_noise() && !faults {
+        let n = grid.max_n();
+        let rate = crate::bench::calibrate(backend, n)? * n as f64;
+        let gyroscope_steps = ring_steps(&grid.plan, points) * n as f64;
+        return Ok((gyroscope_steps / rate, rate, "measured"));
+    }
+    let (seconds, rate) = crate::scan::estimate(grid, points, &device);
+    Ok((seconds, rate, "rough"))
+}
+
 /// "3" or "3..8": the ring sizes of a grid.
 fn ring_sizes(grid: &Grid) -> String {
     let small = grid
@@ -362,11 +386,10 @@ fn run_refined(
     }
     let start = std::time::Instant::now();
     // The cost estimate bounds the points a refinement may compute, as it bounds a scan.
-    let device = backend.device();
-    let (per_point, rate) = crate::scan::estimate(grid, 1, &device);
+    let (per_point, rate, how) = estimate(backend.as_ref(), grid, 1)?;
     if !args.quiet {
         eprintln!(
-            "gyroscan: estimate: about {} for level 0 on {} (at a rough {rate:.0e} gyroscope-steps/s), {} more at most if every cell refined",
+            "gyroscan: estimate: {} for level 0 on {} (at a {how} {rate:.0e} gyroscope-steps/s), {} more at most if every cell refined",
             crate::scan::duration(per_point * grid.len() as f64),
             backend.describe(),
             crate::scan::duration(per_point * (finest as f64 - grid.len() as f64).max(0.0)),
