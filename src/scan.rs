@@ -209,7 +209,76 @@ impl Outcome {
 }
 
 /// Which source computed the rows of a partial CSV: each from its first row on.
-type Sources = Vec<(usize, Source)>;
+pub type Sources = Vec<(usize, Source)>;
+
+/// The sources a partial file's record lists under `sources` (none in a record from before
+/// they were recorded).
+pub fn sources_of(record: &serde_json::Value) -> Sources {
+    record["sources"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|e| {
+            let from = e["from_row"].as_u64()? as usize;
+            Some((from, serde_json::from_value(e["source"].clone()).ok()?))
+        })
+        .collect()
+}
+
+/// `sources` as a record lists them.
+pub fn sources_json(sources: &Sources) -> serde_json::Value {
+    serde_json::json!(sources
+        .iter()
+        .map(|(from, s)| serde_json::json!({"from_row": from, "source": s}))
+        .collect::<Vec<_>>())
+}
+
+/// The sources of a partial file whose `rows` rows `sources` computed, going on with
+/// `source`: refused ([`Unfinished::Mixed`]) when `source` is not the last of them, unless
+/// `allow_mixed` (then it is added from row `rows` on). Rows of a record that lists no source
+/// are not taken as `source`'s.
+pub fn go_on_with(
+    partial: &Path,
+    mut sources: Sources,
+    rows: usize,
+    source: &Source,
+    allow_mixed: bool,
+) -> Result<Sources, Error> {
+    let last = sources.last().map(|(_, s)| s.clone());
+    if rows > 0 && last.as_ref() != Some(source) {
+        if !allow_mixed {
+            return Err(Error::Unfinished(Unfinished::Mixed {
+                partial: partial.to_path_buf(),
+                rows,
+                recorded: last.map_or("an unrecorded backend".into(), |s| s.to_string()),
+                now: source.to_string(),
+            }));
+        }
+        if sources.is_empty() {
+            let unknown =
+                Source { kind: "unknown".into(), precision: "unknown".into(), adapter: None };
+            sources.push((0, unknown));
+        }
+        sources.push((rows, source.clone()));
+    } else if sources.is_empty() {
+        sources.push((0, source.clone()));
+    }
+    Ok(sources)
+}
+
+/// The rows of each source of a table of `rows` rows, for a manifest: empty when one source
+/// computed them all.
+pub fn row_sources(sources: &Sources, rows: usize) -> Vec<RowSource> {
+    match sources.len() {
+        0 | 1 => Vec::new(),
+        k => (0..k)
+            .map(|i| RowSource {
+                rows: [sources[i].0, sources.get(i + 1).map_or(rows, |s| s.0)],
+                source: sources[i].1.clone(),
+            })
+            .collect(),
+    }
+}
 
 /// The partial CSV, opened for appending after its last complete row; how many rows it holds,
 /// and which source computed which of them (each entry from its first row on). `meta` is what
@@ -228,12 +297,9 @@ fn open_partial(
             partial: path.clone(),
         }));
     }
-    let write_meta = |sources: &[(usize, Source)]| {
+    let write_meta = |sources: &Sources| {
         let mut m = meta.clone();
-        m["sources"] = serde_json::json!(sources
-            .iter()
-            .map(|(from, s)| serde_json::json!({"from_row": from, "source": s}))
-            .collect::<Vec<_>>());
+        m["sources"] = sources_json(sources);
         let io = |e| Error::Usage(format!("cannot write output {}: {e}", meta_path.display()));
         std::fs::write(&meta_path, serde_json::to_string_pretty(&m).unwrap() + "\n").map_err(io)
     };
@@ -258,43 +324,15 @@ fn open_partial(
                 expected: meta.to_string(),
             }));
         }
-        // A partial file from before sources were recorded has none: its rows' source is not
-        // known, and it is not taken as this one's.
-        let mut sources: Vec<(usize, Source)> = recorded["sources"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|e| {
-                let from = e["from_row"].as_u64()? as usize;
-                Some((from, serde_json::from_value(e["source"].clone()).ok()?))
-            })
-            .collect();
         let f = OpenOptions::new().read(true).write(true).open(&path).map_err(|e| Error::Io {
             what: "cannot open",
             path: path.clone(),
             source: e,
         })?;
         let (f, rows) = keep_whole_rows(f, &path, header)?;
-        let last = sources.last().map(|(_, s)| s.clone());
-        if rows > 0 && last.as_ref() != Some(source) {
-            if !resume.allow_mixed {
-                return Err(Error::Unfinished(Unfinished::Mixed {
-                    partial: path.clone(),
-                    rows,
-                    recorded: last.map_or("an unrecorded backend".into(), |s| s.to_string()),
-                    now: source.to_string(),
-                }));
-            }
-            if sources.is_empty() {
-                sources.push((
-                    0,
-                    Source { kind: "unknown".into(), precision: "unknown".into(), adapter: None },
-                ));
-            }
-            sources.push((rows, source.clone()));
-            write_meta(&sources)?;
-        } else if sources.is_empty() {
-            sources.push((0, source.clone()));
+        let before = sources_of(&recorded);
+        let sources = go_on_with(&path, before.clone(), rows, source, resume.allow_mixed)?;
+        if sources != before {
             write_meta(&sources)?;
         }
         return Ok((f, rows, sources));
@@ -404,15 +442,7 @@ pub fn run(
         csv_sha256,
         csv: out.to_path_buf(),
         chunk_points: chunk,
-        mixed: match sources.len() {
-            1 => Vec::new(),
-            k => (0..k)
-                .map(|i| RowSource {
-                    rows: [sources[i].0, sources.get(i + 1).map_or(range.len(), |s| s.0)],
-                    source: sources[i].1.clone(),
-                })
-                .collect(),
-        },
+        mixed: row_sources(&sources, range.len()),
     })
 }
 

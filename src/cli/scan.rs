@@ -408,8 +408,7 @@ fn run_refined(
     let partial = crate::scan::partial_path(out);
     let meta = crate::scan::partial_meta_path(out);
     let fingerprint = crate::output::manifest::sha256_hex(grid.resolved_toml().as_bytes());
-    // (first row, the JSON of the source that computed the rows from there on)
-    let mut sources: Vec<(String, String)> = Vec::new();
+    let mut recorded = serde_json::Value::Null;
     let resumed = match (partial.exists(), args.resume) {
         (true, false) => {
             return Err(Error::Usage(format!(
@@ -419,50 +418,41 @@ fn run_refined(
             )))
         }
         (true, true) => {
-            let recorded = std::fs::read_to_string(&meta).unwrap_or_default();
-            if recorded.lines().next() != Some(fingerprint.as_str()) {
+            recorded = std::fs::read_to_string(&meta)
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok())
+                .unwrap_or_default();
+            if recorded["grid_sha256"].as_str() != Some(fingerprint.as_str()) {
                 return Err(Error::Usage(format!(
                     "--resume: the unfinished scan at {} is of another grid (or its {} is missing): delete both to start again",
                     partial.display(),
                     meta.display()
                 )));
             }
-            sources = recorded.lines().skip(1).filter_map(|l| l.split_once('\t')).map(|(r, s)| (r.to_string(), s.to_string())).collect();
             read_rows(&partial)?
         }
         (false, _) => Vec::new(),
     };
     // What computed the rows so far: a resume on another backend, adapter or precision is
     // refused unless --allow-mixed, as for a scan.
-    let now = serde_json::to_string(&crate::output::manifest::Source::of(&backend.device()))
-        .expect("serializable");
-    if !resumed.is_empty() && sources.last().map(|(_, s)| s) != Some(&now) {
-        let name = |json: &str| {
-            serde_json::from_str::<crate::output::manifest::Source>(json)
-                .map_or("an unrecorded backend".to_string(), |s| s.to_string())
-        };
-        if !args.allow_mixed {
-            return Err(super::flags(Error::Unfinished(crate::error::Unfinished::Mixed {
-                partial: partial.clone(),
-                rows: resumed.len(),
-                recorded: sources.last().map_or("an unrecorded backend".into(), |(_, s)| name(s)),
-                now: name(&now),
-            })));
-        }
-        sources.push((resumed.len().to_string(), now.clone()));
-    }
-    if sources.is_empty() {
-        sources.push(("0".into(), now.clone()));
-    }
+    let source = crate::output::manifest::Source::of(&backend.device());
+    let sources = crate::scan::go_on_with(
+        &partial,
+        crate::scan::sources_of(&recorded),
+        resumed.len(),
+        &source,
+        args.allow_mixed,
+    )
+    .map_err(super::flags)?;
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| Error::Io { what: "cannot write", path: path.clone(), source }
     };
-    let record_of = |sources: &[(String, String)]| {
-        let lines: String = sources.iter().map(|(r, s)| format!("{r}\t{s}\n")).collect();
-        format!("{fingerprint}\n{lines}")
-    };
-    std::fs::write(&meta, record_of(&sources)).map_err(io(&meta))?;
+    let meta_record = serde_json::json!({
+        "grid_sha256": fingerprint,
+        "sources": crate::scan::sources_json(&sources),
+    });
+    std::fs::write(&meta, meta_record.to_string() + "\n").map_err(io(&meta))?;
     if resumed.is_empty() {
         let mut w = ::csv::Writer::from_path(&partial).map_err(|e| Error::Io {
             what: "cannot write",
@@ -536,15 +526,11 @@ fn run_refined(
     if let Some(s) = &refined.stopped {
         provenance.notes.push(format!("stopped: {s}"));
     }
-    if sources.len() > 1 {
-        for (k, (from, source)) in sources.iter().enumerate() {
-            let to = sources.get(k + 1).map_or(evaluated.to_string(), |(r, _)| r.clone());
-            let on = serde_json::from_str::<crate::output::manifest::Source>(source)
-                .map_or("an unrecorded backend".to_string(), |s| s.to_string());
-            provenance.notes.push(format!(
-                "points {from}..{to} in the order computed on {on} (resumed with --allow-mixed)"
-            ));
-        }
+    for r in crate::scan::row_sources(&sources, evaluated) {
+        provenance.notes.push(format!(
+            "points {}..{} in the order computed on {} (resumed with --allow-mixed)",
+            r.rows[0], r.rows[1], r.source
+        ));
     }
     let edge = match lattice.refined.len() {
         2 => refined.edge_table(grid),
