@@ -18,31 +18,47 @@ pub fn blocks(n: usize) -> (usize, usize, usize, usize) {
 #[inline]
 pub fn ring_rhs<T: Real>(p: &RingParams<T>, s: &[T], drive: T, noise: &[T], ds: &mut [T]) {
     let n = p.n;
-    let (ix, ivx, iy, ivy) = blocks(n);
-    for j in 0..n {
-        let x = s[ix + j];
-        let vx = s[ivx + j];
-        let y = s[iy + j];
-        let vy = s[ivy + j];
-        let prev = s[ix + (j + n - 1) % n];
-        let stencil = match p.coupling {
-            Coupling::Bidirectional => s[ix + (j + 1) % n] - x - x + prev,
-            Coupling::Unidirectional => prev - x,
-        };
-        let ax =
-            p.force[j] * drive - p.damping[j] * vx - p.stiffness[j] * x - p.cubic[j] * x * x * x
-                + p.coriolis * vy
-                + p.lambda[j] * stencil;
-        let mut ay =
-            -p.damping[j] * vy - p.stiffness[j] * y - p.cubic[j] * y * y * y - p.coriolis * vx;
-        if !noise.is_empty() {
-            ay += noise[j];
-        }
-        ds[ix + j] = vx;
-        ds[ivx + j] = ax;
-        ds[iy + j] = vy;
-        ds[ivy + j] = ay;
+    let (x, rest) = s[..4 * n].split_at(n);
+    let (vx, rest) = rest.split_at(n);
+    let (y, vy) = rest.split_at(n);
+    let (dx, rest) = ds[..4 * n].split_at_mut(n);
+    let (dvx, rest) = rest.split_at_mut(n);
+    let (dy, dvy) = rest.split_at_mut(n);
+    // Gyroscope j between its neighbours x[j − 1] and x[j + 1] around the ring; the two ends
+    // are taken apart from the others so that no index wraps around (a `%` per gyroscope, a
+    // division, made large rings 1.6 times slower).
+    let (force, damping, stiffness) = (&p.force[..n], &p.damping[..n], &p.stiffness[..n]);
+    let (cubic, lambda) = (&p.cubic[..n], &p.lambda[..n]);
+    let (coupling, coriolis) = (p.coupling, p.coriolis);
+    let noise = if noise.is_empty() { None } else { Some(&noise[..n]) };
+    // Gyroscope j, its neighbours' drive displacements `prev` (j − 1) and `next` (j + 1).
+    macro_rules! gyroscope {
+        ($j:expr, $prev:expr, $next:expr) => {{
+            let (j, prev, next) = ($j, $prev, $next);
+            let (xj, vxj, yj, vyj) = (x[j], vx[j], y[j], vy[j]);
+            let stencil = match coupling {
+                Coupling::Bidirectional => next - xj - xj + prev,
+                Coupling::Unidirectional => prev - xj,
+            };
+            dvx[j] =
+                force[j] * drive - damping[j] * vxj - stiffness[j] * xj - cubic[j] * xj * xj * xj
+                    + coriolis * vyj
+                    + lambda[j] * stencil;
+            let ay =
+                -damping[j] * vyj - stiffness[j] * yj - cubic[j] * yj * yj * yj - coriolis * vxj;
+            dvy[j] = match noise {
+                None => ay,
+                Some(w) => ay + w[j],
+            };
+        }};
     }
+    gyroscope!(0, x[n - 1], x[1 % n]);
+    for j in 1..n - 1 {
+        gyroscope!(j, x[j - 1], x[j + 1]);
+    }
+    gyroscope!(n - 1, x[n - 2], x[0]);
+    dx.copy_from_slice(vx);
+    dy.copy_from_slice(vy);
 }
 
 /// `dv = J(s) v`: the right-hand side linearized about the state `s` (the drive drops out),
