@@ -22,8 +22,12 @@ const PARAMS: u32 = {{PARAMS}}u;
 // found at), then with noise z_j (N).
 const STATE: u32 = {{STATE}}u;
 // Floats per ring and chunk in `sums`, laid out as `Sums`: x, x2, x_sin, x_cos, y_sin, y_cos
-// (N each), then diff2 for every pair j < k, then period_diff.
-const SUMS: u32 = {{SUMS}}u;
+// (N each); then for N <= PAIRWISE_MAX diff2 for every pair j < k and period_diff, for a
+// larger ring period_diff, u2 (N: the sums of U_j^2, U_j = X_j minus the ring's mean) and the
+// fold (the sums of U_j at each step s of the period, N steps_per_period, at U_FOLD + j P + s):
+// SUMS_FIXED floats and FOLD_N per step of the period (see `sums_len`).
+const SUMS_FIXED: u32 = {{SUMS_FIXED}}u;
+const FOLD_N: u32 = {{FOLD_N}}u;
 // Offsets into a ring's slices, from `Layout` in src/backend/gpu/layout.rs (which also gives
 // the unrolled per-gyroscope indices below): the Coriolis factor and the step h in `params`,
 // the divergence flag in `state`, period_diff in `sums`.
@@ -31,6 +35,9 @@ const P_CORIOLIS: u32 = {{P_CORIOLIS}}u;
 const P_STEP: u32 = {{P_STEP}}u;
 const S_FLAG: u32 = {{S_FLAG}}u;
 const U_PERIOD: u32 = {{U_PERIOD}}u;
+// Folded rings only: the start of u2 and of the fold in `sums`.
+const U_U2: u32 = {{U_U2}}u;
+const U_FOLD: u32 = {{U_FOLD}}u;
 // `Chunk::resid` of a chunk that writes no residuals.
 const NO_RESIDUAL: u32 = 0xffffffffu;
 
@@ -163,6 +170,11 @@ fn store_state(r: u32, s: Ring) {
     }
 }
 
+// Floats per ring and chunk in `sums`.
+fn sums_len() -> u32 {
+    return SUMS_FIXED + FOLD_N * chunk.steps_per_period;
+}
+
 fn next_phase(i: u32, period: u32) -> u32 {
     return select(i + 1u, 0u, i + 1u == period);
 }
@@ -205,7 +217,8 @@ fn transient(@builtin(global_invocation_id) id: vec3<u32>) {
     }
 }
 
-// Like `transient`, adding every sample (before each step) to this chunk's partial sums.
+// Like `transient`, adding every sample (before each step) to this chunk's partial sums (a
+// folded ring's fold in place: the host zeroes it before the batch).
 @compute @workgroup_size(64)
 fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
     let r = id.x;
@@ -214,6 +227,7 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     load_params(r);
     var s = load_state(r);
+    let o = (chunk.slot * chunk.rings + r) * sums_len();
 {{ACC_DECL}}
     let steps = chunk.steps;
     let period = chunk.steps_per_period;
@@ -244,7 +258,6 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     store_state(r, s);
 {{NOISE_STORE}}
-    let o = (chunk.slot * chunk.rings + r) * SUMS;
 {{ACC_STORE}}
     sums[o + U_PERIOD] = period_diff;
 }

@@ -2,14 +2,11 @@
 //! observables of a point (the same code for every backend).
 //!
 //! Gyroscopes j and k carry the same waveform when RMS(x_j − x_k) is below
-//! [`SAME_WAVEFORM`] × max_i RMS(x_i): a saturated spread between gyroscopes, never a ratio of
-//! two tiny numbers, so that the f32 round-off floor of the GPU (sync errors of order 1e-5 near
-//! the critical coupling) cannot flip a class.
+//! [`SAME_WAVEFORM`] × max_i RMS(x_i) (grouped in [`crate::observables::finish`], see
+//! [`Observables::waveform`]).
 
-use crate::observables::{pairs, wrap, Observables, Status};
-
-/// Relative RMS distance under which two gyroscopes have the same waveform.
-pub const SAME_WAVEFORM: f64 = 1e-2;
+pub use crate::observables::SAME_WAVEFORM;
+use crate::observables::{wrap, Observables, Status};
 /// `period_error` above which the motion is not locked to the drive period.
 pub const UNLOCKED: f64 = 1e-2;
 /// Tolerance on phases (rad) and on amplitudes and means (relative to the largest amplitude)
@@ -62,26 +59,7 @@ impl Class {
 /// Letters of the gyroscopes grouped by equal waveform, in order of first appearance:
 /// `aaa` synchronized, `aab` two alike and one different, `abab` alternating.
 pub fn pattern(o: &Observables) -> String {
-    let n = o.mean_x.len();
-    let mut same = vec![vec![false; n]; n];
-    for ((j, k), &d) in pairs(n).zip(&o.pair_distance) {
-        same[j][k] = d < SAME_WAVEFORM;
-        same[k][j] = same[j][k];
-    }
-    let mut label: Vec<Option<usize>> = vec![None; n];
-    let mut next = 0;
-    for j in 0..n {
-        if label[j].is_none() {
-            label[j] = Some(next);
-            for k in j + 1..n {
-                if label[k].is_none() && same[j][k] {
-                    label[k] = Some(next);
-                }
-            }
-            next += 1;
-        }
-    }
-    label.into_iter().map(|l| letter(l.unwrap())).collect()
+    o.waveform.iter().map(|&g| letter(g as usize)).collect()
 }
 
 fn letter(i: usize) -> char {
@@ -146,7 +124,7 @@ pub fn classify(o: &Observables) -> Class {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::observables::diverged;
+    use crate::observables::{diverged, pair_index, pairs, waveform_groups};
 
     /// Observables of gyroscopes x_j = mean_j + amp_j sin(θ + phase_j); the pair distances from
     /// the waveforms themselves.
@@ -168,8 +146,8 @@ mod tests {
                 .sqrt()
         };
         let scale = (0..n).map(|j| rms(&|th| wave(j, th))).fold(0.0, f64::max);
-        o.pair_distance =
-            pairs(n).map(|(j, k)| rms(&|th| wave(j, th) - wave(k, th)) / scale).collect();
+        o.waveform =
+            waveform_groups(n, |j, k| rms(&|th| wave(j, th) - wave(k, th)) / scale < SAME_WAVEFORM);
         o
     }
 
@@ -196,7 +174,9 @@ mod tests {
     #[test]
     fn round_off_does_not_change_the_class() {
         let mut o = ring(&[0.0; 3], &[1.0; 3], &[-1.5; 3]);
-        o.pair_distance = vec![3e-5, 1e-5, 2e-5];
+        let distance = [3e-5, 1e-5, 2e-5];
+        assert_eq!(pairs(3).count(), distance.len());
+        o.waveform = waveform_groups(3, |j, k| distance[pair_index(3, j, k)] < SAME_WAVEFORM);
         o.mean_x = vec![1e-6, -2e-6, 1e-6];
         assert_eq!(classify(&o), Class::Synchronized);
     }

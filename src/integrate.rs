@@ -94,7 +94,7 @@ pub fn integrate_observed<T: Real>(
         start.copy_from_slice(&s);
     }
 
-    let mut windows = vec![Sums::new(n); plan.windows as usize];
+    let mut windows = vec![Sums::new(n, plan.steps_per_period); plan.windows as usize];
     let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
     let mut period_start = s.clone();
     let mut w = 0;
@@ -113,7 +113,7 @@ pub fn integrate_observed<T: Real>(
                 y[j] = s[2 * n + j].to_f64();
             }
             let (sin, cos) = lock_in[k as usize];
-            sums.add(&x, &y, sin, cos);
+            sums.add(&x, &y, sin, cos, k as usize);
             observe(period, k, &x, &y);
             noise.advance(step);
             rk4.step(&ring, &mut s, h, drive.at_step(step), noise.forcing());

@@ -44,6 +44,44 @@ fn gpu_rows_equal_the_rust_f32_mirror() {
     }
 }
 
+/// Past the pair-by-pair range (N = 24 keeps folded sums, see `observables::PairSquares`):
+/// the shader's rows follow the Rust f32 mirror at standing-wave and synchronized points, with
+/// the same class and pattern, and sync_error at the f32 floor where the ring is synchronized.
+#[test]
+fn folded_rings_equal_the_rust_f32_mirror() {
+    let Some(gpu) = gpu() else { return };
+    let n = 24;
+    assert!(n > gyroscan::observables::PAIRWISE_MAX);
+    let grid = Grid::from_toml(&format!(
+        "[model]\nn = {n}\n[axes]\nlambda = [-1.2, -0.9, -0.5, -0.3]\n\
+         [integration]\ntransient_periods = 300\nmeasure_periods = 32\nfloquet = false\n"
+    ))
+    .unwrap();
+    let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
+    let mut classes = Vec::new();
+    for (i, g) in rows.iter().enumerate() {
+        let m = grid.point(i).model;
+        let f = integrate::<f32>(&m, &grid.plan, &initial_state(&m, &grid.plan, None));
+        // The standing waves sit on means larger than their amplitudes.
+        let scale = f.amp_x.iter().chain(&f.mean_x).fold(0.0f64, |a, b| a.max(b.abs()));
+        for j in 0..n {
+            for (a, b) in
+                [(g.mean_x[j], f.mean_x[j]), (g.amp_x[j], f.amp_x[j]), (g.amp_y[j], f.amp_y[j])]
+            {
+                assert!((a - b).abs() < 1e-5 * scale, "point {i}, gyroscope {j}: {a} vs {b}");
+            }
+        }
+        assert_eq!((classify(g), pattern(g)), (classify(&f), pattern(&f)), "point {i}");
+        if f.sync_error < SYNC_THRESHOLD {
+            assert!(g.sync_error < 1e-4, "point {i}: {}", g.sync_error);
+        } else {
+            assert!((g.sync_error - f.sync_error).abs() < 1e-4 * f.sync_error, "point {i}");
+        }
+        classes.push(classify(g).name());
+    }
+    assert_eq!(classes, ["standing_wave", "standing_wave", "synchronized", "synchronized"]);
+}
+
 /// The example map on the GPU against the f64 reference (every third point), with the
 /// tolerances of README: the verdict is the same wherever λ is farther than 1e-4 from the
 /// critical coupling λ_c(A_d) ≈ −(κ + 3μa²/2)/3 (a: the synchronized amplitude at that A_d).

@@ -74,12 +74,15 @@ fn f64_scans_follow_the_cpu_within_1e_9() {
     }
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    // A map across the pitchfork with multipliers, and N = 8 with adaptive transients.
+    // A map across the pitchfork with multipliers, N = 8 with adaptive transients.
     let map = "[axes]\nA_d = [5.0e-4, 1.0e-3]\nlambda = { from = -0.90, to = -0.86, steps = 9 }\n\
                [integration]\ntransient_periods = 600\nmeasure_periods = 40\n";
     let auto = "[model]\nn = 8\n[axes]\nlambda = { from = -0.9, to = -0.3, steps = 12 }\n\
                 [integration]\ntransient = \"auto\"\nmax_transient_periods = 3000\nmeasure_periods = 20\n";
-    for (name, grid) in [("map", map), ("auto", auto)] {
+    // N = 24 keeps folded sums (`observables::PairSquares`): standing waves and synchronized.
+    let folded = "[model]\nn = 24\n[axes]\nlambda = [-1.2, -0.5]\n\
+                  [integration]\ntransient_periods = 300\nmeasure_periods = 32\n";
+    for (name, grid) in [("map", map), ("auto", auto), ("folded", folded)] {
         fs::write(d.join(format!("{name}.toml")), grid).unwrap();
         let g = format!("{name}.toml");
         let (c, p) = (format!("{name}.cpu.csv"), format!("{name}.f64.csv"));

@@ -213,6 +213,8 @@ impl<const N: usize> LaneSums<N> {
             count: self.count,
             per: std::array::from_fn(field),
             diff2: crate::observables::pairs(N).map(|(j, k)| self.diff2[j][k][l]).collect(),
+            fold: Vec::new(),
+            u2: Vec::new(),
             period_diff: self.period_diff[l],
         }
     }
@@ -231,8 +233,8 @@ fn check<const N: usize>(s: &mut State<N>, diverged: &mut [Option<u64>; LANES], 
     }
 }
 
-/// Ring sizes with a compiled lane kernel; other sizes run ring by ring on the scalar
-/// reference.
+/// Ring sizes with a compiled lane kernel (all within the pair-by-pair sums of `LaneSums`);
+/// other sizes run ring by ring on the scalar reference.
 pub fn has_kernel(n: usize) -> bool {
     (2..=16).contains(&n)
 }
@@ -249,7 +251,7 @@ pub fn integrate_lanes(models: &[Physical], plan: &Plan, states: &[Vec<f64>]) ->
             }
         };
     }
-    // The lanes have no noise: noisy rings run on the scalar reference.
+    // The lanes have no noise: noisy rings run on the scalar reference, as do larger rings.
     if models.iter().all(|m| m.noise_d == 0.0) {
         dispatch!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
     }

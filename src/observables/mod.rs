@@ -7,7 +7,9 @@
 
 mod sums;
 
-pub use sums::{pairs, terms, Sum, Sums, PER_GYROSCOPE, WGSL};
+pub use sums::{
+    pair_index, pairs, terms, PairSquares, Sum, Sums, PAIRWISE_MAX, PER_GYROSCOPE, WGSL,
+};
 
 use crate::floquet::Floquet;
 use crate::model::Scales;
@@ -45,8 +47,10 @@ pub struct Observables {
     /// Largest change of a drive or sense displacement over one period, relative to the largest
     /// RMS(x_j): ~0 on a motion locked to the drive, O(1) on a torus or chaos.
     pub period_error: f64,
-    /// RMS(x_j − x_k) / max_i RMS(x_i) for the pairs j < k in the order of [`pairs`].
-    pub pair_distance: Vec<f64>,
+    /// Which gyroscopes carry the same waveform: gyroscope j's group, numbered in order of
+    /// first appearance ([`waveform_groups`] with RMS(x_j − x_k) / max_i RMS(x_i) under
+    /// [`SAME_WAVEFORM`]); every gyroscope its own group for a diverged point.
+    pub waveform: Vec<u32>,
     /// Leading Floquet multiplier of the orbit at the end of the window (see
     /// [`crate::floquet`]), when computed.
     pub floquet: Option<Floquet>,
@@ -244,7 +248,7 @@ impl Observables {
             sense_phase: f64::NAN,
             settle: f64::NAN,
             period_error: f64::NAN,
-            pair_distance: vec![f64::NAN; n * (n - 1) / 2],
+            waveform: (0..n as u32).collect(),
             floquet: None,
             final_state: Vec::new(),
             class_counts: Vec::new(),
@@ -304,8 +308,6 @@ struct Reduced {
     zx: Vec<(f64, f64)>,
     zy: Vec<(f64, f64)>,
     sync_error: f64,
-    /// RMS(X_j − X_k) per pair.
-    pair_rms: Vec<f64>,
 }
 
 fn reduce(s: &Sums) -> Reduced {
@@ -315,8 +317,9 @@ fn reduce(s: &Sums) -> Reduced {
     };
     let rms_x: Vec<f64> = s.of(Sum::X2).iter().map(|v| (v / c).sqrt()).collect();
     let mut sync_error: f64 = 0.0;
-    let pair_rms: Vec<f64> = s.diff2.iter().map(|d2| (d2 / c).sqrt()).collect();
-    for ((j, k), &d) in pairs(s.n).zip(&pair_rms) {
+    let squares = s.pair_squares();
+    for (p, (j, k)) in pairs(s.n).enumerate() {
+        let d = (squares.of(j, k, p) / c).sqrt();
         if d > 0.0 {
             sync_error = sync_error.max(d / rms_x[j].min(rms_x[k]));
         }
@@ -327,7 +330,6 @@ fn reduce(s: &Sums) -> Reduced {
         zx: phasor(s.of(Sum::XSin), s.of(Sum::XCos)),
         zy: phasor(s.of(Sum::YSin), s.of(Sum::YCos)),
         sync_error,
-        pair_rms,
     }
 }
 
@@ -359,7 +361,8 @@ fn summed_phase(s: &Sums) -> f64 {
 pub fn finish(windows: &[Sums], scales: &Scales, final_state: Vec<f64>) -> Observables {
     let half = windows.len() / 2;
     let (first, second) = (merge_all(&windows[..half]), merge_all(&windows[half..]));
-    let whole = reduce(&first.merged(&second));
+    let all = first.merged(&second);
+    let whole = reduce(&all);
     let (a, b) = (reduce(&first), reduce(&second));
     let l = scales.length;
     let n = first.n;
@@ -392,7 +395,13 @@ pub fn finish(windows: &[Sums], scales: &Scales, final_state: Vec<f64>) -> Obser
         sense_phase: phase(sum_y),
         settle,
         period_error: relative(first.period_diff.max(second.period_diff)),
-        pair_distance: whole.pair_rms.iter().map(|&d| relative(d)).collect(),
+        waveform: {
+            let (squares, c) = (all.pair_squares(), all.count as f64);
+            waveform_groups(n, |j, k| {
+                let d = (squares.of(j, k, pair_index(n, j, k)) / c).sqrt();
+                relative(d) < SAME_WAVEFORM
+            })
+        },
         final_state,
         phase_drift: phase_spread(&window_phases),
         phase_jitter: phase_spread(&window_phases),
@@ -400,6 +409,31 @@ pub fn finish(windows: &[Sums], scales: &Scales, final_state: Vec<f64>) -> Obser
         status: Status::Ok,
         ..Observables::nan(n)
     }
+}
+
+/// Relative RMS distance under which two gyroscopes have the same waveform: a saturated spread
+/// between gyroscopes, never a ratio of two tiny numbers, so that the f32 round-off floor of
+/// the GPU (sync errors of order 1e-5 near the critical coupling) cannot split a group.
+pub const SAME_WAVEFORM: f64 = 1e-2;
+
+/// Each gyroscope's group of equal waveform (`same(j, k)` for j < k), numbered in order of
+/// first appearance: gyroscope j, if no earlier one took it, opens a group and takes every
+/// later one not yet taken that is the same as j.
+pub fn waveform_groups(n: usize, same: impl Fn(usize, usize) -> bool) -> Vec<u32> {
+    let mut label: Vec<Option<u32>> = vec![None; n];
+    let mut next = 0;
+    for j in 0..n {
+        if label[j].is_none() {
+            label[j] = Some(next);
+            for (k, l) in label.iter_mut().enumerate().skip(j + 1) {
+                if l.is_none() && same(j, k) {
+                    *l = Some(next);
+                }
+            }
+            next += 1;
+        }
+    }
+    label.into_iter().map(|l| l.expect("every gyroscope labelled")).collect()
 }
 
 /// Observables of a point whose state diverged, found so after `period` drive periods: NaN
@@ -417,15 +451,15 @@ mod tests {
     fn lock_in_recovers_a_sinusoid() {
         let p = 64;
         let (mean, amp_true, phi) = (0.3, 1.7, -2.1);
-        let mut first = Sums::new(2);
-        let mut second = Sums::new(2);
+        let mut first = Sums::new(2, 64);
+        let mut second = Sums::new(2, 64);
         for k in 0..(10 * p) {
             let th = 2.0 * std::f64::consts::PI * (k % p) as f64 / p as f64;
             let x0 = mean + amp_true * (th + phi).sin();
             let x = [x0, x0 * 0.5];
             let y = [(th + 1.0).sin(), 0.0];
             let s = if k < 5 * p { &mut first } else { &mut second };
-            s.add(&x, &y, th.sin(), th.cos());
+            s.add(&x, &y, th.sin(), th.cos(), (k % p) as usize);
         }
         let o = finish(&[first, second], &Scales { w0: 1.0, length: 2.0 }, vec![]);
         assert!((o.mean_x[0] - 2.0 * mean).abs() < 1e-12);
@@ -440,12 +474,12 @@ mod tests {
 
     #[test]
     fn settle_sees_a_change_between_halves() {
-        let mut first = Sums::new(2);
-        let mut second = Sums::new(2);
+        let mut first = Sums::new(2, 64);
+        let mut second = Sums::new(2, 64);
         for k in 0..64 {
             let th = 2.0 * std::f64::consts::PI * k as f64 / 64.0;
-            first.add(&[th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos());
-            second.add(&[1.1 * th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos());
+            first.add(&[th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos(), k);
+            second.add(&[1.1 * th.sin(), th.sin()], &[0.0, 0.0], th.sin(), th.cos(), k);
         }
         let o = finish(&[first, second], &Scales { w0: 1.0, length: 1.0 }, vec![]);
         // The phasor of x_1 grows by 0.1; the scale is the RMS of x_1 over the whole window.

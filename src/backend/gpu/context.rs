@@ -233,9 +233,15 @@ impl Context {
     }
 
     /// Largest number of rings per submission that the device's buffer limits allow.
-    pub(super) fn batch_size(&self, n: usize, slots: usize, residuals: usize) -> usize {
+    pub(super) fn batch_size(
+        &self,
+        n: usize,
+        steps_per_period: u32,
+        slots: usize,
+        residuals: usize,
+    ) -> usize {
         let per_ring = self.precision.bytes()
-            * (slots * Layout::new(n, true).sums_len() + residuals)
+            * (slots * Layout::new(n, true).sums_len(steps_per_period) + residuals)
                 .max(Layout::new(n, true).params_len())
                 .max(Layout::new(n, true).state_len());
         let max =

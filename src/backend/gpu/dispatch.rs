@@ -56,7 +56,7 @@ impl Context {
         let mut out: Vec<Option<Observables>> = vec![None; models.len()];
         for (key, index) in groups {
             let pipelines = self.pipelines(key)?;
-            let batch = self.batch_size(key.0, slots, transients);
+            let batch = self.batch_size(key.0, plan.steps_per_period, slots, transients);
             for part in index.chunks(batch) {
                 let ms: Vec<Physical> = part.iter().map(|&i| models[i].clone()).collect();
                 let ss: Vec<&[f64]> = part.iter().map(|&i| &states[i][..]).collect();
@@ -90,7 +90,7 @@ impl Context {
         let p = plan.steps_per_period as u64;
         let noisy = pipelines.rng_check.is_some();
         let at = Layout::new(n, noisy);
-        let (sl, ul) = (at.state_len(), at.sums_len());
+        let (sl, ul) = (at.state_len(), at.sums_len(plan.steps_per_period));
 
         let params = pack_params::<T>(models, plan, noisy);
         let mut state = vec![T::ZERO; rings * sl];
@@ -152,6 +152,11 @@ impl Context {
         let keys_buf = self.upload("keys", bytemuck::cast_slice(&keys), STORAGE);
         let sums_bytes = ((resid_base + resid_rows.len() * rings) * bytes) as u64;
         let sums_buf = self.buffer("sums", sums_bytes, STORAGE);
+        if at.folded() {
+            // The measuring chunks add to their fold, so it starts at zero (each chunk has its
+            // own slot: once per batch is enough).
+            self.queue.write_buffer(&sums_buf, 0, &vec![0u8; sums_bytes as usize]);
+        }
         let state_bytes = (rings * sl * bytes) as u64;
 
         let bind = self.bind_group([
@@ -189,7 +194,8 @@ impl Context {
                 if flag != 0.0 {
                     return observables::diverged(n, flag as u64);
                 }
-                let mut per_window = vec![Sums::new(n); plan.windows as usize];
+                let mut per_window =
+                    vec![Sums::new(n, plan.steps_per_period); plan.windows as usize];
                 for slot in 0..slots {
                     let o = (slot * rings + r) * ul;
                     add_partial(&mut per_window[windows[slot]], &sums[o..o + ul], counts[slot]);

@@ -5,7 +5,7 @@
 //! generator emits its offsets as the shader's `const`s and unrolled indices.
 
 use crate::model::{DriveTable, Noise, Physical, Real, RingParams};
-use crate::observables::{Sums, PER_GYROSCOPE};
+use crate::observables::{Sums, PAIRWISE_MAX, PER_GYROSCOPE};
 use crate::plan::{lock_in_table, step, Plan};
 use crate::settle::f32_floor;
 
@@ -71,23 +71,46 @@ impl Layout {
         }
     }
 
-    // `sums`, per ring and measuring chunk.
+    // `sums`, per ring and measuring chunk: N of each sum of PER_GYROSCOPE; then for
+    // N ≤ PAIRWISE_MAX `diff2` of every pair and `period_diff`, for a larger ring
+    // `period_diff`, `u2` (N) and the fold (N · steps_per_period), as in `Sums`.
 
-    /// Sum `field` (an index into [`PER_GYROSCOPE`]) of gyroscope j; a ring's slice holds N of
-    /// each of them, then `diff2` of every pair, then `period_diff`.
+    /// Whether the ring keeps folded sums rather than pair sums (N > [`PAIRWISE_MAX`]).
+    pub fn folded(self) -> bool {
+        self.n > PAIRWISE_MAX
+    }
+    /// Sum `field` (an index into [`PER_GYROSCOPE`]) of gyroscope j.
     pub fn sum(self, field: usize, j: usize) -> usize {
         field * self.n + j
     }
-    /// Σ (X_j − X_k)² of pair `p` (in the order of [`crate::observables::pairs`]).
+    /// Σ (X_j − X_k)² of pair `p` (in the order of [`crate::observables::pairs`]); N ≤
+    /// [`PAIRWISE_MAX`] only.
     pub fn diff2(self, p: usize) -> usize {
         PER_GYROSCOPE.len() * self.n + p
     }
     pub fn period_diff(self) -> usize {
-        self.diff2(self.n * (self.n - 1) / 2)
+        self.diff2(if self.folded() { 0 } else { self.n * (self.n - 1) / 2 })
     }
-    /// Floats per ring and chunk in `sums`.
-    pub fn sums_len(self) -> usize {
-        self.period_diff() + 1
+    /// Σ U_j² of gyroscope j; folded rings only.
+    pub fn u2(self, j: usize) -> usize {
+        self.period_diff() + 1 + j
+    }
+    /// The fold of gyroscope j at step `s` of a period of `steps_per_period`; folded rings only.
+    pub fn fold(self, j: usize, s: usize, steps_per_period: usize) -> usize {
+        self.u2(self.n) + j * steps_per_period + s
+    }
+    /// Floats per ring and chunk in `sums` that do not depend on the steps per period.
+    pub fn sums_fixed(self) -> usize {
+        if self.folded() {
+            self.u2(self.n)
+        } else {
+            self.period_diff() + 1
+        }
+    }
+    /// Floats per ring and chunk in `sums`, sampled `steps_per_period` times a period.
+    pub fn sums_len(self, steps_per_period: u32) -> usize {
+        let fold = if self.folded() { self.n * steps_per_period as usize } else { 0 };
+        self.sums_fixed() + fold
     }
 }
 
@@ -197,6 +220,15 @@ pub(super) fn add_partial<T: GpuFloat>(s: &mut Sums, part: &[T], count: u64) {
     }
     for (p, d) in s.diff2.iter_mut().enumerate() {
         *d += part[at.diff2(p)].to_f64();
+    }
+    if at.folded() {
+        for (j, v) in s.u2.iter_mut().enumerate() {
+            *v += part[at.u2(j)].to_f64();
+        }
+        let p = s.fold.len() / s.n;
+        for (i, f) in s.fold.iter_mut().enumerate() {
+            *f += part[at.fold(i / p, i % p, p)].to_f64();
+        }
     }
     s.period_diff = s.period_diff.max(part[at.period_diff()].to_f64());
 }

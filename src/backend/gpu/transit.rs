@@ -39,7 +39,7 @@ impl Context {
             let groups = crate::backend::groups(models.iter().map(|m| (m.n, m.coupling, false)));
             for (key, index) in groups {
                 let pipelines = self.pipelines(key)?;
-                let batch = self.batch_size(key.0, 0, 1);
+                let batch = self.batch_size(key.0, plan.steps_per_period, 0, 1);
                 for part in index.chunks(batch) {
                     match self.precision {
                         Precision::F32 => self.transit_batch::<f32>(

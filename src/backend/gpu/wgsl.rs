@@ -23,8 +23,12 @@ fn vector(width: usize) -> &'static str {
     ["real", "vec2<real>", "vec3<real>", "vec4<real>"][width - 1]
 }
 
-/// The pairs j < k, in the order of `Sums::diff2`.
+/// The pairs j < k of a ring that keeps pair sums, in the order of `Sums::diff2`; none for a
+/// folded ring.
 fn pairs(n: usize) -> Vec<(usize, usize)> {
+    if n > crate::observables::PAIRWISE_MAX {
+        return Vec::new();
+    }
     crate::observables::pairs(n).collect()
 }
 
@@ -103,7 +107,10 @@ fn expand_inline(line: &str, n: usize, noisy: bool) -> String {
     line.replace("{{N}}", &n.to_string())
         .replace("{{PARAMS}}", &at.params_len().to_string())
         .replace("{{STATE}}", &at.state_len().to_string())
-        .replace("{{SUMS}}", &at.sums_len().to_string())
+        .replace("{{SUMS_FIXED}}", &at.sums_fixed().to_string())
+        .replace("{{FOLD_N}}", &(if at.folded() { n } else { 0 }).to_string())
+        .replace("{{U_U2}}", &at.u2(0).to_string())
+        .replace("{{U_FOLD}}", &at.fold(0, 0, 0).to_string())
         .replace("{{P_CORIOLIS}}", &at.coriolis().to_string())
         .replace("{{P_STEP}}", &at.step().to_string())
         .replace("{{S_FLAG}}", &at.diverged_flag().to_string())
@@ -280,6 +287,9 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
                     writeln!(w, "    var acc{j}_{g} = {}();", vector(group.len())).unwrap();
                 }
             });
+            if at.folded() {
+                (0..n).for_each(|j| writeln!(w, "    var u2_{j}: real = 0.0;").unwrap());
+            }
             for (j, k) in pairs(n) {
                 writeln!(w, "    var d{j}_{k}: real = 0.0;").unwrap();
             }
@@ -299,6 +309,21 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
                     writeln!(w, "        acc{j}_{g} += {v}({});", terms.join(", ")).unwrap();
                 }
             });
+            if at.folded() {
+                // Keep in sync with the fold of `Sums::add`: U_j = X_j − the ring's mean (its
+                // sum in the order of j), at this step of the period, and U_j².
+                writeln!(w, "        var total: real = 0.0;").unwrap();
+                (0..n).for_each(|j| writeln!(w, "        total += s.g{j}.x;").unwrap());
+                writeln!(w, "        let mean = total / real(N);\n        let fold = o + U_FOLD + i;")
+                    .unwrap();
+                (0..n).for_each(|j| {
+                    writeln!(
+                        w,
+                        "        let u{j} = s.g{j}.x - mean;\n        sums[fold + {j}u * period] += u{j};\n        u2_{j} += u{j} * u{j};"
+                    )
+                    .unwrap()
+                });
+            }
             for (j, k) in pairs(n) {
                 writeln!(w, "        let e{j}_{k} = s.g{j}.x - s.g{k}.x;\n        d{j}_{k} += e{j}_{k} * e{j}_{k};")
                     .unwrap();
@@ -314,6 +339,9 @@ fn block(name: &str, n: usize, coupling: Coupling, noisy: bool) -> String {
                     }
                 }
             });
+            if at.folded() {
+                (0..n).for_each(|j| writeln!(w, "    sums[o + U_U2 + {j}u] = u2_{j};").unwrap());
+            }
             for (p, (j, k)) in pairs(n).into_iter().enumerate() {
                 writeln!(w, "    sums[o + {}u] = d{j}_{k};", at.diff2(p)).unwrap();
             }
@@ -343,9 +371,16 @@ mod tests {
     /// Every generated shader parses and validates with naga, no adapter needed.
     #[test]
     fn generated_shaders_validate_with_naga() {
-        for (n, noisy) in
-            [(2, true), (3, false), (3, true), (4, false), (8, true), (16, false), (64, false)]
-        {
+        for (n, noisy) in [
+            (2, true),
+            (3, false),
+            (3, true),
+            (4, false),
+            (8, true),
+            (16, false),
+            (17, true),
+            (64, false),
+        ] {
             for coupling in [Coupling::Bidirectional, Coupling::Unidirectional] {
                 let src = generate(n, coupling, noisy);
                 assert!(
@@ -368,7 +403,8 @@ mod tests {
     /// and hold no f32 but the chunk's bound and the noise draws.
     #[test]
     fn f64_shaders_validate_with_naga() {
-        for (n, noisy) in [(2, false), (3, false), (3, true), (8, false), (16, false)] {
+        for (n, noisy) in [(2, false), (3, false), (3, true), (8, false), (16, false), (24, false)]
+        {
             let src = generate_in(Precision::F64, n, Coupling::Bidirectional, noisy);
             assert!(src.contains("alias real = f64;"));
             let module = naga::front::wgsl::parse_str(&src)
@@ -390,6 +426,19 @@ mod tests {
         let f32 = generate(3, Coupling::Bidirectional, false);
         assert!(f32.contains("alias real = f32;"));
         assert!(f32.contains("bitcast<u32>(v) & 0x7f800000u"));
+    }
+
+    /// A ring past the pair-by-pair range keeps no pair accumulators: its shader grows as N
+    /// (the fold is in `sums`), not as N².
+    #[test]
+    fn folded_shaders_grow_linearly() {
+        let len = |n| generate(n, Coupling::Bidirectional, false).len();
+        assert!(generate(17, Coupling::Bidirectional, false)
+            .contains("sums[fold + 16u * period] += u16;"));
+        assert!(!generate(17, Coupling::Bidirectional, false).contains("var d0_1"));
+        assert!(generate(16, Coupling::Bidirectional, false).contains("var d0_1"));
+        let (a, b) = (len(32) as f64, len(64) as f64);
+        assert!(b / a < 2.2, "{a} -> {b}");
     }
 
     #[test]
