@@ -253,6 +253,7 @@ fn bad_command_lines_exit_2_and_write_nothing() {
             "give a continuous model parameter",
         ),
         (&["boundary", "--grid", "small.toml", "--along", "Omega_z"], "no `Omega_z` axis"),
+        (&["bench", "--periods", "2"], "--periods"),
     ];
     for (args, msg) in cases {
         let o = gyroscan(dir.path(), args);

@@ -82,6 +82,43 @@ fn folded_rings_equal_the_rust_f32_mirror() {
     assert_eq!(classes, ["standing_wave", "standing_wave", "synchronized", "synchronized"]);
 }
 
+/// Rings of one workgroup each (N = 128 and 1024 here, `backend::gpu::group`): the shader's
+/// rows follow the Rust f32 mirror, with the same class and pattern.
+#[test]
+fn grouped_rings_equal_the_rust_f32_mirror() {
+    let Some(gpu) = gpu() else { return };
+    for (n, lambdas, periods) in [(128, "[-1.2, -0.5]", (100, 16)), (1024, "[-0.5]", (30, 8))] {
+        let grid = Grid::from_toml(&format!(
+            "[model]\nn = {n}\n[axes]\nlambda = {lambdas}\n[integration]\n\
+             transient_periods = {}\nmeasure_periods = {}\nfloquet = false\n",
+            periods.0, periods.1
+        ))
+        .unwrap();
+        let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
+        for (i, g) in rows.iter().enumerate() {
+            let m = grid.point(i).model;
+            let f = integrate::<f32>(&m, &grid.plan, &initial_state(&m, &grid.plan, None));
+            let scale = f.amp_x.iter().chain(&f.mean_x).fold(0.0f64, |a, b| a.max(b.abs()));
+            for j in 0..n {
+                for (a, b) in
+                    [(g.mean_x[j], f.mean_x[j]), (g.amp_x[j], f.amp_x[j]), (g.amp_y[j], f.amp_y[j])]
+                {
+                    assert!(
+                        (a - b).abs() < 1e-5 * scale,
+                        "N = {n}, point {i}, gyroscope {j}: {a} vs {b}"
+                    );
+                }
+            }
+            assert_eq!(g.status, Status::Ok, "N = {n}, point {i}");
+            assert_eq!(
+                (classify(g), pattern(g)),
+                (classify(&f), pattern(&f)),
+                "N = {n}, point {i}"
+            );
+        }
+    }
+}
+
 /// The example map on the GPU against the f64 reference (every third point), with the
 /// tolerances of README: the verdict is the same wherever λ is farther than 1e-4 from the
 /// critical coupling λ_c(A_d) ≈ −(κ + 3μa²/2)/3 (a: the synchronized amplitude at that A_d).

@@ -82,7 +82,10 @@ fn f64_scans_follow_the_cpu_within_1e_9() {
     // N = 24 keeps folded sums (`observables::PairSquares`): standing waves and synchronized.
     let folded = "[model]\nn = 24\n[axes]\nlambda = [-1.2, -0.5]\n\
                   [integration]\ntransient_periods = 300\nmeasure_periods = 32\n";
-    for (name, grid) in [("map", map), ("auto", auto), ("folded", folded)] {
+    // N = 100 runs one workgroup per ring (on lavapipe from N = 65), its Floquet pass too.
+    let grouped = "[model]\nn = 100\n[axes]\nlambda = [-1.2, -0.5]\n\
+                   [integration]\ntransient_periods = 100\nmeasure_periods = 16\n";
+    for (name, grid) in [("map", map), ("auto", auto), ("folded", folded), ("grouped", grouped)] {
         fs::write(d.join(format!("{name}.toml")), grid).unwrap();
         let g = format!("{name}.toml");
         let (c, p) = (format!("{name}.cpu.csv"), format!("{name}.f64.csv"));

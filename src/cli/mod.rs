@@ -490,8 +490,9 @@ pub struct BenchArgs {
     /// Rings per batch of the fixed workload.
     #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u64).range(64..=16_777_216))]
     pub rings: u64,
-    /// Drive periods per ring (half transient, half measured).
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(2..=100_000))]
+    /// Drive periods per ring (half transient, half measured; at least 4, so that two are
+    /// measured).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(4..=100_000))]
     pub periods: u64,
     #[command(flatten)]
     pub adapter: AdapterArgs,

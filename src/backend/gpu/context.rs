@@ -232,6 +232,11 @@ impl Context {
         })
     }
 
+    /// Whether rings of `n` run one workgroup per ring on this adapter.
+    pub(super) fn grouped(&self, n: usize) -> bool {
+        super::group::grouped(n, self.info.device_type)
+    }
+
     /// Largest number of rings per submission that the device's buffer limits allow.
     pub(super) fn batch_size(
         &self,
@@ -246,8 +251,8 @@ impl Context {
                 .max(Layout::new(n, true).state_len());
         let max =
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
-        let by_dispatch =
-            self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize;
+        let per_group = if self.grouped(n) { 1 } else { WORKGROUP as usize };
+        let by_dispatch = self.limits.max_compute_workgroups_per_dimension as usize * per_group;
         (max / per_ring.max(1)).min(by_dispatch).clamp(1, MAX_BATCH)
     }
 }

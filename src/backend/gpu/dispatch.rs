@@ -5,6 +5,8 @@
 
 use std::sync::atomic::Ordering;
 
+use rayon::prelude::*;
+
 use crate::error::Error;
 use crate::model::{Coupling, Physical};
 use crate::observables::{self, Observables, Sums};
@@ -168,7 +170,7 @@ impl Context {
             &keys_buf,
         ]);
 
-        let groups = (rings as u32).div_ceil(WORKGROUP);
+        let groups = pipelines.workgroups(rings);
         let dispatches: Vec<Dispatch> = schedule
             .iter()
             .enumerate()
@@ -188,7 +190,10 @@ impl Context {
         let counts: Vec<u64> =
             schedule.iter().filter(|p| p.measure.is_some()).map(|p| p.steps).collect();
         let windows: Vec<usize> = schedule.iter().filter_map(|p| p.measure.map(|m| m.1)).collect();
+        // The observables of each ring from its sums, rings spread over the threads (at large
+        // N the pair distances cost O(N² steps_per_period) each).
         Ok((0..rings)
+            .into_par_iter()
             .map(|r| {
                 let flag = state[r * sl + at.diverged_flag()].to_f64();
                 if flag != 0.0 {
@@ -238,16 +243,17 @@ impl Context {
         let pipelines = self.pipelines((first.n, first.coupling, false))?;
         let max =
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
+        let per_group = if pipelines.per_ring { 1 } else { WORKGROUP as usize };
         let by_dispatch =
-            self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize / dim;
+            self.limits.max_compute_workgroups_per_dimension as usize * per_group / dim;
         let batch =
             (max / (self.precision.bytes() * dim * dim)).min(by_dispatch).clamp(1, MAX_BATCH);
         let mut out = Vec::with_capacity(models.len());
         for (m, s) in models.chunks(batch).zip(states.chunks(batch)) {
-            let v = &pipelines.variational;
+            let p = &pipelines;
             out.extend(match self.precision {
-                Precision::F32 => self.monodromy_batch::<f32>(m, plan, s, steps, v)?,
-                Precision::F64 => self.monodromy_batch::<f64>(m, plan, s, steps, v)?,
+                Precision::F32 => self.monodromy_batch::<f32>(m, plan, s, steps, p)?,
+                Precision::F64 => self.monodromy_batch::<f64>(m, plan, s, steps, p)?,
             });
         }
         Ok(out)
@@ -259,7 +265,7 @@ impl Context {
         plan: &Plan,
         states: &[&[f64]],
         steps: u32,
-        pipeline: &wgpu::ComputePipeline,
+        pipelines: &Pipelines,
     ) -> Result<Vec<Vec<f64>>, Error> {
         let n = models[0].n;
         let (dim, sl, rings) = (4 * n, Layout::new(n, false).state_len(), models.len());
@@ -290,11 +296,11 @@ impl Context {
         let keys_buf = self.upload("keys", bytemuck::cast_slice(&[0u32; 2]), STORAGE);
         let bind =
             self.bind_group([&uniform_buf, &params, &state_buf, &drive_buf, &out_buf, &keys_buf]);
-        let groups = ((rings * dim) as u32).div_ceil(WORKGROUP);
+        let groups = pipelines.workgroups(rings * dim);
         let [m] = self.submit::<T, 1>(
             "variational",
             &bind,
-            &[(pipeline, 0, groups)],
+            &[(&pipelines.variational, 0, groups)],
             [("monodromy readback", &out_buf, bytes)],
         )?;
         Ok(m.chunks(dim * dim).map(|c| c.iter().map(|v| v.to_f64()).collect()).collect())

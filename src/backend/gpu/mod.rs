@@ -10,6 +10,7 @@
 mod context;
 mod dispatch;
 mod fault;
+pub mod group;
 pub mod layout;
 mod pipelines;
 pub mod schedule;

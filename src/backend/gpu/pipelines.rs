@@ -4,7 +4,8 @@
 use std::sync::Arc;
 
 use super::context::Context;
-use super::wgsl;
+use super::layout::WORKGROUP;
+use super::{group, wgsl};
 use crate::error::Error;
 use crate::model::Coupling;
 
@@ -15,6 +16,19 @@ pub(super) struct Pipelines {
     pub(super) variational: wgpu::ComputePipeline,
     /// The noise generator alone, for the tests (noisy shaders only).
     pub(super) rng_check: Option<wgpu::ComputePipeline>,
+    /// One workgroup per ring (src/backend/gpu/group.rs) rather than one invocation.
+    pub(super) per_ring: bool,
+}
+
+impl Pipelines {
+    /// Workgroups of a dispatch over `items` rings (or rings × tangent columns).
+    pub(super) fn workgroups(&self, items: usize) -> u32 {
+        if self.per_ring {
+            items as u32
+        } else {
+            (items as u32).div_ceil(WORKGROUP)
+        }
+    }
 }
 
 /// What selects a shader: ring size, topology, noise.
@@ -28,14 +42,24 @@ impl Context {
         if let Some(p) = cache.get(&key) {
             return Ok(p.clone());
         }
+        let per_ring = self.grouped(n);
+        if per_ring && noisy {
+            return Err(Error::Backend(format!(
+                "{}: noisy rings of {n} gyroscopes are not run on the GPU yet (the shader with a workgroup per ring has no noise): use --backend cpu",
+                self.info.name
+            )));
+        }
+        let source = if per_ring {
+            group::generate(self.precision, n, coupling)
+        } else {
+            wgsl::generate_in(self.precision, n, coupling, noisy)
+        };
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         // Naga's bounds clamps stay on: dropping them (create_shader_module_trusted) made no
         // measurable difference on lavapipe (1.0-1.2e8 ring-steps/s either way, N = 3).
         let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("ring.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(
-                wgsl::generate_in(self.precision, n, coupling, noisy).into(),
-            ),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
         });
         let make = |entry: &str| {
             self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -52,6 +76,7 @@ impl Context {
             measure: make("measure"),
             variational: make("variational"),
             rng_check: noisy.then(|| make("rng_check")),
+            per_ring,
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Backend(format!("ring shader for N = {n} does not compile: {e}")));

@@ -14,7 +14,7 @@ use crate::settle::Settling;
 
 use super::context::Context;
 use super::dispatch::{STORAGE, UNIFORM};
-use super::layout::{drive_values, pack_params, Chunk, GpuFloat, Layout, WORKGROUP};
+use super::layout::{drive_values, pack_params, Chunk, GpuFloat, Layout};
 use super::pipelines::Pipelines;
 use super::wgsl::Precision;
 
@@ -134,7 +134,7 @@ impl Context {
                 &resid_buf,
                 &keys_buf,
             ]);
-            let groups = (rings as u32).div_ceil(WORKGROUP);
+            let groups = pipelines.workgroups(rings);
             let [resid, state] = self.submit::<T, 2>(
                 "transient block",
                 &bind,

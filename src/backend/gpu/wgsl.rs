@@ -57,7 +57,7 @@ impl Precision {
     }
 
     /// The body of `not_finite(v)`.
-    fn not_finite(self) -> &'static str {
+    pub(super) fn not_finite(self) -> &'static str {
         match self {
             Precision::F32 => "    return (bitcast<u32>(v) & 0x7f800000u) == 0x7f800000u;\n",
             // naga takes no bitcast of an f64; NaN fails every comparison, so it is not <= the
