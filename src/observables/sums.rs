@@ -193,8 +193,9 @@ pub struct PairSquares<'a> {
     /// Samples per period and periods (M) in the window.
     p: usize,
     periods: f64,
-    /// R_j, and the factor on R_j + R_k.
+    /// R_j, √R_j, and the factor on R_j + R_k.
     rest: Vec<f64>,
+    root: Vec<f64>,
     kappa: f64,
 }
 
@@ -202,7 +203,8 @@ impl<'a> PairSquares<'a> {
     fn new(sums: &'a Sums) -> Self {
         let n = sums.n;
         if sums.fold.is_empty() {
-            return PairSquares { sums, p: 0, periods: 0.0, rest: Vec::new(), kappa: 0.0 };
+            let (rest, root) = (Vec::new(), Vec::new());
+            return PairSquares { sums, p: 0, periods: 0.0, rest, root, kappa: 0.0 };
         }
         let p = sums.fold.len() / n;
         let periods = sums.count as f64 / p as f64;
@@ -213,7 +215,8 @@ impl<'a> PairSquares<'a> {
                 (sums.u2[j] - periodic).max(0.0)
             })
             .collect();
-        PairSquares { sums, p, periods, rest, kappa: n as f64 / (n - 1) as f64 }
+        let root = rest.iter().map(|r| r.sqrt()).collect();
+        PairSquares { sums, p, periods, rest, root, kappa: n as f64 / (n - 1) as f64 }
     }
 
     /// Σ (X_j − X_k)² of the pair j < k (`pair`: its index in the order of [`pairs`]).
@@ -225,7 +228,8 @@ impl<'a> PairSquares<'a> {
         let (a, b) = (&fold[j * p..(j + 1) * p], &fold[k * p..(k + 1) * p]);
         let periodic = distance2(a, b) / self.periods;
         let (rj, rk) = (self.rest[j], self.rest[k]);
-        let (low, high) = ((rj.sqrt() - rk.sqrt()).powi(2), (rj.sqrt() + rk.sqrt()).powi(2));
+        let (sj, sk) = (self.root[j], self.root[k]);
+        let (low, high) = ((sj - sk) * (sj - sk), (sj + sk) * (sj + sk));
         periodic + (self.kappa * (rj + rk)).clamp(low, high)
     }
 }
