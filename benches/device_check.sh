@@ -57,6 +57,9 @@ run() {
     step bench_gpu_large 180 "$bin" bench --no-cpu --rings "${DEVICE_CHECK_RINGS:-1048576}" --periods 100 --n 3 --n 8 --n 16 --json
     step bench_gpu_large_f64 180 "$bin" bench --no-cpu --precision f64 --rings "${DEVICE_CHECK_RINGS:-1048576}" --periods 100 --n 3 --n 8 --json
     step bench_both 120 "$bin" bench --rings 4096 --periods 100 --json
+    # Large rings (N = 64 unrolled on a software adapter, one workgroup per ring from N = 33 on
+    # a hardware GPU) on both backends: README's table of gyroscope-steps/s by ring size.
+    step bench_sizes 180 "$bin" bench --rings "${DEVICE_CHECK_SIZE_RINGS:-1024}" --periods 40 --n 32 --n 64 --n 256 --n 1024 --json
     step validate_f32 120 "$bin" validate --grid examples/adlambda.toml
     step validate_f64 120 "$bin" validate --grid examples/adlambda.toml --precision f64
     if [ -x target/device/gpu_tests ]; then
