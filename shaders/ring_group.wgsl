@@ -1,4 +1,5 @@
-// The gyroscope ring on the GPU for rings past the unrolled sizes: one workgroup integrates one
+// The gyroscope ring on the GPU for rings past the unrolled sizes (with noise, shaders/noise.wgsl
+// is appended and the noise blocks mirror those of ring.wgsl, gyroscope by gyroscope): one workgroup integrates one
 // ring (one parameter point), each of its W invocations G consecutive gyroscopes (slots g =
 // 0..G-1, gyroscope j = lid G + g; slots past N idle), the neighbours' drive displacements
 // passed through workgroup memory at every RK4 stage, for one chunk of RK4 steps.
@@ -61,7 +62,13 @@ struct Local {
 {{FIELDS}}
 }
 
+// The sense-axis forcing q_j z_j of every slot at one time (all zero without noise).
+struct Noise {
+{{NOISE_FIELDS}}
+}
+
 {{PARAM_VARS}}
+{{NOISE_PARAM_VARS}}
 var<private> coriolis: real;
 var<private> ring_h: real;
 var<private> lid: u32;
@@ -104,7 +111,7 @@ fn publish_tangent(v: Local) {
     workgroupBarrier();
 }
 
-fn ring_rhs(s: Local, drive: real) -> Local {
+fn ring_rhs(s: Local, drive: real, w: Noise) -> Local {
     publish(s);
     var d: Local;
 {{RHS}}
@@ -131,11 +138,11 @@ fn rk4_combine(s: Local, sixth: real, k1: Local, k2: Local, k3: Local, k4: Local
     return r;
 }
 
-fn rk4_step(s: Local, h: real, d0: real, d1: real, d2: real) -> Local {
-    let k1 = ring_rhs(s, d0);
-    let k2 = ring_rhs(axpy(s, 0.5 * h, k1), d1);
-    let k3 = ring_rhs(axpy(s, 0.5 * h, k2), d1);
-    let k4 = ring_rhs(axpy(s, h, k3), d2);
+fn rk4_step(s: Local, h: real, d0: real, d1: real, d2: real, w0: Noise, w1: Noise, w2: Noise) -> Local {
+    let k1 = ring_rhs(s, d0, w0);
+    let k2 = ring_rhs(axpy(s, 0.5 * h, k1), d1, w1);
+    let k3 = ring_rhs(axpy(s, 0.5 * h, k2), d1, w1);
+    let k4 = ring_rhs(axpy(s, h, k3), d2, w2);
     return rk4_combine(s, h / 6.0, k1, k2, k3, k4);
 }
 
@@ -144,6 +151,7 @@ fn load_params(r: u32) {
 {{LOAD_PARAMS}}
     coriolis = params[p + P_CORIOLIS];
     ring_h = params[p + P_STEP];
+{{NOISE_PARAMS}}
 }
 
 fn load_state(r: u32) -> Local {
@@ -221,8 +229,11 @@ fn transient(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
     var period_diff: real = 0.0;
     var have_start = i == 0u;
 {{PERIOD_DECL}}
+{{NOISE_LOAD}}
     for (var k = 0u; k < steps; k++) {
-        s = rk4_step(s, h, drive[2u * i], drive[2u * i + 1u], drive[2u * i + 2u]);
+{{NOISE_STEP}}
+        s = rk4_step(s, h, drive[2u * i], drive[2u * i + 1u], drive[2u * i + 2u], w0, w1, w2);
+{{NOISE_END}}
         i = next_phase(i, period);
         if i == 0u {
             if have_start {
@@ -233,6 +244,7 @@ fn transient(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
         }
     }
     store_state(r, s);
+{{NOISE_STORE}}
     let worst = ring_max(period_diff);
     if chunk.resid != NO_RESIDUAL && lid == 0u {
         sums[chunk.resid + r] = worst;
@@ -258,6 +270,7 @@ fn measure(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_inde
     var period_diff: real = 0.0;
     var have_start = i == 0u;
 {{PERIOD_DECL}}
+{{NOISE_LOAD}}
     for (var k = 0u; k < steps; k++) {
         let sn = drive[2u * i];
         let cs = drive[cos0 + i];
@@ -278,7 +291,9 @@ fn measure(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_inde
         let mean = ring_mean;
         let fold = o + U_FOLD + i;
 {{FOLD_ADD}}
-        s = rk4_step(s, h, sn, drive[2u * i + 1u], drive[2u * i + 2u]);
+{{NOISE_STEP}}
+        s = rk4_step(s, h, sn, drive[2u * i + 1u], drive[2u * i + 2u], w0, w1, w2);
+{{NOISE_END}}
         i = next_phase(i, period);
         if i == 0u {
             if have_start {
@@ -289,6 +304,7 @@ fn measure(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_inde
         }
     }
     store_state(r, s);
+{{NOISE_STORE}}
 {{ACC_STORE}}
     let worst = ring_max(period_diff);
     if lid == 0u {
@@ -318,19 +334,19 @@ fn variational(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
         let d0 = drive[2u * i];
         let d1 = drive[2u * i + 1u];
         let d2 = drive[2u * i + 2u];
-        let k1 = ring_rhs(s, d0);
+        let k1 = ring_rhs(s, d0, Noise());
         let t1 = ring_jvp(s, v);
         let s2 = axpy(s, 0.5 * h, k1);
         let v2 = axpy(v, 0.5 * h, t1);
-        let k2 = ring_rhs(s2, d1);
+        let k2 = ring_rhs(s2, d1, Noise());
         let t2 = ring_jvp(s2, v2);
         let s3 = axpy(s, 0.5 * h, k2);
         let v3 = axpy(v, 0.5 * h, t2);
-        let k3 = ring_rhs(s3, d1);
+        let k3 = ring_rhs(s3, d1, Noise());
         let t3 = ring_jvp(s3, v3);
         let s4 = axpy(s, h, k3);
         let v4 = axpy(v, h, t3);
-        let k4 = ring_rhs(s4, d2);
+        let k4 = ring_rhs(s4, d2, Noise());
         let t4 = ring_jvp(s4, v4);
         s = rk4_combine(s, h / 6.0, k1, k2, k3, k4);
         v = rk4_combine(v, h / 6.0, t1, t2, t3, t4);

@@ -397,28 +397,38 @@ fn gpu_noise_stream_is_the_cpu_stream() {
 #[test]
 fn noisy_rings_on_the_gpu_follow_the_cpu_paths() {
     let Some(gpu) = gpu() else { return };
-    let grid = Grid::from_toml(
-        "[model]\nn = 3\nOmega_z = 100\nmass_spread = 0.1\ntau_c = 2e-4\n\
-         [axes]\nnoise_D = [0, 1e-15, 1e-13]\nlambda = [-0.65, 0.0]\n\
-         [integration]\ntransient_periods = 300\nmeasure_periods = 40\nwindows = 4\nfloquet = false\n",
-    )
-    .unwrap();
-    let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
-    for (i, g) in rows.iter().enumerate() {
-        let m = grid.point(i).model;
-        let s0 = initial_state(&m, &grid.plan, None);
-        let f = integrate::<f32>(&m, &grid.plan, &s0);
-        let c = run_point(&grid, i);
-        let scale = f.amp_y.iter().cloned().fold(0.0, f64::max);
-        for j in 0..3 {
-            assert!((g.amp_y[j] - f.amp_y[j]).abs() < 1e-4 * scale, "point {i}: mirror");
-            assert!((g.amp_y[j] / c.amp_y[j] - 1.0).abs() < AMP_TOL, "point {i}: f64");
-            assert!((g.phase_y[j] - c.phase_y[j]).abs() < PHASE_TOL, "point {i}: f64 phase");
+    // N = 80 runs one workgroup per ring (`backend::gpu::group`), with the same noise blocks.
+    for (n, transient, measure) in [(3, 300, 40), (80, 100, 16)] {
+        let grid = Grid::from_toml(&format!(
+            "[model]\nn = {n}\nOmega_z = 100\nmass_spread = 0.1\ntau_c = 2e-4\n\
+             [axes]\nnoise_D = [0, 1e-15, 1e-13]\nlambda = [-0.65, 0.0]\n\
+             [integration]\ntransient_periods = {transient}\nmeasure_periods = {measure}\n\
+             windows = 4\nfloquet = false\n"
+        ))
+        .unwrap();
+        let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
+        for (i, g) in rows.iter().enumerate() {
+            let m = grid.point(i).model;
+            let s0 = initial_state(&m, &grid.plan, None);
+            let f = integrate::<f32>(&m, &grid.plan, &s0);
+            let c = run_point(&grid, i);
+            let scale = f.amp_y.iter().cloned().fold(0.0, f64::max);
+            for j in 0..n {
+                assert!(
+                    (g.amp_y[j] - f.amp_y[j]).abs() < 1e-4 * scale,
+                    "N = {n}, point {i}: mirror"
+                );
+                assert!((g.amp_y[j] / c.amp_y[j] - 1.0).abs() < AMP_TOL, "N = {n}, point {i}: f64");
+                assert!(
+                    (g.phase_y[j] - c.phase_y[j]).abs() < PHASE_TOL,
+                    "N = {n}, point {i}: phase"
+                );
+            }
+            assert!((g.sense_phase - c.sense_phase).abs() < PHASE_TOL, "N = {n}, point {i}");
         }
-        assert!((g.sense_phase - c.sense_phase).abs() < PHASE_TOL, "point {i}");
+        // The noise does move the sense output: the strongest noise changes the phase drift.
+        assert!((rows[4].phase_drift - rows[0].phase_drift).abs() > 1e-6, "N = {n}: {rows:?}");
     }
-    // The noise does move the sense output: the strongest noise changes the phase drift.
-    assert!((rows[4].phase_drift - rows[0].phase_drift).abs() > 1e-6, "{rows:?}");
 }
 
 /// On the GPU too, the zero-noise points of a noisy grid are the deterministic rows exactly

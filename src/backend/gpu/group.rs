@@ -35,10 +35,10 @@ pub fn slots(n: usize) -> usize {
     n.div_ceil(INVOCATIONS)
 }
 
-/// Shader source for rings of `n` gyroscopes (more than 16, so folded sums), noiseless, in
-/// `precision`.
-pub fn generate(precision: Precision, n: usize, coupling: Coupling) -> String {
-    let at = Layout::new(n, false);
+/// Shader source for rings of `n` gyroscopes (more than 16, so folded sums), with or without
+/// noise, in `precision`.
+pub fn generate(precision: Precision, n: usize, coupling: Coupling, noisy: bool) -> String {
+    let at = Layout::new(n, noisy);
     assert!(at.folded(), "a grouped ring keeps folded sums");
     let g = slots(n);
     let mut out = String::with_capacity(TEMPLATE.len() + 4000 * g);
@@ -68,14 +68,101 @@ pub fn generate(precision: Precision, n: usize, coupling: Coupling) -> String {
             out.push_str(precision.not_finite());
             continue;
         }
-        out.push_str(&block(name, g, coupling));
+        let body = match name.strip_prefix("NOISE_") {
+            Some(part) => noise_block(part, at, g),
+            None => block(name, g, coupling, noisy),
+        };
+        out.push_str(&body);
+    }
+    if noisy {
+        out.push_str(super::wgsl::NOISE);
     }
     out
 }
 
+/// The `{{NOISE_*}}` blocks: the OU state z_j of each slot and its forcing q_j z_j, drawn as
+/// in `Noise::advance` (src/model/noise.rs) and as the unrolled shader draws them; without
+/// noise only zero forcings.
+fn noise_block(part: &str, at: Layout, g: usize) -> String {
+    let mut s = String::new();
+    let w = &mut s;
+    let j = |k: usize| format!("(lid * G + {k}u)");
+    let each = |w: &mut String, f: &dyn Fn(usize) -> String| {
+        (0..g).for_each(|k| writeln!(w, "{}", f(k)).unwrap())
+    };
+    let forcing = |z: &str| -> String {
+        let terms: Vec<String> = (0..g).map(|k| format!("q{k} * {z}{k}")).collect();
+        format!("Noise({})", terms.join(", "))
+    };
+    let z_at = |k: usize| format!("state[r * STATE + {}u + {}]", at.ou_state(0), j(k));
+    match (part, at.noisy) {
+        ("FIELDS", _) => each(w, &|k| format!("    w{k}: real,")),
+        ("PARAM_VARS", true) => {
+            each(w, &|k| format!("var<private> q{k}: real;"));
+            writeln!(w, "var<private> ou_decay: real;\nvar<private> ou_kick: real;").unwrap();
+        }
+        ("PARAMS", true) => {
+            each(w, &|k| {
+                format!(
+                    "    if {j} < N {{\n        q{k} = params[p + {}u + {j}];\n    }}",
+                    at.noise_gain(0),
+                    j = j(k)
+                )
+            });
+            writeln!(
+                w,
+                "    ou_decay = params[p + {}u];\n    ou_kick = params[p + {}u];",
+                at.ou_decay(),
+                at.ou_kick()
+            )
+            .unwrap();
+        }
+        ("LOAD", true) => {
+            writeln!(w, "    let key = vec2<u32>(keys[2u * r], keys[2u * r + 1u]);").unwrap();
+            each(w, &|k| {
+                format!(
+                    "    var z{k}: real = 0.0;\n    if {} < N {{\n        z{k} = {};\n    }}",
+                    j(k),
+                    z_at(k)
+                )
+            });
+        }
+        ("LOAD", false) => {
+            writeln!(w, "    let w0 = Noise();\n    let w1 = Noise();\n    let w2 = Noise();")
+                .unwrap()
+        }
+        ("STEP", true) => {
+            writeln!(w, "        let step = chunk.step0 + k;").unwrap();
+            each(w, &|k| {
+                format!(
+                    "        let n{k} = vec2<real>(box_muller(threefry(vec2<u32>(step, {}), key)));\n        let zm{k} = ou_decay * z{k} + ou_kick * n{k}.x;\n        let ze{k} = ou_decay * zm{k} + ou_kick * n{k}.y;",
+                    j(k)
+                )
+            });
+            writeln!(
+                w,
+                "        let w0 = {};\n        let w1 = {};\n        let w2 = {};",
+                forcing("z"),
+                forcing("zm"),
+                forcing("ze")
+            )
+            .unwrap();
+        }
+        ("END", true) => each(w, &|k| format!("        z{k} = ze{k};")),
+        ("STORE", true) => {
+            each(w, &|k| format!("    if {} < N {{\n        {} = z{k};\n    }}", j(k), z_at(k)))
+        }
+        (_, false) => {}
+        (other, _) => {
+            panic!("shaders/ring_group.wgsl: unknown template block {{{{NOISE_{other}}}}}")
+        }
+    }
+    s
+}
+
 /// The unrolled lines of one `{{NAME}}` block: each slot g (gyroscope `j{g}` = lid G + g, which
 /// exists where `j{g} < N`) or each invocation on its own line.
-fn block(name: &str, g: usize, coupling: Coupling) -> String {
+fn block(name: &str, g: usize, coupling: Coupling, noisy: bool) -> String {
     let mut s = String::new();
     let w = &mut s;
     // Gyroscope index and whether it exists, as WGSL expressions.
@@ -104,7 +191,12 @@ fn block(name: &str, g: usize, coupling: Coupling) -> String {
         "PUBLISH" => each(w, &|k| guarded(k, format!("        xs[{}] = s.g{k}.x;", j(k)))),
         "PUBLISH_TANGENT" => each(w, &|k| guarded(k, format!("        vs[{}] = v.g{k}.x;", j(k)))),
         "RHS" => each(w, &|k| {
-            format!("    d.g{k} = gyro_rhs(s.g{k}, c{k}, l{k}, drive, {});", stencil("xs", k))
+            // Keep in sync with `ay += noise[j]` in `ring_rhs`.
+            let noise = if noisy { format!("\n    d.g{k}.w += w.w{k};") } else { String::new() };
+            format!(
+                "    d.g{k} = gyro_rhs(s.g{k}, c{k}, l{k}, drive, {});{noise}",
+                stencil("xs", k)
+            )
         }),
         "JVP" => each(w, &|k| {
             format!("    d.g{k} = gyro_jvp(s.g{k}, v.g{k}, c{k}, l{k}, {});", stencil("vs", k))
@@ -231,8 +323,11 @@ mod tests {
                 (Precision::F32, naga::valid::Capabilities::empty()),
                 (Precision::F64, naga::valid::Capabilities::FLOAT64),
             ] {
-                for coupling in [Coupling::Bidirectional, Coupling::Unidirectional] {
-                    let src = generate(precision, n, coupling);
+                for (coupling, noisy) in [
+                    (Coupling::Bidirectional, precision == Precision::F32),
+                    (Coupling::Unidirectional, false),
+                ] {
+                    let src = generate(precision, n, coupling, noisy);
                     assert!(!src.lines().any(|l| l.trim().starts_with("{{")), "N = {n}");
                     let module = naga::front::wgsl::parse_str(&src)
                         .unwrap_or_else(|e| panic!("N = {n}: {}", e.emit_to_string(&src)));
@@ -247,7 +342,7 @@ mod tests {
     /// The source grows with the slots per invocation, not with N.
     #[test]
     fn grouped_shaders_stay_small() {
-        let len = |n| generate(Precision::F32, n, Coupling::Bidirectional).len();
+        let len = |n| generate(Precision::F32, n, Coupling::Bidirectional, false).len();
         assert_eq!(slots(128), 1);
         assert_eq!(slots(129), 2);
         assert_eq!(slots(1024), 8);

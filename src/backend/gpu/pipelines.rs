@@ -43,14 +43,8 @@ impl Context {
             return Ok(p.clone());
         }
         let per_ring = self.grouped(n);
-        if per_ring && noisy {
-            return Err(Error::Backend(format!(
-                "{}: noisy rings of {n} gyroscopes are not run on the GPU yet (the shader with a workgroup per ring has no noise): use --backend cpu",
-                self.info.name
-            )));
-        }
         let source = if per_ring {
-            group::generate(self.precision, n, coupling)
+            group::generate(self.precision, n, coupling, noisy)
         } else {
             wgsl::generate_in(self.precision, n, coupling, noisy)
         };
