@@ -11,42 +11,11 @@
 // unrolled (no per-invocation array), and the loops over invocations too (lavapipe stops an
 // invocation after 65,535 loop iterations in all, so no loop runs inside the step loop).
 
-alias real = {{REAL}};
+{{COMMON}}
 
-const N: u32 = {{N}}u;
 // Gyroscopes per invocation and invocations per workgroup.
 const G: u32 = {{G}}u;
 const W: u32 = {{W}}u;
-const PARAMS: u32 = {{PARAMS}}u;
-const STATE: u32 = {{STATE}}u;
-const SUMS_FIXED: u32 = {{SUMS_FIXED}}u;
-const FOLD_N: u32 = {{FOLD_N}}u;
-const P_CORIOLIS: u32 = {{P_CORIOLIS}}u;
-const P_STEP: u32 = {{P_STEP}}u;
-const S_FLAG: u32 = {{S_FLAG}}u;
-const U_PERIOD: u32 = {{U_PERIOD}}u;
-const U_U2: u32 = {{U_U2}}u;
-const U_FOLD: u32 = {{U_FOLD}}u;
-const NO_RESIDUAL: u32 = 0xffffffffu;
-
-// Keep in sync with `Chunk` in src/backend/gpu/layout.rs.
-struct Chunk {
-    rings: u32,
-    steps: u32,
-    phase0: u32,
-    steps_per_period: u32,
-    bound: f32,
-    slot: u32,
-    step0: u32,
-    resid: u32,
-}
-
-@group(0) @binding(0) var<uniform> chunk: Chunk;
-@group(0) @binding(1) var<storage, read> params: array<real>;
-@group(0) @binding(2) var<storage, read_write> state: array<real>;
-@group(0) @binding(3) var<storage, read> drive: array<real>;
-@group(0) @binding(4) var<storage, read_write> sums: array<real>;
-@group(0) @binding(5) var<storage, read> keys: array<u32>;
 
 // The drive displacements of the stage being evaluated (the tangent's in `vs`), for the
 // neighbours; one partial per invocation (a sum or a maximum) for the ring-wide reductions.
@@ -58,7 +27,7 @@ var<workgroup> halt: u32;
 var<workgroup> bad: atomic<u32>;
 
 // The slots of one invocation: slot g is `g{g}` = (X, X', Y, Y') of gyroscope lid G + g.
-struct Local {
+struct Ring {
 {{FIELDS}}
 }
 
@@ -73,22 +42,6 @@ var<private> coriolis: real;
 var<private> ring_h: real;
 var<private> lid: u32;
 
-fn gyro_rhs(s: vec4<real>, c: vec4<real>, l: real, drive: real, stencil: real) -> vec4<real> {
-    let x = s.x;
-    let vx = s.y;
-    let y = s.z;
-    let vy = s.w;
-    let ax = c.w * drive - c.x * vx - c.y * x - c.z * x * x * x + coriolis * vy + l * stencil;
-    let ay = -c.x * vy - c.y * y - c.z * y * y * y - coriolis * vx;
-    return vec4<real>(vx, ax, vy, ay);
-}
-
-fn gyro_jvp(s: vec4<real>, v: vec4<real>, c: vec4<real>, l: real, stencil: real) -> vec4<real> {
-    let dax = -c.x * v.y - c.y * v.x - 3.0 * c.z * s.x * s.x * v.x + coriolis * v.w + l * stencil;
-    let day = -c.x * v.w - c.y * v.z - 3.0 * c.z * s.z * s.z * v.z - coriolis * v.y;
-    return vec4<real>(v.y, dax, v.w, day);
-}
-
 fn prev_of(j: u32) -> u32 {
     return select(j - 1u, N - 1u, j == 0u);
 }
@@ -99,51 +52,31 @@ fn next_of(j: u32) -> u32 {
 
 // Every invocation's drive displacements into `xs`, between barriers (the previous stage's
 // readers are done before it is overwritten).
-fn publish(s: Local) {
+fn publish(s: Ring) {
     workgroupBarrier();
 {{PUBLISH}}
     workgroupBarrier();
 }
 
-fn publish_tangent(v: Local) {
+fn publish_tangent(v: Ring) {
     workgroupBarrier();
 {{PUBLISH_TANGENT}}
     workgroupBarrier();
 }
 
-fn ring_rhs(s: Local, drive: real, w: Noise) -> Local {
+fn ring_rhs(s: Ring, drive: real, w: Noise) -> Ring {
     publish(s);
-    var d: Local;
+    var d: Ring;
 {{RHS}}
     return d;
 }
 
 // The stencil is the tangent's, so only the tangent's drive displacements are passed around.
-fn ring_jvp(s: Local, v: Local) -> Local {
+fn ring_jvp(s: Ring, v: Ring) -> Ring {
     publish_tangent(v);
-    var d: Local;
+    var d: Ring;
 {{JVP}}
     return d;
-}
-
-fn axpy(a: Local, t: real, b: Local) -> Local {
-    var r: Local;
-{{AXPY}}
-    return r;
-}
-
-fn rk4_combine(s: Local, sixth: real, k1: Local, k2: Local, k3: Local, k4: Local) -> Local {
-    var r: Local;
-{{COMBINE}}
-    return r;
-}
-
-fn rk4_step(s: Local, h: real, d0: real, d1: real, d2: real, w0: Noise, w1: Noise, w2: Noise) -> Local {
-    let k1 = ring_rhs(s, d0, w0);
-    let k2 = ring_rhs(axpy(s, 0.5 * h, k1), d1, w1);
-    let k3 = ring_rhs(axpy(s, 0.5 * h, k2), d1, w1);
-    let k4 = ring_rhs(axpy(s, h, k3), d2, w2);
-    return rk4_combine(s, h / 6.0, k1, k2, k3, k4);
 }
 
 fn load_params(r: u32) {
@@ -154,22 +87,14 @@ fn load_params(r: u32) {
 {{NOISE_PARAMS}}
 }
 
-fn load_state(r: u32) -> Local {
+fn load_state(r: u32) -> Ring {
     let b = r * STATE;
-    var s: Local;
+    var s: Ring;
 {{LOAD_STATE}}
     return s;
 }
 
-fn not_finite(v: real) -> bool {
-{{NOT_FINITE}}
-}
-
-fn out_of_bounds(v: real) -> bool {
-    return not_finite(v) || abs(v) > real(chunk.bound);
-}
-
-fn store_state(r: u32, s: Local) {
+fn store_state(r: u32, s: Ring) {
     let b = r * STATE;
     var here = false;
 {{STORE_STATE}}
@@ -203,14 +128,6 @@ fn stopped(r: u32) -> bool {
         atomicStore(&bad, 0u);
     }
     return workgroupUniformLoad(&halt) != 0u;
-}
-
-fn next_phase(i: u32, period: u32) -> u32 {
-    return select(i + 1u, 0u, i + 1u == period);
-}
-
-fn sums_len() -> u32 {
-    return SUMS_FIXED + FOLD_N * chunk.steps_per_period;
 }
 
 @compute @workgroup_size({{W}})
@@ -326,31 +243,11 @@ fn variational(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     }
     load_params(r);
     var s = load_state(r);
-    var v: Local;
+    var v: Ring;
 {{UNIT_TANGENT}}
-    let h = ring_h;
-    let steps = chunk.steps;
-    for (var i = 0u; i < steps; i++) {
-        let d0 = drive[2u * i];
-        let d1 = drive[2u * i + 1u];
-        let d2 = drive[2u * i + 2u];
-        let k1 = ring_rhs(s, d0, Noise());
-        let t1 = ring_jvp(s, v);
-        let s2 = axpy(s, 0.5 * h, k1);
-        let v2 = axpy(v, 0.5 * h, t1);
-        let k2 = ring_rhs(s2, d1, Noise());
-        let t2 = ring_jvp(s2, v2);
-        let s3 = axpy(s, 0.5 * h, k2);
-        let v3 = axpy(v, 0.5 * h, t2);
-        let k3 = ring_rhs(s3, d1, Noise());
-        let t3 = ring_jvp(s3, v3);
-        let s4 = axpy(s, h, k3);
-        let v4 = axpy(v, h, t3);
-        let k4 = ring_rhs(s4, d2, Noise());
-        let t4 = ring_jvp(s4, v4);
-        s = rk4_combine(s, h / 6.0, k1, k2, k3, k4);
-        v = rk4_combine(v, h / 6.0, t1, t2, t3, t4);
-    }
+    // The first chunk.steps steps of a period: a whole period (the monodromy matrix), or half
+    // of one (the continuation's half-period condition).
+    v = tangent_flow(s, v, chunk.steps);
     let o = (r * 4u * N + c) * 4u * N;
 {{STORE_TANGENT}}
 }

@@ -6,7 +6,7 @@
 use std::fmt::Write;
 
 use super::layout::Layout;
-use super::wgsl::Precision;
+use super::wgsl::{constants, Precision};
 use crate::model::Coupling;
 use crate::observables::{PER_GYROSCOPE, WGSL};
 
@@ -41,43 +41,20 @@ pub fn generate(precision: Precision, n: usize, coupling: Coupling, noisy: bool)
     let at = Layout::new(n, noisy);
     assert!(at.folded(), "a grouped ring keeps folded sums");
     let g = slots(n);
-    let mut out = String::with_capacity(TEMPLATE.len() + 4000 * g);
-    for line in TEMPLATE.lines() {
-        let key = line.trim();
-        if !(key.starts_with("{{") && key.ends_with("}}")) || key.len() < 5 {
-            let line = line
-                .replace("{{REAL}}", precision.name())
-                .replace("{{N}}", &n.to_string())
+    super::wgsl::expand(
+        TEMPLATE,
+        precision,
+        noisy,
+        |line| {
+            constants(line, at, precision)
                 .replace("{{G}}", &g.to_string())
                 .replace("{{W}}", &INVOCATIONS.to_string())
-                .replace("{{PARAMS}}", &at.params_len().to_string())
-                .replace("{{STATE}}", &at.state_len().to_string())
-                .replace("{{SUMS_FIXED}}", &at.sums_fixed().to_string())
-                .replace("{{FOLD_N}}", &n.to_string())
-                .replace("{{P_CORIOLIS}}", &at.coriolis().to_string())
-                .replace("{{P_STEP}}", &at.step().to_string())
-                .replace("{{S_FLAG}}", &at.diverged_flag().to_string())
-                .replace("{{U_PERIOD}}", &at.period_diff().to_string())
-                .replace("{{U_U2}}", &at.u2(0).to_string())
-                .replace("{{U_FOLD}}", &at.fold(0, 0, 0).to_string());
-            writeln!(out, "{line}").unwrap();
-            continue;
-        }
-        let name = &key[2..key.len() - 2];
-        if name == "NOT_FINITE" {
-            out.push_str(precision.not_finite());
-            continue;
-        }
-        let body = match name.strip_prefix("NOISE_") {
+        },
+        |name| match name.strip_prefix("NOISE_") {
             Some(part) => noise_block(part, at, g),
             None => block(name, g, coupling, noisy),
-        };
-        out.push_str(&body);
-    }
-    if noisy {
-        out.push_str(super::wgsl::NOISE);
-    }
-    out
+        },
+    )
 }
 
 /// The `{{NOISE_*}}` blocks: the OU state z_j of each slot and its forcing q_j z_j, drawn as

@@ -11,6 +11,32 @@ use crate::observables::{PER_GYROSCOPE, WGSL};
 pub const TEMPLATE: &str = include_str!("../../../shaders/ring.wgsl");
 /// The random numbers of the noise, appended to the template for a noisy ring.
 pub const NOISE: &str = include_str!("../../../shaders/noise.wgsl");
+/// What this template and the grouped one (src/backend/gpu/group.rs) share, where a template
+/// has the line `{{COMMON}}`.
+pub const COMMON: &str = include_str!("../../../shaders/ring_common.wgsl");
+
+/// `template` with its `{{COMMON}}` line replaced by [`COMMON`].
+pub(super) fn with_common(template: &str) -> String {
+    template.replacen("\n{{COMMON}}\n", &format!("\n{COMMON}\n"), 1)
+}
+
+/// `line` with the inline `{{...}}` constants of a ring's layout (and the float type) filled
+/// in.
+pub(super) fn constants(line: &str, at: Layout, precision: Precision) -> String {
+    let n = at.n;
+    line.replace("{{REAL}}", precision.name())
+        .replace("{{N}}", &n.to_string())
+        .replace("{{PARAMS}}", &at.params_len().to_string())
+        .replace("{{STATE}}", &at.state_len().to_string())
+        .replace("{{SUMS_FIXED}}", &at.sums_fixed().to_string())
+        .replace("{{FOLD_N}}", &(if at.folded() { n } else { 0 }).to_string())
+        .replace("{{U_U2}}", &at.u2(0).to_string())
+        .replace("{{U_FOLD}}", &at.fold(0, 0, 0).to_string())
+        .replace("{{P_CORIOLIS}}", &at.coriolis().to_string())
+        .replace("{{P_STEP}}", &at.step().to_string())
+        .replace("{{S_FLAG}}", &at.diverged_flag().to_string())
+        .replace("{{U_PERIOD}}", &at.period_diff().to_string())
+}
 
 /// The per-gyroscope running sums in groups of at most four, one accumulator each.
 fn acc_groups() -> impl Iterator<Item = std::ops::Range<usize>> {
@@ -77,44 +103,45 @@ pub fn generate(n: usize, coupling: Coupling, noisy: bool) -> String {
 /// Box–Muller stays f32 in both: an f64 noisy ring would not follow the f64 CPU path, and the
 /// backend does not run one.)
 pub fn generate_in(precision: Precision, n: usize, coupling: Coupling, noisy: bool) -> String {
-    let mut out = String::with_capacity(TEMPLATE.len() + NOISE.len() + 400 * n);
-    for line in TEMPLATE.lines() {
-        let key = line.trim();
-        if !(key.starts_with("{{") && key.ends_with("}}")) || key.len() < 5 {
-            let line = line.replace("{{REAL}}", precision.name());
-            writeln!(out, "{}", expand_inline(&line, n, noisy)).unwrap();
-            continue;
-        }
-        let name = &key[2..key.len() - 2];
-        if name == "NOT_FINITE" {
-            out.push_str(precision.not_finite());
-            continue;
-        }
-        let body = match name.strip_prefix("NOISE_") {
+    let at = Layout::new(n, noisy);
+    expand(
+        TEMPLATE,
+        precision,
+        noisy,
+        |line| constants(line, at, precision),
+        |name| match name.strip_prefix("NOISE_") {
             Some(part) => noise_block(part, n, noisy),
             None => block(name, n, coupling, noisy),
-        };
-        out.push_str(&body);
+        },
+    )
+}
+
+/// A template with [`COMMON`] included, `inline` applied to every line that is not a
+/// `{{NAME}}` block, every block replaced by `block(NAME)` (`NOT_FINITE` by the precision's
+/// test), and the noise functions appended for a noisy ring.
+pub(super) fn expand(
+    template: &str,
+    precision: Precision,
+    noisy: bool,
+    inline: impl Fn(&str) -> String,
+    block: impl Fn(&str) -> String,
+) -> String {
+    let mut out = String::with_capacity(2 * template.len() + COMMON.len() + NOISE.len());
+    for line in with_common(template).lines() {
+        let key = line.trim();
+        if !(key.starts_with("{{") && key.ends_with("}}")) || key.len() < 5 {
+            writeln!(out, "{}", inline(line)).unwrap();
+            continue;
+        }
+        match &key[2..key.len() - 2] {
+            "NOT_FINITE" => out.push_str(precision.not_finite()),
+            name => out.push_str(&block(name)),
+        }
     }
     if noisy {
         out.push_str(NOISE);
     }
     out
-}
-
-fn expand_inline(line: &str, n: usize, noisy: bool) -> String {
-    let at = Layout::new(n, noisy);
-    line.replace("{{N}}", &n.to_string())
-        .replace("{{PARAMS}}", &at.params_len().to_string())
-        .replace("{{STATE}}", &at.state_len().to_string())
-        .replace("{{SUMS_FIXED}}", &at.sums_fixed().to_string())
-        .replace("{{FOLD_N}}", &(if at.folded() { n } else { 0 }).to_string())
-        .replace("{{U_U2}}", &at.u2(0).to_string())
-        .replace("{{U_FOLD}}", &at.fold(0, 0, 0).to_string())
-        .replace("{{P_CORIOLIS}}", &at.coriolis().to_string())
-        .replace("{{P_STEP}}", &at.step().to_string())
-        .replace("{{S_FLAG}}", &at.diverged_flag().to_string())
-        .replace("{{U_PERIOD}}", &at.period_diff().to_string())
 }
 
 /// The `{{NOISE_*}}` blocks: the OU state z_j and its forcing q_j z_j, drawn as in
