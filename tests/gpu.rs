@@ -9,7 +9,7 @@ use gyroscan::classify::{classify, pattern};
 use gyroscan::evaluate::reference_point as run_point;
 use gyroscan::grid::{Grid, DEFAULT_GRID};
 use gyroscan::integrate::integrate;
-use gyroscan::observables::Status;
+use gyroscan::observables::{Observables, Status};
 use gyroscan::plan::initial_state;
 use gyroscan::validate::{Report, AMP_TOL, MEAN_TOL, PHASE_TOL, SYNC_THRESHOLD};
 
@@ -44,9 +44,36 @@ fn gpu_rows_equal_the_rust_f32_mirror() {
     }
 }
 
+/// The GPU rows of `grid` against the Rust f32 mirror (`integrate::<f32>`): means and
+/// amplitudes within 1e-5 of the largest mean or amplitude, the same class and pattern, every
+/// point bounded; returns the GPU rows and the mirror's.
+fn follow_the_f32_mirror(gpu: &GpuBackend, grid: &Grid) -> Vec<(Observables, Observables)> {
+    let rows = gyroscan::evaluate::single_runs(gpu, grid, 0..grid.len()).unwrap();
+    rows.into_iter()
+        .enumerate()
+        .map(|(i, g)| {
+            let m = grid.point(i).model;
+            let f = integrate::<f32>(&m, &grid.plan, &initial_state(&m, &grid.plan, None));
+            // Standing waves sit on means larger than their amplitudes.
+            let scale = f.amp_x.iter().chain(&f.mean_x).fold(0.0f64, |a, b| a.max(b.abs()));
+            for j in 0..m.n {
+                for (a, b) in
+                    [(g.mean_x[j], f.mean_x[j]), (g.amp_x[j], f.amp_x[j]), (g.amp_y[j], f.amp_y[j])]
+                {
+                    let at = format!("N = {}, point {i}, gyroscope {j}", m.n);
+                    assert!((a - b).abs() < 1e-5 * scale, "{at}: {a} vs {b}");
+                }
+            }
+            assert_eq!(g.status, Status::Ok, "N = {}, point {i}", m.n);
+            assert_eq!((classify(&g), pattern(&g)), (classify(&f), pattern(&f)), "point {i}");
+            (g, f)
+        })
+        .collect()
+}
+
 /// Past the pair-by-pair range (N = 24 keeps folded sums, see `observables::PairSquares`):
-/// the shader's rows follow the Rust f32 mirror at standing-wave and synchronized points, with
-/// the same class and pattern, and sync_error at the f32 floor where the ring is synchronized.
+/// the shader's rows follow the Rust f32 mirror at standing-wave and synchronized points, and
+/// sync_error is at the f32 floor where the ring is synchronized.
 #[test]
 fn folded_rings_equal_the_rust_f32_mirror() {
     let Some(gpu) = gpu() else { return };
@@ -57,21 +84,8 @@ fn folded_rings_equal_the_rust_f32_mirror() {
          [integration]\ntransient_periods = 300\nmeasure_periods = 32\nfloquet = false\n"
     ))
     .unwrap();
-    let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
     let mut classes = Vec::new();
-    for (i, g) in rows.iter().enumerate() {
-        let m = grid.point(i).model;
-        let f = integrate::<f32>(&m, &grid.plan, &initial_state(&m, &grid.plan, None));
-        // The standing waves sit on means larger than their amplitudes.
-        let scale = f.amp_x.iter().chain(&f.mean_x).fold(0.0f64, |a, b| a.max(b.abs()));
-        for j in 0..n {
-            for (a, b) in
-                [(g.mean_x[j], f.mean_x[j]), (g.amp_x[j], f.amp_x[j]), (g.amp_y[j], f.amp_y[j])]
-            {
-                assert!((a - b).abs() < 1e-5 * scale, "point {i}, gyroscope {j}: {a} vs {b}");
-            }
-        }
-        assert_eq!((classify(g), pattern(g)), (classify(&f), pattern(&f)), "point {i}");
+    for (i, (g, f)) in follow_the_f32_mirror(&gpu, &grid).iter().enumerate() {
         if f.sync_error < SYNC_THRESHOLD {
             assert!(g.sync_error < 1e-4, "point {i}: {}", g.sync_error);
         } else {
@@ -94,28 +108,7 @@ fn grouped_rings_equal_the_rust_f32_mirror() {
             periods.0, periods.1
         ))
         .unwrap();
-        let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
-        for (i, g) in rows.iter().enumerate() {
-            let m = grid.point(i).model;
-            let f = integrate::<f32>(&m, &grid.plan, &initial_state(&m, &grid.plan, None));
-            let scale = f.amp_x.iter().chain(&f.mean_x).fold(0.0f64, |a, b| a.max(b.abs()));
-            for j in 0..n {
-                for (a, b) in
-                    [(g.mean_x[j], f.mean_x[j]), (g.amp_x[j], f.amp_x[j]), (g.amp_y[j], f.amp_y[j])]
-                {
-                    assert!(
-                        (a - b).abs() < 1e-5 * scale,
-                        "N = {n}, point {i}, gyroscope {j}: {a} vs {b}"
-                    );
-                }
-            }
-            assert_eq!(g.status, Status::Ok, "N = {n}, point {i}");
-            assert_eq!(
-                (classify(g), pattern(g)),
-                (classify(&f), pattern(&f)),
-                "N = {n}, point {i}"
-            );
-        }
+        assert_eq!(follow_the_f32_mirror(&gpu, &grid).len(), grid.len());
     }
 }
 
