@@ -41,7 +41,43 @@ pub fn compare_backends(
     }
     let cpu_rows: Vec<Observables> = crate::backend::cpu::pool(threads)?
         .install(|| index.par_iter().map(|&i| reference_point(grid, i)).collect());
-    Ok(Report::compare(&cpu_rows, &gpu_rows, index).within(Tolerances::of(gpu.precision())))
+    let mut report = Report::compare(&cpu_rows, &gpu_rows, index);
+    if grid.plan.floquet {
+        report.floquet =
+            Some(multiplier_deviation(grid, gpu, threads, index, &cpu_rows, &gpu_rows)?);
+    }
+    Ok(report.within(Tolerances::of(gpu.precision())))
+}
+
+/// The largest distance between the leading Floquet multipliers the two backends give, each of
+/// the orbit through its own final state, over the points bounded on both (a complex pair
+/// compared by its real part and |imaginary part|, since which of the two leads is arbitrary).
+fn multiplier_deviation(
+    grid: &Grid,
+    gpu: &GpuBackend,
+    threads: usize,
+    index: &[usize],
+    cpu_rows: &[Observables],
+    gpu_rows: &[Observables],
+) -> Result<f64, Error> {
+    use crate::backend::Integrator;
+    let both: Vec<usize> = (0..index.len())
+        .filter(|&k| cpu_rows[k].status == Status::Ok && gpu_rows[k].status == Status::Ok)
+        .collect();
+    let models: Vec<_> = both.iter().map(|&k| grid.point(index[k]).model).collect();
+    let states = |rows: &[Observables]| -> Vec<Vec<f64>> {
+        both.iter().map(|&k| rows[k].final_state.clone()).collect()
+    };
+    let (cs, gs) = (states(cpu_rows), states(gpu_rows));
+    let (cr, gr): (Vec<&[f64]>, Vec<&[f64]>) =
+        (cs.iter().map(|v| &v[..]).collect(), gs.iter().map(|v| &v[..]).collect());
+    let cpu = crate::backend::cpu::CpuBackend::new(threads)?;
+    let c = cpu.multipliers(&grid.plan, &models, &cr)?;
+    let g = gpu.multipliers(&grid.plan, &models, &gr)?;
+    Ok(c.iter().zip(&g).fold(0.0, |m: f64, (c, g)| {
+        let (a, b) = (c.leading, g.leading);
+        m.max((a.0 - b.0).hypot(a.1.abs() - b.1.abs()))
+    }))
 }
 
 /// Amplitudes: |Δamp_j| / max_k amp_k (same axis, same point).
@@ -69,17 +105,22 @@ pub struct Tolerances {
     /// orientation included) and each gyroscope's mean be within `mean`: in f64, where no
     /// round-off moves the nearly neutral orientation; not in f32 (README, "GPU tolerances").
     pub exact_classes: bool,
+    /// |Δμ| of the leading Floquet multipliers, where held (f64).
+    pub floquet: Option<f64>,
 }
 
 impl Tolerances {
-    /// f32: [`AMP_TOL`], [`PHASE_TOL`], [`MEAN_TOL`]; f64: 1e-9 for each, and the classes.
+    /// f32: [`AMP_TOL`], [`PHASE_TOL`], [`MEAN_TOL`]; f64: 1e-9 for each, the classes, and
+    /// 1e-9 on the leading Floquet multiplier.
     pub fn of(precision: crate::backend::gpu::Precision) -> Tolerances {
         match precision {
             crate::backend::gpu::Precision::F32 => {
-                Tolerances { amp: AMP_TOL, phase: PHASE_TOL, mean: MEAN_TOL, exact_classes: false }
+                let (amp, phase, mean) = (AMP_TOL, PHASE_TOL, MEAN_TOL);
+                Tolerances { amp, phase, mean, exact_classes: false, floquet: None }
             }
             crate::backend::gpu::Precision::F64 => {
-                Tolerances { amp: 1e-9, phase: 1e-9, mean: 1e-9, exact_classes: true }
+                let (amp, phase, mean) = (1e-9, 1e-9, 1e-9);
+                Tolerances { amp, phase, mean, exact_classes: true, floquet: Some(1e-9) }
             }
         }
     }
@@ -103,6 +144,8 @@ pub struct Report {
     pub statuses: Vec<usize>,
     /// Points whose class or pattern differs.
     pub classes: Vec<usize>,
+    /// Largest |Δμ| of the leading Floquet multipliers, where the grid computes them.
+    pub floquet: Option<f64>,
     /// What it is held to.
     pub tolerances: Tolerances,
 }
@@ -183,6 +226,10 @@ impl Report {
             && (!t.exact_classes || (self.mean <= t.mean && self.classes.is_empty()))
             && self.verdicts.is_empty()
             && self.statuses.is_empty()
+            && match (self.floquet, t.floquet) {
+                (Some(d), Some(tol)) => d <= tol,
+                _ => true,
+            }
     }
 
     /// Lines for the terminal.
@@ -197,6 +244,15 @@ impl Report {
             true => mark(self.classes.is_empty()),
             false => "(not held: f32 moves the nearly neutral orientation)",
         };
+        let floquet = match (self.floquet, t.floquet) {
+            (None, _) => "multiplier  not computed (the grid has floquet = false)\n".to_string(),
+            (Some(d), Some(tol)) => {
+                format!("multiplier max |Δμ|         {d:.3e}  (tolerance {tol:e})  {}\n", mark(d <= tol))
+            }
+            (Some(d), None) => format!(
+                "multiplier max |Δμ|         {d:.3e}  (not held in f32: round-off splits degenerate pairs, README \"Floquet multipliers\")\n"
+            ),
+        };
         format!(
             "points compared: {}\n\
              amplitude  max |Δ|/max amp   {:.3e}  (tolerance {:e})  {}\n\
@@ -205,7 +261,7 @@ impl Report {
              means      max |Δ|/max amp   {:.3e}  {per}\n\
              class or pattern differs at {} points {:?}  {classes}\n\
              sync verdict (sync_error < {SYNC_THRESHOLD:e}) differs at {} points {:?}  {}\n\
-             diverged on one backend only at {} points {:?}  {}\n",
+             diverged on one backend only at {} points {:?}  {}\n{floquet}",
             self.points,
             self.amp,
             t.amp,
@@ -264,5 +320,14 @@ mod tests {
         assert!(!r.passed());
         let r = Report::compare(&cpu, &[diverged(2, 7)], &[3]);
         assert_eq!(r.statuses, vec![3]);
+        // In f64 the leading multipliers are held to 1e-9; in f32 they are only shown.
+        let f64 = Tolerances::of(crate::backend::gpu::Precision::F64);
+        let mut r = Report::compare(&cpu, &cpu, &[7]).within(f64);
+        r.floquet = Some(2e-9);
+        assert!(!r.passed() && r.render().contains("2.000e-9  (tolerance 1e-9)  FAIL"));
+        r.floquet = Some(1e-12);
+        assert!(r.passed());
+        let r = Report { floquet: Some(0.1), ..Report::compare(&cpu, &cpu, &[7]) };
+        assert!(r.passed() && r.render().contains("not held in f32"));
     }
 }

@@ -115,6 +115,10 @@ fn validate_in_f64_holds_the_rows_to_1e_9_and_the_classes() {
     assert!(o.status.success(), "{out}{}", stderr(&o));
     assert!(out.contains("(tolerance 1e-9)  ok"), "{out}");
     assert!(out.contains("class or pattern differs at 0 points []  ok"), "{out}");
+    assert!(
+        out.contains("multiplier max |Δμ|") && out.contains("(tolerance 1e-9)  ok\nvalidate"),
+        "{out}"
+    );
     assert!(out.contains("validate: PASS"), "{out}");
 }
 
