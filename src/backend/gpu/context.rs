@@ -237,6 +237,16 @@ impl Context {
         super::group::grouped(n, self.info.device_type)
     }
 
+    /// Rings (or tangent columns) one workgroup takes for rings of `n`: the dispatch limit on
+    /// workgroups times this bounds a batch.
+    pub(super) fn per_workgroup(&self, n: usize) -> usize {
+        if self.grouped(n) {
+            1
+        } else {
+            WORKGROUP as usize
+        }
+    }
+
     /// Largest number of rings per submission that the device's buffer limits allow.
     pub(super) fn batch_size(
         &self,
@@ -251,8 +261,8 @@ impl Context {
                 .max(Layout::new(n, true).state_len());
         let max =
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
-        let per_group = if self.grouped(n) { 1 } else { WORKGROUP as usize };
-        let by_dispatch = self.limits.max_compute_workgroups_per_dimension as usize * per_group;
+        let by_dispatch =
+            self.limits.max_compute_workgroups_per_dimension as usize * self.per_workgroup(n);
         (max / per_ring.max(1)).min(by_dispatch).clamp(1, MAX_BATCH)
     }
 }

@@ -156,8 +156,11 @@ impl Context {
         let sums_buf = self.buffer("sums", sums_bytes, STORAGE);
         if at.folded() {
             // The measuring chunks add to their fold, so it starts at zero (each chunk has its
-            // own slot: once per batch is enough).
-            self.queue.write_buffer(&sums_buf, 0, &vec![0u8; sums_bytes as usize]);
+            // own slot: once per batch is enough), cleared on the device, before the chunks in
+            // the queue's order.
+            let mut clear = self.device.create_command_encoder(&Default::default());
+            clear.clear_buffer(&sums_buf, 0, Some(sums_bytes));
+            self.queue.submit([clear.finish()]);
         }
         let state_bytes = (rings * sl * bytes) as u64;
 
@@ -243,9 +246,9 @@ impl Context {
         let pipelines = self.pipelines((first.n, first.coupling, false))?;
         let max =
             self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size) as usize;
-        let per_group = if pipelines.per_ring { 1 } else { WORKGROUP as usize };
-        let by_dispatch =
-            self.limits.max_compute_workgroups_per_dimension as usize * per_group / dim;
+        let by_dispatch = self.limits.max_compute_workgroups_per_dimension as usize
+            * self.per_workgroup(first.n)
+            / dim;
         let batch =
             (max / (self.precision.bytes() * dim * dim)).min(by_dispatch).clamp(1, MAX_BATCH);
         let mut out = Vec::with_capacity(models.len());
