@@ -1,6 +1,7 @@
-// Counter-based random numbers for the sense-axis noise: Threefry-2x32 with 20 rounds and
-// Box-Muller. Keep in sync with src/model/noise.rs (`threefry`, `box_muller`). The rounds are
-// unrolled: lavapipe counts every loop iteration of an invocation against a cap of 65,535.
+// Counter-based random numbers for the sense-axis noise: Threefry-2x32 with 20 rounds, turned
+// into normals by Box-Muller (`normals`, in noise_f32.wgsl or noise_f64.wgsl after this file).
+// Keep in sync with src/model/noise.rs (`threefry`). The rounds are unrolled: lavapipe counts
+// every loop iteration of an invocation against a cap of 65,535.
 
 const PARITY: u32 = 0x1BD11BDAu;
 
@@ -32,16 +33,6 @@ fn threefry(c: vec2<u32>, k: vec2<u32>) -> vec2<u32> {
     return x;
 }
 
-// Two standard normals from two random words.
-fn box_muller(r: vec2<u32>) -> vec2<f32> {
-    let scale = 1.0 / 16777216.0;
-    let u1 = (f32(r.x >> 8u) + 0.5) * scale;
-    let u2 = f32(r.y >> 8u) * scale;
-    let radius = sqrt(-2.0 * log(u1));
-    let angle = 6.2831855 * u2;
-    return vec2<f32>(radius * cos(angle), radius * sin(angle));
-}
-
 // Entry point for the tests: invocation i writes threefry((i, j), key) and its two normals to
 // `sums[6i..6i + 6]` (each word as two exact 16-bit halves), for key = (keys[0], keys[1]) and
 // j = keys[2].
@@ -51,7 +42,7 @@ fn rng_check(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let r = threefry(vec2<u32>(id.x, keys[2]), vec2<u32>(keys[0], keys[1]));
-    let z = vec2<real>(box_muller(r));
+    let z = normals(r);
     let o = 6u * id.x;
     sums[o] = real(r.x & 0xffffu);
     sums[o + 1u] = real(r.x >> 16u);

@@ -377,7 +377,7 @@ fn gpu_noise_stream_is_the_cpu_stream() {
         for (k, (words, normals)) in draws.iter().enumerate() {
             let want = threefry([k as u32, j], key);
             assert_eq!(*words, want, "draw {k} of gyroscope {j}");
-            let z = box_muller::<f32>(want);
+            let z = box_muller::<f32>(want).map(f64::from);
             for (a, b) in normals.iter().zip(z) {
                 assert!((a - b).abs() < 1e-5 * (1.0 + b.abs()), "draw {k}: {a} vs {b}");
             }

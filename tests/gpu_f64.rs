@@ -1,7 +1,8 @@
 //! The GPU in f64 (`--precision f64`, wgpu's SHADER_F64; lavapipe has it) against the f64 CPU
 //! reference: the same template as f32 with `real = f64`, so the rows follow the CPU's paths
 //! to round-off: amplitudes, phases, means and Floquet multipliers within 1e-9, the same
-//! class and pattern at every point. Without an adapter these tests print why and pass,
+//! class and pattern at every point; noisy rings too (the f64 shaders' Box–Muller from
+//! polynomials). Without an adapter these tests print why and pass,
 //! unless GYROSCAN_REQUIRE_GPU=1 (CI), where they fail.
 
 mod common;
@@ -11,7 +12,6 @@ use std::path::Path;
 
 use common::{gyroscan, stderr};
 use gyroscan::backend::gpu::{GpuBackend, Precision};
-use gyroscan::backend::Integrator;
 
 /// The f64 GPU backend, or `None` with a printed reason (a failure under GYROSCAN_REQUIRE_GPU=1).
 fn gpu_f64() -> Option<GpuBackend> {
@@ -122,27 +122,73 @@ fn validate_in_f64_holds_the_rows_to_1e_9_and_the_classes() {
     assert!(out.contains("validate: PASS"), "{out}");
 }
 
+/// Noisy rings in f64 (the Box–Muller from polynomials, `normals_f64`) follow the f64 CPU
+/// paths within 1e-9: N = 3 with mass mismatch, N = 80 one workgroup per ring.
 #[test]
-fn noisy_grids_in_f64_on_the_gpu_are_refused() {
+fn noisy_f64_scans_follow_the_cpu_within_1e_9() {
+    if gpu_f64().is_none() {
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    fs::write(d.join("noisy.toml"), "[model]\nnoise_D = 1e-12\n[axes]\nlambda = [-0.9, -0.5]\n")
-        .unwrap();
-    let o =
-        gyroscan(d, &["scan", "--grid", "noisy.toml", "--backend", "gpu", "--precision", "f64"]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("--precision f64") && stderr(&o).contains("--backend cpu"),
-        "{}",
-        stderr(&o)
-    );
-    assert!(!d.join("noisy.csv").exists());
-    // The library says so too, whoever calls it.
-    if let Some(g) = gpu_f64() {
-        let grid =
-            gyroscan::grid::Grid::from_toml("[model]\nnoise_D = 1e-12\n[axes]\nlambda = [-0.9]\n")
-                .unwrap();
-        let e = g.run_rings(&grid.plan, &[grid.point(0).model], &[vec![0.0; 12]]).unwrap_err();
-        assert!(e.to_string().contains("not run in f64"), "{e}");
+    for (n, transient, measure) in [(3, 300, 40), (80, 100, 16)] {
+        let grid = format!(
+            "[model]\nn = {n}\nOmega_z = 100\nmass_spread = 0.1\ntau_c = 2e-4\n\
+             [axes]\nnoise_D = [0, 1e-15, 1e-13]\nlambda = [-0.65, 0.0]\n\
+             [integration]\ntransient_periods = {transient}\nmeasure_periods = {measure}\n\
+             windows = 4\n"
+        );
+        fs::write(d.join("noisy.toml"), grid).unwrap();
+        let o = gyroscan(
+            d,
+            &["scan", "--grid", "noisy.toml", "--out", "c.csv", "--backend", "cpu", "-q"],
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        let args = [
+            "scan",
+            "--grid",
+            "noisy.toml",
+            "--out",
+            "g.csv",
+            "--backend",
+            "gpu",
+            "--precision",
+            "f64",
+            "-q",
+        ];
+        let o = gyroscan(d, &args);
+        assert!(o.status.success(), "N = {n}: {}", stderr(&o));
+        assert_within(&d.join("c.csv"), &d.join("g.csv"), 1e-9);
     }
+}
+
+/// The f64 shaders' noise: the Threefry words bit for bit, the normals those of the Rust
+/// mirror `normals_f64` to 2 ulp of the radius (on lavapipe bit for bit) and within 4 ulp of
+/// the CPU's `box_muller::<f64>`.
+#[test]
+fn f64_noise_draws_are_the_polynomial_normals() {
+    use gyroscan::model::noise::{box_muller, normals_f64, ring_key, threefry};
+    let Some(gpu) = gpu_f64() else { return };
+    let key = ring_key(12345, 678);
+    let (mut exact, mut total) = (0, 0);
+    for j in [0u32, 5] {
+        let draws = gpu.noise_draws(key, j, 4096).unwrap();
+        for (k, (words, normals)) in draws.iter().enumerate() {
+            let want = threefry([k as u32, j], key);
+            assert_eq!(*words, want, "draw {k} of gyroscope {j}");
+            let mirror = normals_f64(want);
+            let cpu = box_muller::<f64>(want);
+            let ulp = mirror[0].hypot(mirror[1]) * f64::EPSILON;
+            for ((a, m), c) in normals.iter().zip(mirror).zip(cpu) {
+                assert!((a - m).abs() <= 2.0 * ulp, "draw {k}: {a} against the mirror's {m}");
+                assert!((a - c).abs() <= 4.0 * ulp, "draw {k}: {a} against the CPU's {c}");
+                exact += usize::from(a.to_bits() == m.to_bits());
+                total += 1;
+            }
+        }
+    }
+    println!(
+        "{exact} of {total} f64 normals equal the Rust mirror's bits on {}",
+        gpu.adapter_info().name
+    );
 }

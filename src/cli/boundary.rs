@@ -25,7 +25,6 @@ pub fn run(args: BoundaryArgs) -> Result<(), Error> {
         default_out(Some(&args.grid), &format!(".boundary.{ext}"))
     })?;
     let record = super::outputs_of_grid(&args.grid, &out)?;
-    args.device.check_grid(&grid)?;
     let backend = args.device.open(args.quiet)?;
     let start = Instant::now();
     let (others, rows) = crate::backend::cpu::pool(args.device.adapter.threads())?

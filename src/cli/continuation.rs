@@ -52,7 +52,6 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
         max_branches: args.max_branches as usize,
         ..Settings::for_range((axis.to - axis.from).abs(), args.max_points as usize)
     };
-    args.device.check_grid(&grid)?;
     let backend = args.device.open(args.quiet)?;
     let threads = args.device.adapter.threads();
     let (found, batched) = match backend.device().kind() {

@@ -308,19 +308,6 @@ impl AdapterArgs {
 }
 
 impl DeviceArgs {
-    /// Refuse `--precision f64` on the GPU for a grid with noise: the shaders draw the noise
-    /// in f32, so its rows would not follow the f64 CPU paths (the CPU backend computes it).
-    pub fn check_grid(&self, grid: &Grid) -> Result<(), Error> {
-        let f64_gpu =
-            self.adapter.precision == PrecisionArg::F64 && self.backend != BackendArg::Cpu;
-        if f64_gpu && grid.has_noise() {
-            return Err(Error::Usage(
-                "--precision f64: the GPU shaders draw the noise in f32 (f64 sin, log and exp are not written for them yet), so a noisy grid in f64 runs on the CPU: pass --backend cpu, or --precision f32".into(),
-            ));
-        }
-        Ok(())
-    }
-
     /// The backend these arguments ask for; says on stderr (unless `quiet`) when `auto` took
     /// the CPU and why.
     pub fn open(&self, quiet: bool) -> Result<Box<dyn Integrator>, Error> {

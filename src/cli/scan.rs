@@ -78,7 +78,6 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
         paths.push(p);
     }
     check_outputs(&paths)?;
-    args.device.check_grid(&grid)?;
     if args.resume && finished(&grid, shard, &out, &manifest_path, &paths, args.quiet) {
         return Ok(());
     }
@@ -372,7 +371,6 @@ fn run_refined(
         paths.push(p);
     }
     check_outputs(&paths)?;
-    args.device.check_grid(grid)?;
     let backend = args.device.open(args.quiet)?;
     let finest: u64 = lattice.fine.iter().map(|a| a.steps as u64).product();
     if !args.quiet {

@@ -57,6 +57,92 @@ pub fn box_muller<T: Real>(r: [u32; 2]) -> [T; 2] {
     [radius * angle.cos(), radius * angle.sin()]
 }
 
+/// The same two normals as [`box_muller`] in f64, from polynomials instead of the platform's
+/// `ln`, `sin` and `cos`: what the f64 shaders compute (WGSL has no f64 `log`, `sin`, `cos`;
+/// naga's f64 ones are invalid SPIR-V, gfx-rs/wgpu#6087). Within 4 ulp of `box_muller::<f64>`
+/// (unit test below); the CPU backend keeps `box_muller`, so its rows are unchanged, and an
+/// f64 GPU ring follows the CPU's path to that round-off.
+///
+/// −2 ln u1 with u1 = m / 2²⁵, m = 2 (r0 >> 8) + 1 odd: m = 2^e f, f in [√½, √2) scaled by an
+/// exact power of two, ln f = 2 atanh(s), s = (f − 1)/(f + 1), fdlibm's e_log.c polynomial.
+/// The angle 2π u2 = q π/2 + x with the quadrant q taken from the integer r1 >> 8 (exact) and
+/// |x| ≤ π/4; sin x and cos x by fdlibm's k_sin.c and k_cos.c polynomials.
+// Keep in sync with `normals` in shaders/noise_f64.wgsl.
+pub fn normals_f64(r: [u32; 2]) -> [f64; 2] {
+    let radius = (-2.0 * ln_odd_over_2_25(2 * (r[0] >> 8) + 1)).sqrt();
+    let (c, s) = cos_sin_quarter_turns(r[1] >> 8);
+    [radius * c, radius * s]
+}
+
+/// ln(m / 2²⁵) for an odd m < 2²⁵ (fdlibm e_log.c, without its special cases).
+// fdlibm's coefficients as published (the shader has the same digits).
+#[allow(clippy::excessive_precision)]
+fn ln_odd_over_2_25(m: u32) -> f64 {
+    const LG: [f64; 7] = [
+        6.666666666666735130e-01,
+        3.999999999940941908e-01,
+        2.857142874366239149e-01,
+        2.222219843214978396e-01,
+        1.818357216161805012e-01,
+        1.531383769920937332e-01,
+        1.479819860511658591e-01,
+    ];
+    const LN2_HI: f64 = 6.93147180369123816490e-01;
+    const LN2_LO: f64 = 1.90821492927058770002e-10;
+    let mut e = 31 - m.leading_zeros();
+    // m · 2^−e in [1, 2), exact; the shader builds 2^−e as an f32 power of two.
+    let mut f = m as f64 * f32::from_bits((127 - e) << 23) as f64;
+    if f > std::f64::consts::SQRT_2 {
+        f *= 0.5;
+        e += 1;
+    }
+    let k = e as f64 - 25.0;
+    let f = f - 1.0;
+    let s = f / (2.0 + f);
+    let z = s * s;
+    let w = z * z;
+    let t1 = w * (LG[1] + w * (LG[3] + w * LG[5]));
+    let t2 = z * (LG[0] + w * (LG[2] + w * (LG[4] + w * LG[6])));
+    let hfsq = 0.5 * f * f;
+    k * LN2_HI - ((hfsq - (s * (hfsq + (t2 + t1)) + k * LN2_LO)) - f)
+}
+
+/// cos and sin of 2π i / 2²⁴ for i < 2²⁴: the nearest quarter turn q from i's top bits, the
+/// rest x = (i − q 2²²) π / 2²³ in [−π/4, π/4] (one rounding), fdlibm k_sin.c and k_cos.c.
+// fdlibm's coefficients as published (the shader has the same digits).
+#[allow(clippy::excessive_precision)]
+fn cos_sin_quarter_turns(i: u32) -> (f64, f64) {
+    const S: [f64; 6] = [
+        -1.66666666666666324348e-01,
+        8.33333333332248946124e-03,
+        -1.98412698298579493134e-04,
+        2.75573137070700676789e-06,
+        -2.50507602534068634195e-08,
+        1.58969099521155010221e-10,
+    ];
+    const C: [f64; 6] = [
+        4.16666666666666019037e-02,
+        -1.38888888888741095749e-03,
+        2.48015872894767294178e-05,
+        -2.75573143513906633035e-07,
+        2.08757232129817482790e-09,
+        -1.13596475577881948265e-11,
+    ];
+    let q = (i + (1 << 21)) >> 22;
+    let x = (i as i32 - (q << 22) as i32) as f64 * (std::f64::consts::PI / 8_388_608.0);
+    let z = x * x;
+    let sin = x + z * x * (S[0] + z * (S[1] + z * (S[2] + z * (S[3] + z * (S[4] + z * S[5])))));
+    let w = z * z;
+    let r = z * (C[0] + z * (C[1] + z * C[2])) + w * w * (C[3] + z * (C[4] + z * C[5]));
+    let cos = 1.0 - (0.5 * z - z * r);
+    match q & 3 {
+        0 => (cos, sin),
+        1 => (-sin, cos),
+        2 => (-cos, -sin),
+        _ => (sin, -cos),
+    }
+}
+
 /// The OU noise of one ring in dimensionless form, for an RK4 step h: z_j(τ) has unit variance
 /// and correlation exp(−|τ − σ|/θ), θ = τ_c w0, and enters Y_j'' as q_j z_j.
 #[derive(Clone, Debug, PartialEq)]
@@ -138,6 +224,47 @@ mod tests {
         assert!((s3 / c).abs() < se(15.0), "normal 3rd moment {}", s3 / c);
         assert!((s4 / c - 3.0).abs() < se(96.0), "normal 4th moment {}", s4 / c);
         assert!((cross / (c / 2.0)).abs() < 5.0 / (c / 2.0).sqrt(), "pair correlation");
+    }
+
+    /// The polynomials of the f64 shaders against the platform's `ln`, `sin`, `cos`: ln u1
+    /// and sin, cos of the reduced angle within 1 ulp, the normals within 4 ulp of the radius
+    /// of `box_muller::<f64>` (whose angle 2π u2 is itself rounded), over 2·10⁵ random words
+    /// and the ends of both ranges (u1 near 0, 1 and √2/2, every quarter turn and halfway).
+    #[test]
+    fn polynomial_normals_are_the_platform_normals_to_round_off() {
+        let key = ring_key(3, 9);
+        let mut words: Vec<[u32; 2]> = (0..200_000u32).map(|k| threefry([k, 1], key)).collect();
+        for lo in [0u32, 1, 2, 255, 256, 0x7fff_ffff, 0xb504_f333, u32::MAX - 255, u32::MAX] {
+            for q in 0..8u32 {
+                words.push([lo, q << 29]);
+                words.push([lo, (q << 29).wrapping_sub(256)]);
+            }
+        }
+        let ulps = |a: f64, b: f64, of: f64| (a - b).abs() / (of.abs() * f64::EPSILON);
+        let (mut ln, mut trig, mut both) = (0.0f64, 0.0f64, 0.0f64);
+        for r in words {
+            let m = 2 * (r[0] >> 8) + 1;
+            let want = (m as f64 / 33_554_432.0).ln();
+            ln = ln.max(ulps(ln_odd_over_2_25(m), want, want));
+            let i = r[1] >> 8;
+            let (c, s) = cos_sin_quarter_turns(i);
+            let q = (i + (1 << 21)) >> 22;
+            let x = (i as f64 - q as f64 * 4_194_304.0) * (std::f64::consts::PI / 8_388_608.0);
+            let (wc, ws) = match q & 3 {
+                0 => (x.cos(), x.sin()),
+                1 => (-x.sin(), x.cos()),
+                2 => (-x.cos(), -x.sin()),
+                _ => (x.sin(), -x.cos()),
+            };
+            trig = trig.max(ulps(c, wc, wc)).max(ulps(s, ws, ws));
+            let want = box_muller::<f64>(r);
+            let radius = want[0].hypot(want[1]);
+            for (a, b) in normals_f64(r).iter().zip(want) {
+                both = both.max(ulps(*a, b, radius));
+            }
+        }
+        eprintln!("ln {ln} ulp, cos/sin {trig} ulp, normals {both} ulp of the radius");
+        assert!(ln <= 1.0 && trig <= 1.0 && both <= 4.0);
     }
 
     /// The OU process of one gyroscope: variance 1 and correlation exp(−lag/θ), from 4·10⁵

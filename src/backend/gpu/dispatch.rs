@@ -102,11 +102,9 @@ impl Context {
             for (d, v) in state[r * sl..r * sl + 4 * n].iter_mut().zip(states[r]) {
                 *d = T::from_f64(*v);
             }
-            if let Some(noise) = ring_noise(model, plan) {
-                let z = &mut state[r * sl + at.ou_state(0)..r * sl + at.ou_state(n)];
-                for (d, v) in z.iter_mut().zip(noise.start(n)) {
-                    *d = T::from_f64(v as f64);
-                }
+            if let Some(noise) = ring_noise::<T>(model, plan) {
+                state[r * sl + at.ou_state(0)..r * sl + at.ou_state(n)]
+                    .copy_from_slice(&noise.start(n));
                 keys[2 * r..2 * r + 2].copy_from_slice(&noise.key);
             }
             scales.push(model.scales());
@@ -315,11 +313,18 @@ impl Context {
         j: u32,
         count: u32,
     ) -> Result<Vec<NoiseDraw>, Error> {
-        if self.precision != Precision::F32 {
-            return Err(Error::Backend(
-                "the noise is drawn in f32: check its draws on an f32 device".into(),
-            ));
+        match self.precision {
+            Precision::F32 => self.noise_draws_in::<f32>(key, j, count),
+            Precision::F64 => self.noise_draws_in::<f64>(key, j, count),
         }
+    }
+
+    fn noise_draws_in<T: GpuFloat>(
+        &self,
+        key: [u32; 2],
+        j: u32,
+        count: u32,
+    ) -> Result<Vec<NoiseDraw>, Error> {
         let _one_at_a_time = self.busy.lock().unwrap();
         let pipelines = self.pipelines((2, Coupling::Bidirectional, true))?;
         let pipeline = pipelines.rng_check.as_ref().expect("a noisy shader has rng_check");
@@ -328,20 +333,20 @@ impl Context {
         let dummy = self.upload("unused", &[0u8; 16], STORAGE);
         let state_buf = self.upload("unused state", &[0u8; 16], STORAGE);
         let keys_buf = self.upload("keys", bytemuck::cast_slice(&[key[0], key[1], j, 0]), STORAGE);
-        let bytes = (6 * count.max(1) as usize * 4) as u64;
+        let bytes = (6 * count.max(1) as usize * std::mem::size_of::<T>()) as u64;
         let out_buf = self.buffer("draws", bytes, STORAGE);
         let bind = self.bind_group([&uniform_buf, &dummy, &state_buf, &dummy, &out_buf, &keys_buf]);
         let groups = count.div_ceil(WORKGROUP);
-        let [v] = self.submit::<f32, 1>(
+        let [v] = self.submit::<T, 1>(
             "rng_check",
             &bind,
             &[(pipeline, 0, groups)],
             [("draws readback", &out_buf, bytes)],
         )?;
-        let word = |lo: f32, hi: f32| lo as u32 | (hi as u32) << 16;
+        let word = |lo: T, hi: T| lo.to_f64() as u32 | (hi.to_f64() as u32) << 16;
         Ok(v.chunks(6)
             .take(count as usize)
-            .map(|c| ([word(c[0], c[1]), word(c[2], c[3])], [c[4], c[5]]))
+            .map(|c| ([word(c[0], c[1]), word(c[2], c[3])], [c[4].to_f64(), c[5].to_f64()]))
             .collect())
     }
 

@@ -112,7 +112,7 @@ fn noise_block(part: &str, at: Layout, g: usize) -> String {
             writeln!(w, "        let step = chunk.step0 + k;").unwrap();
             each(w, &|k| {
                 format!(
-                    "        let n{k} = vec2<real>(box_muller(threefry(vec2<u32>(step, {}), key)));\n        let zm{k} = ou_decay * z{k} + ou_kick * n{k}.x;\n        let ze{k} = ou_decay * zm{k} + ou_kick * n{k}.y;",
+                    "        let n{k} = normals(threefry(vec2<u32>(step, {}), key));\n        let zm{k} = ou_decay * z{k} + ou_kick * n{k}.x;\n        let ze{k} = ou_decay * zm{k} + ou_kick * n{k}.y;",
                     j(k)
                 )
             });

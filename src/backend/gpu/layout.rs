@@ -140,11 +140,12 @@ pub struct Chunk {
 pub const NO_RESIDUAL: u32 = u32::MAX;
 
 /// One draw of a noise stream: the two random words and their two normals.
-pub type NoiseDraw = ([u32; 2], [f32; 2]);
+pub type NoiseDraw = ([u32; 2], [f64; 2]);
 
-/// The f32 noise of a model's ring, as the host uploads it and the f32 mirror uses it.
-pub(super) fn ring_noise(model: &Physical, plan: &Plan) -> Option<Noise<f32>> {
-    let ring: RingParams<f32> = model.ring();
+/// The noise of a model's ring in `T`, as the host uploads it (and the f32 mirror and the CPU
+/// use it).
+pub(super) fn ring_noise<T: Real>(model: &Physical, plan: &Plan) -> Option<Noise<T>> {
+    let ring: RingParams<T> = model.ring();
     model.noise(&ring, step(&ring, plan))
 }
 
@@ -167,8 +168,7 @@ impl GpuFloat for f64 {
     }
 }
 
-/// Parameters of `models` as the shader reads them (see [`Layout`]), in `T`. Noise parameters
-/// are f32 (the noise is drawn in f32; an f64 noisy ring is not run).
+/// Parameters of `models` as the shader reads them (see [`Layout`]), in `T`, noise included.
 pub(super) fn pack_params<T: GpuFloat>(models: &[Physical], plan: &Plan, noisy: bool) -> Vec<T> {
     let n = models.first().map_or(2, |m| m.n);
     let at = Layout::new(n, noisy);
@@ -189,13 +189,10 @@ pub(super) fn pack_params<T: GpuFloat>(models: &[Physical], plan: &Plan, noisy: 
         }
         dst[at.coriolis()] = ring.coriolis;
         dst[at.step()] = T::from_f64(step(&ring, plan));
-        if let Some(noise) = ring_noise(model, plan).filter(|_| noisy) {
-            let f = |v: f32| T::from_f64(v as f64);
-            for (d, &g) in dst[at.noise_gain(0)..at.noise_gain(n)].iter_mut().zip(&noise.gain) {
-                *d = f(g);
-            }
-            dst[at.ou_decay()] = f(noise.decay);
-            dst[at.ou_kick()] = f(noise.kick);
+        if let Some(noise) = ring_noise::<T>(model, plan).filter(|_| noisy) {
+            dst[at.noise_gain(0)..at.noise_gain(n)].copy_from_slice(&noise.gain);
+            dst[at.ou_decay()] = noise.decay;
+            dst[at.ou_kick()] = noise.kick;
         }
     }
     params

@@ -108,8 +108,8 @@ impl GpuBackend {
     }
 
     /// The first `count` draws (step k = 0..count, gyroscope `j`) of the noise stream `key`, as
-    /// the shaders compute them: the two random words and their two normals (`rng_check` in
-    /// shaders/noise.wgsl), for comparing with [`crate::model::noise`].
+    /// the shaders compute them in the backend's precision: the two random words and their two
+    /// normals (`rng_check` in shaders/noise.wgsl), for comparing with [`crate::model::noise`].
     pub fn noise_draws(&self, key: [u32; 2], j: u32, count: u32) -> Result<Vec<NoiseDraw>, Error> {
         self.context().noise_draws(key, j, count)
     }
@@ -124,12 +124,6 @@ impl Integrator for GpuBackend {
         models: &[Physical],
         states: &[Vec<f64>],
     ) -> Result<Vec<Observables>, Error> {
-        if self.precision == Precision::F64 && models.iter().any(|m| m.noise_d > 0.0) {
-            return Err(Error::Backend(format!(
-                "{}: the noise is drawn in f32 in the shaders, so noisy rings are not run in f64 on the GPU",
-                self.info.name
-            )));
-        }
         self.context().run_rings(plan, models, states)
     }
 

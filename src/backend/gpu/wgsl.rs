@@ -11,6 +11,10 @@ use crate::observables::{PER_GYROSCOPE, WGSL};
 pub const TEMPLATE: &str = include_str!("../../../shaders/ring.wgsl");
 /// The random numbers of the noise, appended to the template for a noisy ring.
 pub const NOISE: &str = include_str!("../../../shaders/noise.wgsl");
+/// The Box–Muller `normals` of f32 shaders (f32 `log`, `sin`, `cos`).
+pub const NOISE_F32: &str = include_str!("../../../shaders/noise_f32.wgsl");
+/// The Box–Muller `normals` of f64 shaders (polynomials, `model::noise::normals_f64`).
+pub const NOISE_F64: &str = include_str!("../../../shaders/noise_f64.wgsl");
 /// What this template and the grouped one (src/backend/gpu/group.rs) share, where a template
 /// has the line `{{COMMON}}`.
 pub const COMMON: &str = include_str!("../../../shaders/ring_common.wgsl");
@@ -99,9 +103,8 @@ pub fn generate(n: usize, coupling: Coupling, noisy: bool) -> String {
     generate_in(Precision::F32, n, coupling, noisy)
 }
 
-/// [`generate`] in `precision`: the same template with `real` the chosen type. (The noise's
-/// Box–Muller stays f32 in both: an f64 noisy ring would not follow the f64 CPU path, and the
-/// backend does not run one.)
+/// [`generate`] in `precision`: the same template with `real` the chosen type, and the noise's
+/// Box–Muller in that type (noise_f32.wgsl or noise_f64.wgsl).
 pub fn generate_in(precision: Precision, n: usize, coupling: Coupling, noisy: bool) -> String {
     let at = Layout::new(n, noisy);
     expand(
@@ -126,7 +129,8 @@ pub(super) fn expand(
     inline: impl Fn(&str) -> String,
     block: impl Fn(&str) -> String,
 ) -> String {
-    let mut out = String::with_capacity(2 * template.len() + COMMON.len() + NOISE.len());
+    let mut out =
+        String::with_capacity(2 * template.len() + COMMON.len() + NOISE.len() + NOISE_F64.len());
     for line in with_common(template).lines() {
         let key = line.trim();
         if !(key.starts_with("{{") && key.ends_with("}}")) || key.len() < 5 {
@@ -140,6 +144,10 @@ pub(super) fn expand(
     }
     if noisy {
         out.push_str(NOISE);
+        out.push_str(match precision {
+            Precision::F32 => NOISE_F32,
+            Precision::F64 => NOISE_F64,
+        });
     }
     out
 }
@@ -182,7 +190,7 @@ fn noise_block(part: &str, n: usize, noisy: bool) -> String {
             writeln!(w, "        let step = chunk.step0 + k;").unwrap();
             each(w, &|j| {
                 format!(
-                    "        let n{j} = vec2<real>(box_muller(threefry(vec2<u32>(step, {j}u), key)));\n        let zm{j} = ou_decay * z{j} + ou_kick * n{j}.x;\n        let ze{j} = ou_decay * zm{j} + ou_kick * n{j}.y;"
+                    "        let n{j} = normals(threefry(vec2<u32>(step, {j}u), key));\n        let zm{j} = ou_decay * z{j} + ou_kick * n{j}.x;\n        let ze{j} = ou_decay * zm{j} + ou_kick * n{j}.y;"
                 )
             });
             writeln!(
@@ -427,7 +435,8 @@ mod tests {
     }
 
     /// The f64 shaders validate with naga's FLOAT64 capability (what wgpu's SHADER_F64 gives),
-    /// and hold no f32 but the chunk's bound and the noise draws.
+    /// and hold no f32 but the chunk's bound and the exact power of two in the noise's
+    /// logarithm (the Box–Muller of noise_f64.wgsl).
     #[test]
     fn f64_shaders_validate_with_naga() {
         for (n, noisy) in [(2, false), (3, false), (3, true), (8, false), (16, false), (24, false)]
@@ -446,8 +455,10 @@ mod tests {
                 .lines()
                 .filter(|l| l.contains("f32") && !l.trim_start().starts_with("//"))
                 .filter(|l| !l.contains("bound: f32"))
+                .filter(|l| !l.contains("f64(bitcast<f32>("))
                 .collect();
-            assert!(noisy || f32_lines.is_empty(), "N = {n}: {f32_lines:?}");
+            assert!(f32_lines.is_empty(), "N = {n}: {f32_lines:?}");
+            assert_eq!(src.contains("fn ln_odd_over_2_25"), noisy);
         }
         // The f32 shader is the f32 template as before: the alias is its only difference.
         let f32 = generate(3, Coupling::Bidirectional, false);
