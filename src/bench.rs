@@ -46,8 +46,22 @@ pub fn time(integrator: &dyn Integrator, grid: &Grid) -> Result<Timing, Error> {
     Ok(Timing { ring_steps: ring_steps(&grid.plan, grid.len()), seconds, kernel_seconds })
 }
 
-/// A short measured rate (ring-steps/s) of `integrator` for rings of `n`: the workload with
-/// 1024 rings and 20 periods, after its warm-up (which compiles a GPU's shader).
-pub fn calibrate(integrator: &dyn Integrator, n: usize) -> Result<f64, Error> {
-    Ok(time(integrator, &bench_grid(n, 1024, 20))?.rate())
+/// A short measured rate (ring-steps/s) of `integrator` for rings of `n`, with the noise of
+/// [`NOISE`] or without: the workload with 20 periods and 65536 / n rings (64 to 1024, so
+/// that large rings take no longer than small ones), after its warm-up (which compiles a
+/// GPU's shader).
+pub fn calibrate(integrator: &dyn Integrator, n: usize, noisy: bool) -> Result<f64, Error> {
+    let rings = (65_536 / n.max(1)).clamp(64, 1024) as u64;
+    let mut grid = bench_grid(n, rings, 20);
+    if noisy {
+        grid = Grid::from_toml(&format!(
+            "[model]\nn = {n}\n{NOISE}\n[axes]\nlambda = {{ from = -0.90, to = -0.86, steps = {rings} }}\n\
+             [integration]\ntransient_periods = 10\nmeasure_periods = 10\nfloquet = false\n"
+        ))
+        .expect("the noisy bench grid is valid");
+    }
+    Ok(time(integrator, &grid)?.rate())
 }
+
+/// The noise of the noisy calibration workload (model keys).
+pub const NOISE: &str = "noise_D = 1e-13\ntau_c = 2e-4";

@@ -3,6 +3,7 @@
 //! Data flow: grid spec (TOML) → parameter points → backend integrates → observables per point
 //! → writers (CSV).
 
+pub mod auto;
 pub mod backend;
 pub mod bench;
 pub mod boundary;

@@ -118,7 +118,8 @@ fn scan_without_grid_maps_the_default_example() {
 }
 
 /// With no adapter (the Vulkan loader pointed at no driver), `auto` falls back to the CPU and
-/// says so; `--backend gpu` fails with exit code 1 and writes nothing.
+/// says so; `--backend gpu` fails with exit code 1 and writes nothing, and so does
+/// `GYROSCAN_BACKEND=gpu` without the flag.
 #[test]
 fn without_an_adapter_auto_falls_back_to_the_cpu_and_gpu_fails() {
     let dir = tempfile::tempdir().unwrap();
@@ -127,6 +128,7 @@ fn without_an_adapter_auto_falls_back_to_the_cpu_and_gpu_fails() {
         run(bin()
             .current_dir(dir.path())
             .args(args)
+            .env_remove("GYROSCAN_BACKEND")
             .env("WGPU_BACKEND", "vulkan")
             .env("VK_ICD_FILENAMES", "/nonexistent.json")
             .env("VK_DRIVER_FILES", "/nonexistent.json"))
@@ -134,6 +136,15 @@ fn without_an_adapter_auto_falls_back_to_the_cpu_and_gpu_fails() {
     let o = no_gpu(&["scan", "--grid", "small.toml", "--backend", "gpu", "--out", "g.csv"]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("no GPU adapter"), "{}", stderr(&o));
+    assert_eq!(files_in(dir.path()), ["small.toml"]);
+    let o = run(bin()
+        .current_dir(dir.path())
+        .args(["scan", "--grid", "small.toml", "--out", "g.csv"])
+        .env("GYROSCAN_BACKEND", "gpu")
+        .env("WGPU_BACKEND", "vulkan")
+        .env("VK_ICD_FILENAMES", "/nonexistent.json")
+        .env("VK_DRIVER_FILES", "/nonexistent.json"));
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert_eq!(files_in(dir.path()), ["small.toml"]);
     let o = no_gpu(&["scan", "--grid", "small.toml", "--out", "a.csv"]);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -238,9 +238,9 @@ fn unknown_adapter_name_is_an_input_error_listing_the_adapters() {
 }
 
 /// The binary on the GPU: `--backend gpu` computes there and records the adapter in the
-/// manifest; `auto` passes over a software adapter for the (faster, f64) CPU backend.
+/// manifest, with an estimate measured there.
 #[test]
-fn scan_records_the_adapter_and_auto_skips_software_adapters() {
+fn scan_records_the_adapter() {
     let Some(gpu) = gpu() else { return };
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(
@@ -267,12 +267,86 @@ fn scan_records_the_adapter_and_auto_skips_software_adapters() {
     let sync: Vec<f64> =
         rows.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect();
     assert!(sync[0] > 0.1 && sync[1] < SYNC_THRESHOLD, "{sync:?}");
-    if gpu.adapter_info().device_type == wgpu::DeviceType::Cpu {
-        let o = run(&["scan", "--grid", "g.toml", "--out", "auto.csv"]);
-        let err = String::from_utf8_lossy(&o.stderr);
+}
+
+/// `--backend auto` chooses from rates measured on both backends and cached per device: an
+/// empty cache is measured (a GPU and a CPU rate for the grid's N written), and the faster
+/// one computes; a cache that says the GPU is faster makes auto take it, one that says the
+/// CPU is, the CPU, neither measuring again; a rate kept under another driver's key does not
+/// count (measured anew beside it); a named adapter is taken without measuring.
+#[test]
+fn auto_chooses_from_rates_measured_and_cached_per_device() {
+    let Some(gpu) = gpu() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("g.toml"),
+        "[axes]\nlambda = [-0.9, -0.86]\n[integration]\ntransient_periods = 100\nmeasure_periods = 10\n",
+    )
+    .unwrap();
+    let cache = d.join("cache").join("rates.json");
+    let auto = |extra: &[&str]| {
+        let mut cmd = common::bin();
+        cmd.current_dir(d)
+            .env_remove("GYROSCAN_BACKEND")
+            .env("GYROSCAN_CACHE_DIR", d.join("cache"));
+        let o = common::run(cmd.args(["scan", "--grid", "g.toml", "--out", "a.csv"]).args(extra));
+        let err = common::stderr(&o);
         assert!(o.status.success(), "{err}");
-        assert!(err.contains("software one") && err.contains("on cpu (f64"), "{err}");
+        let manifest: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("a.json")).unwrap()).unwrap();
+        (err, manifest["backend"]["kind"].as_str().unwrap().to_string())
+    };
+    let rates = || -> serde_json::Map<String, serde_json::Value> {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&cache).unwrap()).unwrap();
+        v["ring_steps_per_second"].as_object().unwrap().clone()
+    };
+    let write = |r: &serde_json::Map<String, serde_json::Value>| {
+        let v = serde_json::json!({ "ring_steps_per_second": r });
+        std::fs::write(&cache, v.to_string()).unwrap();
+    };
+    let name = &gpu.adapter_info().name;
+
+    let (err, kind) = auto(&[]);
+    assert!(err.contains("gyroscan: auto: ") && err.contains("measured now, cached in"), "{err}");
+    let measured = rates();
+    assert_eq!(measured.len(), 2, "{measured:?}");
+    let gpu_key = measured.keys().find(|k| k.starts_with(&format!("gpu {name} |"))).unwrap();
+    let cpu_key = measured.keys().find(|k| k.starts_with("cpu ")).unwrap();
+    assert!(gpu_key.contains("| N = 3 |") && cpu_key.contains("| N = 3 |"), "{measured:?}");
+    let faster =
+        if measured[gpu_key].as_f64() > measured[cpu_key].as_f64() { "gpu" } else { "cpu" };
+    assert_eq!(kind, faster, "{err}");
+
+    for (g, c, want) in [(1e12, 1.0, "gpu"), (1.0, 1e12, "cpu")] {
+        let mut r = measured.clone();
+        r.insert(gpu_key.clone(), g.into());
+        r.insert(cpu_key.clone(), c.into());
+        write(&r);
+        let (err, kind) = auto(&[]);
+        assert_eq!(kind, want, "{err}");
+        assert!(err.contains("measured before") && err.contains("1.00e12"), "{err}");
+        assert!(err.contains(&format!("computing on {want}")), "{err}");
     }
+
+    // The GPU rate under another driver's name: measured again for this one.
+    let mut r = measured.clone();
+    let other = gpu_key.replace(&gpu.adapter_info().driver_info, "another driver");
+    assert_ne!(&other, gpu_key);
+    r.insert(other.clone(), r[gpu_key].clone());
+    r.remove(gpu_key);
+    write(&r);
+    let (err, _) = auto(&[]);
+    assert!(err.contains("measured now"), "{err}");
+    let now = rates();
+    assert!(now.contains_key(&other) && now.contains_key(gpu_key) && now.len() == 3, "{now:?}");
+
+    // A named adapter: no measuring, no note.
+    std::fs::remove_file(&cache).unwrap();
+    let (err, kind) = auto(&["--adapter", name]);
+    assert_eq!(kind, "gpu");
+    assert!(!err.contains("auto:") && !cache.exists(), "{err}");
 }
 
 /// The variational pass on the GPU (one invocation per column, f32) reproduces the f64

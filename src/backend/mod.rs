@@ -89,31 +89,13 @@ impl Device {
     }
 }
 
-/// Which backend to open.
+/// Which backend to open (`--backend auto` is [`crate::auto`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Choice {
-    /// A hardware GPU adapter when one exists, otherwise the CPU (a software adapter such as
-    /// lavapipe only when named).
-    Auto,
     /// The f64 CPU reference integrator, on all cores.
     Cpu,
-    /// WGSL compute shaders through wgpu (f32); an error when no adapter exists.
+    /// WGSL compute shaders through wgpu; an error when no adapter exists.
     Gpu,
-}
-
-/// An opened backend and, when `auto` chose the CPU, why the GPU is not used.
-pub struct Selection {
-    pub integrator: Box<dyn Integrator>,
-    pub fallback: Option<Passed>,
-}
-
-/// Why `auto` passed over the GPU.
-pub enum Passed {
-    /// The only adapter is a software rasterizer (lavapipe, WARP), described: on the same
-    /// cores as the CPU backend, slower and in f32 (README, "Speed").
-    Software(String),
-    /// No adapter could be opened.
-    NoAdapter(Error),
 }
 
 /// Open the backend `choice` asks for: the CPU on `threads` threads, or the GPU adapter whose
@@ -123,32 +105,14 @@ pub fn select(
     adapter: Option<&str>,
     threads: usize,
     precision: gpu::Precision,
-) -> Result<Selection, Error> {
-    let cpu =
-        || -> Result<Box<dyn Integrator>, Error> { Ok(Box::new(cpu::CpuBackend::new(threads)?)) };
-    let gpu = |g: gpu::GpuBackend| -> Result<Box<dyn Integrator>, Error> {
-        Ok(Box::new(fallback::Fallback::new(g, cpu::CpuBackend::new(threads)?)))
-    };
-    match choice {
-        Choice::Cpu => Ok(Selection { integrator: cpu()?, fallback: None }),
+) -> Result<Box<dyn Integrator>, Error> {
+    let cpu = cpu::CpuBackend::new(threads)?;
+    Ok(match choice {
+        Choice::Cpu => Box::new(cpu),
         Choice::Gpu => {
-            let g = gpu::GpuBackend::new_in(adapter, precision)?;
-            Ok(Selection { integrator: gpu(g)?, fallback: None })
+            Box::new(fallback::Fallback::new(gpu::GpuBackend::new_in(adapter, precision)?, cpu))
         }
-        Choice::Auto => match gpu::GpuBackend::new_in(adapter, precision) {
-            // A software rasterizer runs on the same cores as the CPU backend, slower and in
-            // f32: auto takes it only when named.
-            Ok(g) if g.adapter_info().device_type == wgpu::DeviceType::Cpu && adapter.is_none() => {
-                Ok(Selection {
-                    integrator: cpu()?,
-                    fallback: Some(Passed::Software(gpu::describe_adapter(g.adapter_info()))),
-                })
-            }
-            Ok(g) => Ok(Selection { integrator: gpu(g)?, fallback: None }),
-            Err(e) if adapter.is_some() => Err(e),
-            Err(e) => Ok(Selection { integrator: cpu()?, fallback: Some(Passed::NoAdapter(e)) }),
-        },
-    }
+    })
 }
 
 /// The indices of `keys` grouped by equal key, groups in order of first appearance, indices in

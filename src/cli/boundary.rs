@@ -25,7 +25,7 @@ pub fn run(args: BoundaryArgs) -> Result<(), Error> {
         default_out(Some(&args.grid), &format!(".boundary.{ext}"))
     })?;
     let record = super::outputs_of_grid(&args.grid, &out)?;
-    let backend = args.device.open(args.quiet)?;
+    let backend = args.device.open(&grid, args.quiet)?;
     let start = Instant::now();
     let (others, rows) = crate::backend::cpu::pool(args.device.adapter.threads())?
         .install(|| locus_along(&grid, param, backend.as_ref()))

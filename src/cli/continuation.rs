@@ -52,7 +52,7 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
         max_branches: args.max_branches as usize,
         ..Settings::for_range((axis.to - axis.from).abs(), args.max_points as usize)
     };
-    let backend = args.device.open(args.quiet)?;
+    let backend = args.device.open(&grid, args.quiet)?;
     let threads = args.device.adapter.threads();
     let (found, batched) = match backend.device().kind() {
         "cpu" => {

@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use clap::{Args, Parser, Subcommand};
 
 use crate::backend::gpu::GpuBackend;
-use crate::backend::{self, Choice, Integrator, Passed};
+use crate::backend::{self, Choice, Integrator};
 use crate::error::{Error, Unfinished};
 use crate::grid::{Grid, DEFAULT_GRID};
 use crate::output::atomic::same_file;
@@ -252,7 +252,7 @@ pub struct ContinueArgs {
 #[derive(Args, Debug)]
 pub struct DeviceArgs {
     /// Where to integrate.
-    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    #[arg(long, value_enum, env = "GYROSCAN_BACKEND", default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
     #[command(flatten)]
     pub adapter: AdapterArgs,
@@ -291,12 +291,13 @@ impl PrecisionArg {
 /// `--backend` on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum BackendArg {
-    /// A hardware GPU adapter when one exists, otherwise the CPU (a software adapter such as
-    /// lavapipe only when named by --adapter).
+    /// The adapter --adapter names; without it the best GPU adapter or the CPU, whichever a
+    /// short run measured faster for the grid's ring sizes (cached per device and driver in
+    /// GYROSCAN_CACHE_DIR or ~/.cache/gyroscan), the CPU when there is no adapter.
     Auto,
     /// The f64 CPU reference integrator, on all cores.
     Cpu,
-    /// WGSL compute shaders through wgpu (f32); an error when no adapter exists.
+    /// WGSL compute shaders through wgpu (in --precision); an error when no adapter exists.
     Gpu,
 }
 
@@ -308,31 +309,24 @@ impl AdapterArgs {
 }
 
 impl DeviceArgs {
-    /// The backend these arguments ask for; says on stderr (unless `quiet`) when `auto` took
-    /// the CPU and why.
-    pub fn open(&self, quiet: bool) -> Result<Box<dyn Integrator>, Error> {
+    /// The backend these arguments ask for, for `grid`; with `auto`, says on stderr (unless
+    /// `quiet`) which it took and from what measured rates ([`crate::auto`]).
+    pub fn open(&self, grid: &Grid, quiet: bool) -> Result<Box<dyn Integrator>, Error> {
+        let (adapter, threads) = (self.adapter.adapter.as_deref(), self.adapter.threads());
+        let precision = self.adapter.precision.precision();
         let choice = match self.backend {
-            BackendArg::Auto => Choice::Auto,
+            BackendArg::Auto => {
+                let (backend, note) =
+                    crate::auto::open(adapter, threads, precision, grid).map_err(flags)?;
+                if let (Some(note), false) = (note, quiet) {
+                    eprintln!("gyroscan: {note}");
+                }
+                return Ok(backend);
+            }
             BackendArg::Cpu => Choice::Cpu,
             BackendArg::Gpu => Choice::Gpu,
         };
-        let sel = backend::select(
-            choice,
-            self.adapter.adapter.as_deref(),
-            self.adapter.threads(),
-            self.adapter.precision.precision(),
-        )
-        .map_err(flags)?;
-        match (&sel.fallback, quiet) {
-            (Some(Passed::Software(adapter)), false) => eprintln!(
-                "gyroscan: the only GPU adapter is the software one {adapter} (slower here than the CPU backend, and f32; --backend gpu uses it); computing on the CPU"
-            ),
-            (Some(Passed::NoAdapter(why)), false) => {
-                eprintln!("gyroscan: {why}; computing on the CPU")
-            }
-            _ => {}
-        }
-        Ok(sel.integrator)
+        backend::select(choice, adapter, threads, precision).map_err(flags)
     }
 }
 

@@ -19,7 +19,7 @@ pub fn run(args: ResponseArgs) -> Result<(), Error> {
     })?;
     let record = super::outputs_of_grid(&args.grid, &out)?;
     let start = Instant::now();
-    let backend = if args.sweeps { Some(args.device.open(args.quiet)?) } else { None };
+    let backend = if args.sweeps { Some(args.device.open(&grid, args.quiet)?) } else { None };
     let table = crate::response::table(&grid, backend.as_deref())?;
     let provenance = Provenance::of_grid("response", &name, &grid, &out, &[]);
     let outputs: Vec<Box<dyn Output>> = vec![

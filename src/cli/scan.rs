@@ -81,7 +81,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     if args.resume && finished(&grid, shard, &out, &manifest_path, &paths, args.quiet) {
         return Ok(());
     }
-    let backend = args.device.open(args.quiet)?;
+    let backend = args.device.open(&grid, args.quiet)?;
 
     let range = shard.range(grid.len());
     let points = range.len();
@@ -303,7 +303,7 @@ fn estimate(
     let faults = std::env::var_os("GYROSCAN_INJECT_GPU_FAULT").is_some();
     if matches!(device, Device::Gpu(..)) && !grid.has_noise() && !faults {
         let n = grid.max_n();
-        let rate = crate::bench::calibrate(backend, n)? * n as f64;
+        let rate = crate::bench::calibrate(backend, n, false)? * n as f64;
         let gyroscope_steps = ring_steps(&grid.plan, points) * n as f64;
         return Ok((gyroscope_steps / rate, rate, "measured"));
     }
@@ -371,7 +371,7 @@ fn run_refined(
         paths.push(p);
     }
     check_outputs(&paths)?;
-    let backend = args.device.open(args.quiet)?;
+    let backend = args.device.open(grid, args.quiet)?;
     let finest: u64 = lattice.fine.iter().map(|a| a.steps as u64).product();
     if !args.quiet {
         eprintln!(

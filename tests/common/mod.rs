@@ -5,11 +5,16 @@ use std::process::{Command, Output};
 
 /// The binary, to be given arguments (and environment) by the caller: the one cargo built, or
 /// `GYROSCAN_BIN` where the test binary runs on another machine (`benches/device_check.sh`).
+/// `--backend` defaults to `cpu` here (`GYROSCAN_BACKEND`): `auto` chooses from measured
+/// rates, which would make a test's bytes depend on the machine; the tests of `auto` remove
+/// the variable.
 pub fn bin() -> Command {
-    match std::env::var_os("GYROSCAN_BIN") {
+    let mut cmd = match std::env::var_os("GYROSCAN_BIN") {
         Some(path) => Command::new(path),
         None => Command::new(env!("CARGO_BIN_EXE_gyroscan")),
-    }
+    };
+    cmd.env("GYROSCAN_BACKEND", "cpu");
+    cmd
 }
 
 /// stderr of a run, which must never show a panic, whatever the input.
