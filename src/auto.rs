@@ -13,7 +13,7 @@
 //! 1 / rate (the sizes weighted alike); ties go to the CPU (f64).
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use crate::backend::cpu::CpuBackend;
 use crate::backend::fallback::Fallback;
@@ -126,7 +126,7 @@ fn read(path: Option<&PathBuf>) -> BTreeMap<String, f64> {
         .unwrap_or_default()
 }
 
-fn write(path: &PathBuf, rates: &BTreeMap<String, f64>) -> Result<(), String> {
+fn write(path: &Path, rates: &BTreeMap<String, f64>) -> Result<(), String> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
