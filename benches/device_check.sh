@@ -60,6 +60,13 @@ run() {
     # Large rings (N = 64 unrolled on a software adapter, one workgroup per ring from N = 33 on
     # a hardware GPU) on both backends: README's table of gyroscope-steps/s by ring size.
     step bench_sizes 180 "$bin" bench --rings "${DEVICE_CHECK_SIZE_RINGS:-1024}" --periods 40 --n 32 --n 64 --n 256 --n 1024 --json
+    # What `--backend auto` measures and chooses here for N = 3 and N = 64 (a fresh cache, kept
+    # in OUT/cache/rates.json).
+    printf '[model]\nn = 3\n[axes]\nlambda = [-0.9, -0.5]\n[integration]\ntransient_periods = 100\nmeasure_periods = 10\n' > "$out/auto3.toml"
+    sed 's/^n = 3$/n = 64/' "$out/auto3.toml" > "$out/auto64.toml"
+    for n in 3 64; do
+        step "auto_$n" 120 env GYROSCAN_CACHE_DIR="$out/cache" "$bin" scan --grid "$out/auto$n.toml" --out "$out/auto$n.csv"
+    done
     step validate_f32 120 "$bin" validate --grid examples/adlambda.toml
     step validate_f64 120 "$bin" validate --grid examples/adlambda.toml --precision f64
     if [ -x target/device/gpu_tests ]; then
