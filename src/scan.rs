@@ -76,20 +76,34 @@ pub fn partial_meta_path(out: &Path) -> PathBuf {
     hidden(out, ".partial.json")
 }
 
-/// Points per chunk: about `target` ring-steps of work each (a few seconds on the CPU), or
-/// `forced`.
+/// Points per chunk: about [`CHUNK_WORK`] gyroscope-steps of work each (a few seconds on the
+/// CPU; [`CHUNK_WORK_GPU`] on a hardware GPU), for the grid's largest ring, and at most
+/// [`MAX_CHUNK_GYROSCOPES`] gyroscopes in memory (four times as many on a hardware GPU, so
+/// that a chunk of small rings fills it: 2¹⁸ rings of 3), or `forced`. Work and memory grow
+/// with N, so a chunk of large rings has fewer points.
 pub fn chunk_points(grid: &Grid, device: &Device, forced: Option<usize>) -> usize {
     if let Some(k) = forced {
         return k.max(1);
     }
-    let target = if device.is_hardware_gpu() { 2e10 } else { 5e8 };
-    let per_point = ring_steps(&grid.plan, 1).max(1.0);
-    // At most 2^16 points in memory (about 1 kB of observables each, N = 3).
-    ((target / per_point) as usize).clamp(1, MAX_CHUNK_POINTS)
+    let (target, room) = if device.is_hardware_gpu() {
+        (CHUNK_WORK_GPU, 4 * MAX_CHUNK_GYROSCOPES)
+    } else {
+        (CHUNK_WORK, MAX_CHUNK_GYROSCOPES)
+    };
+    let n = grid.max_n().max(1);
+    let per_point = (ring_steps(&grid.plan, 1) * n as f64).max(1.0);
+    ((target / per_point) as usize).clamp(1, (room / n).max(1))
 }
 
-/// Largest automatic chunk: what bounds a scan's memory, whatever the size of the grid.
-pub const MAX_CHUNK_POINTS: usize = 1 << 16;
+/// Gyroscope-steps per chunk on the CPU and software adapters (5e8 ring-steps of N = 3).
+pub const CHUNK_WORK: f64 = 1.5e9;
+/// Gyroscope-steps per chunk on a hardware GPU.
+pub const CHUNK_WORK_GPU: f64 = 6e10;
+/// Gyroscopes of a chunk in memory (2¹⁶ points of N = 3, about 1 kB of observables each),
+/// what bounds a scan's memory on the CPU whatever the size of the grid.
+pub const MAX_CHUNK_GYROSCOPES: usize = 3 << 16;
+/// The largest automatic chunk of rings of 3 on the CPU.
+pub const MAX_CHUNK_POINTS: usize = MAX_CHUNK_GYROSCOPES / 3;
 /// The memory a scan stays within at the largest chunk, as README measured it (358 MB peak
 /// for a 10⁶-point N = 3 grid) with some room.
 pub const MEMORY_BOUND_MB: u64 = 400;
@@ -563,6 +577,38 @@ pub fn finish(out: &Path) -> Result<(), Error> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A chunk holds about the same work and memory whatever N: 2¹⁶ points of N = 3 on the
+    /// CPU at most, 3·2¹⁶ / N for larger rings, four times as many on a hardware GPU; the work
+    /// per chunk is that of 5e8 ring-steps of N = 3 (1.5e9 gyroscope-steps).
+    #[test]
+    fn chunks_hold_about_the_same_work_and_memory_for_any_ring_size() {
+        let grid = |n: usize, periods: u32| {
+            Grid::from_toml(&format!(
+                "[model]\nn = {n}\n[axes]\nlambda = {{ from = -1, to = 0, steps = 1000 }}\n\
+                 [integration]\ntransient_periods = {periods}\nmeasure_periods = 4\n"
+            ))
+            .unwrap()
+        };
+        let cpu = Device::Cpu { threads: 2 };
+        let hardware = Device::Gpu(
+            Box::new(wgpu::AdapterInfo::new(wgpu::DeviceType::DiscreteGpu, wgpu::Backend::Vulkan)),
+            crate::backend::gpu::Precision::F32,
+        );
+        // Short runs: memory bounds the chunk.
+        assert_eq!(chunk_points(&grid(3, 4), &cpu, None), 1 << 16);
+        assert_eq!(chunk_points(&grid(1024, 4), &cpu, None), 192);
+        assert_eq!(chunk_points(&grid(3, 4), &hardware, None), 1 << 18);
+        // Long runs: work bounds it, in gyroscope-steps.
+        let work = |n: usize, d: &Device| {
+            let g = grid(n, 2000);
+            chunk_points(&g, d, None) as f64 * ring_steps(&g.plan, 1) * n as f64
+        };
+        for n in [3, 8, 64] {
+            assert!((work(n, &cpu) / CHUNK_WORK - 1.0).abs() < 0.01, "N = {n}");
+        }
+        assert_eq!(chunk_points(&grid(8, 4), &cpu, Some(7)), 7);
+    }
 
     #[test]
     fn shards_cover_the_grid_once_in_order() {
