@@ -704,3 +704,39 @@ fn bench_json_times_the_compute_passes() {
         None => assert!(!measures, "lavapipe has TIMESTAMP_QUERY, yet no kernel time: {run}"),
     }
 }
+
+/// Steering the rings per batch to a dispatch duration (`backend::gpu::pace`, on by default on
+/// hardware GPUs) changes how many batches a run takes, never its rows: with a 100 µs target
+/// (so every batch is shrunk to the fewest rings), 2048 rings of a fixed-transient map and of
+/// an adaptive-transient one take more batches than with none, and give the same rows bit
+/// for bit.
+#[test]
+fn steered_batches_give_the_same_rows() {
+    let Some(gpu) = gpu() else { return };
+    let grid = |transient: &str| {
+        Grid::from_toml(&format!(
+            "[axes]\nlambda = {{ from = -1.2, to = 0.2, steps = 2048 }}\n\
+             [integration]\n{transient}\nmeasure_periods = 8\nfloquet = false\n"
+        ))
+        .unwrap()
+    };
+    for g in [
+        grid("transient_periods = 40"),
+        grid("transient = \"auto\"\nmin_transient_periods = 32\nmax_transient_periods = 256"),
+    ] {
+        let run = || {
+            let before = gpu.read_backs();
+            let rows = gyroscan::evaluate::single_runs(&gpu, &g, 0..g.len()).unwrap();
+            (format!("{rows:?}"), gpu.read_backs() - before)
+        };
+        gpu.set_dispatch_target(None);
+        let (whole, few) = run();
+        gpu.set_dispatch_target(Some(std::time::Duration::from_micros(100)));
+        run(); // learns that its batches are too slow for the target
+        let (steered, many) = run();
+        gpu.set_dispatch_target(None);
+        println!("{many} read-backs steered, {few} without");
+        assert!(many > few, "{many} read-backs steered, {few} without");
+        assert!(steered == whole, "steered batches changed the rows");
+    }
+}

@@ -2,13 +2,14 @@
 //! pipelines ([`super::pipelines`]), built once and reused by every batch.
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicU64, AtomicUsize};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 use crate::error::Error;
 
 use super::fault::Fault;
 use super::layout::{Chunk, Layout, MAX_BATCH, WORKGROUP};
+use super::pace::Pace;
 use super::pipelines::{Pipelines, ShaderKey};
 use super::wgsl::Precision;
 
@@ -41,6 +42,8 @@ pub(super) struct Context {
     /// each compute pass) and the nanoseconds per tick; the kernel time measured so far.
     pub(super) timestamps: Option<(wgpu::QuerySet, f64)>,
     pub(super) kernel_ns: AtomicU64,
+    /// Rings per batch steered to a dispatch duration ([`super::pace`]).
+    pub(super) pace: Pace,
 }
 
 fn rank(t: wgpu::DeviceType) -> u8 {
@@ -204,6 +207,7 @@ impl Context {
             };
             slot.lock().unwrap().get_or_insert(why);
         });
+        let hardware = info.device_type != wgpu::DeviceType::Cpu;
         let timestamps = timing.then(|| {
             let set = device.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("pass timestamps"),
@@ -227,9 +231,25 @@ impl Context {
             uncaptured,
             lost,
             precision,
+            pace: Pace::new(hardware.then_some(super::pace::DISPATCH_TARGET)),
             timestamps,
             kernel_ns: AtomicU64::new(0),
         })
+    }
+
+    /// `work` and the seconds its compute passes took (timestamp queries), or its wall time
+    /// where the adapter has none.
+    pub(super) fn timed<R>(
+        &self,
+        work: impl FnOnce() -> Result<R, Error>,
+    ) -> Result<(R, f64), Error> {
+        let (start, before) = (std::time::Instant::now(), self.kernel_ns.load(Ordering::Relaxed));
+        let r = work()?;
+        let seconds = match self.timestamps {
+            Some(_) => (self.kernel_ns.load(Ordering::Relaxed) - before) as f64 * 1e-9,
+            None => start.elapsed().as_secs_f64(),
+        };
+        Ok((r, seconds))
     }
 
     /// Whether rings of `n` run one workgroup per ring on this adapter.

@@ -59,17 +59,25 @@ impl Context {
         for (key, index) in groups {
             let pipelines = self.pipelines(key)?;
             let batch = self.batch_size(key.0, plan.steps_per_period, slots, transients);
-            for part in index.chunks(batch) {
+            // The longest dispatch's share of a batch's pass time, for the pace.
+            let total: u64 = schedule.iter().map(|p| p.steps).sum();
+            let longest = schedule.iter().map(|p| p.steps).max().unwrap_or(0);
+            let share = longest as f64 / total.max(1) as f64;
+            let mut rest = &index[..];
+            while !rest.is_empty() {
+                let (part, tail) = rest.split_at(self.pace.rings(key, batch).min(rest.len()));
+                rest = tail;
                 let ms: Vec<Physical> = part.iter().map(|&i| models[i].clone()).collect();
                 let ss: Vec<&[f64]> = part.iter().map(|&i| &states[i][..]).collect();
-                let rows = match self.precision {
+                let (rows, seconds) = self.timed(|| match self.precision {
                     Precision::F32 => {
-                        self.run_batch::<f32>(plan, &ms, &ss, &pipelines, &schedule, slots)?
+                        self.run_batch::<f32>(plan, &ms, &ss, &pipelines, &schedule, slots)
                     }
                     Precision::F64 => {
-                        self.run_batch::<f64>(plan, &ms, &ss, &pipelines, &schedule, slots)?
+                        self.run_batch::<f64>(plan, &ms, &ss, &pipelines, &schedule, slots)
                     }
-                };
+                })?;
+                self.pace.observe(key, part.len(), seconds * share, batch);
                 for (&i, o) in part.iter().zip(rows) {
                     out[i] = Some(o);
                 }

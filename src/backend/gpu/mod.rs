@@ -12,6 +12,7 @@ mod dispatch;
 mod fault;
 pub mod group;
 pub mod layout;
+pub mod pace;
 mod pipelines;
 pub mod schedule;
 mod transit;
@@ -87,8 +88,22 @@ impl GpuBackend {
             old.read_backs.clone(),
             old.fault,
         )?;
+        fresh.pace.set_target(old.pace.target());
         *self.context.write().unwrap() = Arc::new(fresh);
         Ok(Some(format!("the device was lost ({why}); opened {} again", self.info.name)))
+    }
+
+    /// Steer the rings per batch so that one dispatch takes about `target` ([`pace`]); `None`
+    /// lets every batch be as large as the buffers allow. The default: [`pace::DISPATCH_TARGET`]
+    /// on hardware GPUs, none on software adapters.
+    pub fn set_dispatch_target(&self, target: Option<std::time::Duration>) {
+        self.context().pace.set_target(target.map(|t| t.as_secs_f64()));
+    }
+
+    /// Buffers read back from the device so far (two per batch of rings and per transient
+    /// block): they count the batches a run took.
+    pub fn read_backs(&self) -> usize {
+        self.context().read_backs.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     pub fn adapter_info(&self) -> &wgpu::AdapterInfo {

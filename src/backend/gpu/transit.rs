@@ -15,7 +15,7 @@ use crate::settle::Settling;
 use super::context::Context;
 use super::dispatch::{STORAGE, UNIFORM};
 use super::layout::{drive_values, pack_params, Chunk, GpuFloat, Layout};
-use super::pipelines::Pipelines;
+use super::pipelines::{Pipelines, ShaderKey};
 use super::wgsl::Precision;
 
 /// How a ring's transient ended.
@@ -40,13 +40,17 @@ impl Context {
             for (key, index) in groups {
                 let pipelines = self.pipelines(key)?;
                 let batch = self.batch_size(key.0, plan.steps_per_period, 0, 1);
-                for part in index.chunks(batch) {
+                let mut rest = &index[..];
+                while !rest.is_empty() {
+                    let (part, tail) = rest.split_at(self.pace.rings(key, batch).min(rest.len()));
+                    rest = tail;
+                    let pace = (key, batch);
                     match self.precision {
                         Precision::F32 => self.transit_batch::<f32>(
-                            plan, models, states, part, &pipelines, &mut ended,
+                            plan, models, states, part, &pipelines, &mut ended, pace,
                         )?,
                         Precision::F64 => self.transit_batch::<f64>(
-                            plan, models, states, part, &pipelines, &mut ended,
+                            plan, models, states, part, &pipelines, &mut ended, pace,
                         )?,
                     }
                 }
@@ -76,7 +80,10 @@ impl Context {
             .collect())
     }
 
-    /// The transients of rings `part` of `models` (one size and topology), block by block.
+    /// The transients of rings `part` of `models` (one size and topology), block by block;
+    /// each block (one dispatch) tells the pace of (shader, batch limit) `pace` how long it
+    /// took.
+    #[allow(clippy::too_many_arguments)]
     fn transit_batch<T: GpuFloat>(
         &self,
         plan: &Plan,
@@ -85,6 +92,7 @@ impl Context {
         part: &[usize],
         pipelines: &Pipelines,
         ended: &mut [Option<Ended>],
+        (key, limit): (ShaderKey, usize),
     ) -> Result<(), Error> {
         let n = models[part[0]].n;
         let at = Layout::new(n, false);
@@ -135,15 +143,18 @@ impl Context {
                 &keys_buf,
             ]);
             let groups = pipelines.workgroups(rings);
-            let [resid, state] = self.submit::<T, 2>(
-                "transient block",
-                &bind,
-                &[(&pipelines.transient, 0, groups)],
-                [
-                    ("sums readback", &resid_buf, resid_bytes),
-                    ("state readback", &state_buf, (rings * sl * bytes) as u64),
-                ],
-            )?;
+            let ([resid, state], seconds) = self.timed(|| {
+                self.submit::<T, 2>(
+                    "transient block",
+                    &bind,
+                    &[(&pipelines.transient, 0, groups)],
+                    [
+                        ("sums readback", &resid_buf, resid_bytes),
+                        ("state readback", &state_buf, (rings * sl * bytes) as u64),
+                    ],
+                )
+            })?;
+            self.pace.observe(key, rings, seconds, limit);
             periods += len;
             let mut next = Vec::with_capacity(rings);
             for (r, (i, mut s, mut settling)) in going.into_iter().enumerate() {
