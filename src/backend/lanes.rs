@@ -17,6 +17,27 @@ use crate::observables::{self, terms, Observables, Sums, PER_GYROSCOPE};
 use crate::plan::{lock_in_table, step, window_start, Plan, Transient, DIVERGENCE_BOUND};
 use crate::settle::Settling;
 
+/// `$body` for `$j` = 0, 1, …, `$n` − 1 (`$n` ≤ 16, a constant), written out without a loop.
+/// LLVM fully unrolls the short loops over lanes before it vectorizes, and then vectorized the
+/// loops over gyroscopes instead, with gathers, for N = 4 and N ≥ 6: their RK4 step ran at
+/// 0.4–0.6 of N = 3's rate per gyroscope. Without a loop over j only the lanes are vectorized:
+/// the step alone (one thread, AVX-512) became 1.2× (N = 4), 1.8× (N = 8) and 2.6× (N = 16)
+/// faster. For N = 2, 3 and 5 the loops are faster (by 13–17 %), so both kernels are kept
+/// ([`Written`]), each lane of either the scalar reference's bits.
+macro_rules! each_gyroscope {
+    ($n:expr, $j:ident, $body:block) => {
+        each_gyroscope!(@ $n, $j, $body, 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
+    };
+    (@ $n:expr, $j:ident, $body:block, $($k:literal)*) => {
+        $(
+            if $k < $n {
+                let $j: usize = $k;
+                $body
+            }
+        )*
+    };
+}
+
 /// Rings per kernel call: one AVX-512 register of f64.
 pub const LANES: usize = 8;
 pub(super) type Lane = [f64; LANES];
@@ -131,7 +152,7 @@ fn axpy<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N> {
 
 /// One RK4 step of every lane. Keep in sync with `Rk4::step` in src/model/rk4.rs.
 #[inline(always)]
-pub(super) fn rk4_step<const N: usize>(
+fn rk4_step_loops<const N: usize>(
     p: &LaneParams<N>,
     s: &mut State<N>,
     drive: [f64; 3],
@@ -150,6 +171,101 @@ pub(super) fn rk4_step<const N: usize>(
             }
         }
     }
+}
+
+/// [`rhs`] with the loops over gyroscopes written out ([`each_gyroscope!`]).
+#[inline(always)]
+fn rhs_written<const N: usize>(p: &LaneParams<N>, s: &State<N>, drive: f64) -> State<N> {
+    let mut d = [[ZERO; N]; 4];
+    let [x, vx, y, vy] = s;
+    assert!(N <= 16, "the lane kernels are for N <= 16");
+    each_gyroscope!(N, j, {
+        let next = if j + 1 == N { 0 } else { j + 1 };
+        let prev = if j == 0 { N - 1 } else { j - 1 };
+        for l in 0..LANES {
+            let stencil = match p.coupling {
+                Coupling::Bidirectional => x[next][l] - x[j][l] - x[j][l] + x[prev][l],
+                Coupling::Unidirectional => x[prev][l] - x[j][l],
+            };
+            d[1][j][l] = p.force[j][l] * drive
+                - p.damping[j][l] * vx[j][l]
+                - p.stiffness[j][l] * x[j][l]
+                - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
+                + p.coriolis[l] * vy[j][l]
+                + p.lambda[j][l] * stencil;
+            d[3][j][l] = -p.damping[j][l] * vy[j][l]
+                - p.stiffness[j][l] * y[j][l]
+                - p.cubic[j][l] * y[j][l] * y[j][l] * y[j][l]
+                - p.coriolis[l] * vx[j][l];
+        }
+    });
+    d[0] = *vx;
+    d[2] = *vy;
+    d
+}
+
+/// [`axpy`] written out.
+#[inline(always)]
+fn axpy_written<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N> {
+    let mut r = *a;
+    each_gyroscope!(4, c, {
+        each_gyroscope!(N, j, {
+            for l in 0..LANES {
+                r[c][j][l] += t[l] * b[c][j][l];
+            }
+        });
+    });
+    r
+}
+
+/// [`rk4_step`] written out.
+#[inline(always)]
+fn rk4_step_written<const N: usize>(
+    p: &LaneParams<N>,
+    s: &mut State<N>,
+    drive: [f64; 3],
+    half: &Lane,
+    sixth: &Lane,
+) {
+    let k1 = rhs_written(p, s, drive[0]);
+    let k2 = rhs_written(p, &axpy_written(s, half, &k1), drive[1]);
+    let k3 = rhs_written(p, &axpy_written(s, half, &k2), drive[1]);
+    let k4 = rhs_written(p, &axpy_written(s, &p.h, &k3), drive[2]);
+    each_gyroscope!(4, a, {
+        each_gyroscope!(N, j, {
+            for l in 0..LANES {
+                s[a][j][l] +=
+                    sixth[l] * (k1[a][j][l] + 2.0 * (k2[a][j][l] + k3[a][j][l]) + k4[a][j][l]);
+            }
+        });
+    });
+}
+
+/// One RK4 step of every lane: the kernel with loops over gyroscopes for N = 2, 3 and 5, the
+/// one with them written out for N = 4 and N ≥ 6 ([`each_gyroscope!`] says why), the same
+/// operations in the same order. Keep in sync with `Rk4::step` in src/model/rk4.rs.
+#[inline(always)]
+pub(super) fn rk4_step<const N: usize>(
+    p: &LaneParams<N>,
+    s: &mut State<N>,
+    drive: [f64; 3],
+    half: &Lane,
+    sixth: &Lane,
+) {
+    if Written::<N>::OUT {
+        rk4_step_written(p, s, drive, half, sixth)
+    } else {
+        rk4_step_loops(p, s, drive, half, sixth)
+    }
+}
+
+/// Whether the kernel for rings of N writes its loops over gyroscopes out: a constant of each
+/// monomorphized kernel. (One kernel choosing per loop with this constant was as slow as the
+/// loops for N = 12 and 16, though the dead branches fold away: two kernels it is.)
+struct Written<const N: usize>;
+
+impl<const N: usize> Written<N> {
+    const OUT: bool = N == 4 || N >= 6;
 }
 
 /// Running sums of every lane: those of [`PER_GYROSCOPE`] (`v[k][j][l]`), and the pair sums
@@ -185,6 +301,40 @@ impl<const N: usize> LaneSums<N> {
 
     #[inline(always)]
     fn add(&mut self, s: &State<N>, sin: f64, cos: f64) {
+        if Written::<N>::OUT {
+            self.add_written(s, sin, cos)
+        } else {
+            self.add_loops(s, sin, cos)
+        }
+    }
+
+    /// [`LaneSums::add_loops`] with the loops over gyroscopes written out (see [`rk4_step`]).
+    #[inline(always)]
+    fn add_written(&mut self, s: &State<N>, sin: f64, cos: f64) {
+        self.count += 1;
+        let (x, y) = (&s[0], &s[2]);
+        each_gyroscope!(N, j, {
+            for l in 0..LANES {
+                let t = terms(x[j][l], y[j][l], sin, cos);
+                for k in 0..PER_GYROSCOPE.len() {
+                    self.v[k][j][l] += t[k];
+                }
+            }
+        });
+        each_gyroscope!(N, j, {
+            each_gyroscope!(N, k, {
+                if k > j {
+                    for l in 0..LANES {
+                        let d = x[j][l] - x[k][l];
+                        self.diff2[j][k][l] += d * d;
+                    }
+                }
+            });
+        });
+    }
+
+    #[inline(always)]
+    fn add_loops(&mut self, s: &State<N>, sin: f64, cos: f64) {
         self.count += 1;
         let (x, y) = (&s[0], &s[2]);
         for j in 0..N {
@@ -411,11 +561,12 @@ mod tests {
         }
     }
 
-    /// The smallest and largest compiled kernels, and a size that falls back to the scalar path.
+    /// The smallest and largest compiled kernels, sizes of both kernel shapes (loops for 2, 3
+    /// and 5, written out for 8 and 16), and a size that falls back to the scalar path.
     #[test]
     fn every_ring_size_matches_the_scalar_reference() {
         let plan = Plan { transient_periods: 5, measure_periods: 2, ..Plan::default() };
-        for n in [2, 16, 17] {
+        for n in [2, 3, 5, 8, 16, 17] {
             assert_eq!(has_kernel(n), n <= 16);
             let models: Vec<Physical> = [-0.5, -0.7, 0.3]
                 .iter()
