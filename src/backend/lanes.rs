@@ -106,39 +106,77 @@ pub(super) fn residual<const N: usize>(now: &State<N>, start: &State<N>, l: usiz
     r
 }
 
-/// `ring_rhs` for every lane. Keep in sync with `ring_rhs` in src/model/ring.rs.
-#[inline(always)]
-fn rhs<const N: usize>(p: &LaneParams<N>, s: &State<N>, drive: f64) -> State<N> {
-    let mut d = [[ZERO; N]; 4];
-    let [x, vx, y, vy] = s;
-    for j in 0..N {
-        let next = if j + 1 == N { 0 } else { j + 1 };
-        let prev = if j == 0 { N - 1 } else { j - 1 };
-        for l in 0..LANES {
-            let stencil = match p.coupling {
-                Coupling::Bidirectional => x[next][l] - x[j][l] - x[j][l] + x[prev][l],
-                Coupling::Unidirectional => x[prev][l] - x[j][l],
-            };
-            d[1][j][l] = p.force[j][l] * drive
-                - p.damping[j][l] * vx[j][l]
-                - p.stiffness[j][l] * x[j][l]
-                - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
-                + p.coriolis[l] * vy[j][l]
-                + p.lambda[j][l] * stencil;
-            d[3][j][l] = -p.damping[j][l] * vy[j][l]
-                - p.stiffness[j][l] * y[j][l]
-                - p.cubic[j][l] * y[j][l] * y[j][l] * y[j][l]
-                - p.coriolis[l] * vx[j][l];
-        }
-    }
-    d[0] = *vx;
-    d[2] = *vy;
-    d
+/// `$body` for `$j` in 0..`$n`, a loop (the counterpart of [`each_gyroscope!`]).
+macro_rules! loop_gyroscopes {
+    ($n:expr, $j:ident, $body:block) => {
+        for $j in 0..$n $body
+    };
 }
 
-/// a + t b, lane by lane.
+/// The lane kernel: `$rhs` (`ring_rhs` for every lane) and `$step` (one RK4 step, `Rk4::step`,
+/// with `$axpy` for a + t b), their loops over gyroscopes and state components made by `$each`.
+/// Keep in sync with `ring_rhs` in src/model/ring.rs and `Rk4::step` in src/model/rk4.rs.
+macro_rules! lane_kernel {
+    ($each:ident, $rhs:ident, $axpy:ident, $step:ident) => {
+        #[inline(always)]
+        fn $rhs<const N: usize>(p: &LaneParams<N>, s: &State<N>, drive: f64) -> State<N> {
+            let mut d = [[ZERO; N]; 4];
+            let [x, vx, y, vy] = s;
+            $each!(N, j, {
+                let next = if j + 1 == N { 0 } else { j + 1 };
+                let prev = if j == 0 { N - 1 } else { j - 1 };
+                for l in 0..LANES {
+                    let stencil = match p.coupling {
+                        Coupling::Bidirectional => x[next][l] - x[j][l] - x[j][l] + x[prev][l],
+                        Coupling::Unidirectional => x[prev][l] - x[j][l],
+                    };
+                    d[1][j][l] = p.force[j][l] * drive
+                        - p.damping[j][l] * vx[j][l]
+                        - p.stiffness[j][l] * x[j][l]
+                        - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
+                        + p.coriolis[l] * vy[j][l]
+                        + p.lambda[j][l] * stencil;
+                    d[3][j][l] = -p.damping[j][l] * vy[j][l]
+                        - p.stiffness[j][l] * y[j][l]
+                        - p.cubic[j][l] * y[j][l] * y[j][l] * y[j][l]
+                        - p.coriolis[l] * vx[j][l];
+                }
+            });
+            d[0] = *vx;
+            d[2] = *vy;
+            d
+        }
+
+        #[inline(always)]
+        fn $step<const N: usize>(
+            p: &LaneParams<N>,
+            s: &mut State<N>,
+            drive: [f64; 3],
+            half: &Lane,
+            sixth: &Lane,
+        ) {
+            let k1 = $rhs(p, s, drive[0]);
+            let k2 = $rhs(p, &$axpy(s, half, &k1), drive[1]);
+            let k3 = $rhs(p, &$axpy(s, half, &k2), drive[1]);
+            let k4 = $rhs(p, &$axpy(s, &p.h, &k3), drive[2]);
+            $each!(4, a, {
+                $each!(N, j, {
+                    for l in 0..LANES {
+                        s[a][j][l] += sixth[l]
+                            * (k1[a][j][l] + 2.0 * (k2[a][j][l] + k3[a][j][l]) + k4[a][j][l]);
+                    }
+                });
+            });
+        }
+    };
+}
+
+lane_kernel!(loop_gyroscopes, rhs_loops, axpy_loops, rk4_step_loops);
+lane_kernel!(each_gyroscope, rhs_written, axpy_written, rk4_step_written);
+
+/// a + t b, lane by lane (iterators: with `for` loops N = 3 measured slower).
 #[inline(always)]
-fn axpy<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N> {
+fn axpy_loops<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N> {
     let mut r = *a;
     for (ra, ba) in r.iter_mut().zip(b) {
         for (rj, bj) in ra.iter_mut().zip(ba) {
@@ -150,61 +188,7 @@ fn axpy<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N> {
     r
 }
 
-/// One RK4 step of every lane. Keep in sync with `Rk4::step` in src/model/rk4.rs.
-#[inline(always)]
-fn rk4_step_loops<const N: usize>(
-    p: &LaneParams<N>,
-    s: &mut State<N>,
-    drive: [f64; 3],
-    half: &Lane,
-    sixth: &Lane,
-) {
-    let k1 = rhs(p, s, drive[0]);
-    let k2 = rhs(p, &axpy(s, half, &k1), drive[1]);
-    let k3 = rhs(p, &axpy(s, half, &k2), drive[1]);
-    let k4 = rhs(p, &axpy(s, &p.h, &k3), drive[2]);
-    for a in 0..4 {
-        for j in 0..N {
-            for l in 0..LANES {
-                s[a][j][l] +=
-                    sixth[l] * (k1[a][j][l] + 2.0 * (k2[a][j][l] + k3[a][j][l]) + k4[a][j][l]);
-            }
-        }
-    }
-}
-
-/// [`rhs`] with the loops over gyroscopes written out ([`each_gyroscope!`]).
-#[inline(always)]
-fn rhs_written<const N: usize>(p: &LaneParams<N>, s: &State<N>, drive: f64) -> State<N> {
-    let mut d = [[ZERO; N]; 4];
-    let [x, vx, y, vy] = s;
-    assert!(N <= 16, "the lane kernels are for N <= 16");
-    each_gyroscope!(N, j, {
-        let next = if j + 1 == N { 0 } else { j + 1 };
-        let prev = if j == 0 { N - 1 } else { j - 1 };
-        for l in 0..LANES {
-            let stencil = match p.coupling {
-                Coupling::Bidirectional => x[next][l] - x[j][l] - x[j][l] + x[prev][l],
-                Coupling::Unidirectional => x[prev][l] - x[j][l],
-            };
-            d[1][j][l] = p.force[j][l] * drive
-                - p.damping[j][l] * vx[j][l]
-                - p.stiffness[j][l] * x[j][l]
-                - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
-                + p.coriolis[l] * vy[j][l]
-                + p.lambda[j][l] * stencil;
-            d[3][j][l] = -p.damping[j][l] * vy[j][l]
-                - p.stiffness[j][l] * y[j][l]
-                - p.cubic[j][l] * y[j][l] * y[j][l] * y[j][l]
-                - p.coriolis[l] * vx[j][l];
-        }
-    });
-    d[0] = *vx;
-    d[2] = *vy;
-    d
-}
-
-/// [`axpy`] written out.
+/// [`axpy_loops`] with its loops written out.
 #[inline(always)]
 fn axpy_written<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N> {
     let mut r = *a;
@@ -216,29 +200,6 @@ fn axpy_written<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N
         });
     });
     r
-}
-
-/// [`rk4_step`] written out.
-#[inline(always)]
-fn rk4_step_written<const N: usize>(
-    p: &LaneParams<N>,
-    s: &mut State<N>,
-    drive: [f64; 3],
-    half: &Lane,
-    sixth: &Lane,
-) {
-    let k1 = rhs_written(p, s, drive[0]);
-    let k2 = rhs_written(p, &axpy_written(s, half, &k1), drive[1]);
-    let k3 = rhs_written(p, &axpy_written(s, half, &k2), drive[1]);
-    let k4 = rhs_written(p, &axpy_written(s, &p.h, &k3), drive[2]);
-    each_gyroscope!(4, a, {
-        each_gyroscope!(N, j, {
-            for l in 0..LANES {
-                s[a][j][l] +=
-                    sixth[l] * (k1[a][j][l] + 2.0 * (k2[a][j][l] + k3[a][j][l]) + k4[a][j][l]);
-            }
-        });
-    });
 }
 
 /// One RK4 step of every lane: the kernel with loops over gyroscopes for N = 2, 3 and 5, the
@@ -261,7 +222,8 @@ pub(super) fn rk4_step<const N: usize>(
 
 /// Whether the kernel for rings of N writes its loops over gyroscopes out: a constant of each
 /// monomorphized kernel. (One kernel choosing per loop with this constant was as slow as the
-/// loops for N = 12 and 16, though the dead branches fold away: two kernels it is.)
+/// loops for N = 12 and 16, though the dead branches fold away: so two kernels, expanded from
+/// one source by `lane_kernel!`.)
 struct Written<const N: usize>;
 
 impl<const N: usize> Written<N> {
