@@ -10,7 +10,7 @@ pub mod sweep;
 use std::ops::Range;
 
 use crate::backend::Integrator;
-use crate::classify::class_counts;
+use crate::classify::{class_counts, classify, Class};
 use crate::error::Error;
 use crate::grid::Grid;
 use crate::integrate::integrate;
@@ -130,7 +130,8 @@ pub fn summarize(plan: &Plan, runs: &[Observables]) -> Observables {
 }
 
 /// Fill in the Floquet multipliers of rows `start..` of `grid` from their final states: every
-/// bounded, noiseless row (a noisy orbit has no monodromy: its Floquet columns stay empty).
+/// bounded, noiseless row that is not `unlocked` (a noisy orbit has no monodromy, and an
+/// unlocked point's final state is no periodic orbit: their Floquet columns stay empty).
 pub fn add_floquet(
     integrator: &dyn Integrator,
     grid: &Grid,
@@ -149,7 +150,11 @@ pub fn add_floquet_of(
     rows: &mut [Observables],
 ) -> Result<(), Error> {
     let due: Vec<usize> = (0..rows.len())
-        .filter(|&k| rows[k].status == Status::Ok && models[k].noise_d == 0.0)
+        .filter(|&k| {
+            rows[k].status == Status::Ok
+                && models[k].noise_d == 0.0
+                && classify(&rows[k]) != Class::Unlocked
+        })
         .collect();
     let ms: Vec<Physical> = due.iter().map(|&k| models[k].clone()).collect();
     let states: Vec<&[f64]> = due.iter().map(|&k| &rows[k].final_state[..]).collect();

@@ -11,7 +11,8 @@ use std::ops::Range;
 
 use nalgebra::DMatrix;
 
-use crate::model::ring::{ring_jvp, ring_rhs};
+mod tangent;
+
 use crate::model::{DriveTable, Physical, RingParams, Rk4};
 use crate::plan::{step, Plan};
 
@@ -80,7 +81,8 @@ pub fn flow(phys: &Physical, plan: &Plan, state: &[f64], steps: Range<u64>) -> V
 }
 
 /// The RK4 flow over the steps `steps` from `state` and its Jacobian (the variational
-/// equations stepped alongside): [`period_map`] over one period, a half-period map over half.
+/// equations stepped alongside, [`tangent`]): [`period_map`] over one period, a half-period
+/// map over half.
 pub fn flow_map(
     phys: &Physical,
     plan: &Plan,
@@ -88,65 +90,8 @@ pub fn flow_map(
     steps: Range<u64>,
 ) -> (Vec<f64>, DMatrix<f64>) {
     let ring: RingParams<f64> = phys.ring();
-    let dim = 4 * phys.n;
     let h = step(&ring, plan);
-    let drive = DriveTable::<f64>::new(plan.steps_per_period as usize);
-    let mut s = state.to_vec();
-    let mut v = DMatrix::<f64>::identity(dim, dim);
-    let z = vec![0.0; dim];
-    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (z.clone(), z.clone(), z.clone(), z.clone(), z);
-    let mut stages = [vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]];
-    let (mut c1, mut c2, mut c3, mut c4, mut ctmp) =
-        (vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]);
-    let mut vc = vec![0.0; dim];
-    for k in steps {
-        let d = drive.at_step(k);
-        // The orbit's RK4 step, keeping its four stage states.
-        stages[0].copy_from_slice(&s);
-        ring_rhs(&ring, &stages[0], d[0], &[], &mut k1);
-        for i in 0..dim {
-            tmp[i] = s[i] + 0.5 * h * k1[i];
-        }
-        stages[1].copy_from_slice(&tmp);
-        ring_rhs(&ring, &stages[1], d[1], &[], &mut k2);
-        for i in 0..dim {
-            tmp[i] = s[i] + 0.5 * h * k2[i];
-        }
-        stages[2].copy_from_slice(&tmp);
-        ring_rhs(&ring, &stages[2], d[1], &[], &mut k3);
-        for i in 0..dim {
-            tmp[i] = s[i] + h * k3[i];
-        }
-        stages[3].copy_from_slice(&tmp);
-        ring_rhs(&ring, &stages[3], d[2], &[], &mut k4);
-        for i in 0..dim {
-            s[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-        }
-        // The same step linearized, for every column of V.
-        for col in 0..dim {
-            for (i, c) in vc.iter_mut().enumerate() {
-                *c = v[(i, col)];
-            }
-            ring_jvp(&ring, &stages[0], &vc, &mut c1);
-            for i in 0..dim {
-                ctmp[i] = vc[i] + 0.5 * h * c1[i];
-            }
-            ring_jvp(&ring, &stages[1], &ctmp, &mut c2);
-            for i in 0..dim {
-                ctmp[i] = vc[i] + 0.5 * h * c2[i];
-            }
-            ring_jvp(&ring, &stages[2], &ctmp, &mut c3);
-            for i in 0..dim {
-                ctmp[i] = vc[i] + h * c3[i];
-            }
-            ring_jvp(&ring, &stages[3], &ctmp, &mut c4);
-            let mut column = v.column_mut(col);
-            for i in 0..dim {
-                column[i] = vc[i] + h / 6.0 * (c1[i] + 2.0 * (c2[i] + c3[i]) + c4[i]);
-            }
-        }
-    }
-    (s, v)
+    tangent::flow_map(&ring, h, plan.steps_per_period as usize, state, steps)
 }
 
 /// The leading multiplier of an f64 monodromy matrix.
