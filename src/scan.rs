@@ -121,12 +121,14 @@ pub const MAX_SECONDS: f64 = 86_400.0;
 
 /// A rough estimate of a scan's time on `backend`: (seconds, the rate it assumes, in
 /// gyroscope-steps per second). The rates are the lower ends of what README's "Speed" measured
-/// on the 2-core development machine (CPU f64 lanes: 8e7 per thread; the scalar path of noisy
-/// rings: 4e6 per thread; lavapipe: 1e8 in all) and, for a hardware GPU, an assumed 5e9 (not
-/// measured here).
+/// on the 2-core development machine (CPU f64 lanes: 8e7 per thread, noisy 3e7; the scalar
+/// path of noisy rings larger than the lanes: 4e6 per thread; lavapipe: 1e8 in all) and, for a
+/// hardware GPU, an assumed 5e9 (not measured here).
 pub fn estimate(grid: &Grid, points: usize, device: &Device) -> (f64, f64) {
     let gyro_steps = ring_steps(&grid.plan, points) * grid.max_n() as f64;
+    let in_lanes = crate::backend::lanes::has_kernel(grid.max_n());
     let rate = match device {
+        Device::Cpu { threads } if grid.has_noise() && in_lanes => 3e7 * *threads as f64,
         Device::Cpu { threads } if grid.has_noise() => 4e6 * *threads as f64,
         Device::Cpu { threads } => 8e7 * *threads as f64,
         Device::Gpu(..) if !device.is_hardware_gpu() => 1e8,

@@ -6,7 +6,11 @@
 //! (commit 6196f10), which wrote the same bytes. A change to the numbers or to the CSV format
 //! fails here: if it is meant, say so and record the new checksum. Issue 15 added the columns
 //! `transient_periods_used` and `settled` to the scans; without them the new CSVs are the
-//! recorded ones byte for byte (checked when the checksums were recorded again).
+//! recorded ones byte for byte (checked when the checksums were recorded again). Issue 20 drew
+//! the CPU's f64 noise from polynomials instead of the platform's `ln`, `sin`, `cos`
+//! (`model::noise::normals`): the noisy grid `drift` was recorded again, its rows within
+//! 5e-14 relative of the previous ones (the means, of 1e-9 size near zero, within 1.2e-12),
+//! the same classes.
 
 mod common;
 
@@ -69,7 +73,7 @@ compare_uncoupled = true
 "#,
         "scan",
         "drift.csv",
-        "e0df9b05493c97f35b52cf7d2816e96400103b8516e0bf369cd9f193f139a0d9",
+        "b6f7b901e9035fb81e086d27ef13dc37266b105fcbd04373bba7b8f00587b777",
     ),
     (
         "starts",

@@ -30,8 +30,8 @@ impl CpuBackend {
 }
 
 impl Integrator for CpuBackend {
-    /// Groups of up to [`LANES`] consecutive rings of one ring size and topology per kernel
-    /// call, the groups spread over the threads; adaptive transients through
+    /// Groups of up to [`LANES`] consecutive rings of one ring size and topology, all noisy or
+    /// all noiseless, per kernel call, the groups spread over the threads; adaptive transients through
     /// [`super::transit`].
     fn run_rings(
         &self,
@@ -45,7 +45,8 @@ impl Integrator for CpuBackend {
         let group = LANES;
         let mut starts: Vec<usize> = Vec::new();
         for (i, m) in models.iter().enumerate() {
-            let same = i > 0 && (m.n, m.coupling) == (models[i - 1].n, models[i - 1].coupling);
+            let key = |m: &Physical| (m.n, m.coupling, m.noise_d != 0.0);
+            let same = i > 0 && key(m) == key(&models[i - 1]);
             if !same || starts.last().is_some_and(|&s| i - s == group) {
                 starts.push(i);
             }

@@ -1,16 +1,11 @@
 //! The variational equations of one ring, [`COLUMNS`] columns of the flow Jacobian at a time:
 //! the columns share the orbit, so the loops over columns are innermost and LLVM vectorizes
 //! them (AVX-512 or AVX2 chosen at run time), as the lane kernel does with rings
-//! (src/backend/lanes.rs).
+//! (src/backend/lanes/).
 //!
-//! Every column performs exactly the operations of [`ring_jvp`] and of the RK4 step of the
-//! column loop it replaced, in the same order, so the Jacobian is the one column by column
-//! integration gives, bit for bit (a test checks this).
-
-#![expect(
-    clippy::needless_range_loop,
-    reason = "indexed loops, comparable to ring_jvp and the shader they mirror"
-)]
+//! Every column performs exactly the operations of [`crate::model::ring::ring_jvp`] and of the
+//! RK4 step of the column loop it replaced, in the same order, so the Jacobian is the one
+//! column by column integration gives, bit for bit (a test checks this).
 
 use std::ops::Range;
 
@@ -27,7 +22,8 @@ type Block = [f64; COLUMNS];
 const ZERO: Block = [0.0; COLUMNS];
 
 /// `dv = J(s) v` for the [`COLUMNS`] columns of `v` (`v[i][c]`: component i of column c), each
-/// column as [`ring_jvp`] computes it. Keep in sync with `ring_jvp` in src/model/ring.rs.
+/// column as [`crate::model::ring::ring_jvp`] computes it. Keep in sync with `ring_jvp` in
+/// src/model/ring.rs.
 #[inline(always)]
 fn jvp(p: &RingParams<f64>, s: &[f64], v: &[Block], dv: &mut [Block]) {
     let n = p.n;

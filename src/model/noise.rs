@@ -13,9 +13,9 @@
 use super::real::Real;
 
 /// Rotation constants of Threefry-2x32 (Random123's `R_32x2`).
-const ROTATIONS: [u32; 8] = [13, 15, 26, 6, 17, 29, 16, 24];
+pub(crate) const ROTATIONS: [u32; 8] = [13, 15, 26, 6, 17, 29, 16, 24];
 /// Skein's key-schedule parity constant.
-const PARITY: u32 = 0x1BD1_1BDA;
+pub(crate) const PARITY: u32 = 0x1BD1_1BDA;
 /// Mixed into the high seed word of noise keys, apart from every other use of the seed.
 pub const NOISE_TAG: u32 = 0x6E6F_6973; // "nois"
 /// Counter step of the OU process's stationary start.
@@ -59,25 +59,55 @@ pub fn box_muller<T: Real>(r: [u32; 2]) -> [T; 2] {
 
 /// The same two normals as [`box_muller`] in f64, from polynomials instead of the platform's
 /// `ln`, `sin` and `cos`: what the f64 shaders compute (WGSL has no f64 `log`, `sin`, `cos`;
-/// naga's f64 ones are invalid SPIR-V, gfx-rs/wgpu#6087). Within 4 ulp of `box_muller::<f64>`
-/// (unit test below); the CPU backend keeps `box_muller`, so its rows are unchanged, and an
-/// f64 GPU ring follows the CPU's path to that round-off.
+/// naga's f64 ones are invalid SPIR-V, gfx-rs/wgpu#6087), and since issue 20 what the CPU
+/// computes in f64 too ([`normals`]): the same bits whatever the platform's libm (whose `sin`
+/// and `ln` differ between C libraries and, through glibc's run-time choice of an FMA variant,
+/// between CPUs), and arithmetic the CPU's lanes vectorize. Within 4 ulp of
+/// `box_muller::<f64>` (unit test below).
 ///
 /// −2 ln u1 with u1 = m / 2²⁵, m = 2 (r0 >> 8) + 1 odd: m = 2^e f, f in [√½, √2) scaled by an
 /// exact power of two, ln f = 2 atanh(s), s = (f − 1)/(f + 1), fdlibm's e_log.c polynomial.
 /// The angle 2π u2 = q π/2 + x with the quadrant q taken from the integer r1 >> 8 (exact) and
 /// |x| ≤ π/4; sin x and cos x by fdlibm's k_sin.c and k_cos.c polynomials.
 // Keep in sync with `normals` in shaders/noise_f64.wgsl.
+#[inline]
 pub fn normals_f64(r: [u32; 2]) -> [f64; 2] {
     let radius = (-2.0 * ln_odd_over_2_25(2 * (r[0] >> 8) + 1)).sqrt();
     let (c, s) = cos_sin_quarter_turns(r[1] >> 8);
     [radius * c, radius * s]
 }
 
+/// The two standard normals of the draw `r` in `T`: in f64 [`normals_f64`], the same bits on
+/// every platform (no libm in them) and on every backend (the CPU's scalar path and lanes,
+/// the f64 shaders); in f32 [`box_muller`], what the f32 shaders compute.
+#[inline(always)]
+pub fn normals<T: Real>(r: [u32; 2]) -> [T; 2] {
+    if T::IS_F64 {
+        normals_f64(r).map(T::from_f64)
+    } else {
+        box_muller::<T>(r)
+    }
+}
+
 /// ln(m / 2²⁵) for an odd m < 2²⁵ (fdlibm e_log.c, without its special cases).
+#[inline]
+fn ln_odd_over_2_25(m: u32) -> f64 {
+    let mut e = 31 - m.leading_zeros();
+    // m · 2^−e in [1, 2), exact; the shader builds 2^−e as an f32 power of two.
+    let mut f = m as f64 * f32::from_bits((127 - e) << 23) as f64;
+    if f > std::f64::consts::SQRT_2 {
+        f *= 0.5;
+        e += 1;
+    }
+    ln_reduced(e as f64 - 25.0, f)
+}
+
+/// ln(2^k f) for f in [√½, √2]: the polynomial of [`ln_odd_over_2_25`] (which the CPU's lanes
+/// reach with the same k and f by other exact operations).
 // fdlibm's coefficients as published (the shader has the same digits).
 #[allow(clippy::excessive_precision)]
-fn ln_odd_over_2_25(m: u32) -> f64 {
+#[inline(always)]
+pub(crate) fn ln_reduced(k: f64, f: f64) -> f64 {
     const LG: [f64; 7] = [
         6.666666666666735130e-01,
         3.999999999940941908e-01,
@@ -89,14 +119,6 @@ fn ln_odd_over_2_25(m: u32) -> f64 {
     ];
     const LN2_HI: f64 = 6.93147180369123816490e-01;
     const LN2_LO: f64 = 1.90821492927058770002e-10;
-    let mut e = 31 - m.leading_zeros();
-    // m · 2^−e in [1, 2), exact; the shader builds 2^−e as an f32 power of two.
-    let mut f = m as f64 * f32::from_bits((127 - e) << 23) as f64;
-    if f > std::f64::consts::SQRT_2 {
-        f *= 0.5;
-        e += 1;
-    }
-    let k = e as f64 - 25.0;
     let f = f - 1.0;
     let s = f / (2.0 + f);
     let z = s * s;
@@ -110,8 +132,31 @@ fn ln_odd_over_2_25(m: u32) -> f64 {
 /// cos and sin of 2π i / 2²⁴ for i < 2²⁴: the nearest quarter turn q from i's top bits, the
 /// rest x = (i − q 2²²) π / 2²³ in [−π/4, π/4] (one rounding), fdlibm k_sin.c and k_cos.c.
 // fdlibm's coefficients as published (the shader has the same digits).
-#[allow(clippy::excessive_precision)]
+#[inline]
 fn cos_sin_quarter_turns(i: u32) -> (f64, f64) {
+    let (q, x) = quarter_turn(i);
+    let (cos, sin) = cos_sin_reduced(x);
+    match q & 3 {
+        0 => (cos, sin),
+        1 => (-sin, cos),
+        2 => (-cos, -sin),
+        _ => (sin, -cos),
+    }
+}
+
+/// The quarter turn q nearest to 2π i / 2²⁴ and the rest x in [−π/4, π/4], for
+/// [`cos_sin_quarter_turns`].
+#[inline(always)]
+pub(crate) fn quarter_turn(i: u32) -> (u32, f64) {
+    let q = (i + (1 << 21)) >> 22;
+    (q, (i as i32 - (q << 22) as i32) as f64 * (std::f64::consts::PI / 8_388_608.0))
+}
+
+/// cos x and sin x for |x| ≤ π/4, the polynomials of [`cos_sin_quarter_turns`].
+// fdlibm's coefficients as published (the shader has the same digits).
+#[allow(clippy::excessive_precision)]
+#[inline(always)]
+pub(crate) fn cos_sin_reduced(x: f64) -> (f64, f64) {
     const S: [f64; 6] = [
         -1.66666666666666324348e-01,
         8.33333333332248946124e-03,
@@ -128,19 +173,11 @@ fn cos_sin_quarter_turns(i: u32) -> (f64, f64) {
         2.08757232129817482790e-09,
         -1.13596475577881948265e-11,
     ];
-    let q = (i + (1 << 21)) >> 22;
-    let x = (i as i32 - (q << 22) as i32) as f64 * (std::f64::consts::PI / 8_388_608.0);
     let z = x * x;
     let sin = x + z * x * (S[0] + z * (S[1] + z * (S[2] + z * (S[3] + z * (S[4] + z * S[5])))));
     let w = z * z;
     let r = z * (C[0] + z * (C[1] + z * C[2])) + w * w * (C[3] + z * (C[4] + z * C[5]));
-    let cos = 1.0 - (0.5 * z - z * r);
-    match q & 3 {
-        0 => (cos, sin),
-        1 => (-sin, cos),
-        2 => (-cos, -sin),
-        _ => (sin, -cos),
-    }
+    (1.0 - (0.5 * z - z * r), sin)
 }
 
 /// The OU noise of one ring in dimensionless form, for an RK4 step h: z_j(τ) has unit variance
@@ -158,7 +195,7 @@ pub struct Noise<T> {
 impl<T: Real> Noise<T> {
     /// Stationary start z_j(0) ~ N(0, 1).
     pub fn start(&self, n: usize) -> Vec<T> {
-        (0..n).map(|j| box_muller::<T>(threefry([START_STEP, j as u32], self.key))[0]).collect()
+        (0..n).map(|j| normals::<T>(threefry([START_STEP, j as u32], self.key))[0]).collect()
     }
 
     /// Advance every z_j from the start of step `step` to its middle and its end.
@@ -166,7 +203,7 @@ impl<T: Real> Noise<T> {
     #[inline]
     pub fn advance(&self, step: u32, z: &mut [T], mid: &mut [T]) {
         for j in 0..z.len() {
-            let [n0, n1] = box_muller::<T>(threefry([step, j as u32], self.key));
+            let [n0, n1] = normals::<T>(threefry([step, j as u32], self.key));
             mid[j] = self.decay * z[j] + self.kick * n0;
             z[j] = self.decay * mid[j] + self.kick * n1;
         }

@@ -20,6 +20,8 @@ pub trait Real:
     + 'static
 {
     const ZERO: Self;
+    /// Whether this is f64 (which draws its noise from [`super::noise::normals_f64`]).
+    const IS_F64: bool;
     fn from_f64(v: f64) -> Self;
     fn to_f64(self) -> f64;
     fn is_finite(self) -> bool;
@@ -34,6 +36,7 @@ macro_rules! impl_real {
     ($t:ty) => {
         impl Real for $t {
             const ZERO: Self = 0.0;
+            const IS_F64: bool = std::mem::size_of::<$t>() == 8;
             #[inline(always)]
             fn from_f64(v: f64) -> Self {
                 v as $t

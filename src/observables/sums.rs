@@ -4,7 +4,7 @@
 //! each with what one sample adds, in Rust (over the drive displacement `x`, the sense
 //! displacement `y` and the drive phase `sin`, `cos`) and in WGSL (`{x}`, `{y}`, `sn`, `cs`).
 //! The scalar reference ([`Sums::add`]), the lane kernel (`LaneSums` in
-//! src/backend/lanes.rs) and the shader generator (src/backend/gpu/wgsl.rs) all expand it;
+//! src/backend/lanes/) and the shader generator (src/backend/gpu/wgsl.rs) all expand it;
 //! the GPU buffer layout counts it. Keep the two forms of each line the same arithmetic.
 
 use crate::model::Real;

@@ -17,6 +17,9 @@ use crate::observables::{self, terms, Observables, Sums, PER_GYROSCOPE};
 use crate::plan::{lock_in_table, step, window_start, Plan, Transient, DIVERGENCE_BOUND};
 use crate::settle::Settling;
 
+mod noise;
+use noise::LaneNoise;
+
 /// `$body` for `$j` = 0, 1, …, `$n` − 1 (`$n` ≤ 16, a constant), written out without a loop.
 /// LLVM fully unrolls the short loops over lanes before it vectorizes, and then vectorized the
 /// loops over gyroscopes instead, with gathers, for N = 4 and N ≥ 6: their RK4 step ran at
@@ -114,12 +117,19 @@ macro_rules! loop_gyroscopes {
 }
 
 /// The lane kernel: `$rhs` (`ring_rhs` for every lane) and `$step` (one RK4 step, `Rk4::step`,
-/// with `$axpy` for a + t b), their loops over gyroscopes and state components made by `$each`.
+/// with `$axpy` for a + t b), their loops over gyroscopes and state components made by `$each`;
+/// with `NOISY` the sense-axis forcing `noise` of the stage (start, middle, end of the step)
+/// added as `ring_rhs` adds it, without it no addition at all (not even of a zero).
 /// Keep in sync with `ring_rhs` in src/model/ring.rs and `Rk4::step` in src/model/rk4.rs.
 macro_rules! lane_kernel {
     ($each:ident, $rhs:ident, $axpy:ident, $step:ident) => {
         #[inline(always)]
-        fn $rhs<const N: usize>(p: &LaneParams<N>, s: &State<N>, drive: f64) -> State<N> {
+        fn $rhs<const N: usize, const NOISY: bool>(
+            p: &LaneParams<N>,
+            s: &State<N>,
+            drive: f64,
+            noise: &[Lane; N],
+        ) -> State<N> {
             let mut d = [[ZERO; N]; 4];
             let [x, vx, y, vy] = s;
             $each!(N, j, {
@@ -136,10 +146,11 @@ macro_rules! lane_kernel {
                         - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
                         + p.coriolis[l] * vy[j][l]
                         + p.lambda[j][l] * stencil;
-                    d[3][j][l] = -p.damping[j][l] * vy[j][l]
+                    let ay = -p.damping[j][l] * vy[j][l]
                         - p.stiffness[j][l] * y[j][l]
                         - p.cubic[j][l] * y[j][l] * y[j][l] * y[j][l]
                         - p.coriolis[l] * vx[j][l];
+                    d[3][j][l] = if NOISY { ay + noise[j][l] } else { ay };
                 }
             });
             d[0] = *vx;
@@ -148,17 +159,18 @@ macro_rules! lane_kernel {
         }
 
         #[inline(always)]
-        fn $step<const N: usize>(
+        fn $step<const N: usize, const NOISY: bool>(
             p: &LaneParams<N>,
             s: &mut State<N>,
             drive: [f64; 3],
+            noise: &[[Lane; N]; 3],
             half: &Lane,
             sixth: &Lane,
         ) {
-            let k1 = $rhs(p, s, drive[0]);
-            let k2 = $rhs(p, &$axpy(s, half, &k1), drive[1]);
-            let k3 = $rhs(p, &$axpy(s, half, &k2), drive[1]);
-            let k4 = $rhs(p, &$axpy(s, &p.h, &k3), drive[2]);
+            let k1 = $rhs::<N, NOISY>(p, s, drive[0], &noise[0]);
+            let k2 = $rhs::<N, NOISY>(p, &$axpy(s, half, &k1), drive[1], &noise[1]);
+            let k3 = $rhs::<N, NOISY>(p, &$axpy(s, half, &k2), drive[1], &noise[1]);
+            let k4 = $rhs::<N, NOISY>(p, &$axpy(s, &p.h, &k3), drive[2], &noise[2]);
             $each!(4, a, {
                 $each!(N, j, {
                     for l in 0..LANES {
@@ -213,10 +225,23 @@ pub(super) fn rk4_step<const N: usize>(
     half: &Lane,
     sixth: &Lane,
 ) {
+    rk4_step_forced::<N, false>(p, s, drive, &[[ZERO; N]; 3], half, sixth)
+}
+
+/// [`rk4_step`] with the sense-axis noise `noise` when `NOISY` ([`noise::LaneNoise`]).
+#[inline(always)]
+fn rk4_step_forced<const N: usize, const NOISY: bool>(
+    p: &LaneParams<N>,
+    s: &mut State<N>,
+    drive: [f64; 3],
+    noise: &[[Lane; N]; 3],
+    half: &Lane,
+    sixth: &Lane,
+) {
     if Written::<N>::OUT {
-        rk4_step_written(p, s, drive, half, sixth)
+        rk4_step_written::<N, NOISY>(p, s, drive, noise, half, sixth)
     } else {
-        rk4_step_loops(p, s, drive, half, sixth)
+        rk4_step_loops::<N, NOISY>(p, s, drive, noise, half, sixth)
     }
 }
 
@@ -351,26 +376,35 @@ pub fn has_kernel(n: usize) -> bool {
     (2..=16).contains(&n)
 }
 
+/// Whether [`integrate_lanes`] runs `models` in the lane kernel: a compiled ring size, and all
+/// noiseless or all noisy (the backend groups rings so). Otherwise each runs on the scalar
+/// reference.
+pub fn in_lanes(models: &[Physical]) -> bool {
+    let noisy = models[0].noise_d != 0.0;
+    has_kernel(models[0].n) && models.iter().all(|m| (m.noise_d != 0.0) == noisy)
+}
+
 /// Integrate up to [`LANES`] rings of the same size and topology from their dimensionless
 /// initial states through a fixed transient and the measurement; returns one [`Observables`]
 /// per model.
 pub fn integrate_lanes(models: &[Physical], plan: &Plan, states: &[Vec<f64>]) -> Vec<Observables> {
     macro_rules! dispatch {
-        ($($n:literal)*) => {
+        ($noisy:ident; $($n:literal)*) => {
             match models[0].n {
-                $($n => return by_target::<$n>(models, plan, states),)*
+                $($n if $noisy => return by_target::<$n, true>(models, plan, states),)*
+                $($n => return by_target::<$n, false>(models, plan, states),)*
                 _ => {}
             }
         };
     }
-    // The lanes have no noise: noisy rings run on the scalar reference, as do larger rings.
-    if models.iter().all(|m| m.noise_d == 0.0) {
-        dispatch!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
+    if in_lanes(models) {
+        let noisy = models[0].noise_d != 0.0;
+        dispatch!(noisy; 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
     }
     models.iter().zip(states).map(|(m, s)| crate::integrate::integrate::<f64>(m, plan, s)).collect()
 }
 
-fn by_target<const N: usize>(
+fn by_target<const N: usize, const NOISY: bool>(
     models: &[Physical],
     plan: &Plan,
     states: &[Vec<f64>],
@@ -379,39 +413,39 @@ fn by_target<const N: usize>(
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU supports AVX-512F (checked just above).
-            return unsafe { integrate_avx512::<N>(models, plan, states) };
+            return unsafe { integrate_avx512::<N, NOISY>(models, plan, states) };
         }
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { integrate_avx2::<N>(models, plan, states) };
+            return unsafe { integrate_avx2::<N, NOISY>(models, plan, states) };
         }
     }
-    integrate_generic::<N>(models, plan, states)
+    integrate_generic::<N, NOISY>(models, plan, states)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn integrate_avx512<const N: usize>(
+unsafe fn integrate_avx512<const N: usize, const NOISY: bool>(
     models: &[Physical],
     plan: &Plan,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
-    integrate_generic::<N>(models, plan, states)
+    integrate_generic::<N, NOISY>(models, plan, states)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn integrate_avx2<const N: usize>(
+unsafe fn integrate_avx2<const N: usize, const NOISY: bool>(
     models: &[Physical],
     plan: &Plan,
     states: &[Vec<f64>],
 ) -> Vec<Observables> {
-    integrate_generic::<N>(models, plan, states)
+    integrate_generic::<N, NOISY>(models, plan, states)
 }
 
 /// The kernel itself, inlined into each target-feature variant above.
 #[inline(always)]
-fn integrate_generic<const N: usize>(
+fn integrate_generic<const N: usize, const NOISY: bool>(
     models: &[Physical],
     plan: &Plan,
     states: &[Vec<f64>],
@@ -427,6 +461,8 @@ fn integrate_generic<const N: usize>(
     });
     let half = p.h.map(|h| h * 0.5);
     let sixth = p.h.map(|h| h / 6.0);
+    let mut noise = NOISY.then(|| LaneNoise::<N>::new(&lane_models, plan));
+    let unforced = [[ZERO; N]; 3];
     let period = plan.steps_per_period as u64;
     let drive = DriveTable::<f64>::new(period as usize);
     let lock_in = lock_in_table(plan.steps_per_period);
@@ -437,7 +473,14 @@ fn integrate_generic<const N: usize>(
     let mut start = s;
     for t in 0..plan.transient_periods {
         for _ in 0..period {
-            rk4_step(&p, &mut s, drive.at_step(k), &half, &sixth);
+            let forcing = match noise.as_mut() {
+                Some(x) if NOISY => {
+                    x.advance(k);
+                    &x.forcing
+                }
+                _ => &unforced,
+            };
+            rk4_step_forced::<N, NOISY>(&p, &mut s, drive.at_step(k), forcing, &half, &sixth);
             k += 1;
         }
         check(&mut s, &mut diverged, t + 1);
@@ -461,7 +504,14 @@ fn integrate_generic<const N: usize>(
         for i in 0..period as usize {
             let (sin, cos) = lock_in[i];
             sums.add(&s, sin, cos);
-            rk4_step(&p, &mut s, drive.at_step(k), &half, &sixth);
+            let forcing = match noise.as_mut() {
+                Some(x) if NOISY => {
+                    x.advance(k);
+                    &x.forcing
+                }
+                _ => &unforced,
+            };
+            rk4_step_forced::<N, NOISY>(&p, &mut s, drive.at_step(k), forcing, &half, &sixth);
             k += 1;
         }
         check(&mut s, &mut diverged, plan.transient_periods + m + 1);
@@ -520,6 +570,40 @@ mod tests {
             if coupling == Coupling::Bidirectional {
                 assert_eq!(lanes[1].status, observables::Status::Diverged);
             }
+        }
+    }
+
+    /// Noisy lanes are the scalar reference bit for bit (the noise drawn lane by lane from
+    /// each ring's own stream): both kernel shapes (N = 3 loops, N = 8 written out), mass
+    /// mismatch (per-gyroscope noise gains), a partly filled call, and a call mixing noisy and
+    /// noiseless rings (which runs on the scalar reference).
+    #[test]
+    fn noisy_lanes_equal_the_scalar_reference_exactly() {
+        let plan = Plan { transient_periods: 7, measure_periods: 5, ..Plan::default() };
+        for (n, count) in [(3, 8), (8, 5)] {
+            let mut models: Vec<Physical> = (0..count)
+                .map(|i| Physical {
+                    n,
+                    lambda: -0.9 + 0.1 * i as f64,
+                    noise_d: 1e-13 * (1 + i) as f64,
+                    point: 40 + i as u64,
+                    ..Physical::default()
+                })
+                .collect();
+            models[1].masses = Some((0..n).map(|j| 1e-9 * (1.0 + 0.05 * j as f64)).collect());
+            models[2].tau_c = 3e-5;
+            let states: Vec<Vec<f64>> =
+                models.iter().map(|m| initial_state(m, &plan, None)).collect();
+            assert!(in_lanes(&models));
+            let lanes = integrate_lanes(&models, &plan, &states);
+            for (i, m) in models.iter().enumerate() {
+                assert_eq!(lanes[i], integrate::<f64>(m, &plan, &states[i]), "N = {n}, ring {i}");
+            }
+            models[0].noise_d = 0.0;
+            assert!(!in_lanes(&models));
+            let mixed = integrate_lanes(&models, &plan, &states);
+            assert_eq!(mixed[0], integrate::<f64>(&models[0], &plan, &states[0]));
+            assert_eq!(mixed[1..], lanes[1..]);
         }
     }
 
