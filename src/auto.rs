@@ -21,7 +21,7 @@ use crate::backend::gpu::GpuBackend;
 use crate::backend::{Device, Integrator};
 use crate::bench;
 use crate::error::Error;
-use crate::grid::{Grid, Param};
+use crate::grid::Grid;
 
 /// Where the measured rates live: `GYROSCAN_CACHE_DIR`, `$XDG_CACHE_HOME/gyroscan` or
 /// `~/.cache/gyroscan`, the file `rates.json` in it; `None` without any of these.
@@ -100,23 +100,6 @@ impl Verdict {
     }
 }
 
-/// The ring sizes of `grid` (its N axis, or its one N).
-fn sizes(grid: &Grid) -> Vec<usize> {
-    let mut v: Vec<usize> = grid
-        .axes
-        .iter()
-        .filter(|a| a.param == Param::N)
-        .flat_map(|a| a.values())
-        .map(|v| v as usize)
-        .collect();
-    if v.is_empty() {
-        v.push(grid.base.n);
-    }
-    v.sort_unstable();
-    v.dedup();
-    v
-}
-
 /// The cached rates, an empty table where the file is missing or unreadable.
 fn read(path: Option<&PathBuf>) -> BTreeMap<String, f64> {
     path.and_then(|p| std::fs::read_to_string(p).ok())
@@ -147,7 +130,7 @@ pub fn judge(gpu: &GpuBackend, cpu: &CpuBackend, grid: &Grid) -> Result<Verdict,
     let noisy = grid.has_noise();
     let mut measured = 0;
     let mut rates = Vec::new();
-    for n in sizes(grid) {
+    for n in grid.ring_sizes() {
         let mut rate = |b: &dyn Integrator| -> Result<f64, Error> {
             let k = key(&b.device(), n, noisy);
             if let Some(&r) = cached.get(&k).filter(|r| r.is_finite() && **r > 0.0) {

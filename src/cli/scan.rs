@@ -7,7 +7,7 @@ use super::progress::Progress;
 use super::{check_outputs, default_out, flags, read_grid, ScanArgs};
 use crate::backend::{Device, Integrator};
 use crate::error::Error;
-use crate::grid::{Grid, Param};
+use crate::grid::Grid;
 use crate::output::atomic::same_file;
 use crate::output::csv::HeatmapCsv;
 use crate::output::manifest::{Manifest, ManifestFile};
@@ -313,17 +313,10 @@ fn estimate(
 
 /// "3" or "3..8": the ring sizes of a grid.
 fn ring_sizes(grid: &Grid) -> String {
-    let small = grid
-        .axes
-        .iter()
-        .filter(|a| a.param == Param::N)
-        .flat_map(|a| a.values())
-        .map(|v| v as usize)
-        .min()
-        .unwrap_or(grid.base.n);
-    match grid.max_n() {
-        big if big == small => big.to_string(),
-        big => format!("{small}..{big}"),
+    let sizes = grid.ring_sizes();
+    match (sizes[0], grid.max_n()) {
+        (small, big) if big == small => big.to_string(),
+        (small, big) => format!("{small}..{big}"),
     }
 }
 

@@ -1,7 +1,7 @@
-//! The variational equations of one ring, [`COLUMNS`] columns of the flow Jacobian at a time:
-//! the columns share the orbit, so the loops over columns are innermost and LLVM vectorizes
-//! them (AVX-512 or AVX2 chosen at run time), as the lane kernel does with rings
-//! (src/backend/lanes/).
+//! The variational equations of one ring, [`COLUMNS`] columns of the flow Jacobian at a time
+//! (for odd N the last four in a block of four, so that none is padding): the columns share
+//! the orbit, so the loops over columns are innermost and LLVM vectorizes them (AVX-512 or AVX2
+//! chosen at run time), as the lane kernel does with rings (src/backend/lanes/).
 //!
 //! Every column performs exactly the operations of [`crate::model::ring::ring_jvp`] and of the
 //! RK4 step of the column loop it replaced, in the same order, so the Jacobian is the one
@@ -18,54 +18,118 @@ use crate::model::{Coupling, DriveTable, RingParams};
 
 /// Columns of the Jacobian stepped together: one AVX-512 register of f64.
 pub const COLUMNS: usize = 8;
-type Block = [f64; COLUMNS];
-const ZERO: Block = [0.0; COLUMNS];
+/// The width of the last block where 4N is not a multiple of [`COLUMNS`] (odd N): half of one,
+/// so that no column is padding.
+const TAIL: usize = 4;
 
-/// `dv = J(s) v` for the [`COLUMNS`] columns of `v` (`v[i][c]`: component i of column c), each
+/// `dv = J(s) v` for the W columns of `v` (`v[i][c]`: component i of column c), each
 /// column as [`crate::model::ring::ring_jvp`] computes it. Keep in sync with `ring_jvp` in
 /// src/model/ring.rs.
 #[inline(always)]
-fn jvp(p: &RingParams<f64>, s: &[f64], v: &[Block], dv: &mut [Block]) {
+fn jvp<const W: usize>(p: &RingParams<f64>, s: &[f64], v: &[[f64; W]], dv: &mut [[f64; W]]) {
     let n = p.n;
-    let (ix, ivx, iy, ivy) = (0, n, 2 * n, 3 * n);
     let three = 3.0;
+    // The four blocks of the state, of the columns and of their derivatives, each of length n
+    // (so that no index needs a bound check or a modulo).
+    let (x, rest) = s[..4 * n].split_at(n);
+    let y = &rest[n..2 * n];
+    let (vx, rest) = v[..4 * n].split_at(n);
+    let (vvx, rest) = rest.split_at(n);
+    let (vy, vvy) = rest.split_at(n);
+    let (dx, rest) = dv[..4 * n].split_at_mut(n);
+    let (dvx, rest) = rest.split_at_mut(n);
+    let (dy, dvy) = rest.split_at_mut(n);
+    dx.copy_from_slice(vvx);
+    dy.copy_from_slice(vvy);
     for j in 0..n {
-        let (x, y) = (s[ix + j], s[iy + j]);
         // ring_jvp's `three * cubic * x * x * dx`, its first three factors (the same for every
         // column) taken first, as its left-to-right products do.
-        let (cx, cy) = (three * p.cubic[j] * x * x, three * p.cubic[j] * y * y);
+        let (cx, cy) = (three * p.cubic[j] * x[j] * x[j], three * p.cubic[j] * y[j] * y[j]);
         let (damping, stiffness, lambda, coriolis) =
             (p.damping[j], p.stiffness[j], p.lambda[j], p.coriolis);
-        let prev = ix + (j + n - 1) % n;
-        let next = ix + (j + 1) % n;
+        let prev = if j == 0 { n - 1 } else { j - 1 };
+        let next = if j + 1 == n { 0 } else { j + 1 };
         // Whole blocks loaded, computed and stored (element by element stores into `dv`
         // between loads of `v` kept LLVM from vectorizing across the columns).
-        let (dx, dvx, dy, dvy) = (v[ix + j], v[ivx + j], v[iy + j], v[ivy + j]);
-        let (vp, vn) = (v[prev], v[next]);
-        let dax: Block = std::array::from_fn(|c| {
-            let stencil = match p.coupling {
-                Coupling::Bidirectional => vn[c] - dx[c] - dx[c] + vp[c],
-                Coupling::Unidirectional => vp[c] - dx[c],
-            };
-            -damping * dvx[c] - stiffness * dx[c] - cx * dx[c]
-                + coriolis * dvy[c]
-                + lambda * stencil
+        let (ex, evx, ey, evy) = (vx[j], vvx[j], vy[j], vvy[j]);
+        let (vp, vn) = (vx[prev], vx[next]);
+        let stencil: [f64; W] = match p.coupling {
+            Coupling::Bidirectional => std::array::from_fn(|c| vn[c] - ex[c] - ex[c] + vp[c]),
+            Coupling::Unidirectional => std::array::from_fn(|c| vp[c] - ex[c]),
+        };
+        dvx[j] = std::array::from_fn(|c| {
+            -damping * evx[c] - stiffness * ex[c] - cx * ex[c]
+                + coriolis * evy[c]
+                + lambda * stencil[c]
         });
-        let day: Block = std::array::from_fn(|c| {
-            -damping * dvy[c] - stiffness * dy[c] - cy * dy[c] - coriolis * dvx[c]
+        dvy[j] = std::array::from_fn(|c| {
+            -damping * evy[c] - stiffness * ey[c] - cy * ey[c] - coriolis * evx[c]
         });
-        dv[ix + j] = dvx;
-        dv[ivx + j] = dax;
-        dv[iy + j] = dvy;
-        dv[ivy + j] = day;
     }
 }
 
 /// a + t b, column by column.
 #[inline(always)]
-fn axpy(a: &[Block], t: f64, b: &[Block], out: &mut [Block]) {
-    for ((o, a), b) in out.iter_mut().zip(a).zip(b) {
-        *o = std::array::from_fn(|c| a[c] + t * b[c]);
+fn axpy<const W: usize>(a: &[[f64; W]], t: f64, b: &[[f64; W]], out: &mut [[f64; W]]) {
+    for i in 0..out.len() {
+        // An opaque row index: otherwise LLVM vectorized this loop over the rows, with
+        // gathers, instead of each row's W columns.
+        let i = std::hint::black_box(i);
+        let (a, b) = (a[i], b[i]);
+        out[i] = std::array::from_fn(|c| a[c] + t * b[c]);
+    }
+}
+
+/// Columns `first..first + W` of V (`v[i][c]`: component i of column first + c), with the
+/// scratch space of their RK4 step.
+struct Block<const W: usize> {
+    first: usize,
+    v: Vec<[f64; W]>,
+    k: [Vec<[f64; W]>; 4],
+    tmp: Vec<[f64; W]>,
+}
+
+impl<const W: usize> Block<W> {
+    /// The columns `first..first + W` of the identity of size `dim`.
+    fn identity(first: usize, dim: usize) -> Self {
+        let zero = vec![[0.0; W]; dim];
+        Block {
+            first,
+            v: (0..dim)
+                .map(|i| std::array::from_fn(|c| if first + c == i { 1.0 } else { 0.0 }))
+                .collect(),
+            k: std::array::from_fn(|_| zero.clone()),
+            tmp: zero,
+        }
+    }
+
+    /// Put these columns into `m`.
+    fn write(&self, m: &mut DMatrix<f64>) {
+        for (i, row) in self.v.iter().enumerate() {
+            for (c, &x) in row.iter().enumerate() {
+                m[(i, self.first + c)] = x;
+            }
+        }
+    }
+
+    /// The orbit's RK4 step from `stages` (its four stage states) linearized, for these columns.
+    #[inline(always)]
+    fn step(&mut self, ring: &RingParams<f64>, stages: &[Vec<f64>; 4], h: f64) {
+        let (half, sixth) = (0.5 * h, h / 6.0);
+        let [c1, c2, c3, c4] = &mut self.k;
+        let (v, tmp) = (&mut self.v, &mut self.tmp);
+        jvp(ring, &stages[0], v, c1);
+        axpy(v, half, c1, tmp);
+        jvp(ring, &stages[1], tmp, c2);
+        axpy(v, half, c2, tmp);
+        jvp(ring, &stages[2], tmp, c3);
+        axpy(v, h, c3, tmp);
+        jvp(ring, &stages[3], tmp, c4);
+        for i in 0..v.len() {
+            let i = std::hint::black_box(i); // as in `axpy`
+            let (a, k1, k2, k3, k4) = (v[i], c1[i], c2[i], c3[i], c4[i]);
+            v[i] = std::array::from_fn(|c| a[c] + sixth * (k1[c] + 2.0 * (k2[c] + k3[c]) + k4[c]));
+        }
     }
 }
 
@@ -128,23 +192,16 @@ fn flow_map_generic(
 ) -> (Vec<f64>, DMatrix<f64>) {
     let dim = 4 * ring.n;
     let drive = DriveTable::<f64>::new(steps_per_period);
-    let blocks = dim.div_ceil(COLUMNS);
-    // V = identity, block b holding the columns b·COLUMNS … (padded with zero columns).
-    let mut v: Vec<Vec<Block>> = (0..blocks)
-        .map(|b| {
-            (0..dim)
-                .map(|i| std::array::from_fn(|c| if b * COLUMNS + c == i { 1.0 } else { 0.0 }))
-                .collect()
-        })
-        .collect();
+    // V = identity: blocks of COLUMNS columns, and the last TAIL columns in a block of their
+    // own where 4N is no multiple of COLUMNS.
+    let mut full: Vec<Block<COLUMNS>> =
+        (0..dim / COLUMNS).map(|b| Block::identity(b * COLUMNS, dim)).collect();
+    let mut tail: Option<Block<TAIL>> =
+        (!dim.is_multiple_of(COLUMNS)).then(|| Block::identity(dim - TAIL, dim));
     let mut s = state.to_vec();
     let z = vec![0.0; dim];
     let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (z.clone(), z.clone(), z.clone(), z.clone(), z);
     let mut stages = [vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]];
-    let zb = vec![ZERO; dim];
-    let (mut c1, mut c2, mut c3, mut c4, mut ctmp) =
-        (zb.clone(), zb.clone(), zb.clone(), zb.clone(), zb);
-    let (half, sixth) = (0.5 * h, h / 6.0);
     for k in steps {
         let d = drive.at_step(k);
         stages[0].copy_from_slice(&s);
@@ -167,22 +224,16 @@ fn flow_map_generic(
         for i in 0..dim {
             s[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
         }
-        for vb in v.iter_mut() {
-            jvp(ring, &stages[0], vb, &mut c1);
-            axpy(vb, half, &c1, &mut ctmp);
-            jvp(ring, &stages[1], &ctmp, &mut c2);
-            axpy(vb, half, &c2, &mut ctmp);
-            jvp(ring, &stages[2], &ctmp, &mut c3);
-            axpy(vb, h, &c3, &mut ctmp);
-            jvp(ring, &stages[3], &ctmp, &mut c4);
-            for i in 0..dim {
-                let (a, k1, k2, k3, k4) = (vb[i], c1[i], c2[i], c3[i], c4[i]);
-                vb[i] =
-                    std::array::from_fn(|c| a[c] + sixth * (k1[c] + 2.0 * (k2[c] + k3[c]) + k4[c]));
-            }
+        for b in full.iter_mut() {
+            b.step(ring, &stages, h);
+        }
+        if let Some(b) = tail.as_mut() {
+            b.step(ring, &stages, h);
         }
     }
-    let m = DMatrix::from_fn(dim, dim, |i, col| v[col / COLUMNS][i][col % COLUMNS]);
+    let mut m = DMatrix::zeros(dim, dim);
+    full.iter().for_each(|b| b.write(&mut m));
+    tail.iter().for_each(|b| b.write(&mut m));
     (s, m)
 }
 

@@ -258,13 +258,25 @@ impl Grid {
 
     /// The largest ring size of any point (the CSV has per-gyroscope columns up to it).
     pub fn max_n(&self) -> usize {
-        self.axes
+        *self.ring_sizes().last().expect("at least one ring size")
+    }
+
+    /// The ring sizes of the grid's points, ascending, each once: the values of its `n` axes,
+    /// or the model's N without one.
+    pub fn ring_sizes(&self) -> Vec<usize> {
+        let mut v: Vec<usize> = self
+            .axes
             .iter()
             .filter(|a| a.param == Param::N)
             .flat_map(|a| a.values())
             .map(|v| v as usize)
-            .max()
-            .unwrap_or(self.base.n)
+            .collect();
+        if v.is_empty() {
+            v.push(self.base.n);
+        }
+        v.sort_unstable();
+        v.dedup();
+        v
     }
 
     /// Whether any point has sense-axis noise.
