@@ -31,8 +31,8 @@ impl CpuBackend {
 
 impl Integrator for CpuBackend {
     /// Groups of up to [`LANES`] consecutive rings of one ring size and topology, all noisy or
-    /// all noiseless, per kernel call, the groups spread over the threads; adaptive transients through
-    /// [`super::transit`].
+    /// all noiseless, per kernel call, the groups spread over the threads; adaptive transients
+    /// through [`super::transit`].
     fn run_rings(
         &self,
         plan: &Plan,
@@ -44,8 +44,8 @@ impl Integrator for CpuBackend {
         }
         let group = LANES;
         let mut starts: Vec<usize> = Vec::new();
+        let key = |m: &Physical| (m.n, m.coupling, m.noise_d != 0.0);
         for (i, m) in models.iter().enumerate() {
-            let key = |m: &Physical| (m.n, m.coupling, m.noise_d != 0.0);
             let same = i > 0 && key(m) == key(&models[i - 1]);
             if !same || starts.last().is_some_and(|&s| i - s == group) {
                 starts.push(i);

@@ -313,10 +313,10 @@ fn estimate(
 
 /// "3" or "3..8": the ring sizes of a grid.
 fn ring_sizes(grid: &Grid) -> String {
-    let sizes = grid.ring_sizes();
-    match (sizes[0], grid.max_n()) {
-        (small, big) if big == small => big.to_string(),
-        (small, big) => format!("{small}..{big}"),
+    match grid.ring_sizes()[..] {
+        [only] => only.to_string(),
+        [small, .., big] => format!("{small}..{big}"),
+        [] => unreachable!("a grid has at least one ring size"),
     }
 }
 

@@ -258,25 +258,29 @@ impl Grid {
 
     /// The largest ring size of any point (the CSV has per-gyroscope columns up to it).
     pub fn max_n(&self) -> usize {
-        *self.ring_sizes().last().expect("at least one ring size")
+        self.n_axis_values().max().unwrap_or(self.base.n)
     }
 
     /// The ring sizes of the grid's points, ascending, each once: the values of its `n` axes,
     /// or the model's N without one.
     pub fn ring_sizes(&self) -> Vec<usize> {
-        let mut v: Vec<usize> = self
-            .axes
-            .iter()
-            .filter(|a| a.param == Param::N)
-            .flat_map(|a| a.values())
-            .map(|v| v as usize)
-            .collect();
+        let mut v: Vec<usize> = self.n_axis_values().collect();
         if v.is_empty() {
             v.push(self.base.n);
         }
         v.sort_unstable();
         v.dedup();
         v
+    }
+
+    /// The values of the grid's `n` axes (none without one). [`Grid::max_n`] is asked once per
+    /// row of output, so it reads them without collecting.
+    fn n_axis_values(&self) -> impl Iterator<Item = usize> + '_ {
+        self.axes
+            .iter()
+            .filter(|a| a.param == Param::N)
+            .flat_map(|a| a.values())
+            .map(|v| v as usize)
     }
 
     /// Whether any point has sense-axis noise.

@@ -443,6 +443,23 @@ unsafe fn integrate_avx2<const N: usize, const NOISY: bool>(
     integrate_generic::<N, NOISY>(models, plan, states)
 }
 
+/// The sense-axis forcing of step `k`: drawn from `noise` in a `NOISY` kernel, else
+/// `unforced` (which the noiseless kernel never reads).
+#[inline(always)]
+fn forcing_of<'a, const N: usize, const NOISY: bool>(
+    noise: &'a mut Option<LaneNoise<N>>,
+    k: u64,
+    unforced: &'a [[Lane; N]; 3],
+) -> &'a [[Lane; N]; 3] {
+    match noise {
+        Some(x) if NOISY => {
+            x.advance(k);
+            &x.forcing
+        }
+        _ => unforced,
+    }
+}
+
 /// The kernel itself, inlined into each target-feature variant above.
 #[inline(always)]
 fn integrate_generic<const N: usize, const NOISY: bool>(
@@ -473,13 +490,7 @@ fn integrate_generic<const N: usize, const NOISY: bool>(
     let mut start = s;
     for t in 0..plan.transient_periods {
         for _ in 0..period {
-            let forcing = match noise.as_mut() {
-                Some(x) if NOISY => {
-                    x.advance(k);
-                    &x.forcing
-                }
-                _ => &unforced,
-            };
+            let forcing = forcing_of::<N, NOISY>(&mut noise, k, &unforced);
             rk4_step_forced::<N, NOISY>(&p, &mut s, drive.at_step(k), forcing, &half, &sixth);
             k += 1;
         }
@@ -504,13 +515,7 @@ fn integrate_generic<const N: usize, const NOISY: bool>(
         for i in 0..period as usize {
             let (sin, cos) = lock_in[i];
             sums.add(&s, sin, cos);
-            let forcing = match noise.as_mut() {
-                Some(x) if NOISY => {
-                    x.advance(k);
-                    &x.forcing
-                }
-                _ => &unforced,
-            };
+            let forcing = forcing_of::<N, NOISY>(&mut noise, k, &unforced);
             rk4_step_forced::<N, NOISY>(&p, &mut s, drive.at_step(k), forcing, &half, &sixth);
             k += 1;
         }
