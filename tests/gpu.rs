@@ -725,18 +725,23 @@ fn steered_batches_give_the_same_rows() {
         grid("transient = \"auto\"\nmin_transient_periods = 32\nmax_transient_periods = 256"),
     ] {
         let run = || {
-            let before = gpu.read_backs();
+            let (before, overlapped) = (gpu.read_backs(), gpu.overlapped_batches());
             let rows = gyroscan::evaluate::single_runs(&gpu, &g, 0..g.len()).unwrap();
-            (format!("{rows:?}"), gpu.read_backs() - before)
+            (format!("{rows:?}"), gpu.read_backs() - before, gpu.overlapped_batches() - overlapped)
         };
         gpu.set_dispatch_target(None);
-        let (whole, few) = run();
+        let (whole, few, _) = run();
         gpu.set_dispatch_target(Some(std::time::Duration::from_micros(100)));
         run(); // learns that its batches are too slow for the target
-        let (steered, many) = run();
+        let (steered, many, overlapped) = run();
         gpu.set_dispatch_target(None);
-        println!("{many} read-backs steered, {few} without");
+        println!("{many} read-backs steered, {few} without; {overlapped} batches overlapped");
         assert!(many > few, "{many} read-backs steered, {few} without");
         assert!(steered == whole, "steered batches changed the rows");
+        // Fixed transients run batch after batch with the next one submitted before the
+        // current one is read back (adaptive transients go through transit.rs, one at a time).
+        if g.plan.transient == gyroscan::plan::Transient::Fixed {
+            assert!(overlapped > 0, "no batch was submitted while another was in flight");
+        }
     }
 }

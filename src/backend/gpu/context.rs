@@ -39,9 +39,12 @@ pub(super) struct Context {
     /// The float type of the shaders and buffers.
     pub(super) precision: Precision,
     /// Where the adapter has TIMESTAMP_QUERY: a query set of two timestamps (start and end of
-    /// each compute pass) and the nanoseconds per tick; the kernel time measured so far.
+    /// a compute pass) per submission in flight (two) and the nanoseconds per tick; the kernel
+    /// time measured so far.
     pub(super) timestamps: Option<(wgpu::QuerySet, f64)>,
     pub(super) kernel_ns: AtomicU64,
+    /// Batches submitted while another was still in flight (see `Context::run_group`).
+    pub(super) overlapped: AtomicUsize,
     /// Rings per batch steered to a dispatch duration ([`super::pace`]).
     pub(super) pace: Pace,
 }
@@ -212,7 +215,7 @@ impl Context {
             let set = device.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("pass timestamps"),
                 ty: wgpu::QueryType::Timestamp,
-                count: 2,
+                count: 4,
             });
             (set, queue.get_timestamp_period() as f64)
         });
@@ -234,6 +237,7 @@ impl Context {
             pace: Pace::new(hardware.then_some(super::pace::DISPATCH_TARGET)),
             timestamps,
             kernel_ns: AtomicU64::new(0),
+            overlapped: AtomicUsize::new(0),
         })
     }
 

@@ -1,8 +1,10 @@
 //! The work on an opened device: upload, dispatch, read back. Every batch of rings, every
 //! monodromy batch and the noise check go through the helpers at the end of this file: one
-//! encode-submit-read-back sequence, and buffers kept across batches (one per role, grown
-//! when a batch needs more, dropped after a failure), one batch at a time.
+//! encode-submit sequence and its read-back, and buffers kept across batches (one per role,
+//! grown when a batch needs more, dropped after a failure). Batches of rings with a fixed
+//! transient are in flight two at a time, in two sets of buffers ([`Context::run_rings`]).
 
+use std::marker::PhantomData;
 use std::sync::atomic::Ordering;
 
 use rayon::prelude::*;
@@ -37,6 +39,81 @@ const TIMESTAMPS: wgpu::BufferUsages =
 /// One dispatch of a pass: pipeline, offset into the uniform buffer, workgroups.
 type Dispatch<'a> = (&'a wgpu::ComputePipeline, u32, u32);
 
+/// The roles of the resolved timestamps and of their read-back, per submission in flight.
+const TIMESTAMP_ROLES: [[&str; 2]; 2] =
+    [["timestamps", "timestamps readback"], ["timestamps 1", "timestamps readback 1"]];
+
+/// A submission not read back yet: its index, its outputs' read-back buffers and sizes, and
+/// its timestamps' read-back buffer.
+pub(super) struct Launched<const K: usize> {
+    submission: wgpu::SubmissionIndex,
+    reads: [(wgpu::Buffer, u64); K],
+    times: Option<wgpu::Buffer>,
+}
+
+/// The roles of a ring batch's kept buffers: one set per batch in flight.
+struct BatchRoles {
+    chunks: &'static str,
+    params: &'static str,
+    state: &'static str,
+    drive: &'static str,
+    keys: &'static str,
+    sums: &'static str,
+    sums_read: &'static str,
+    state_read: &'static str,
+}
+
+const BATCH_ROLES: [BatchRoles; 2] = [
+    BatchRoles {
+        chunks: "chunks",
+        params: "params",
+        state: "state",
+        drive: "drive",
+        keys: "keys",
+        sums: "sums",
+        sums_read: "sums readback",
+        state_read: "state readback",
+    },
+    BatchRoles {
+        chunks: "chunks 1",
+        params: "params 1",
+        state: "state 1",
+        drive: "drive 1",
+        keys: "keys 1",
+        sums: "sums 1",
+        sums_read: "sums readback 1",
+        state_read: "state readback 1",
+    },
+];
+
+/// The rings of one shader in a call of [`Context::run_rings`]: their indices, the shader's
+/// pipelines, and the call's chunk schedule.
+#[derive(Clone, Copy)]
+struct Group<'a> {
+    key: ShaderKey,
+    index: &'a [usize],
+    pipelines: &'a Pipelines,
+    schedule: &'a [Piece],
+}
+
+/// A batch of rings submitted and not read back yet, with what reducing its rows needs.
+struct InFlightBatch<T> {
+    launched: Launched<2>,
+    submitted: std::time::Instant,
+    n: usize,
+    rings: usize,
+    at: Layout,
+    resid_rows: Vec<(u64, Option<usize>)>,
+    scales: Vec<crate::model::Scales>,
+    _float: PhantomData<T>,
+}
+
+/// Block until `submission` is done (and its map callbacks have run), whatever was submitted
+/// after it.
+fn wait_for(submission: &wgpu::SubmissionIndex) -> wgpu::PollType {
+    wgpu::PollType::Wait { submission_index: Some(submission.clone()), timeout: None }
+}
+
 impl Context {
     pub(super) fn run_rings(
         &self,
@@ -53,48 +130,90 @@ impl Context {
             return self.run_auto(plan, models, states);
         }
         let schedule = pieces(plan);
-        let slots = schedule.iter().filter(|p| p.measure.is_some()).count();
-        let transients = schedule.len() - slots;
         let mut out: Vec<Option<Observables>> = vec![None; models.len()];
         for (key, index) in groups {
             let pipelines = self.pipelines(key)?;
-            let batch = self.batch_size(key.0, plan.steps_per_period, slots, transients);
-            // The longest dispatch's share of a batch's pass time, for the pace.
-            let total: u64 = schedule.iter().map(|p| p.steps).sum();
-            let longest = schedule.iter().map(|p| p.steps).max().unwrap_or(0);
-            let share = longest as f64 / total.max(1) as f64;
-            let mut rest = &index[..];
-            while !rest.is_empty() {
+            let group = Group { key, index: &index, pipelines: &pipelines, schedule: &schedule };
+            match self.precision {
+                Precision::F32 => self.run_group::<f32>(plan, models, states, &group, &mut out),
+                Precision::F64 => self.run_group::<f64>(plan, models, states, &group, &mut out),
+            }?;
+        }
+        Ok(out.into_iter().map(|o| o.expect("every ring is in one group")).collect())
+    }
+
+    /// The rings `group.index` of one shader, batch after batch into `out`, two batches in
+    /// flight: the next batch is packed, uploaded (into the other set of buffers) and
+    /// submitted before the current one is read back, so that the device runs it while the
+    /// host reads back and reduces the current one. Batches are independent of each other:
+    /// the rows are the same however the rings are batched.
+    fn run_group<T: GpuFloat>(
+        &self,
+        plan: &Plan,
+        models: &[Physical],
+        states: &[Vec<f64>],
+        group: &Group,
+        out: &mut [Option<Observables>],
+    ) -> Result<(), Error> {
+        let Group { key, index, pipelines, schedule } = *group;
+        let slots = schedule.iter().filter(|p| p.measure.is_some()).count();
+        let transients = schedule.len() - slots;
+        let batch = self.batch_size(key.0, plan.steps_per_period, slots, transients);
+        // The longest dispatch's share of a batch's pass time, for the pace.
+        let total: u64 = schedule.iter().map(|p| p.steps).sum();
+        let longest = schedule.iter().map(|p| p.steps).max().unwrap_or(0);
+        let share = longest as f64 / total.max(1) as f64;
+        let mut rest = index;
+        let mut flying: Option<(&[usize], InFlightBatch<T>)> = None;
+        // When the batch before the one landing was done (the device's time for a batch,
+        // without timestamps, runs from the later of its submission and that).
+        let mut previous_done: Option<std::time::Instant> = None;
+        let mut set = 0;
+        while !rest.is_empty() || flying.is_some() {
+            let next = if rest.is_empty() {
+                None
+            } else {
+                // Sized from what the batches landed so far measured (one batch behind).
                 let (part, tail) = rest.split_at(self.pace.rings(key, batch).min(rest.len()));
                 rest = tail;
                 let ms: Vec<Physical> = part.iter().map(|&i| models[i].clone()).collect();
                 let ss: Vec<&[f64]> = part.iter().map(|&i| &states[i][..]).collect();
-                let (rows, seconds) = self.timed(|| match self.precision {
-                    Precision::F32 => {
-                        self.run_batch::<f32>(plan, &ms, &ss, &pipelines, &schedule, slots)
-                    }
-                    Precision::F64 => {
-                        self.run_batch::<f64>(plan, &ms, &ss, &pipelines, &schedule, slots)
-                    }
-                })?;
+                let launched = self.launch_batch::<T>(plan, &ms, &ss, pipelines, schedule, set)?;
+                if flying.is_some() {
+                    self.overlapped.fetch_add(1, Ordering::Relaxed);
+                }
+                set = 1 - set;
+                Some((part, launched))
+            };
+            if let Some((part, batch_in_flight)) = flying.take() {
+                let submitted = batch_in_flight.submitted;
+                let (rows, pass_seconds) = self.land_batch(plan, batch_in_flight, schedule)?;
+                let done = std::time::Instant::now();
+                let since = previous_done.map_or(submitted, |p| p.max(submitted));
+                let seconds = pass_seconds.unwrap_or_else(|| (done - since).as_secs_f64());
+                previous_done = Some(done);
                 self.pace.observe(key, part.len(), seconds * share, batch);
                 for (&i, o) in part.iter().zip(rows) {
                     out[i] = Some(o);
                 }
             }
+            flying = next;
         }
-        Ok(out.into_iter().map(|o| o.expect("every ring is in one group")).collect())
+        Ok(())
     }
 
-    fn run_batch<T: GpuFloat>(
+    /// Pack, upload into buffer set `set` and submit one batch of rings (without waiting).
+    fn launch_batch<T: GpuFloat>(
         &self,
         plan: &Plan,
         models: &[Physical],
         states: &[&[f64]],
         pipelines: &Pipelines,
         schedule: &[Piece],
-        slots: usize,
-    ) -> Result<Vec<Observables>, Error> {
+        set: usize,
+    ) -> Result<InFlightBatch<T>, Error> {
+        let slots = schedule.iter().filter(|p| p.measure.is_some()).count();
+        let roles = &BATCH_ROLES[set];
         let n = models[0].n;
         let rings = models.len();
         let p = plan.steps_per_period as u64;
@@ -153,13 +272,13 @@ impl Context {
                 .copy_from_slice(bytemuck::bytes_of(&c));
         }
 
-        let uniform_buf = self.upload("chunks", &uniforms, UNIFORM);
-        let params_buf = self.upload("params", bytemuck::cast_slice(&params), STORAGE);
-        let state_buf = self.upload("state", bytemuck::cast_slice(&state), STORAGE);
-        let drive_buf = self.upload("drive", bytemuck::cast_slice(&drive), STORAGE);
-        let keys_buf = self.upload("keys", bytemuck::cast_slice(&keys), STORAGE);
+        let uniform_buf = self.upload(roles.chunks, &uniforms, UNIFORM);
+        let params_buf = self.upload(roles.params, bytemuck::cast_slice(&params), STORAGE);
+        let state_buf = self.upload(roles.state, bytemuck::cast_slice(&state), STORAGE);
+        let drive_buf = self.upload(roles.drive, bytemuck::cast_slice(&drive), STORAGE);
+        let keys_buf = self.upload(roles.keys, bytemuck::cast_slice(&keys), STORAGE);
         let sums_bytes = ((resid_base + resid_rows.len() * rings) * bytes) as u64;
-        let sums_buf = self.buffer("sums", sums_bytes, STORAGE);
+        let sums_buf = self.buffer(roles.sums, sums_bytes, STORAGE);
         if at.folded() {
             // The measuring chunks add to their fold, so it starts at zero (each chunk has its
             // own slot: once per batch is enough), cleared on the device, before the chunks in
@@ -189,19 +308,44 @@ impl Context {
                 (pipeline, (k * align) as u32, groups)
             })
             .collect();
-        let [sums, state] = self.submit::<T, 2>(
+        let submitted = std::time::Instant::now();
+        let launched = self.launch(
             "ring chunks",
             &bind,
             &dispatches,
-            [("sums readback", &sums_buf, sums_bytes), ("state readback", &state_buf, state_bytes)],
+            [(roles.sums_read, &sums_buf, sums_bytes), (roles.state_read, &state_buf, state_bytes)],
+            set,
         )?;
+        Ok(InFlightBatch {
+            launched,
+            submitted,
+            n,
+            rings,
+            at,
+            resid_rows,
+            scales,
+            _float: PhantomData,
+        })
+    }
 
+    /// Read `flight` back and reduce every ring's sums to its row; with the seconds of its
+    /// compute pass where timestamps measure it.
+    fn land_batch<T: GpuFloat>(
+        &self,
+        plan: &Plan,
+        flight: InFlightBatch<T>,
+        schedule: &[Piece],
+    ) -> Result<(Vec<Observables>, Option<f64>), Error> {
+        let ([sums, state], seconds) = self.land::<T, 2>(&flight.launched)?;
+        let InFlightBatch { n, rings, at, resid_rows, scales, .. } = flight;
+        let (sl, ul) = (at.state_len(), at.sums_len(plan.steps_per_period));
+        let slots = schedule.iter().filter(|p| p.measure.is_some()).count();
         let counts: Vec<u64> =
             schedule.iter().filter(|p| p.measure.is_some()).map(|p| p.steps).collect();
         let windows: Vec<usize> = schedule.iter().filter_map(|p| p.measure.map(|m| m.1)).collect();
         // The observables of each ring from its sums, rings spread over the threads (at large
         // N the pair distances cost O(N² steps_per_period) each).
-        Ok((0..rings)
+        let rows = (0..rings)
             .into_par_iter()
             .map(|r| {
                 let flag = state[r * sl + at.diverged_flag()].to_f64();
@@ -236,7 +380,8 @@ impl Context {
                     ..observables::finish(&per_window, &scales[r], end)
                 }
             })
-            .collect())
+            .collect();
+        Ok((rows, seconds))
     }
 
     pub(super) fn monodromies(
@@ -358,12 +503,8 @@ impl Context {
             .collect())
     }
 
-    /// The one encode-submit-read-back sequence: `dispatches` (pipeline, offset into the
-    /// uniform buffer, workgroups) over `bind` in one compute pass, then the first `size` bytes
-    /// of each of `outputs` (role of its read-back buffer, buffer, size) copied to a mappable
-    /// buffer and read back, in order. A submission the device rejects is an error, and so is a
-    /// failed read-back ([`Context::read_back`]); after any error the kept buffers are dropped,
-    /// so that a retry starts from fresh ones.
+    /// The one encode-submit-read-back sequence: [`Context::launch`], then
+    /// [`Context::land`].
     pub(super) fn submit<T: GpuFloat, const K: usize>(
         &self,
         label: &str,
@@ -371,19 +512,39 @@ impl Context {
         dispatches: &[Dispatch],
         outputs: [(&'static str, &wgpu::Buffer, u64); K],
     ) -> Result<[Vec<T>; K], Error> {
-        let run = || -> Result<[Vec<T>; K], Error> {
+        let launched = self.launch(label, bind, dispatches, outputs, 0)?;
+        Ok(self.land::<T, K>(&launched)?.0)
+    }
+
+    /// Encode and submit `dispatches` (pipeline, offset into the uniform buffer, workgroups)
+    /// over `bind` in one compute pass, then copies of the first `size` bytes of each of
+    /// `outputs` (role of its read-back buffer, buffer, size) into mappable buffers; returns
+    /// without waiting. `set` (0 or 1) picks the pass's timestamp queries and their buffers,
+    /// so that two submissions can be in flight ([`Context::run_rings`]). A submission the
+    /// device rejects is an error; after any error the kept buffers are dropped, so that a
+    /// retry starts from fresh ones.
+    pub(super) fn launch<const K: usize>(
+        &self,
+        label: &str,
+        bind: &wgpu::BindGroup,
+        dispatches: &[Dispatch],
+        outputs: [(&'static str, &wgpu::Buffer, u64); K],
+        set: usize,
+    ) -> Result<Launched<K>, Error> {
+        let run = || -> Result<Launched<K>, Error> {
             let reads = outputs.map(|(role, _, size)| (self.buffer(role, size, READBACK), size));
             let mut encoder = self
                 .device
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+            let first = 2 * set as u32;
             {
                 let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                     label: Some(label),
-                    timestamp_writes: self.timestamps.as_ref().map(|(set, _)| {
+                    timestamp_writes: self.timestamps.as_ref().map(|(queries, _)| {
                         wgpu::ComputePassTimestampWrites {
-                            query_set: set,
-                            beginning_of_pass_write_index: Some(0),
-                            end_of_pass_write_index: Some(1),
+                            query_set: queries,
+                            beginning_of_pass_write_index: Some(first),
+                            end_of_pass_write_index: Some(first + 1),
                         }
                     }),
                 });
@@ -396,32 +557,52 @@ impl Context {
             for ((_, source, size), (read, _)) in outputs.iter().zip(&reads) {
                 encoder.copy_buffer_to_buffer(source, 0, read, 0, *size);
             }
-            let times = self.timestamps.as_ref().map(|(set, _)| {
-                let resolve = self.buffer("timestamps", 16, TIMESTAMPS);
-                let read = self.buffer("timestamps readback", 16, READBACK);
-                encoder.resolve_query_set(set, 0..2, &resolve, 0);
+            let times = self.timestamps.as_ref().map(|(queries, _)| {
+                let [resolve_role, read_role] = TIMESTAMP_ROLES[set];
+                let resolve = self.buffer(resolve_role, 16, TIMESTAMPS);
+                let read = self.buffer(read_role, 16, READBACK);
+                encoder.resolve_query_set(queries, first..first + 2, &resolve, 0);
                 encoder.copy_buffer_to_buffer(&resolve, 0, &read, 0, 16);
                 read
             });
             let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-            self.queue.submit([encoder.finish()]);
+            let submission = self.queue.submit([encoder.finish()]);
             if let Some(e) = pollster::block_on(scope.pop()) {
                 return Err(Error::Backend(format!("{}: dispatch rejected: {e}", self.info.name)));
             }
+            Ok(Launched { submission, reads, times })
+        };
+        self.dropping_buffers_on_error(run())
+    }
+
+    /// Wait for `launched`'s submission alone (not for any submitted after it) and read its
+    /// outputs back ([`Context::read_back`]: a failed read-back is an error), with the
+    /// seconds its compute pass took where the adapter has timestamp queries.
+    pub(super) fn land<T: GpuFloat, const K: usize>(
+        &self,
+        launched: &Launched<K>,
+    ) -> Result<([Vec<T>; K], Option<f64>), Error> {
+        let run = || -> Result<([Vec<T>; K], Option<f64>), Error> {
             let mut out: [Vec<T>; K] = std::array::from_fn(|_| Vec::new());
-            for (o, (read, size)) in out.iter_mut().zip(&reads) {
-                *o = self.read_back(read, *size)?;
+            for (o, (read, size)) in out.iter_mut().zip(&launched.reads) {
+                *o = self.read_back(read, *size, &launched.submission)?;
             }
-            if let (Some(read), Some((_, period))) = (times, &self.timestamps) {
-                // After the read-backs above the work is done: mapping waits for nothing.
-                if let Some([start, end]) = self.timestamps_of(&read) {
+            let mut seconds = None;
+            if let (Some(read), Some((_, period))) = (&launched.times, &self.timestamps) {
+                // After the read-backs above the submission is done: mapping waits for nothing.
+                if let Some([start, end]) = self.timestamps_of(read, &launched.submission) {
                     let ns = (end.saturating_sub(start) as f64 * period) as u64;
                     self.kernel_ns.fetch_add(ns, Ordering::Relaxed);
+                    seconds = Some(ns as f64 * 1e-9);
                 }
             }
-            Ok(out)
+            Ok((out, seconds))
         };
-        let result = run();
+        self.dropping_buffers_on_error(run())
+    }
+
+    /// `result`, the kept buffers dropped first if it is an error.
+    fn dropping_buffers_on_error<R>(&self, result: Result<R, Error>) -> Result<R, Error> {
         if result.is_err() {
             self.buffers.lock().unwrap().clear();
         }
@@ -497,13 +678,17 @@ impl Context {
 
     /// The two timestamps in the mappable `buffer` (ticks), or `None` where mapping fails (the
     /// timing is then left out, never the results).
-    fn timestamps_of(&self, buffer: &wgpu::Buffer) -> Option<[u64; 2]> {
+    fn timestamps_of(
+        &self,
+        buffer: &wgpu::Buffer,
+        submission: &wgpu::SubmissionIndex,
+    ) -> Option<[u64; 2]> {
         let slice = buffer.slice(..16);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.device.poll(wgpu::PollType::wait_indefinitely()).ok()?;
+        self.device.poll(wait_for(submission)).ok()?;
         rx.recv().ok()?.ok()?;
         let view = slice.get_mapped_range().ok()?;
         let t = bytemuck::cast_slice::<u8, u64>(&view);
@@ -513,8 +698,14 @@ impl Context {
         Some(out)
     }
 
-    /// The first `size` bytes of a mappable `buffer`, after the work submitted so far.
-    fn read_back<T: GpuFloat>(&self, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<T>, Error> {
+    /// The first `size` bytes of a mappable `buffer`, once `submission` (the last that wrote
+    /// it) is done.
+    fn read_back<T: GpuFloat>(
+        &self,
+        buffer: &wgpu::Buffer,
+        size: u64,
+        submission: &wgpu::SubmissionIndex,
+    ) -> Result<Vec<T>, Error> {
         let call = self.read_backs.fetch_add(1, Ordering::Relaxed);
         let name = &self.info.name;
         match self.fault {
@@ -552,7 +743,7 @@ impl Context {
             None => Error::Backend(format!("{name}: {what}: {e}")),
         };
         self.device
-            .poll(wgpu::PollType::wait_indefinitely())
+            .poll(wait_for(submission))
             .map_err(|e| failed("waiting for the GPU failed", &e))?;
         rx.recv()
             .map_err(|e| failed("buffer map lost", &e))?

@@ -100,6 +100,12 @@ impl GpuBackend {
         self.context().pace.set_target(target.map(|t| t.as_secs_f64()));
     }
 
+    /// Batches of rings submitted while the previous batch was still in flight, so far (on
+    /// the device opened last).
+    pub fn overlapped_batches(&self) -> usize {
+        self.context().overlapped.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
     /// Buffers read back from the device so far (two per batch of rings and per transient
     /// block): they count the batches a run took.
     pub fn read_backs(&self) -> usize {
