@@ -15,6 +15,7 @@ pub mod layout;
 pub mod pace;
 mod pipelines;
 pub mod schedule;
+mod submit;
 mod transit;
 pub mod wgsl;
 

@@ -13,9 +13,9 @@ use crate::plan::{block_periods, Plan, Transient, DIVERGENCE_BOUND};
 use crate::settle::Settling;
 
 use super::context::Context;
-use super::dispatch::{STORAGE, UNIFORM};
 use super::layout::{drive_values, pack_params, Chunk, GpuFloat, Layout};
 use super::pipelines::{Pipelines, ShaderKey};
+use super::submit::{STORAGE, UNIFORM};
 use super::wgsl::Precision;
 
 /// How a ring's transient ended.
