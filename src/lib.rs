@@ -25,5 +25,6 @@ pub mod refine;
 pub mod response;
 pub mod scan;
 pub mod settle;
+mod simd;
 pub mod trace;
 pub mod validate;

@@ -136,46 +136,13 @@ fn work(
 
 type Take<'a> = dyn Fn() -> Option<usize> + 'a;
 
-fn by_target<const N: usize>(
-    models: &[Physical],
-    states: &[Vec<f64>],
-    plan: &Plan,
-    take: &Take,
-) -> Vec<(usize, Ended)> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked just above).
-            return unsafe { lanes_avx512::<N>(models, states, plan, take) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { lanes_avx2::<N>(models, states, plan, take) };
-        }
-    }
-    lanes::<N>(models, states, plan, take)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn lanes_avx512<const N: usize>(
-    models: &[Physical],
-    states: &[Vec<f64>],
-    plan: &Plan,
-    take: &Take,
-) -> Vec<(usize, Ended)> {
-    lanes::<N>(models, states, plan, take)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn lanes_avx2<const N: usize>(
-    models: &[Physical],
-    states: &[Vec<f64>],
-    plan: &Plan,
-    take: &Take,
-) -> Vec<(usize, Ended)> {
-    lanes::<N>(models, states, plan, take)
+crate::simd::by_cpu_features! {
+    fn by_target<const N: usize>(
+        models: &[Physical],
+        states: &[Vec<f64>],
+        plan: &Plan,
+        take: &Take,
+    ) -> Vec<(usize, Ended)> => lanes
 }
 
 /// The lanes working through the rings `take` gives, inlined into each target-feature variant.

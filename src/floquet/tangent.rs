@@ -133,51 +133,16 @@ impl<const W: usize> Block<W> {
     }
 }
 
-/// The RK4 flow over `steps` (counted from a period start) from `state` and its Jacobian; see
-/// [`super::flow_map`].
-pub fn flow_map(
-    ring: &RingParams<f64>,
-    h: f64,
-    steps_per_period: usize,
-    state: &[f64],
-    steps: Range<u64>,
-) -> (Vec<f64>, DMatrix<f64>) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked just above).
-            return unsafe { flow_map_avx512(ring, h, steps_per_period, state, steps) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { flow_map_avx2(ring, h, steps_per_period, state, steps) };
-        }
-    }
-    flow_map_generic(ring, h, steps_per_period, state, steps)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn flow_map_avx512(
-    ring: &RingParams<f64>,
-    h: f64,
-    steps_per_period: usize,
-    state: &[f64],
-    steps: Range<u64>,
-) -> (Vec<f64>, DMatrix<f64>) {
-    flow_map_generic(ring, h, steps_per_period, state, steps)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn flow_map_avx2(
-    ring: &RingParams<f64>,
-    h: f64,
-    steps_per_period: usize,
-    state: &[f64],
-    steps: Range<u64>,
-) -> (Vec<f64>, DMatrix<f64>) {
-    flow_map_generic(ring, h, steps_per_period, state, steps)
+crate::simd::by_cpu_features! {
+    /// The RK4 flow over `steps` (counted from a period start) from `state` and its Jacobian;
+    /// see [`super::flow_map`].
+    pub fn flow_map(
+        ring: &RingParams<f64>,
+        h: f64,
+        steps_per_period: usize,
+        state: &[f64],
+        steps: Range<u64>,
+    ) -> (Vec<f64>, DMatrix<f64>) => flow_map_generic
 }
 
 /// The orbit's RK4 step (its four stage states kept), then the same step linearized for every

@@ -310,14 +310,15 @@ struct Reduced {
     sync_error: f64,
 }
 
-fn reduce(s: &Sums) -> Reduced {
+/// [`Reduced`] of `s`, whose pair squares are `squares` (`s.pair_squares()`, built by the
+/// caller, which may need them again).
+fn reduce(s: &Sums, squares: &PairSquares) -> Reduced {
     let c = s.count as f64;
     let phasor = |sin: &[f64], cos: &[f64]| -> Vec<(f64, f64)> {
         sin.iter().zip(cos).map(|(a, b)| (2.0 * a / c, 2.0 * b / c)).collect()
     };
     let rms_x: Vec<f64> = s.of(Sum::X2).iter().map(|v| (v / c).sqrt()).collect();
     let mut sync_error: f64 = 0.0;
-    let squares = s.pair_squares();
     for (p, (j, k)) in pairs(s.n).enumerate() {
         let d = (squares.of(j, k, p) / c).sqrt();
         if d > 0.0 {
@@ -362,8 +363,9 @@ pub fn finish(windows: &[Sums], scales: &Scales, final_state: Vec<f64>) -> Obser
     let half = windows.len() / 2;
     let (first, second) = (merge_all(&windows[..half]), merge_all(&windows[half..]));
     let all = first.merged(&second);
-    let whole = reduce(&all);
-    let (a, b) = (reduce(&first), reduce(&second));
+    let squares = all.pair_squares();
+    let whole = reduce(&all, &squares);
+    let (a, b) = (reduce(&first, &first.pair_squares()), reduce(&second, &second.pair_squares()));
     let l = scales.length;
     let n = first.n;
 
@@ -396,7 +398,7 @@ pub fn finish(windows: &[Sums], scales: &Scales, final_state: Vec<f64>) -> Obser
         settle,
         period_error: relative(first.period_diff.max(second.period_diff)),
         waveform: {
-            let (squares, c) = (all.pair_squares(), all.count as f64);
+            let c = all.count as f64;
             waveform_groups(n, |j, k| {
                 let d = (squares.of(j, k, pair_index(n, j, k)) / c).sqrt();
                 relative(d) < SAME_WAVEFORM

@@ -255,6 +255,36 @@ impl<const N: usize> Written<N> {
     const OUT: bool = N == 4 || N >= 6;
 }
 
+/// `LaneSums::$name`, one sample of every lane added, its loops over gyroscopes made by `$each`
+/// (the two kernels' shapes, see [`rk4_step`]). Keep in sync with `Sums::add`.
+macro_rules! lane_sums_add {
+    ($each:ident, $name:ident) => {
+        #[inline(always)]
+        fn $name(&mut self, s: &State<N>, sin: f64, cos: f64) {
+            self.count += 1;
+            let (x, y) = (&s[0], &s[2]);
+            $each!(N, j, {
+                for l in 0..LANES {
+                    let t = terms(x[j][l], y[j][l], sin, cos);
+                    for k in 0..PER_GYROSCOPE.len() {
+                        self.v[k][j][l] += t[k];
+                    }
+                }
+            });
+            $each!(N, j, {
+                $each!(N, k, {
+                    if k > j {
+                        for l in 0..LANES {
+                            let d = x[j][l] - x[k][l];
+                            self.diff2[j][k][l] += d * d;
+                        }
+                    }
+                });
+            });
+        }
+    };
+}
+
 /// Running sums of every lane: those of [`PER_GYROSCOPE`] (`v[k][j][l]`), and the pair sums
 /// in the upper triangle of `diff2`. Keep in sync with `Sums::add`.
 struct LaneSums<const N: usize> {
@@ -295,52 +325,8 @@ impl<const N: usize> LaneSums<N> {
         }
     }
 
-    /// [`LaneSums::add_loops`] with the loops over gyroscopes written out (see [`rk4_step`]).
-    #[inline(always)]
-    fn add_written(&mut self, s: &State<N>, sin: f64, cos: f64) {
-        self.count += 1;
-        let (x, y) = (&s[0], &s[2]);
-        each_gyroscope!(N, j, {
-            for l in 0..LANES {
-                let t = terms(x[j][l], y[j][l], sin, cos);
-                for k in 0..PER_GYROSCOPE.len() {
-                    self.v[k][j][l] += t[k];
-                }
-            }
-        });
-        each_gyroscope!(N, j, {
-            each_gyroscope!(N, k, {
-                if k > j {
-                    for l in 0..LANES {
-                        let d = x[j][l] - x[k][l];
-                        self.diff2[j][k][l] += d * d;
-                    }
-                }
-            });
-        });
-    }
-
-    #[inline(always)]
-    fn add_loops(&mut self, s: &State<N>, sin: f64, cos: f64) {
-        self.count += 1;
-        let (x, y) = (&s[0], &s[2]);
-        for j in 0..N {
-            for l in 0..LANES {
-                let t = terms(x[j][l], y[j][l], sin, cos);
-                for k in 0..PER_GYROSCOPE.len() {
-                    self.v[k][j][l] += t[k];
-                }
-            }
-        }
-        for j in 0..N {
-            for k in j + 1..N {
-                for l in 0..LANES {
-                    let d = x[j][l] - x[k][l];
-                    self.diff2[j][k][l] += d * d;
-                }
-            }
-        }
-    }
+    lane_sums_add!(loop_gyroscopes, add_loops);
+    lane_sums_add!(each_gyroscope, add_written);
 
     /// The sums of lane `l`.
     fn lane(&self, l: usize) -> Sums {
@@ -404,43 +390,12 @@ pub fn integrate_lanes(models: &[Physical], plan: &Plan, states: &[Vec<f64>]) ->
     models.iter().zip(states).map(|(m, s)| crate::integrate::integrate::<f64>(m, plan, s)).collect()
 }
 
-fn by_target<const N: usize, const NOISY: bool>(
-    models: &[Physical],
-    plan: &Plan,
-    states: &[Vec<f64>],
-) -> Vec<Observables> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked just above).
-            return unsafe { integrate_avx512::<N, NOISY>(models, plan, states) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { integrate_avx2::<N, NOISY>(models, plan, states) };
-        }
-    }
-    integrate_generic::<N, NOISY>(models, plan, states)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn integrate_avx512<const N: usize, const NOISY: bool>(
-    models: &[Physical],
-    plan: &Plan,
-    states: &[Vec<f64>],
-) -> Vec<Observables> {
-    integrate_generic::<N, NOISY>(models, plan, states)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn integrate_avx2<const N: usize, const NOISY: bool>(
-    models: &[Physical],
-    plan: &Plan,
-    states: &[Vec<f64>],
-) -> Vec<Observables> {
-    integrate_generic::<N, NOISY>(models, plan, states)
+crate::simd::by_cpu_features! {
+    fn by_target<const N: usize, const NOISY: bool>(
+        models: &[Physical],
+        plan: &Plan,
+        states: &[Vec<f64>],
+    ) -> Vec<Observables> => integrate_generic
 }
 
 /// The sense-axis forcing of step `k`: drawn from `noise` in a `NOISY` kernel, else
@@ -460,7 +415,7 @@ fn forcing_of<'a, const N: usize, const NOISY: bool>(
     }
 }
 
-/// The kernel itself, inlined into each target-feature variant above.
+/// The kernel itself, inlined into each target-feature variant of `by_target`.
 #[inline(always)]
 fn integrate_generic<const N: usize, const NOISY: bool>(
     models: &[Physical],
