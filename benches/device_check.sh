@@ -55,6 +55,9 @@ run() {
     # The GPU alone on a batch that fills it (2^20 rings, N = 3, 8, 16), then CPU and GPU side
     # by side on the README's workload.
     step bench_gpu_large 180 "$bin" bench --no-cpu --rings "${DEVICE_CHECK_RINGS:-1048576}" --periods 100 --n 3 --n 8 --n 16 --json
+    # The same f32 batch with one GPU batch in flight at a time: what overlapping a batch's
+    # upload and read-back with the next batch's work gains (`--in-flight 2`, the default).
+    step bench_gpu_serial 180 "$bin" bench --no-cpu --in-flight 1 --rings "${DEVICE_CHECK_RINGS:-1048576}" --periods 100 --n 3 --n 8 --json
     step bench_gpu_large_f64 180 "$bin" bench --no-cpu --precision f64 --rings "${DEVICE_CHECK_RINGS:-1048576}" --periods 100 --n 3 --n 8 --json
     step bench_both 120 "$bin" bench --rings 4096 --periods 100 --json
     # Large rings (N = 64 unrolled on a software adapter, one workgroup per ring from N = 33 on

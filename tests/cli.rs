@@ -265,6 +265,7 @@ fn bad_command_lines_exit_2_and_write_nothing() {
         ),
         (&["boundary", "--grid", "small.toml", "--along", "Omega_z"], "no `Omega_z` axis"),
         (&["bench", "--periods", "2"], "--periods"),
+        (&["bench", "--in-flight", "3"], "--in-flight"),
     ];
     for (args, msg) in cases {
         let o = gyroscan(dir.path(), args);

@@ -679,20 +679,33 @@ fn a_sweep_names_the_device_it_runs_on() {
 }
 
 /// `bench --json` separates the compute passes (timestamp queries) from the rest where the
-/// adapter measures them (lavapipe does): 0 < kernel ≤ wall.
+/// adapter measures them (lavapipe does): 0 < kernel ≤ wall; and says the batches in flight.
 #[test]
 fn bench_json_times_the_compute_passes() {
     let Some(gpu) = gpu() else { return };
     let dir = tempfile::tempdir().unwrap();
     let o = common::gyroscan(
         dir.path(),
-        &["bench", "--no-cpu", "--rings", "256", "--periods", "10", "--n", "3", "--json"],
+        &[
+            "bench",
+            "--no-cpu",
+            "--rings",
+            "256",
+            "--periods",
+            "10",
+            "--n",
+            "3",
+            "--json",
+            "--in-flight",
+            "1",
+        ],
     );
     assert!(o.status.success(), "{}", common::stderr(&o));
     let doc: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let run = &doc["runs"][0];
     assert_eq!(run["n"], 3);
     assert_eq!(run["device"]["kind"], "gpu");
+    assert_eq!(run["gpu_batches_in_flight"], 1);
     let seconds = run["seconds"].as_f64().unwrap();
     let measures = gpu.adapter_info().name.contains("llvmpipe");
     match run["kernel_seconds"].as_f64() {
@@ -734,7 +747,12 @@ fn steered_batches_give_the_same_rows() {
         gpu.set_dispatch_target(Some(std::time::Duration::from_micros(100)));
         run(); // learns that its batches are too slow for the target
         let (steered, many, overlapped) = run();
+        gpu.set_batches_in_flight(1);
+        let (serial, _, none) = run();
+        gpu.set_batches_in_flight(2);
         gpu.set_dispatch_target(None);
+        assert_eq!(none, 0, "one batch in flight, yet {none} submitted beside another");
+        assert!(serial == whole, "batches in turn changed the rows");
         println!("{many} read-backs steered, {few} without; {overlapped} batches overlapped");
         assert!(many > few, "{many} read-backs steered, {few} without");
         assert!(steered == whole, "steered batches changed the rows");

@@ -15,7 +15,10 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     }
     let mut skipped = Vec::new();
     match args.adapter.open_gpu() {
-        Ok(g) => backends.push(Box::new(g)),
+        Ok(g) => {
+            g.set_batches_in_flight(args.in_flight as usize);
+            backends.push(Box::new(g))
+        }
         Err(e) if args.json => skipped.push(format!("gpu: {e}")),
         Err(e) => println!("gpu: not benchmarked: {e}"),
     }
@@ -52,6 +55,7 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
                     // passes (timestamp queries, where the adapter has them) and the rest:
                     // uploads, read-backs and the host's work on the observables.
                     "kernel_seconds": t.kernel_seconds,
+                    "gpu_batches_in_flight": (b.device().kind() == "gpu").then_some(args.in_flight),
                     "other_seconds": t.kernel_seconds.map(|k| t.seconds - k),
                 }));
             } else {

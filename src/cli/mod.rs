@@ -487,6 +487,11 @@ pub struct BenchArgs {
     /// N, rings, ring-steps/s, seconds) instead of text.
     #[arg(long)]
     pub json: bool,
+    /// GPU batches in flight at once: 2 overlaps one batch's upload, read-back and reduction
+    /// with the device's work on the next; 1 runs them in turn (to measure what the overlap
+    /// gains). The rows are the same either way.
+    #[arg(long, value_name = "1|2", default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..=2))]
+    pub in_flight: u64,
 }
 
 /// `--progress-interval`: a finite number of seconds above 0.

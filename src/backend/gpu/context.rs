@@ -43,7 +43,9 @@ pub(super) struct Context {
     /// time measured so far.
     pub(super) timestamps: Option<(wgpu::QuerySet, f64)>,
     pub(super) kernel_ns: AtomicU64,
-    /// Batches submitted while another was still in flight (see `Context::run_group`).
+    /// Batches of a scan in flight at once, 2 (the default) or 1, and the batches submitted
+    /// while another was still in flight so far (see `Context::run_group`).
+    pub(super) in_flight: AtomicUsize,
     pub(super) overlapped: AtomicUsize,
     /// Rings per batch steered to a dispatch duration ([`super::pace`]).
     pub(super) pace: Pace,
@@ -237,6 +239,7 @@ impl Context {
             pace: Pace::new(hardware.then_some(super::pace::DISPATCH_TARGET)),
             timestamps,
             kernel_ns: AtomicU64::new(0),
+            in_flight: AtomicUsize::new(2),
             overlapped: AtomicUsize::new(0),
         })
     }

@@ -111,10 +111,10 @@ impl Context {
     }
 
     /// The rings `group.index` of one shader, batch after batch into `out`, two batches in
-    /// flight: the next batch is packed, uploaded (into the other set of buffers) and
-    /// submitted before the current one is read back, so that the device runs it while the
-    /// host reads back and reduces the current one. Batches are independent of each other:
-    /// the rows are the same however the rings are batched.
+    /// flight (unless [`Context::in_flight`] says one): the next batch is packed, uploaded
+    /// (into the other set of buffers) and submitted before the current one is read back, so
+    /// that the device runs it while the host reads back and reduces the current one. Batches
+    /// are independent of each other: the rows are the same however the rings are batched.
     fn run_group<T: GpuFloat>(
         &self,
         plan: &Plan,
@@ -136,8 +136,26 @@ impl Context {
         // When the batch before the one landing was done (the device's time for a batch,
         // without timestamps, runs from the later of its submission and that).
         let mut previous_done: Option<std::time::Instant> = None;
+        let mut land = |flight: Option<(&[usize], InFlightBatch<T>)>| -> Result<(), Error> {
+            let Some((part, batch_in_flight)) = flight else { return Ok(()) };
+            let submitted = batch_in_flight.submitted;
+            let (rows, pass_seconds) = self.land_batch(plan, batch_in_flight, schedule)?;
+            let done = std::time::Instant::now();
+            let since = previous_done.map_or(submitted, |p| p.max(submitted));
+            let seconds = pass_seconds.unwrap_or_else(|| (done - since).as_secs_f64());
+            previous_done = Some(done);
+            self.pace.observe(key, part.len(), seconds * share, batch);
+            for (&i, o) in part.iter().zip(rows) {
+                out[i] = Some(o);
+            }
+            Ok(())
+        };
+        let overlap = self.in_flight.load(Ordering::Relaxed) >= 2;
         let mut set = 0;
         while !rest.is_empty() || flying.is_some() {
+            if !overlap {
+                land(flying.take())?;
+            }
             let next = if rest.is_empty() {
                 None
             } else {
@@ -153,18 +171,7 @@ impl Context {
                 set = 1 - set;
                 Some((part, launched))
             };
-            if let Some((part, batch_in_flight)) = flying.take() {
-                let submitted = batch_in_flight.submitted;
-                let (rows, pass_seconds) = self.land_batch(plan, batch_in_flight, schedule)?;
-                let done = std::time::Instant::now();
-                let since = previous_done.map_or(submitted, |p| p.max(submitted));
-                let seconds = pass_seconds.unwrap_or_else(|| (done - since).as_secs_f64());
-                previous_done = Some(done);
-                self.pace.observe(key, part.len(), seconds * share, batch);
-                for (&i, o) in part.iter().zip(rows) {
-                    out[i] = Some(o);
-                }
-            }
+            land(flying.take())?;
             flying = next;
         }
         Ok(())

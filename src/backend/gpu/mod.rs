@@ -90,6 +90,10 @@ impl GpuBackend {
             old.fault,
         )?;
         fresh.pace.set_target(old.pace.target());
+        fresh.in_flight.store(
+            old.in_flight.load(std::sync::atomic::Ordering::Relaxed),
+            std::sync::atomic::Ordering::Relaxed,
+        );
         *self.context.write().unwrap() = Arc::new(fresh);
         Ok(Some(format!("the device was lost ({why}); opened {} again", self.info.name)))
     }
@@ -99,6 +103,19 @@ impl GpuBackend {
     /// on hardware GPUs, none on software adapters.
     pub fn set_dispatch_target(&self, target: Option<std::time::Duration>) {
         self.context().pace.set_target(target.map(|t| t.as_secs_f64()));
+    }
+
+    /// Batches of a scan in flight at once: 2 (the default) overlaps the packing, upload,
+    /// read-back and reduction of one batch with the device's work on the next; 1 runs each
+    /// batch's upload, work and read-back in turn (to measure what the overlap gains). The
+    /// rows are the same either way.
+    pub fn set_batches_in_flight(&self, batches: usize) {
+        assert!(matches!(batches, 1 | 2), "1 or 2 batches in flight, not {batches}");
+        self.context().in_flight.store(batches, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    pub fn batches_in_flight(&self) -> usize {
+        self.context().in_flight.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// Batches of rings submitted while the previous batch was still in flight, so far (on
