@@ -22,8 +22,9 @@ pub(super) struct Context {
     pub(super) layout: wgpu::BindGroupLayout,
     pub(super) pipeline_layout: wgpu::PipelineLayout,
     pub(super) pipelines: Mutex<HashMap<ShaderKey, Arc<Pipelines>>>,
-    /// Buffers kept across batches, by role (see `Context::buffer` in dispatch.rs), and the
-    /// lock that lets one batch at a time use them.
+    /// Buffers kept across batches, by role (see `Context::buffer` in submit.rs), and the
+    /// lock that lets one call at a time use them (a call's batches take two sets of roles,
+    /// see `Context::run_group`).
     pub(super) buffers: Mutex<HashMap<&'static str, wgpu::Buffer>>,
     pub(super) busy: Mutex<()>,
     /// Read-backs so far, shared by every device opened for this backend, and the fault

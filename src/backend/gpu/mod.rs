@@ -114,10 +114,6 @@ impl GpuBackend {
         self.context().in_flight.store(batches, std::sync::atomic::Ordering::Relaxed);
     }
 
-    pub fn batches_in_flight(&self) -> usize {
-        self.context().in_flight.load(std::sync::atomic::Ordering::Relaxed)
-    }
-
     /// Batches of rings submitted while the previous batch was still in flight, so far (on
     /// the device opened last).
     pub fn overlapped_batches(&self) -> usize {
