@@ -1,6 +1,6 @@
 //! The machine's ceiling for the CPU kernel's arithmetic: how many f64 vector multiplications
 //! and additions per second its cores retire when nothing else limits them (16 independent
-//! chains per core, half `mul`, half `add`, no FMA: the lane kernel's operations), on one
+//! chains per core with AVX-512, 12 with AVX2, half `mul`, half `add`, no FMA: the lane kernel's operations), on one
 //! thread and on every core at once, and what that allows the N = 3 lane kernel at most.
 //!
 //! `cargo bench --bench fp_peak` (x86_64 with AVX-512 or AVX2; elsewhere it says so).
@@ -41,13 +41,15 @@ mod x86 {
         _mm512_reduce_add_pd(s)
     }
 
-    /// [`run_512`] with 4 f64 lanes.
+    /// [`run_512`] with 4 f64 lanes and 12 chains: with the two constants they fill AVX2's 16
+    /// registers (16 chains spilled: on an AMD EPYC that measured 3.1e9 operations/s instead
+    /// of the 9.6e9 of 12 chains).
     #[target_feature(enable = "avx2")]
     pub unsafe fn run_256(iters: u64, m: f64, a: f64) -> f64 {
         let (vm, va) = (_mm256_set1_pd(m), _mm256_set1_pd(a));
-        let mut x = [_mm256_set1_pd(1.0); 16];
+        let mut x = [_mm256_set1_pd(1.0); 12];
         for _ in 0..iters {
-            for i in 0..8 {
+            for i in 0..6 {
                 x[2 * i] = _mm256_mul_pd(x[2 * i], vm);
                 x[2 * i + 1] = _mm256_add_pd(x[2 * i + 1], va);
             }
@@ -64,18 +66,18 @@ mod x86 {
 fn one_thread(iters: u64) -> Option<(f64, usize)> {
     let (m, a) = (std::hint::black_box(1.000_000_000_1), std::hint::black_box(1e-300));
     let t = Instant::now();
-    let (check, lanes) = if std::arch::is_x86_feature_detected!("avx512f") {
+    let (check, lanes, chains) = if std::arch::is_x86_feature_detected!("avx512f") {
         // SAFETY: the CPU has AVX-512F (checked just above).
-        (unsafe { x86::run_512(iters, m, a) }, 8)
+        (unsafe { x86::run_512(iters, m, a) }, 8, 16)
     } else if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above).
-        (unsafe { x86::run_256(iters, m, a) }, 4)
+        (unsafe { x86::run_256(iters, m, a) }, 4, 12)
     } else {
         return None;
     };
     let seconds = t.elapsed().as_secs_f64();
     assert!(check.is_finite());
-    Some((16.0 * iters as f64 / seconds, lanes))
+    Some((chains as f64 * iters as f64 / seconds, lanes))
 }
 
 #[cfg(not(target_arch = "x86_64"))]

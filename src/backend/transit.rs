@@ -142,12 +142,13 @@ crate::simd::by_cpu_features! {
         states: &[Vec<f64>],
         plan: &Plan,
         take: &Take,
-    ) -> Vec<(usize, Ended)> => lanes
+    ) -> Vec<(usize, Ended)> => lanes + true / false
 }
 
-/// The lanes working through the rings `take` gives, inlined into each target-feature variant.
+/// The lanes working through the rings `take` gives, inlined into each target-feature variant
+/// (`WIDE` for AVX-512: the lane kernel's shape, see `rk4_step`).
 #[inline(always)]
-fn lanes<const N: usize>(
+fn lanes<const N: usize, const WIDE: bool>(
     models: &[Physical],
     states: &[Vec<f64>],
     plan: &Plan,
@@ -182,7 +183,7 @@ fn lanes<const N: usize>(
         let half = p.h.map(|h| h * 0.5);
         let sixth = p.h.map(|h| h / 6.0);
         for k in 0..period {
-            rk4_step(&p, &mut s, drive.at_step(k), &half, &sixth);
+            rk4_step::<N, WIDE>(&p, &mut s, drive.at_step(k), &half, &sixth);
         }
         for l in 0..LANES {
             let Some((i, settling)) = &mut lane[l] else { continue };

@@ -130,7 +130,9 @@ macro_rules! lane_kernel {
             drive: f64,
             noise: &[Lane; N],
         ) -> State<N> {
-            let mut d = [[ZERO; N]; 4];
+            // The two accelerations in arrays of their own: the whole state zeroed at once
+            // was a call to memset per stage (768 bytes for N = 3).
+            let (mut ax, mut ay) = ([ZERO; N], [ZERO; N]);
             let [x, vx, y, vy] = s;
             $each!(N, j, {
                 let next = if j + 1 == N { 0 } else { j + 1 };
@@ -140,22 +142,20 @@ macro_rules! lane_kernel {
                         Coupling::Bidirectional => x[next][l] - x[j][l] - x[j][l] + x[prev][l],
                         Coupling::Unidirectional => x[prev][l] - x[j][l],
                     };
-                    d[1][j][l] = p.force[j][l] * drive
+                    ax[j][l] = p.force[j][l] * drive
                         - p.damping[j][l] * vx[j][l]
                         - p.stiffness[j][l] * x[j][l]
                         - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
                         + p.coriolis[l] * vy[j][l]
                         + p.lambda[j][l] * stencil;
-                    let ay = -p.damping[j][l] * vy[j][l]
+                    let a = -p.damping[j][l] * vy[j][l]
                         - p.stiffness[j][l] * y[j][l]
                         - p.cubic[j][l] * y[j][l] * y[j][l] * y[j][l]
                         - p.coriolis[l] * vx[j][l];
-                    d[3][j][l] = if NOISY { ay + noise[j][l] } else { ay };
+                    ay[j][l] = if NOISY { a + noise[j][l] } else { a };
                 }
             });
-            d[0] = *vx;
-            d[2] = *vy;
-            d
+            [*vx, ax, *vy, ay]
         }
 
         #[inline(always)]
@@ -214,23 +214,24 @@ fn axpy_written<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N
     r
 }
 
-/// One RK4 step of every lane: the kernel with loops over gyroscopes for N = 2, 3 and 5, the
-/// one with them written out for N = 4 and N ≥ 6 ([`each_gyroscope!`] says why), the same
-/// operations in the same order. Keep in sync with `Rk4::step` in src/model/rk4.rs.
+/// One RK4 step of every lane: the kernel with loops over gyroscopes, or the one with them
+/// written out ([`Written`] says where), the same operations in the same order. `WIDE`: compiled
+/// for AVX-512 (see `crate::simd::by_cpu_features`). Keep in sync with `Rk4::step` in
+/// src/model/rk4.rs.
 #[inline(always)]
-pub(super) fn rk4_step<const N: usize>(
+pub(super) fn rk4_step<const N: usize, const WIDE: bool>(
     p: &LaneParams<N>,
     s: &mut State<N>,
     drive: [f64; 3],
     half: &Lane,
     sixth: &Lane,
 ) {
-    rk4_step_forced::<N, false>(p, s, drive, &[[ZERO; N]; 3], half, sixth)
+    rk4_step_forced::<N, false, WIDE>(p, s, drive, &[[ZERO; N]; 3], half, sixth)
 }
 
 /// [`rk4_step`] with the sense-axis noise `noise` when `NOISY` ([`noise::LaneNoise`]).
 #[inline(always)]
-fn rk4_step_forced<const N: usize, const NOISY: bool>(
+fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
     p: &LaneParams<N>,
     s: &mut State<N>,
     drive: [f64; 3],
@@ -238,7 +239,7 @@ fn rk4_step_forced<const N: usize, const NOISY: bool>(
     half: &Lane,
     sixth: &Lane,
 ) {
-    if Written::<N>::OUT {
+    if Written::<N, WIDE>::OUT {
         rk4_step_written::<N, NOISY>(p, s, drive, noise, half, sixth)
     } else {
         rk4_step_loops::<N, NOISY>(p, s, drive, noise, half, sixth)
@@ -246,13 +247,17 @@ fn rk4_step_forced<const N: usize, const NOISY: bool>(
 }
 
 /// Whether the kernel for rings of N writes its loops over gyroscopes out: a constant of each
-/// monomorphized kernel. (One kernel choosing per loop with this constant was as slow as the
-/// loops for N = 12 and 16, though the dead branches fold away: so two kernels, expanded from
-/// one source by `lane_kernel!`.)
-struct Written<const N: usize>;
+/// monomorphized kernel. Compiled for AVX-512 (`WIDE`, 32 registers of 8 lanes), for N = 4 and
+/// N ≥ 6 ([`each_gyroscope!`] says why, measured on an Intel Xeon); compiled for AVX2 (16
+/// registers of 4 lanes), never: on an AMD EPYC (Zen 3) the loops measured as fast for N = 4
+/// and faster for N = 8 (1.1×) and N = 16 (1.45×) than the written-out kernel there. (One
+/// kernel choosing per loop with this constant was as slow as the loops for N = 12 and 16,
+/// though the dead branches fold away: so two kernels, expanded from one source by
+/// `lane_kernel!`.)
+struct Written<const N: usize, const WIDE: bool>;
 
-impl<const N: usize> Written<N> {
-    const OUT: bool = N == 4 || N >= 6;
+impl<const N: usize, const WIDE: bool> Written<N, WIDE> {
+    const OUT: bool = WIDE && (N == 4 || N >= 6);
 }
 
 /// `LaneSums::$name`, one sample of every lane added, its loops over gyroscopes made by `$each`
@@ -317,8 +322,8 @@ impl<const N: usize> LaneSums<N> {
     }
 
     #[inline(always)]
-    fn add(&mut self, s: &State<N>, sin: f64, cos: f64) {
-        if Written::<N>::OUT {
+    fn add<const WIDE: bool>(&mut self, s: &State<N>, sin: f64, cos: f64) {
+        if Written::<N, WIDE>::OUT {
             self.add_written(s, sin, cos)
         } else {
             self.add_loops(s, sin, cos)
@@ -395,7 +400,7 @@ crate::simd::by_cpu_features! {
         models: &[Physical],
         plan: &Plan,
         states: &[Vec<f64>],
-    ) -> Vec<Observables> => integrate_generic
+    ) -> Vec<Observables> => integrate_generic + true / false
 }
 
 /// The sense-axis forcing of step `k`: drawn from `noise` in a `NOISY` kernel, else
@@ -415,9 +420,10 @@ fn forcing_of<'a, const N: usize, const NOISY: bool>(
     }
 }
 
-/// The kernel itself, inlined into each target-feature variant of `by_target`.
+/// The kernel itself, inlined into each target-feature variant of `by_target` (`WIDE` for
+/// AVX-512, see [`Written`]).
 #[inline(always)]
-fn integrate_generic<const N: usize, const NOISY: bool>(
+fn integrate_generic<const N: usize, const NOISY: bool, const WIDE: bool>(
     models: &[Physical],
     plan: &Plan,
     states: &[Vec<f64>],
@@ -446,7 +452,7 @@ fn integrate_generic<const N: usize, const NOISY: bool>(
     for t in 0..plan.transient_periods {
         for _ in 0..period {
             let forcing = forcing_of::<N, NOISY>(&mut noise, k, &unforced);
-            rk4_step_forced::<N, NOISY>(&p, &mut s, drive.at_step(k), forcing, &half, &sixth);
+            rk4_step_forced::<N, NOISY, WIDE>(&p, &mut s, drive.at_step(k), forcing, &half, &sixth);
             k += 1;
         }
         check(&mut s, &mut diverged, t + 1);
@@ -469,9 +475,9 @@ fn integrate_generic<const N: usize, const NOISY: bool>(
         }
         for i in 0..period as usize {
             let (sin, cos) = lock_in[i];
-            sums.add(&s, sin, cos);
+            sums.add::<WIDE>(&s, sin, cos);
             let forcing = forcing_of::<N, NOISY>(&mut noise, k, &unforced);
-            rk4_step_forced::<N, NOISY>(&p, &mut s, drive.at_step(k), forcing, &half, &sixth);
+            rk4_step_forced::<N, NOISY, WIDE>(&p, &mut s, drive.at_step(k), forcing, &half, &sixth);
             k += 1;
         }
         check(&mut s, &mut diverged, plan.transient_periods + m + 1);
@@ -564,6 +570,57 @@ mod tests {
             let mixed = integrate_lanes(&models, &plan, &states);
             assert_eq!(mixed[0], integrate::<f64>(&models[0], &plan, &states[0]));
             assert_eq!(mixed[1..], lanes[1..]);
+        }
+    }
+
+    /// Both kernel shapes, whatever this CPU's build would choose ([`Written`]): loops and
+    /// loops written out for N = 4 and 8 (the build for the baseline target, so they are
+    /// checked on any machine), noiseless and noisy, each the scalar reference bit for bit.
+    #[test]
+    fn both_kernel_shapes_equal_the_scalar_reference_exactly() {
+        let plan = Plan { transient_periods: 6, measure_periods: 4, ..Plan::default() };
+        fn shapes<const N: usize>(models: &[Physical], plan: &Plan, states: &[Vec<f64>]) {
+            assert!(!Written::<N, false>::OUT && Written::<N, true>::OUT);
+            let noisy = models[0].noise_d != 0.0;
+            let [loops, written] = if noisy {
+                [
+                    integrate_generic::<N, true, false>(models, plan, states),
+                    integrate_generic::<N, true, true>(models, plan, states),
+                ]
+            } else {
+                [
+                    integrate_generic::<N, false, false>(models, plan, states),
+                    integrate_generic::<N, false, true>(models, plan, states),
+                ]
+            };
+            for (i, m) in models.iter().enumerate() {
+                let scalar = integrate::<f64>(m, plan, &states[i]);
+                assert_eq!(loops[i], scalar, "loops, N = {N}, noisy {noisy}, ring {i}");
+                assert_eq!(written[i], scalar, "written out, N = {N}, noisy {noisy}, ring {i}");
+            }
+        }
+        for n in [4, 8] {
+            for noise_d in [0.0, 1e-13] {
+                let models: Vec<Physical> = [-0.9, -0.6, 0.2]
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &lambda)| Physical {
+                        n,
+                        lambda,
+                        noise_d,
+                        point: i as u64,
+                        masses: (i == 1).then(|| (0..n).map(|j| 1e-9 + 1e-11 * j as f64).collect()),
+                        ..Physical::default()
+                    })
+                    .collect();
+                let states: Vec<Vec<f64>> =
+                    models.iter().map(|m| initial_state(m, &plan, None)).collect();
+                if n == 4 {
+                    shapes::<4>(&models, &plan, &states)
+                } else {
+                    shapes::<8>(&models, &plan, &states)
+                }
+            }
         }
     }
 
