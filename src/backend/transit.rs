@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 
 use super::lanes::{
-    has_kernel, integrate_lanes, residual, rk4_step, LaneParams, State, LANES, ZERO,
+    has_kernel, integrate_lanes, residual, rk4_step, LaneParams, Stages, State, LANES, ZERO,
 };
 use crate::model::{DriveTable, Physical};
 use crate::observables::{self, Observables};
@@ -179,11 +179,12 @@ fn lanes<const N: usize, const WIDE: bool>(
         lane[l] = put(l, take(), &mut p, &mut s);
     }
     let mut start = s;
+    let mut stages = Stages::new();
     while lane.iter().any(Option::is_some) {
         let half = p.h.map(|h| h * 0.5);
         let sixth = p.h.map(|h| h / 6.0);
         for k in 0..period {
-            rk4_step::<N, WIDE>(&p, &mut s, drive.at_step(k), &half, &sixth);
+            rk4_step::<N, WIDE>(&p, &mut s, drive.at_step(k), &half, &sixth, &mut stages);
         }
         for l in 0..LANES {
             let Some((i, settling)) = &mut lane[l] else { continue };

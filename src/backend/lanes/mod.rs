@@ -116,23 +116,41 @@ macro_rules! loop_gyroscopes {
     };
 }
 
-/// The lane kernel: `$rhs` (`ring_rhs` for every lane) and `$step` (one RK4 step, `Rk4::step`,
-/// with `$axpy` for a + t b), their loops over gyroscopes and state components made by `$each`;
-/// with `NOISY` the sense-axis forcing `noise` of the stage (start, middle, end of the step)
-/// added as `ring_rhs` adds it, without it no addition at all (not even of a zero).
-/// Keep in sync with `ring_rhs` in src/model/ring.rs and `Rk4::step` in src/model/rk4.rs.
+/// The accelerations of every lane at one stage: `[0]` the drive axis', `[1]` the sense axis',
+/// each `[j][l]`. (The stage's other derivatives are its state's velocities, read from there.)
+type Accel<const N: usize> = [[Lane; N]; 2];
+
+/// The work space of one RK4 step, kept across steps: the stage states s + t k (`states`, of
+/// the second, third and fourth stage) and every stage's accelerations. With derivatives and
+/// stage states returned by value each stage copied whole states (calls to memcpy: 23 % of
+/// N = 8's samples on AVX2) and zeroed them.
+pub(super) struct Stages<const N: usize> {
+    states: [State<N>; 3],
+    accel: [Accel<N>; 4],
+}
+
+impl<const N: usize> Stages<N> {
+    pub(super) fn new() -> Self {
+        Stages { states: [[[ZERO; N]; 4]; 3], accel: [[[ZERO; N]; 2]; 4] }
+    }
+}
+
+/// The lane kernel: `$accel` (`ring_rhs`'s accelerations for every lane), `$stage` (a stage
+/// state s + t k, `Rk4::step`'s a + t b) and `$step` (one RK4 step, `Rk4::step`), their loops
+/// over gyroscopes made by `$each`; with `NOISY` the sense-axis forcing `noise` of the stage
+/// (start, middle, end of the step) added as `ring_rhs` adds it, without it no addition at all
+/// (not even of a zero). Keep in sync with `ring_rhs` in src/model/ring.rs and `Rk4::step` in
+/// src/model/rk4.rs.
 macro_rules! lane_kernel {
-    ($each:ident, $rhs:ident, $axpy:ident, $step:ident) => {
+    ($each:ident, $accel:ident, $stage:ident, $step:ident) => {
         #[inline(always)]
-        fn $rhs<const N: usize, const NOISY: bool>(
+        fn $accel<const N: usize, const NOISY: bool>(
             p: &LaneParams<N>,
             s: &State<N>,
             drive: f64,
             noise: &[Lane; N],
-        ) -> State<N> {
-            // The two accelerations in arrays of their own: the whole state zeroed at once
-            // was a call to memset per stage (768 bytes for N = 3).
-            let (mut ax, mut ay) = ([ZERO; N], [ZERO; N]);
+            out: &mut Accel<N>,
+        ) {
             let [x, vx, y, vy] = s;
             $each!(N, j, {
                 let next = if j + 1 == N { 0 } else { j + 1 };
@@ -142,23 +160,43 @@ macro_rules! lane_kernel {
                         Coupling::Bidirectional => x[next][l] - x[j][l] - x[j][l] + x[prev][l],
                         Coupling::Unidirectional => x[prev][l] - x[j][l],
                     };
-                    ax[j][l] = p.force[j][l] * drive
+                    out[0][j][l] = p.force[j][l] * drive
                         - p.damping[j][l] * vx[j][l]
                         - p.stiffness[j][l] * x[j][l]
                         - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
                         + p.coriolis[l] * vy[j][l]
                         + p.lambda[j][l] * stencil;
-                    let a = -p.damping[j][l] * vy[j][l]
+                    let ay = -p.damping[j][l] * vy[j][l]
                         - p.stiffness[j][l] * y[j][l]
                         - p.cubic[j][l] * y[j][l] * y[j][l] * y[j][l]
                         - p.coriolis[l] * vx[j][l];
-                    ay[j][l] = if NOISY { a + noise[j][l] } else { a };
+                    out[1][j][l] = if NOISY { ay + noise[j][l] } else { ay };
                 }
             });
-            [*vx, ax, *vy, ay]
+        }
+
+        /// `out` = s + t k, k the derivative at the stage state `at` (its velocities) with
+        /// accelerations `a`.
+        #[inline(always)]
+        fn $stage<const N: usize>(
+            s: &State<N>,
+            t: &Lane,
+            at: &State<N>,
+            a: &Accel<N>,
+            out: &mut State<N>,
+        ) {
+            $each!(N, j, {
+                for l in 0..LANES {
+                    out[0][j][l] = s[0][j][l] + t[l] * at[1][j][l];
+                    out[1][j][l] = s[1][j][l] + t[l] * a[0][j][l];
+                    out[2][j][l] = s[2][j][l] + t[l] * at[3][j][l];
+                    out[3][j][l] = s[3][j][l] + t[l] * a[1][j][l];
+                }
+            });
         }
 
         #[inline(always)]
+        #[expect(clippy::too_many_arguments, reason = "the step's inputs and its work space")]
         fn $step<const N: usize, const NOISY: bool>(
             p: &LaneParams<N>,
             s: &mut State<N>,
@@ -166,53 +204,37 @@ macro_rules! lane_kernel {
             noise: &[[Lane; N]; 3],
             half: &Lane,
             sixth: &Lane,
+            w: &mut Stages<N>,
         ) {
-            let k1 = $rhs::<N, NOISY>(p, s, drive[0], &noise[0]);
-            let k2 = $rhs::<N, NOISY>(p, &$axpy(s, half, &k1), drive[1], &noise[1]);
-            let k3 = $rhs::<N, NOISY>(p, &$axpy(s, half, &k2), drive[1], &noise[1]);
-            let k4 = $rhs::<N, NOISY>(p, &$axpy(s, &p.h, &k3), drive[2], &noise[2]);
-            $each!(4, a, {
-                $each!(N, j, {
-                    for l in 0..LANES {
-                        s[a][j][l] += sixth[l]
-                            * (k1[a][j][l] + 2.0 * (k2[a][j][l] + k3[a][j][l]) + k4[a][j][l]);
-                    }
-                });
+            let [s2, s3, s4] = &mut w.states;
+            let [a1, a2, a3, a4] = &mut w.accel;
+            $accel::<N, NOISY>(p, s, drive[0], &noise[0], a1);
+            $stage(s, half, s, a1, s2);
+            $accel::<N, NOISY>(p, s2, drive[1], &noise[1], a2);
+            $stage(s, half, s2, a2, s3);
+            $accel::<N, NOISY>(p, s3, drive[1], &noise[1], a3);
+            $stage(s, &p.h, s3, a3, s4);
+            $accel::<N, NOISY>(p, s4, drive[2], &noise[2], a4);
+            // k1 + 2 (k2 + k3) + k4 of each component; the positions' k are the stage states'
+            // velocities, so they are summed before the velocities change.
+            $each!(N, j, {
+                for l in 0..LANES {
+                    s[0][j][l] +=
+                        sixth[l] * (s[1][j][l] + 2.0 * (s2[1][j][l] + s3[1][j][l]) + s4[1][j][l]);
+                    s[2][j][l] +=
+                        sixth[l] * (s[3][j][l] + 2.0 * (s2[3][j][l] + s3[3][j][l]) + s4[3][j][l]);
+                    s[1][j][l] +=
+                        sixth[l] * (a1[0][j][l] + 2.0 * (a2[0][j][l] + a3[0][j][l]) + a4[0][j][l]);
+                    s[3][j][l] +=
+                        sixth[l] * (a1[1][j][l] + 2.0 * (a2[1][j][l] + a3[1][j][l]) + a4[1][j][l]);
+                }
             });
         }
     };
 }
 
-lane_kernel!(loop_gyroscopes, rhs_loops, axpy_loops, rk4_step_loops);
-lane_kernel!(each_gyroscope, rhs_written, axpy_written, rk4_step_written);
-
-/// a + t b, lane by lane (iterators: with `for` loops N = 3 measured slower).
-#[inline(always)]
-fn axpy_loops<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N> {
-    let mut r = *a;
-    for (ra, ba) in r.iter_mut().zip(b) {
-        for (rj, bj) in ra.iter_mut().zip(ba) {
-            for l in 0..LANES {
-                rj[l] += t[l] * bj[l];
-            }
-        }
-    }
-    r
-}
-
-/// [`axpy_loops`] with its loops written out.
-#[inline(always)]
-fn axpy_written<const N: usize>(a: &State<N>, t: &Lane, b: &State<N>) -> State<N> {
-    let mut r = *a;
-    each_gyroscope!(4, c, {
-        each_gyroscope!(N, j, {
-            for l in 0..LANES {
-                r[c][j][l] += t[l] * b[c][j][l];
-            }
-        });
-    });
-    r
-}
+lane_kernel!(loop_gyroscopes, accel_loops, stage_loops, rk4_step_loops);
+lane_kernel!(each_gyroscope, accel_written, stage_written, rk4_step_written);
 
 /// One RK4 step of every lane: the kernel with loops over gyroscopes, or the one with them
 /// written out ([`Written`] says where), the same operations in the same order. `WIDE`: compiled
@@ -225,12 +247,14 @@ pub(super) fn rk4_step<const N: usize, const WIDE: bool>(
     drive: [f64; 3],
     half: &Lane,
     sixth: &Lane,
+    w: &mut Stages<N>,
 ) {
-    rk4_step_forced::<N, false, WIDE>(p, s, drive, &[[ZERO; N]; 3], half, sixth)
+    rk4_step_forced::<N, false, WIDE>(p, s, drive, &[[ZERO; N]; 3], half, sixth, w)
 }
 
 /// [`rk4_step`] with the sense-axis noise `noise` when `NOISY` ([`noise::LaneNoise`]).
 #[inline(always)]
+#[expect(clippy::too_many_arguments, reason = "the step's inputs and its work space")]
 fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
     p: &LaneParams<N>,
     s: &mut State<N>,
@@ -238,11 +262,12 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
     noise: &[[Lane; N]; 3],
     half: &Lane,
     sixth: &Lane,
+    w: &mut Stages<N>,
 ) {
     if Written::<N, WIDE>::OUT {
-        rk4_step_written::<N, NOISY>(p, s, drive, noise, half, sixth)
+        rk4_step_written::<N, NOISY>(p, s, drive, noise, half, sixth, w)
     } else {
-        rk4_step_loops::<N, NOISY>(p, s, drive, noise, half, sixth)
+        rk4_step_loops::<N, NOISY>(p, s, drive, noise, half, sixth, w)
     }
 }
 
@@ -441,6 +466,7 @@ fn integrate_generic<const N: usize, const NOISY: bool, const WIDE: bool>(
     let sixth = p.h.map(|h| h / 6.0);
     let mut noise = NOISY.then(|| LaneNoise::<N>::new(&lane_models, plan));
     let unforced = [[ZERO; N]; 3];
+    let mut stages = Stages::new();
     let period = plan.steps_per_period as u64;
     let drive = DriveTable::<f64>::new(period as usize);
     let lock_in = lock_in_table(plan.steps_per_period);
@@ -452,7 +478,15 @@ fn integrate_generic<const N: usize, const NOISY: bool, const WIDE: bool>(
     for t in 0..plan.transient_periods {
         for _ in 0..period {
             let forcing = forcing_of::<N, NOISY>(&mut noise, k, &unforced);
-            rk4_step_forced::<N, NOISY, WIDE>(&p, &mut s, drive.at_step(k), forcing, &half, &sixth);
+            rk4_step_forced::<N, NOISY, WIDE>(
+                &p,
+                &mut s,
+                drive.at_step(k),
+                forcing,
+                &half,
+                &sixth,
+                &mut stages,
+            );
             k += 1;
         }
         check(&mut s, &mut diverged, t + 1);
@@ -477,7 +511,15 @@ fn integrate_generic<const N: usize, const NOISY: bool, const WIDE: bool>(
             let (sin, cos) = lock_in[i];
             sums.add::<WIDE>(&s, sin, cos);
             let forcing = forcing_of::<N, NOISY>(&mut noise, k, &unforced);
-            rk4_step_forced::<N, NOISY, WIDE>(&p, &mut s, drive.at_step(k), forcing, &half, &sixth);
+            rk4_step_forced::<N, NOISY, WIDE>(
+                &p,
+                &mut s,
+                drive.at_step(k),
+                forcing,
+                &half,
+                &sixth,
+                &mut stages,
+            );
             k += 1;
         }
         check(&mut s, &mut diverged, plan.transient_periods + m + 1);
