@@ -274,15 +274,15 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
 /// Whether the kernel for rings of N writes its loops over gyroscopes out: a constant of each
 /// monomorphized kernel. Compiled for AVX-512 (`WIDE`, 32 registers of 8 lanes), for N = 4 and
 /// N ≥ 6 ([`each_gyroscope!`] says why, measured on an Intel Xeon); compiled for AVX2 (16
-/// registers of 4 lanes), never: on an AMD EPYC (Zen 3) the loops measured as fast for N = 4
-/// and faster for N = 8 (1.1×) and N = 16 (1.45×) than the written-out kernel there. (One
-/// kernel choosing per loop with this constant was as slow as the loops for N = 12 and 16,
-/// though the dead branches fold away: so two kernels, expanded from one source by
-/// `lane_kernel!`.)
+/// registers of 4 lanes) for N = 4 only: on an AMD EPYC (Zen 3) the written-out kernel there
+/// measured 1.15× faster for N = 4 and slower for N ≥ 6 (0.6–0.8× for N = 6, 8, 12, 16) than
+/// the loops. (One kernel choosing per loop with this constant was as slow as the loops for
+/// N = 12 and 16 on AVX-512, though the dead branches fold away: so two kernels, expanded from
+/// one source by `lane_kernel!`.)
 struct Written<const N: usize, const WIDE: bool>;
 
 impl<const N: usize, const WIDE: bool> Written<N, WIDE> {
-    const OUT: bool = WIDE && (N == 4 || N >= 6);
+    const OUT: bool = N == 4 || (WIDE && N >= 6);
 }
 
 /// `LaneSums::$name`, one sample of every lane added, its loops over gyroscopes made by `$each`
@@ -616,7 +616,7 @@ mod tests {
     }
 
     /// Both kernel shapes, whatever this CPU's build would choose ([`Written`]): loops and
-    /// loops written out for N = 4 and 8 (the build for the baseline target, so they are
+    /// loops written out for N = 6 and 8 (the build for the baseline target, so they are
     /// checked on any machine), noiseless and noisy, each the scalar reference bit for bit.
     #[test]
     fn both_kernel_shapes_equal_the_scalar_reference_exactly() {
@@ -641,7 +641,7 @@ mod tests {
                 assert_eq!(written[i], scalar, "written out, N = {N}, noisy {noisy}, ring {i}");
             }
         }
-        for n in [4, 8] {
+        for n in [6, 8] {
             for noise_d in [0.0, 1e-13] {
                 let models: Vec<Physical> = [-0.9, -0.6, 0.2]
                     .iter()
@@ -657,8 +657,8 @@ mod tests {
                     .collect();
                 let states: Vec<Vec<f64>> =
                     models.iter().map(|m| initial_state(m, &plan, None)).collect();
-                if n == 4 {
-                    shapes::<4>(&models, &plan, &states)
+                if n == 6 {
+                    shapes::<6>(&models, &plan, &states)
                 } else {
                     shapes::<8>(&models, &plan, &states)
                 }
