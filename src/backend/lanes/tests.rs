@@ -1,0 +1,140 @@
+//! The lane kernel against the scalar reference, bit for bit.
+
+use super::*;
+use crate::integrate::integrate;
+use crate::plan::initial_state;
+
+/// Each lane is the scalar reference bit for bit, including a partly filled call, a
+/// diverging lane among healthy ones and a unidirectional ring.
+#[test]
+fn lanes_equal_the_scalar_reference_exactly() {
+    let plan = Plan { transient_periods: 30, measure_periods: 6, ..Plan::default() };
+    for (coupling, lambdas) in [
+        (Coupling::Bidirectional, vec![-0.9, -0.884, -0.883, 0.5, -0.7, -0.1, 0.2, -0.3]),
+        (Coupling::Unidirectional, vec![0.01, -0.5, 0.3]),
+    ] {
+        let mut models: Vec<Physical> = lambdas
+            .iter()
+            .map(|&lambda| Physical { n: 4, lambda, coupling, ..Physical::default() })
+            .collect();
+        models[1].a_d = 3e-2;
+        models[1].cubic = -2000.0;
+        models[2].masses = Some(vec![0.9e-9, 1e-9, 1.1e-9, 1e-9]);
+        let states: Vec<Vec<f64>> = models.iter().map(|m| initial_state(m, &plan, None)).collect();
+        let lanes = integrate_lanes(&models, &plan, &states);
+        for (i, m) in models.iter().enumerate() {
+            let scalar = integrate::<f64>(m, &plan, &states[i]);
+            if scalar.status == observables::Status::Diverged {
+                assert_eq!(lanes[i].status, scalar.status);
+            } else {
+                assert_eq!(lanes[i], scalar, "{coupling:?} lane {i}");
+            }
+        }
+        if coupling == Coupling::Bidirectional {
+            assert_eq!(lanes[1].status, observables::Status::Diverged);
+        }
+    }
+}
+
+/// Noisy lanes are the scalar reference bit for bit (the noise drawn lane by lane from
+/// each ring's own stream): both kernel shapes (N = 3 loops, N = 8 written out), mass
+/// mismatch (per-gyroscope noise gains), a partly filled call, and a call mixing noisy and
+/// noiseless rings (which runs on the scalar reference).
+#[test]
+fn noisy_lanes_equal_the_scalar_reference_exactly() {
+    let plan = Plan { transient_periods: 7, measure_periods: 5, ..Plan::default() };
+    for (n, count) in [(3, 8), (8, 5)] {
+        let mut models: Vec<Physical> = (0..count)
+            .map(|i| Physical {
+                n,
+                lambda: -0.9 + 0.1 * i as f64,
+                noise_d: 1e-13 * (1 + i) as f64,
+                point: 40 + i as u64,
+                ..Physical::default()
+            })
+            .collect();
+        models[1].masses = Some((0..n).map(|j| 1e-9 * (1.0 + 0.05 * j as f64)).collect());
+        models[2].tau_c = 3e-5;
+        let states: Vec<Vec<f64>> = models.iter().map(|m| initial_state(m, &plan, None)).collect();
+        assert!(in_lanes(&models));
+        let lanes = integrate_lanes(&models, &plan, &states);
+        for (i, m) in models.iter().enumerate() {
+            assert_eq!(lanes[i], integrate::<f64>(m, &plan, &states[i]), "N = {n}, ring {i}");
+        }
+        models[0].noise_d = 0.0;
+        assert!(!in_lanes(&models));
+        let mixed = integrate_lanes(&models, &plan, &states);
+        assert_eq!(mixed[0], integrate::<f64>(&models[0], &plan, &states[0]));
+        assert_eq!(mixed[1..], lanes[1..]);
+    }
+}
+
+/// Both kernel shapes, whatever this CPU's build would choose ([`Written`]): loops and
+/// loops written out for N = 6 and 8 (the build for the baseline target, so they are
+/// checked on any machine), noiseless and noisy, each the scalar reference bit for bit.
+#[test]
+fn both_kernel_shapes_equal_the_scalar_reference_exactly() {
+    let plan = Plan { transient_periods: 6, measure_periods: 4, ..Plan::default() };
+    fn shapes<const N: usize>(models: &[Physical], plan: &Plan, states: &[Vec<f64>]) {
+        assert!(!Written::<N, false>::OUT && Written::<N, true>::OUT);
+        let noisy = models[0].noise_d != 0.0;
+        let [loops, written] = if noisy {
+            [
+                integrate_generic::<N, true, false>(models, plan, states),
+                integrate_generic::<N, true, true>(models, plan, states),
+            ]
+        } else {
+            [
+                integrate_generic::<N, false, false>(models, plan, states),
+                integrate_generic::<N, false, true>(models, plan, states),
+            ]
+        };
+        for (i, m) in models.iter().enumerate() {
+            let scalar = integrate::<f64>(m, plan, &states[i]);
+            assert_eq!(loops[i], scalar, "loops, N = {N}, noisy {noisy}, ring {i}");
+            assert_eq!(written[i], scalar, "written out, N = {N}, noisy {noisy}, ring {i}");
+        }
+    }
+    for n in [6, 8] {
+        for noise_d in [0.0, 1e-13] {
+            let models: Vec<Physical> = [-0.9, -0.6, 0.2]
+                .iter()
+                .enumerate()
+                .map(|(i, &lambda)| Physical {
+                    n,
+                    lambda,
+                    noise_d,
+                    point: i as u64,
+                    masses: (i == 1).then(|| (0..n).map(|j| 1e-9 + 1e-11 * j as f64).collect()),
+                    ..Physical::default()
+                })
+                .collect();
+            let states: Vec<Vec<f64>> =
+                models.iter().map(|m| initial_state(m, &plan, None)).collect();
+            if n == 6 {
+                shapes::<6>(&models, &plan, &states)
+            } else {
+                shapes::<8>(&models, &plan, &states)
+            }
+        }
+    }
+}
+
+/// The smallest and largest compiled kernels, sizes of both kernel shapes (loops for 2, 3
+/// and 5, written out for 8 and 16), and a size that falls back to the scalar path.
+#[test]
+fn every_ring_size_matches_the_scalar_reference() {
+    let plan = Plan { transient_periods: 5, measure_periods: 2, ..Plan::default() };
+    for n in [2, 3, 5, 8, 16, 17] {
+        assert_eq!(has_kernel(n), n <= 16);
+        let models: Vec<Physical> = [-0.5, -0.7, 0.3]
+            .iter()
+            .map(|&lambda| Physical { n, lambda, ..Physical::default() })
+            .collect();
+        let states: Vec<Vec<f64>> = models.iter().map(|m| initial_state(m, &plan, None)).collect();
+        let lanes = integrate_lanes(&models, &plan, &states);
+        for (i, m) in models.iter().enumerate() {
+            assert_eq!(lanes[i], integrate::<f64>(m, &plan, &states[i]), "N = {n}, ring {i}");
+        }
+    }
+}
