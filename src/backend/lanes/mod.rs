@@ -470,22 +470,21 @@ fn integrate_generic<const N: usize, const NOISY: bool, const WIDE: bool>(
     let lock_in = lock_in_table(plan.steps_per_period);
     let mut diverged = [None; LANES];
     let mut k: u64 = 0;
+    // RK4 step k of every lane, with the noise of step k in a noisy kernel.
+    macro_rules! step {
+        () => {{
+            let (forcing, at) =
+                (forcing_of::<N, NOISY>(&mut noise, k, &unforced), drive.at_step(k));
+            rk4_step_forced::<N, NOISY, WIDE>(&p, &mut s, at, forcing, &half, &sixth, &mut stages);
+            k += 1;
+        }};
+    }
     // A fixed transient, each lane judged as the scalar reference judges it.
     let mut settling: Vec<Settling> = (0..LANES).map(|_| Settling::new(plan)).collect();
     let mut start = s;
     for t in 0..plan.transient_periods {
         for _ in 0..period {
-            let forcing = forcing_of::<N, NOISY>(&mut noise, k, &unforced);
-            rk4_step_forced::<N, NOISY, WIDE>(
-                &p,
-                &mut s,
-                drive.at_step(k),
-                forcing,
-                &half,
-                &sixth,
-                &mut stages,
-            );
-            k += 1;
+            step!();
         }
         check(&mut s, &mut diverged, t + 1);
         for (l, tracker) in settling.iter_mut().enumerate() {
@@ -508,17 +507,7 @@ fn integrate_generic<const N: usize, const NOISY: bool, const WIDE: bool>(
         for i in 0..period as usize {
             let (sin, cos) = lock_in[i];
             sums.add::<WIDE>(&s, sin, cos);
-            let forcing = forcing_of::<N, NOISY>(&mut noise, k, &unforced);
-            rk4_step_forced::<N, NOISY, WIDE>(
-                &p,
-                &mut s,
-                drive.at_step(k),
-                forcing,
-                &half,
-                &sixth,
-                &mut stages,
-            );
-            k += 1;
+            step!();
         }
         check(&mut s, &mut diverged, plan.transient_periods + m + 1);
     }
