@@ -1,7 +1,8 @@
 //! The machine's ceiling for the CPU kernel's arithmetic: how many f64 vector multiplications
 //! and additions per second its cores retire when nothing else limits them (16 independent
-//! chains per core with AVX-512, 12 with AVX2, half `mul`, half `add`, no FMA: the lane kernel's operations), on one
-//! thread and on every core at once, and what that allows the N = 3 lane kernel at most.
+//! chains per core with AVX-512, 12 with AVX2, half `mul`, half `add`, no FMA: the lane
+//! kernel's operations), on one thread and on every core at once, and what that allows the
+//! N = 3 lane kernel at most.
 //!
 //! `cargo bench --bench fp_peak` (x86_64 with AVX-512 or AVX2; elsewhere it says so).
 //!
@@ -43,7 +44,7 @@ mod x86 {
 
     /// [`run_512`] with 4 f64 lanes and 12 chains: with the two constants they fill AVX2's 16
     /// registers (16 chains spilled: on an AMD EPYC that measured 3.1e9 operations/s instead
-    /// of the 9.6e9 of 12 chains).
+    /// of the 8.6e9 of 12 chains).
     #[target_feature(enable = "avx2")]
     pub unsafe fn run_256(iters: u64, m: f64, a: f64) -> f64 {
         let (vm, va) = (_mm256_set1_pd(m), _mm256_set1_pd(a));
