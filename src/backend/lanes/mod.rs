@@ -26,7 +26,7 @@ use noise::LaneNoise;
 /// 0.4–0.6 of N = 3's rate per gyroscope. Without a loop over j only the lanes are vectorized:
 /// the step alone (one thread, AVX-512) became 1.2× (N = 4), 1.8× (N = 8) and 2.6× (N = 16)
 /// faster. For N = 2, 3 and 5 the loops are faster (by 13–17 %), so both kernels are kept
-/// ([`Written`]), each lane of either the scalar reference's bits.
+/// ([`Shape`]), each lane of either the scalar reference's bits.
 macro_rules! each_gyroscope {
     ($n:expr, $j:ident, $body:block) => {
         each_gyroscope!(@ $n, $j, $body, 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
@@ -117,86 +117,92 @@ macro_rules! loop_gyroscopes {
 }
 
 /// The accelerations of every lane at one stage: `[0]` the drive axis', `[1]` the sense axis',
-/// each `[j][l]`. (The stage's other derivatives are its state's velocities, read from there.)
+/// each `[j][l]`. (The stage's other derivatives are its state's velocities.)
 type Accel<const N: usize> = [[Lane; N]; 2];
 
-/// The work space of one RK4 step, kept across steps: the stage states s + t k (`states`, of
-/// the second, third and fourth stage) and every stage's accelerations. With derivatives and
-/// stage states returned by value each stage copied whole states (calls to memcpy: 23 % of
-/// N = 8's samples on AVX2) and zeroed them.
+/// The work space of one RK4 step, kept across steps: the stage states s + t k of the second,
+/// third and fourth stage (`states`; a fused step, see [`Shape`], writes only their velocities),
+/// every stage's accelerations, and, in a fused step, the drive positions of the stage being
+/// computed. With derivatives and stage states returned by value each stage copied whole states
+/// (calls to memcpy: 23 % of N = 8's samples on AVX2) and zeroed them.
 pub(super) struct Stages<const N: usize> {
     states: [State<N>; 3],
     accel: [Accel<N>; 4],
+    positions: [Lane; N],
 }
 
 impl<const N: usize> Stages<N> {
     pub(super) fn new() -> Self {
-        Stages { states: [[[ZERO; N]; 4]; 3], accel: [[[ZERO; N]; 2]; 4] }
+        Stages { states: [[[ZERO; N]; 4]; 3], accel: [[[ZERO; N]; 2]; 4], positions: [ZERO; N] }
     }
 }
 
-/// The lane kernel: `$accel` (`ring_rhs`'s accelerations for every lane), `$stage` (a stage
-/// state s + t k, `Rk4::step`'s a + t b) and `$step` (one RK4 step, `Rk4::step`), their loops
-/// over gyroscopes made by `$each`; with `NOISY` the sense-axis forcing `noise` of the stage
-/// (start, middle, end of the step) added as `ring_rhs` adds it, without it no addition at all
-/// (not even of a zero). Keep in sync with `ring_rhs` in src/model/ring.rs and `Rk4::step` in
+/// The lane kernel, its loops over gyroscopes made by `$each`: `$accel`, the accelerations of
+/// `ring_rhs` for every lane at the state `s` itself or, `STAGED`, at the stage state s + t k
+/// (`Rk4::step`'s a + t b), and `$step`, one RK4 step (`Rk4::step`), `FUSED` or not (see
+/// [`Shape`]). With `NOISY` the sense-axis forcing `noise` of the stage (start, middle, end of
+/// the step) is added as `ring_rhs` adds it, without it there is no addition at all (not even of
+/// a zero). Keep in sync with `ring_rhs` in src/model/ring.rs and `Rk4::step` in
 /// src/model/rk4.rs.
 macro_rules! lane_kernel {
-    ($each:ident, $accel:ident, $stage:ident, $step:ident) => {
+    ($each:ident, $accel:ident, $step:ident) => {
+        /// The accelerations at `s` or, `STAGED`, at s + t k, k the derivative whose
+        /// velocities are `at`'s and accelerations `a`; the stage state's velocities go to
+        /// `stage[1]` and `stage[3]`, its drive positions to `x_at`.
         #[inline(always)]
-        fn $accel<const N: usize, const NOISY: bool>(
+        #[expect(clippy::too_many_arguments, reason = "the stage's inputs and outputs")]
+        fn $accel<const N: usize, const NOISY: bool, const STAGED: bool>(
             p: &LaneParams<N>,
             s: &State<N>,
+            (t, at, a): (&Lane, &State<N>, &Accel<N>),
             drive: f64,
             noise: &[Lane; N],
+            x_at: &mut [Lane; N],
+            stage: &mut State<N>,
             out: &mut Accel<N>,
         ) {
-            let [x, vx, y, vy] = s;
+            if STAGED {
+                $each!(N, j, {
+                    for l in 0..LANES {
+                        x_at[j][l] = s[0][j][l] + t[l] * at[1][j][l];
+                    }
+                });
+            }
+            let x = if STAGED { &*x_at } else { &s[0] };
             $each!(N, j, {
                 let next = if j + 1 == N { 0 } else { j + 1 };
                 let prev = if j == 0 { N - 1 } else { j - 1 };
                 for l in 0..LANES {
+                    let (vx, y, vy) = if STAGED {
+                        let vx = s[1][j][l] + t[l] * a[0][j][l];
+                        let vy = s[3][j][l] + t[l] * a[1][j][l];
+                        stage[1][j][l] = vx;
+                        stage[3][j][l] = vy;
+                        (vx, s[2][j][l] + t[l] * at[3][j][l], vy)
+                    } else {
+                        (s[1][j][l], s[2][j][l], s[3][j][l])
+                    };
                     let stencil = match p.coupling {
                         Coupling::Bidirectional => x[next][l] - x[j][l] - x[j][l] + x[prev][l],
                         Coupling::Unidirectional => x[prev][l] - x[j][l],
                     };
                     out[0][j][l] = p.force[j][l] * drive
-                        - p.damping[j][l] * vx[j][l]
+                        - p.damping[j][l] * vx
                         - p.stiffness[j][l] * x[j][l]
                         - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
-                        + p.coriolis[l] * vy[j][l]
+                        + p.coriolis[l] * vy
                         + p.lambda[j][l] * stencil;
-                    let ay = -p.damping[j][l] * vy[j][l]
-                        - p.stiffness[j][l] * y[j][l]
-                        - p.cubic[j][l] * y[j][l] * y[j][l] * y[j][l]
-                        - p.coriolis[l] * vx[j][l];
+                    let ay = -p.damping[j][l] * vy
+                        - p.stiffness[j][l] * y
+                        - p.cubic[j][l] * y * y * y
+                        - p.coriolis[l] * vx;
                     out[1][j][l] = if NOISY { ay + noise[j][l] } else { ay };
                 }
             });
         }
 
-        /// `out` = s + t k, k the derivative at the stage state `at` (its velocities) with
-        /// accelerations `a`.
         #[inline(always)]
-        fn $stage<const N: usize>(
-            s: &State<N>,
-            t: &Lane,
-            at: &State<N>,
-            a: &Accel<N>,
-            out: &mut State<N>,
-        ) {
-            $each!(N, j, {
-                for l in 0..LANES {
-                    out[0][j][l] = s[0][j][l] + t[l] * at[1][j][l];
-                    out[1][j][l] = s[1][j][l] + t[l] * a[0][j][l];
-                    out[2][j][l] = s[2][j][l] + t[l] * at[3][j][l];
-                    out[3][j][l] = s[3][j][l] + t[l] * a[1][j][l];
-                }
-            });
-        }
-
-        #[inline(always)]
-        fn $step<const N: usize, const NOISY: bool>(
+        fn $step<const N: usize, const NOISY: bool, const WIDE: bool>(
             p: &LaneParams<N>,
             s: &mut State<N>,
             drive: [f64; 3],
@@ -207,13 +213,41 @@ macro_rules! lane_kernel {
         ) {
             let [s2, s3, s4] = &mut w.states;
             let [a1, a2, a3, a4] = &mut w.accel;
-            $accel::<N, NOISY>(p, s, drive[0], &noise[0], a1);
-            $stage(s, half, s, a1, s2);
-            $accel::<N, NOISY>(p, s2, drive[1], &noise[1], a2);
-            $stage(s, half, s2, a2, s3);
-            $accel::<N, NOISY>(p, s3, drive[1], &noise[1], a3);
-            $stage(s, &p.h, s3, a3, s4);
-            $accel::<N, NOISY>(p, s4, drive[2], &noise[2], a4);
+            let x_at = &mut w.positions;
+            $accel::<N, NOISY, false>(p, s, (half, s, a2), drive[0], &noise[0], x_at, s2, a1);
+            if Shape::<N, WIDE>::FUSED {
+                // Each stage state computed where its accelerations are; only its velocities
+                // stored.
+                let f = (drive[1], &noise[1]);
+                $accel::<N, NOISY, true>(p, s, (half, s, a1), f.0, f.1, x_at, s2, a2);
+                $accel::<N, NOISY, true>(p, s, (half, s2, a2), f.0, f.1, x_at, s3, a3);
+                let e = (drive[2], &noise[2]);
+                $accel::<N, NOISY, true>(p, s, (&p.h, s3, a3), e.0, e.1, x_at, s4, a4);
+            } else {
+                // Each stage state written whole by one loop, its accelerations by the next.
+                // (A macro, not a closure: nothing may end up outside the target-feature
+                // function uninlined.)
+                macro_rules! stage {
+                    ($t:expr, $at:expr, $a:expr, $out:expr) => {{
+                        let (t, at, a, out): (&Lane, &State<N>, &Accel<N>, &mut State<N>) =
+                            ($t, $at, $a, $out);
+                        $each!(N, j, {
+                            for l in 0..LANES {
+                                out[0][j][l] = s[0][j][l] + t[l] * at[1][j][l];
+                                out[1][j][l] = s[1][j][l] + t[l] * a[0][j][l];
+                                out[2][j][l] = s[2][j][l] + t[l] * at[3][j][l];
+                                out[3][j][l] = s[3][j][l] + t[l] * a[1][j][l];
+                            }
+                        });
+                    }};
+                }
+                stage!(half, s, a1, s2);
+                $accel::<N, NOISY, false>(p, s2, (half, s, a1), drive[1], &noise[1], x_at, s3, a2);
+                stage!(half, s2, a2, s3);
+                $accel::<N, NOISY, false>(p, s3, (half, s, a1), drive[1], &noise[1], x_at, s4, a3);
+                stage!(&p.h, s3, a3, s4);
+                $accel::<N, NOISY, false>(p, s4, (half, s, a1), drive[2], &noise[2], x_at, s2, a4);
+            }
             // k1 + 2 (k2 + k3) + k4 of each component; the positions' k are the stage states'
             // velocities, so they are summed before the velocities change.
             $each!(N, j, {
@@ -232,13 +266,12 @@ macro_rules! lane_kernel {
     };
 }
 
-lane_kernel!(loop_gyroscopes, accel_loops, stage_loops, rk4_step_loops);
-lane_kernel!(each_gyroscope, accel_written, stage_written, rk4_step_written);
+lane_kernel!(loop_gyroscopes, accel_loops, rk4_step_loops);
+lane_kernel!(each_gyroscope, accel_written, rk4_step_written);
 
-/// One RK4 step of every lane: the kernel with loops over gyroscopes, or the one with them
-/// written out ([`Written`] says where), the same operations in the same order. `WIDE`: compiled
-/// for AVX-512 (see `crate::simd::by_cpu_features`). Keep in sync with `Rk4::step` in
-/// src/model/rk4.rs.
+/// One RK4 step of every lane, in the kernel shape [`Shape`] gives rings of N on this build
+/// target, every shape the same operations in the same order. `WIDE`: compiled for AVX-512
+/// (see `crate::simd::by_cpu_features`). Keep in sync with `Rk4::step` in src/model/rk4.rs.
 #[inline(always)]
 pub(super) fn rk4_step<const N: usize, const WIDE: bool>(
     p: &LaneParams<N>,
@@ -262,25 +295,34 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
     sixth: &Lane,
     w: &mut Stages<N>,
 ) {
-    if Written::<N, WIDE>::OUT {
-        rk4_step_written::<N, NOISY>(p, s, drive, noise, half, sixth, w)
+    if Shape::<N, WIDE>::WRITTEN {
+        rk4_step_written::<N, NOISY, WIDE>(p, s, drive, noise, half, sixth, w)
     } else {
-        rk4_step_loops::<N, NOISY>(p, s, drive, noise, half, sixth, w)
+        rk4_step_loops::<N, NOISY, WIDE>(p, s, drive, noise, half, sixth, w)
     }
 }
 
-/// Whether the kernel for rings of N writes its loops over gyroscopes out: a constant of each
-/// monomorphized kernel. Compiled for AVX-512 (`WIDE`, 32 registers of 8 lanes), for N = 4 and
-/// N ≥ 6 ([`each_gyroscope!`] says why, measured on an Intel Xeon); compiled for AVX2 (16
-/// registers of 4 lanes) for N = 4 only: on an AMD EPYC (Zen 3) the written-out kernel there
-/// measured 1.15× faster for N = 4 and slower for N ≥ 6 (0.6–0.8× for N = 6, 8, 12, 16) than
-/// the loops. (One kernel choosing per loop with this constant was as slow as the loops for
-/// N = 12 and 16 on AVX-512, though the dead branches fold away: so two kernels, expanded from
-/// one source by `lane_kernel!`.)
-struct Written<const N: usize, const WIDE: bool>;
+/// The kernel's shape for rings of N, constants of each monomorphized kernel.
+///
+/// `WRITTEN`: its loops over gyroscopes written out. Compiled for AVX-512 (`WIDE`, 32
+/// registers of 8 lanes), for N = 4 and N ≥ 6 ([`each_gyroscope!`] says why, measured on an
+/// Intel Xeon); compiled for AVX2 (16 registers of 4 lanes) for N = 4 only: on an AMD EPYC
+/// (Zen 3) the written-out kernel there measured 1.15× faster for N = 4 and slower for N ≥ 6
+/// (0.6–0.8× for N = 6, 8, 12, 16) than the loops. (One kernel choosing per loop with this
+/// constant was as slow as the loops for N = 12 and 16 on AVX-512, though the dead branches
+/// fold away: so two kernels, expanded from one source by `lane_kernel!`.)
+///
+/// `FUSED`: each stage state computed inside its acceleration loop, only its velocities stored
+/// (else one loop writes the whole stage state and the next reads it back). On AVX2 for
+/// N ≤ 4: on the AMD EPYC that measured 1.15× (N = 3) to 1.5× (N = 2, 4) faster, the split
+/// kernel there having about one load per arithmetic operation; for N ≥ 5 it measured slower
+/// (0.5–0.8× for N = 5 … 16, in either shape of loops). Not on AVX-512, where it was not
+/// measured.
+struct Shape<const N: usize, const WIDE: bool>;
 
-impl<const N: usize, const WIDE: bool> Written<N, WIDE> {
-    const OUT: bool = N == 4 || (WIDE && N >= 6);
+impl<const N: usize, const WIDE: bool> Shape<N, WIDE> {
+    const WRITTEN: bool = N == 4 || (WIDE && N >= 6);
+    const FUSED: bool = !WIDE && N <= 4;
 }
 
 /// `LaneSums::$name`, one sample of every lane added, its loops over gyroscopes made by `$each`
@@ -346,7 +388,7 @@ impl<const N: usize> LaneSums<N> {
 
     #[inline(always)]
     fn add<const WIDE: bool>(&mut self, s: &State<N>, sin: f64, cos: f64) {
-        if Written::<N, WIDE>::OUT {
+        if Shape::<N, WIDE>::WRITTEN {
             self.add_written(s, sin, cos)
         } else {
             self.add_loops(s, sin, cos)
@@ -444,7 +486,7 @@ fn forcing_of<'a, const N: usize, const NOISY: bool>(
 }
 
 /// The kernel itself, inlined into each target-feature variant of `by_target` (`WIDE` for
-/// AVX-512, see [`Written`]).
+/// AVX-512, see [`Shape`]).
 #[inline(always)]
 fn integrate_generic<const N: usize, const NOISY: bool, const WIDE: bool>(
     models: &[Physical],

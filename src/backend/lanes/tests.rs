@@ -69,16 +69,22 @@ fn noisy_lanes_equal_the_scalar_reference_exactly() {
     }
 }
 
-/// Both kernel shapes, whatever this CPU's build would choose ([`Written`]): loops and
-/// loops written out for N = 6 and 8 (the build for the baseline target, so they are
-/// checked on any machine), noiseless and noisy, each the scalar reference bit for bit.
+/// Every kernel shape, whatever this CPU's build would choose ([`Shape`]): the builds for
+/// AVX2 and for AVX-512 (`WIDE`) of N = 3 (fused against split stages, loops), 4 (the same,
+/// loops written out), 6 and 8 (split, loops against written out), called through the
+/// baseline target so that they are checked on any machine; both couplings, noiseless and
+/// noisy, mass mismatch in one ring; each the scalar reference bit for bit.
 #[test]
-fn both_kernel_shapes_equal_the_scalar_reference_exactly() {
+fn every_kernel_shape_equals_the_scalar_reference_exactly() {
     let plan = Plan { transient_periods: 6, measure_periods: 4, ..Plan::default() };
     fn shapes<const N: usize>(models: &[Physical], plan: &Plan, states: &[Vec<f64>]) {
-        assert!(!Written::<N, false>::OUT && Written::<N, true>::OUT);
+        let shape = |wide| match wide {
+            false => (Shape::<N, false>::WRITTEN, Shape::<N, false>::FUSED),
+            true => (Shape::<N, true>::WRITTEN, Shape::<N, true>::FUSED),
+        };
+        assert_ne!(shape(false), shape(true), "N = {N}: one shape for both targets");
         let noisy = models[0].noise_d != 0.0;
-        let [loops, written] = if noisy {
+        let [narrow, wide] = if noisy {
             [
                 integrate_generic::<N, true, false>(models, plan, states),
                 integrate_generic::<N, true, true>(models, plan, states),
@@ -91,31 +97,41 @@ fn both_kernel_shapes_equal_the_scalar_reference_exactly() {
         };
         for (i, m) in models.iter().enumerate() {
             let scalar = integrate::<f64>(m, plan, &states[i]);
-            assert_eq!(loops[i], scalar, "loops, N = {N}, noisy {noisy}, ring {i}");
-            assert_eq!(written[i], scalar, "written out, N = {N}, noisy {noisy}, ring {i}");
+            for (wide, rows) in [(false, &narrow), (true, &wide)] {
+                let (written, fused) = shape(wide);
+                let coupling = m.coupling;
+                assert_eq!(
+                    rows[i], scalar,
+                    "N = {N}, written out {written}, fused {fused}, {coupling:?}, noisy {noisy}, \
+                     ring {i}"
+                );
+            }
         }
     }
-    for n in [6, 8] {
-        for noise_d in [0.0, 1e-13] {
-            let models: Vec<Physical> = [-0.9, -0.6, 0.2]
-                .iter()
-                .enumerate()
-                .map(|(i, &lambda)| Physical {
-                    n,
-                    lambda,
-                    noise_d,
-                    point: i as u64,
-                    masses: (i == 1).then(|| (0..n).map(|j| 1e-9 + 1e-11 * j as f64).collect()),
-                    ..Physical::default()
-                })
-                .collect();
-            let states: Vec<Vec<f64>> =
-                models.iter().map(|m| initial_state(m, &plan, None)).collect();
-            if n == 6 {
-                shapes::<6>(&models, &plan, &states)
-            } else {
-                shapes::<8>(&models, &plan, &states)
-            }
+    let couplings = [Coupling::Bidirectional, Coupling::Unidirectional];
+    for (n, noise_d, coupling) in [3, 4, 6, 8]
+        .into_iter()
+        .flat_map(|n| [0.0, 1e-13].into_iter().flat_map(move |d| couplings.map(|c| (n, d, c))))
+    {
+        let models: Vec<Physical> = [-0.9, -0.6, 0.2]
+            .iter()
+            .enumerate()
+            .map(|(i, &lambda)| Physical {
+                n,
+                lambda,
+                noise_d,
+                coupling,
+                point: i as u64,
+                masses: (i == 1).then(|| (0..n).map(|j| 1e-9 + 1e-11 * j as f64).collect()),
+                ..Physical::default()
+            })
+            .collect();
+        let states: Vec<Vec<f64>> = models.iter().map(|m| initial_state(m, &plan, None)).collect();
+        match n {
+            3 => shapes::<3>(&models, &plan, &states),
+            4 => shapes::<4>(&models, &plan, &states),
+            6 => shapes::<6>(&models, &plan, &states),
+            _ => shapes::<8>(&models, &plan, &states),
         }
     }
 }
