@@ -26,8 +26,13 @@ const TAIL: usize = 4;
 /// column as [`crate::model::ring::ring_jvp`] computes it. Keep in sync with `ring_jvp` in
 /// src/model/ring.rs.
 #[inline(always)]
-fn jvp<const W: usize>(p: &RingParams<f64>, s: &[f64], v: &[[f64; W]], dv: &mut [[f64; W]]) {
-    let n = p.n;
+fn jvp<const N: usize, const W: usize>(
+    p: &RingParams<f64>,
+    s: &[f64],
+    v: &[[f64; W]],
+    dv: &mut [[f64; W]],
+) {
+    let n = ring_size::<N>(p);
     let three = 3.0;
     // The four blocks of the state, of the columns and of their derivatives, each of length n
     // (so that no index needs a bound check or a modulo).
@@ -114,17 +119,17 @@ impl<const W: usize> Block<W> {
 
     /// The orbit's RK4 step from `stages` (its four stage states) linearized, for these columns.
     #[inline(always)]
-    fn step(&mut self, ring: &RingParams<f64>, stages: &[Vec<f64>; 4], h: f64) {
+    fn step<const N: usize>(&mut self, ring: &RingParams<f64>, stages: &[Vec<f64>; 4], h: f64) {
         let (half, sixth) = (0.5 * h, h / 6.0);
         let [c1, c2, c3, c4] = &mut self.k;
         let (v, tmp) = (&mut self.v, &mut self.tmp);
-        jvp(ring, &stages[0], v, c1);
+        jvp::<N, W>(ring, &stages[0], v, c1);
         axpy(v, half, c1, tmp);
-        jvp(ring, &stages[1], tmp, c2);
+        jvp::<N, W>(ring, &stages[1], tmp, c2);
         axpy(v, half, c2, tmp);
-        jvp(ring, &stages[2], tmp, c3);
+        jvp::<N, W>(ring, &stages[2], tmp, c3);
         axpy(v, h, c3, tmp);
-        jvp(ring, &stages[3], tmp, c4);
+        jvp::<N, W>(ring, &stages[3], tmp, c4);
         for i in 0..v.len() {
             let i = std::hint::black_box(i); // as in `axpy`
             let (a, k1, k2, k3, k4) = (v[i], c1[i], c2[i], c3[i], c4[i]);
@@ -133,10 +138,30 @@ impl<const W: usize> Block<W> {
     }
 }
 
+/// The RK4 flow over `steps` (counted from a period start) from `state` and its Jacobian;
+/// see [`super::flow_map`]. Rings of N = 2 … 8 have the loops over gyroscopes of a kernel
+/// compiled for their size, others one for any size.
+pub fn flow_map(
+    ring: &RingParams<f64>,
+    h: f64,
+    steps_per_period: usize,
+    state: &[f64],
+    steps: Range<u64>,
+) -> (Vec<f64>, DMatrix<f64>) {
+    macro_rules! sized {
+        ($($n:literal)*) => {
+            match ring.n {
+                $($n => flow_map_of::<$n>(ring, h, steps_per_period, state, steps),)*
+                _ => flow_map_of::<0>(ring, h, steps_per_period, state, steps),
+            }
+        };
+    }
+    sized!(2 3 4 5 6 7 8)
+}
+
 crate::simd::by_cpu_features! {
-    /// The RK4 flow over `steps` (counted from a period start) from `state` and its Jacobian;
-    /// see [`super::flow_map`].
-    pub fn flow_map(
+    /// [`flow_map`] for rings of N (0: of any size).
+    fn flow_map_of<const N: usize>(
         ring: &RingParams<f64>,
         h: f64,
         steps_per_period: usize,
@@ -145,17 +170,28 @@ crate::simd::by_cpu_features! {
     ) -> (Vec<f64>, DMatrix<f64>) => flow_map_generic
 }
 
+/// The ring size: `N`, a constant of the compiled kernel, or (N = 0) the ring's own.
+#[inline(always)]
+fn ring_size<const N: usize>(p: &RingParams<f64>) -> usize {
+    if N == 0 {
+        p.n
+    } else {
+        debug_assert_eq!(p.n, N);
+        N
+    }
+}
+
 /// The orbit's RK4 step (its four stage states kept), then the same step linearized for every
 /// block of columns of V. Keep in sync with `Rk4::step` in src/model/rk4.rs.
 #[inline(always)]
-fn flow_map_generic(
+fn flow_map_generic<const N: usize>(
     ring: &RingParams<f64>,
     h: f64,
     steps_per_period: usize,
     state: &[f64],
     steps: Range<u64>,
 ) -> (Vec<f64>, DMatrix<f64>) {
-    let dim = 4 * ring.n;
+    let dim = 4 * ring_size::<N>(ring);
     let drive = DriveTable::<f64>::new(steps_per_period);
     // V = identity: blocks of COLUMNS columns, and the last TAIL columns in a block of their
     // own where 4N is no multiple of COLUMNS.
@@ -163,42 +199,46 @@ fn flow_map_generic(
         (0..dim / COLUMNS).map(|b| Block::identity(b * COLUMNS, dim)).collect();
     let mut tail: Option<Block<TAIL>> =
         (!dim.is_multiple_of(COLUMNS)).then(|| Block::identity(dim - TAIL, dim));
-    let mut s = state.to_vec();
-    let z = vec![0.0; dim];
-    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (z.clone(), z.clone(), z.clone(), z.clone(), z);
-    let mut stages = [vec![0.0; dim], vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]];
-    for k in steps {
-        let d = drive.at_step(k);
-        stages[0].copy_from_slice(&s);
-        ring_rhs(ring, &stages[0], d[0], &[], &mut k1);
+    // The orbit's stage states, the first its state, each written where it is computed (copies
+    // of them were calls to memcpy); the tangent step reads them before the state moves on.
+    let mut stages = [state.to_vec(), vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]];
+    let mut k: [Vec<f64>; 4] = std::array::from_fn(|_| vec![0.0; dim]);
+    for step in steps {
+        let d = drive.at_step(step);
+        let [s, s2, s3, s4] = &mut stages;
+        let [k1, k2, k3, k4] = &mut k;
+        let (s, s2, s3, s4) = (&s[..dim], &mut s2[..dim], &mut s3[..dim], &mut s4[..dim]);
+        let (k1, k2, k3, k4) = (&mut k1[..dim], &mut k2[..dim], &mut k3[..dim], &mut k4[..dim]);
+        ring_rhs(ring, s, d[0], &[], k1);
         for i in 0..dim {
-            tmp[i] = s[i] + 0.5 * h * k1[i];
+            s2[i] = s[i] + 0.5 * h * k1[i];
         }
-        stages[1].copy_from_slice(&tmp);
-        ring_rhs(ring, &stages[1], d[1], &[], &mut k2);
+        ring_rhs(ring, s2, d[1], &[], k2);
         for i in 0..dim {
-            tmp[i] = s[i] + 0.5 * h * k2[i];
+            s3[i] = s[i] + 0.5 * h * k2[i];
         }
-        stages[2].copy_from_slice(&tmp);
-        ring_rhs(ring, &stages[2], d[1], &[], &mut k3);
+        ring_rhs(ring, s3, d[1], &[], k3);
         for i in 0..dim {
-            tmp[i] = s[i] + h * k3[i];
+            s4[i] = s[i] + h * k3[i];
         }
-        stages[3].copy_from_slice(&tmp);
-        ring_rhs(ring, &stages[3], d[2], &[], &mut k4);
-        for i in 0..dim {
-            s[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-        }
+        ring_rhs(ring, s4, d[2], &[], k4);
         for b in full.iter_mut() {
-            b.step(ring, &stages, h);
+            b.step::<N>(ring, &stages, h);
         }
         if let Some(b) = tail.as_mut() {
-            b.step(ring, &stages, h);
+            b.step::<N>(ring, &stages, h);
+        }
+        let [k1, k2, k3, k4] = &k;
+        let (k1, k2, k3, k4) = (&k1[..dim], &k2[..dim], &k3[..dim], &k4[..dim]);
+        let s = &mut stages[0][..dim];
+        for i in 0..dim {
+            s[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
         }
     }
     let mut m = DMatrix::zeros(dim, dim);
     full.iter().for_each(|b| b.write(&mut m));
     tail.iter().for_each(|b| b.write(&mut m));
+    let [s, ..] = stages;
     (s, m)
 }
 
@@ -253,8 +293,9 @@ mod tests {
     }
 
     /// Column blocks give the column-by-column Jacobian bit for bit: ring sizes whose 4N
-    /// columns fill blocks exactly (N = 2, 4) or not (N = 3, 5), both couplings, mass mismatch,
-    /// a window starting mid-period.
+    /// columns fill blocks exactly (N = 2, 4) or not (N = 3, 5), a size past the kernels
+    /// compiled per size (N = 9, the kernel for any size), both couplings, mass mismatch, a
+    /// window starting mid-period.
     #[test]
     fn blocks_equal_the_column_loop_exactly() {
         let plan = Plan::default();
@@ -263,6 +304,7 @@ mod tests {
             (3, Coupling::Bidirectional),
             (4, Coupling::Unidirectional),
             (5, Coupling::Bidirectional),
+            (9, Coupling::Unidirectional),
         ] {
             let masses = Some((0..n).map(|j| 1e-9 * (1.0 + 0.03 * j as f64)).collect());
             let p = Physical { n, coupling, lambda: -0.7, masses, ..Physical::default() };
