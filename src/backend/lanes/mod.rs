@@ -214,6 +214,8 @@ macro_rules! lane_kernel {
             let [s2, s3, s4] = &mut w.states;
             let [a1, a2, a3, a4] = &mut w.accel;
             let x_at = &mut w.positions;
+            // At s itself (not `STAGED`: the stage inputs, `x_at` and the stage state passed
+            // are neither read nor written, here and in the split step below).
             $accel::<N, NOISY, false>(p, s, (half, s, a2), drive[0], &noise[0], x_at, s2, a1);
             if Shape::<N, WIDE>::FUSED {
                 // Each stage state computed where its accelerations are; only its velocities
