@@ -11,7 +11,7 @@ use crate::output::atomic::{self, same_file};
 use crate::output::manifest::Manifest;
 use crate::output::parquet::{is_parquet, write_rows, Reader};
 use crate::output::Format;
-use crate::scan::file_sha256;
+use crate::scan::{file_sha256, Unsettled};
 
 /// One shard's CSV and its manifest.
 struct Part {
@@ -145,7 +145,9 @@ pub fn merge(shards: &[PathBuf], out: &Path, format: Format) -> Result<Merged, E
     manifest.csv_sha256 = file_sha256(&atomic::temp_path(out)).map_err(|e| io(out, e))?;
     // The settle warning of the whole grid, from the joined rows.
     if let Ok(grid) = crate::grid::Grid::from_toml(&manifest.grid_toml) {
-        let u = crate::scan::Unsettled::of(&grid, &atomic::temp_path(out))
+        let (joined, columns) = (atomic::temp_path(out), Unsettled::columns(&grid));
+        let u = crate::output::csv::read_columns(&joined, &columns)
+            .and_then(|table| Unsettled::of_table(&grid, &table))
             .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", out.display())))?;
         manifest.settle_warning = u.warning(&grid.plan);
     }

@@ -474,24 +474,39 @@ pub struct Unsettled {
 }
 
 impl Unsettled {
-    /// Read them from `csv`, a scan of `grid`.
-    pub fn of(grid: &Grid, csv: &Path) -> Result<Unsettled, String> {
+    /// The columns they are found from: the swept axes, `status` and `settled`.
+    pub fn columns(grid: &Grid) -> Vec<String> {
         let mut names: Vec<String> = grid.axes.iter().map(|a| a.param.key().to_string()).collect();
         names.extend(["status".to_string(), "settled".to_string()]);
-        let table = crate::output::csv::read_columns(csv, &names)?;
+        names
+    }
+
+    /// Find them in `table`, the rows of a scan of `grid` with (at least) the
+    /// [`Unsettled::columns`].
+    pub fn of_table(grid: &Grid, table: &crate::output::Table) -> Result<Unsettled, String> {
+        let at = Self::columns(grid)
+            .iter()
+            .map(|n| {
+                table.header.iter().position(|h| h == n).ok_or_else(|| format!("no column `{n}`"))
+            })
+            .collect::<Result<Vec<usize>, String>>()?;
         let k = grid.axes.len();
-        let rows: Vec<&Vec<String>> =
-            table.rows.iter().filter(|r| r[k] == "ok" && r[k + 1] == "false").collect();
+        let rows: Vec<Vec<&String>> = table
+            .rows
+            .iter()
+            .filter(|r| r[at[k]] == "ok" && r[at[k + 1]] == "false")
+            .map(|r| at[..k].iter().map(|&c| &r[c]).collect())
+            .collect();
         let ranges = grid
             .axes
             .iter()
             .enumerate()
             .map(|(a, axis)| {
-                let value = |r: &&Vec<String>| -> f64 {
+                let value = |r: &&Vec<&String>| -> f64 {
                     match axis.param {
                         crate::grid::Param::Coupling => crate::model::Coupling::ALL
                             .iter()
-                            .position(|c| c.name() == r[a])
+                            .position(|c| c.name() == *r[a])
                             .unwrap_or(0)
                             as f64,
                         _ => r[a].parse().unwrap_or(f64::NAN),
@@ -499,7 +514,7 @@ impl Unsettled {
                 };
                 let lo = rows.iter().min_by(|x, y| value(x).total_cmp(&value(y)));
                 let hi = rows.iter().max_by(|x, y| value(x).total_cmp(&value(y)));
-                let cell = |r: Option<&&Vec<String>>| r.map_or(String::new(), |r| r[a].clone());
+                let cell = |r: Option<&Vec<&String>>| r.map_or(String::new(), |r| r[a].clone());
                 (axis.param.key().to_string(), cell(lo), cell(hi))
             })
             .collect();

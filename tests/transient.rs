@@ -245,3 +245,35 @@ fn auto_on_the_gpu_agrees_with_the_cpu() {
     apart.sort_by(f64::total_cmp);
     assert!(apart[apart.len() / 2] <= 64.0, "transients apart by {apart:?} periods");
 }
+
+/// The unsettled points are found in the rows read back once for the heatmaps too (their
+/// columns first, one of them `settled`, which the search reads as well): the warning counts and
+/// locates exactly the rows that say settled = false, and the `settled` heatmap shows them.
+#[test]
+fn the_settle_warning_locates_the_unsettled_rows_read_back_with_the_heatmaps() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let grid = "[model]\nn = 3\nOmega_z = 308.0\n[axes]\n\
+                lambda = { from = -0.95, to = -0.80, steps = 6 }\nA_d = [1.0e-3, 2.0e-3]\n\
+                [integration]\ntransient = \"auto\"\nmax_transient_periods = 400\n\
+                measure_periods = 20\n";
+    fs::write(d.join("g.toml"), grid).unwrap();
+    let args = ["--backend", "cpu", "--heatmap", "settled", "--heatmap", "sync_error"];
+    let err = scan(d, "g.toml", &args);
+    let all = rows(&d.join("g.csv"));
+    let unsettled: Vec<&HashMap<String, String>> =
+        all.iter().filter(|r| r["settled"] == "false").collect();
+    // Below λ_c the buckled rings settle slowly: some points reach the cap, others not.
+    assert!(!unsettled.is_empty() && unsettled.len() < all.len(), "{err}");
+    assert!(err.contains(&format!("{} of {} points had not settled", unsettled.len(), all.len())));
+    for axis in ["lambda", "A_d"] {
+        let by = |a: &&&HashMap<String, String>, b: &&&HashMap<String, String>| {
+            num(a, axis).total_cmp(&num(b, axis))
+        };
+        let (lo, hi) = (unsettled.iter().min_by(by).unwrap(), unsettled.iter().max_by(by).unwrap());
+        assert!(err.contains(&format!("{axis} {} to {}", lo[axis], hi[axis])), "{axis}: {err}");
+    }
+    let map = fs::read_to_string(d.join("g.settled.csv")).unwrap();
+    let cells = map.lines().skip(1).flat_map(|l| l.split(',').skip(1)).filter(|c| *c == "false");
+    assert_eq!(cells.count(), unsettled.len(), "{map}");
+}

@@ -151,15 +151,21 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
             picture::render_table(&table, &out, spec, tmp).map(|_| ())
         })?;
     }
-    let table = crate::output::csv::read_columns(&rows, &args.heatmap)
-        .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", rows.display())))?;
+    // Read back once: the heatmaps' columns and those that find the unsettled points.
+    let mut wanted = args.heatmap.clone();
+    for c in crate::scan::Unsettled::columns(&grid) {
+        if !wanted.contains(&c) {
+            wanted.push(c);
+        }
+    }
+    let read_back = |e: String| Error::Backend(format!("cannot read back {}: {e}", rows.display()));
+    let table = crate::output::csv::read_columns(&rows, &wanted).map_err(read_back)?;
     let written: Vec<String> = picture
         .iter()
         .map(|(_, p)| p.display().to_string())
         .chain(outputs.iter().map(|o| o.path().display().to_string()))
         .collect();
-    let unsettled = crate::scan::Unsettled::of(&grid, &rows)
-        .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", rows.display())))?;
+    let unsettled = crate::scan::Unsettled::of_table(&grid, &table).map_err(read_back)?;
     let mut manifest = outcome.manifest(&name, &grid, shard, backend.as_ref(), written);
     manifest.unsettled = unsettled.count;
     let warning = unsettled.warning(&grid.plan);

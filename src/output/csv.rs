@@ -54,8 +54,9 @@ pub fn read_columns(path: &Path, names: &[String]) -> Result<Table, String> {
         }
     } else {
         let mut rdr = ::csv::Reader::from_path(path).map_err(|e| e.to_string())?;
-        for rec in rdr.records() {
-            let rec = rec.map_err(|e| e.to_string())?;
+        // One record read into again and again (not a new one per row).
+        let mut rec = ::csv::StringRecord::new();
+        while rdr.read_record(&mut rec).map_err(|e| e.to_string())? {
             rows.push(index.iter().map(|&k| rec[k].to_string()).collect());
         }
     }
