@@ -315,11 +315,11 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
 /// fold away: so two kernels, expanded from one source by `lane_kernel!`.)
 ///
 /// `FUSED`: each stage state computed inside its acceleration loop, only its velocities stored
-/// (else one loop writes the whole stage state and the next reads it back). On AVX2 for
-/// N ≤ 4: on the AMD EPYC that measured 1.15× (N = 3) to 1.5× (N = 2, 4) faster, the split
-/// kernel there having about one load per arithmetic operation; for N ≥ 5 it measured slower
-/// (0.5–0.8× for N = 5 … 16, in either shape of loops). Not on AVX-512, where it was not
-/// measured.
+/// (else one loop writes the whole stage state and the next reads it back, about one load per
+/// arithmetic operation). On AVX2 for N ≤ 4: on the AMD EPYC (Zen 3) N = 3 measured 1.28×
+/// faster (best of twelve runs), N = 2 and 4 the same within the machine's noise; for N ≥ 5
+/// LLVM makes scalar code of the fused loops (0.5–0.8× for N = 5 … 16, loops written out or
+/// not). Not on AVX-512, where it was not measured.
 struct Shape<const N: usize, const WIDE: bool>;
 
 impl<const N: usize, const WIDE: bool> Shape<N, WIDE> {
