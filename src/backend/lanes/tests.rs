@@ -136,8 +136,9 @@ fn every_kernel_shape_equals_the_scalar_reference_exactly() {
     }
 }
 
-/// The smallest and largest compiled kernels, sizes of both kernel shapes (loops for 2, 3
-/// and 5, written out for 8 and 16), and a size that falls back to the scalar path.
+/// The smallest and largest compiled kernels, sizes between, in whichever shape this CPU's
+/// build gives them ([`Shape`]; `every_kernel_shape_equals_the_scalar_reference_exactly`
+/// checks every shape on any CPU), and a size that falls back to the scalar path.
 #[test]
 fn every_ring_size_matches_the_scalar_reference() {
     let plan = Plan { transient_periods: 5, measure_periods: 2, ..Plan::default() };
