@@ -25,8 +25,9 @@ use noise::LaneNoise;
 /// loops over gyroscopes instead, with gathers, for N = 4 and N ≥ 6: their RK4 step ran at
 /// 0.4–0.6 of N = 3's rate per gyroscope. Without a loop over j only the lanes are vectorized:
 /// the step alone (one thread, AVX-512) became 1.2× (N = 4), 1.8× (N = 8) and 2.6× (N = 16)
-/// faster. For N = 2, 3 and 5 the loops are faster (by 13–17 %), so both kernels are kept
-/// ([`Shape`]), each lane of either the scalar reference's bits.
+/// faster. For N = 3 and 5 the loops are faster (by 13–17 %), so both kernels are kept
+/// ([`Shape`], which also says why N = 2 is written out), each lane of either the scalar
+/// reference's bits.
 macro_rules! each_gyroscope {
     ($n:expr, $j:ident, $body:block) => {
         each_gyroscope!(@ $n, $j, $body, 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
@@ -306,11 +307,14 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
 
 /// The kernel's shape for rings of N, constants of each monomorphized kernel.
 ///
-/// `WRITTEN`: its loops over gyroscopes written out. Compiled for AVX-512 (`WIDE`, 32
-/// registers of 8 lanes), for N = 4 and N ≥ 6 ([`each_gyroscope!`] says why, measured on an
-/// Intel Xeon); compiled for AVX2 (16 registers of 4 lanes) for N = 4 only: on an AMD EPYC
-/// (Zen 3) the written-out kernel there measured 1.15× faster for N = 4 and slower for N ≥ 6
-/// (0.6–0.8× for N = 6, 8, 12, 16) than the loops. (One kernel choosing per loop with this
+/// `WRITTEN`: its loops over gyroscopes written out. For N = 2 on both targets: with the
+/// loops LLVM left the loop over lanes of the accelerations at the step's start scalar (41 %
+/// of the samples on AVX-512, 30 % on AVX2); written out, N = 2 ran 2.2× faster on AVX-512
+/// and 1.2× on AVX2 (one thread, AMD EPYC Zen 4, best of eight). Compiled for AVX-512 (`WIDE`,
+/// 32 registers of 8 lanes), for N = 4 and N ≥ 6 ([`each_gyroscope!`] says why, measured on
+/// an Intel Xeon); compiled for AVX2 (16 registers of 4 lanes) for N = 4 only otherwise: on an
+/// AMD EPYC (Zen 3) the written-out kernel there measured 1.15× faster for N = 4 and slower
+/// for N ≥ 6 (0.6–0.8× for N = 6, 8, 12, 16) than the loops. (One kernel choosing per loop with this
 /// constant was as slow as the loops for N = 12 and 16 on AVX-512, though the dead branches
 /// fold away: so two kernels, expanded from one source by `lane_kernel!`.)
 ///
@@ -319,11 +323,12 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
 /// arithmetic operation). On AVX2 for N ≤ 4: on the AMD EPYC (Zen 3) N = 3 measured 1.28×
 /// faster (best of twelve runs), N = 2 and 4 the same within the machine's noise; for N ≥ 5
 /// LLVM makes scalar code of the fused loops (0.5–0.8× for N = 5 … 16, loops written out or
-/// not). Not on AVX-512, where it was not measured.
+/// not). Not on AVX-512: on an AMD EPYC (Zen 4) fused N = 3 and 4 measured 0.95× the split
+/// step, N = 2 (written out) the same, N = 6 … 16 (written out) 0.8–1.0× (best of six to ten).
 struct Shape<const N: usize, const WIDE: bool>;
 
 impl<const N: usize, const WIDE: bool> Shape<N, WIDE> {
-    const WRITTEN: bool = N == 4 || (WIDE && N >= 6);
+    const WRITTEN: bool = N == 2 || N == 4 || (WIDE && N >= 6);
     const FUSED: bool = !WIDE && N <= 4;
 }
 

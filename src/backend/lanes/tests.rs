@@ -70,8 +70,9 @@ fn noisy_lanes_equal_the_scalar_reference_exactly() {
 }
 
 /// Every kernel shape, whatever this CPU's build would choose ([`Shape`]): the builds for
-/// AVX2 and for AVX-512 (`WIDE`) of N = 3 (fused against split stages, loops), 4 (the same,
-/// loops written out), 6 and 8 (split, loops against written out), called through the
+/// AVX2 and for AVX-512 (`WIDE`) of N = 2 (fused against split stages, loops written out), 3
+/// (fused against split, loops), 4 (the same, loops written out), 6 and 8 (split, loops against
+/// written out), called through the
 /// baseline target so that they are checked on any machine; both couplings, noiseless and
 /// noisy, mass mismatch in one ring; each the scalar reference bit for bit.
 #[test]
@@ -109,7 +110,7 @@ fn every_kernel_shape_equals_the_scalar_reference_exactly() {
         }
     }
     let couplings = [Coupling::Bidirectional, Coupling::Unidirectional];
-    for (n, noise_d, coupling) in [3, 4, 6, 8]
+    for (n, noise_d, coupling) in [2, 3, 4, 6, 8]
         .into_iter()
         .flat_map(|n| [0.0, 1e-13].into_iter().flat_map(move |d| couplings.map(|c| (n, d, c))))
     {
@@ -128,6 +129,7 @@ fn every_kernel_shape_equals_the_scalar_reference_exactly() {
             .collect();
         let states: Vec<Vec<f64>> = models.iter().map(|m| initial_state(m, &plan, None)).collect();
         match n {
+            2 => shapes::<2>(&models, &plan, &states),
             3 => shapes::<3>(&models, &plan, &states),
             4 => shapes::<4>(&models, &plan, &states),
             6 => shapes::<6>(&models, &plan, &states),
