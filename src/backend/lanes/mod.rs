@@ -138,13 +138,23 @@ impl<const N: usize> Stages<N> {
     }
 }
 
+/// The coupling stencil of a kernel (its const argument `C`): the one its parameters name,
+/// chosen in the loop over lanes, where LLVM takes the choice out of the loops; or one fixed at
+/// compile time, for the written-out kernel, which has no loop to take it out of (a branch per
+/// gyroscope and stage: with it fixed N = 6 and 16 ran 1.17× and N = 8 and 12 1.1× faster on
+/// an AMD EPYC Zen 4 with AVX-512, best of eight; the loops' N = 3 0.9×, so they keep the
+/// choice).
+const STENCIL_OF_PARAMS: u8 = 0;
+const STENCIL_BIDIRECTIONAL: u8 = 1;
+const STENCIL_UNIDIRECTIONAL: u8 = 2;
+
 /// The lane kernel, its loops over gyroscopes made by `$each`: `$accel`, the accelerations of
 /// `ring_rhs` for every lane at the state `s` itself or, `STAGED`, at the stage state s + t k
 /// (`Rk4::step`'s a + t b), and `$step`, one RK4 step (`Rk4::step`), `FUSED` or not (see
-/// [`Shape`]). With `NOISY` the sense-axis forcing `noise` of the stage (start, middle, end of
-/// the step) is added as `ring_rhs` adds it, without it there is no addition at all (not even of
-/// a zero). Keep in sync with `ring_rhs` in src/model/ring.rs and `Rk4::step` in
-/// src/model/rk4.rs.
+/// [`Shape`]), its coupling stencil `C` (`STENCIL_OF_PARAMS` and the others). With `NOISY` the
+/// sense-axis forcing `noise` of the stage (start, middle, end of the step) is added as
+/// `ring_rhs` adds it, without it there is no addition at all (not even of a zero). Keep in
+/// sync with `ring_rhs` in src/model/ring.rs and `Rk4::step` in src/model/rk4.rs.
 macro_rules! lane_kernel {
     ($each:ident, $accel:ident, $step:ident) => {
         /// The accelerations at `s` or, `STAGED`, at s + t k, k the derivative whose
@@ -152,7 +162,7 @@ macro_rules! lane_kernel {
         /// `stage[1]` and `stage[3]`, its drive positions to `x_at`.
         #[inline(always)]
         #[expect(clippy::too_many_arguments, reason = "the stage's inputs and outputs")]
-        fn $accel<const N: usize, const NOISY: bool, const STAGED: bool>(
+        fn $accel<const N: usize, const NOISY: bool, const STAGED: bool, const C: u8>(
             p: &LaneParams<N>,
             s: &State<N>,
             (t, at, a): (&Lane, &State<N>, &Accel<N>),
@@ -183,9 +193,14 @@ macro_rules! lane_kernel {
                     } else {
                         (s[1][j][l], s[2][j][l], s[3][j][l])
                     };
-                    let stencil = match p.coupling {
-                        Coupling::Bidirectional => x[next][l] - x[j][l] - x[j][l] + x[prev][l],
-                        Coupling::Unidirectional => x[prev][l] - x[j][l],
+                    let bidirectional = match C {
+                        STENCIL_OF_PARAMS => p.coupling == Coupling::Bidirectional,
+                        c => c == STENCIL_BIDIRECTIONAL,
+                    };
+                    let stencil = if bidirectional {
+                        x[next][l] - x[j][l] - x[j][l] + x[prev][l]
+                    } else {
+                        x[prev][l] - x[j][l]
                     };
                     out[0][j][l] = p.force[j][l] * drive
                         - p.damping[j][l] * vx
@@ -203,7 +218,7 @@ macro_rules! lane_kernel {
         }
 
         #[inline(always)]
-        fn $step<const N: usize, const NOISY: bool, const WIDE: bool>(
+        fn $step<const N: usize, const NOISY: bool, const WIDE: bool, const C: u8>(
             p: &LaneParams<N>,
             s: &mut State<N>,
             drive: [f64; 3],
@@ -217,15 +232,15 @@ macro_rules! lane_kernel {
             let x_at = &mut w.positions;
             // At s itself (not `STAGED`: the stage inputs, `x_at` and the stage state passed
             // are neither read nor written, here and in the split step below).
-            $accel::<N, NOISY, false>(p, s, (half, s, a2), drive[0], &noise[0], x_at, s2, a1);
+            $accel::<N, NOISY, false, C>(p, s, (half, s, a2), drive[0], &noise[0], x_at, s2, a1);
             if Shape::<N, WIDE>::FUSED {
                 // Each stage state computed where its accelerations are; only its velocities
                 // stored.
                 let f = (drive[1], &noise[1]);
-                $accel::<N, NOISY, true>(p, s, (half, s, a1), f.0, f.1, x_at, s2, a2);
-                $accel::<N, NOISY, true>(p, s, (half, s2, a2), f.0, f.1, x_at, s3, a3);
+                $accel::<N, NOISY, true, C>(p, s, (half, s, a1), f.0, f.1, x_at, s2, a2);
+                $accel::<N, NOISY, true, C>(p, s, (half, s2, a2), f.0, f.1, x_at, s3, a3);
                 let e = (drive[2], &noise[2]);
-                $accel::<N, NOISY, true>(p, s, (&p.h, s3, a3), e.0, e.1, x_at, s4, a4);
+                $accel::<N, NOISY, true, C>(p, s, (&p.h, s3, a3), e.0, e.1, x_at, s4, a4);
             } else {
                 // Each stage state written whole by one loop, its accelerations by the next.
                 // (A macro, not a closure: nothing may end up outside the target-feature
@@ -244,12 +259,13 @@ macro_rules! lane_kernel {
                         });
                     }};
                 }
+                let (f, e) = ((drive[1], &noise[1]), (drive[2], &noise[2]));
                 stage!(half, s, a1, s2);
-                $accel::<N, NOISY, false>(p, s2, (half, s, a1), drive[1], &noise[1], x_at, s3, a2);
+                $accel::<N, NOISY, false, C>(p, s2, (half, s, a1), f.0, f.1, x_at, s3, a2);
                 stage!(half, s2, a2, s3);
-                $accel::<N, NOISY, false>(p, s3, (half, s, a1), drive[1], &noise[1], x_at, s4, a3);
+                $accel::<N, NOISY, false, C>(p, s3, (half, s, a1), f.0, f.1, x_at, s4, a3);
                 stage!(&p.h, s3, a3, s4);
-                $accel::<N, NOISY, false>(p, s4, (half, s, a1), drive[2], &noise[2], x_at, s2, a4);
+                $accel::<N, NOISY, false, C>(p, s4, (half, s, a1), e.0, e.1, x_at, s2, a4);
             }
             // k1 + 2 (k2 + k3) + k4 of each component; the positions' k are the stage states'
             // velocities, so they are summed before the velocities change.
@@ -298,10 +314,20 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
     sixth: &Lane,
     w: &mut Stages<N>,
 ) {
-    if Shape::<N, WIDE>::WRITTEN {
-        rk4_step_written::<N, NOISY, WIDE>(p, s, drive, noise, half, sixth, w)
-    } else {
-        rk4_step_loops::<N, NOISY, WIDE>(p, s, drive, noise, half, sixth, w)
+    match (Shape::<N, WIDE>::WRITTEN, p.coupling) {
+        (true, Coupling::Bidirectional) => {
+            rk4_step_written::<N, NOISY, WIDE, STENCIL_BIDIRECTIONAL>(
+                p, s, drive, noise, half, sixth, w,
+            )
+        }
+        (true, Coupling::Unidirectional) => {
+            rk4_step_written::<N, NOISY, WIDE, STENCIL_UNIDIRECTIONAL>(
+                p, s, drive, noise, half, sixth, w,
+            )
+        }
+        (false, _) => {
+            rk4_step_loops::<N, NOISY, WIDE, STENCIL_OF_PARAMS>(p, s, drive, noise, half, sixth, w)
+        }
     }
 }
 
