@@ -52,6 +52,9 @@ pub(super) const ZERO: Lane = [0.0; LANES];
 pub(super) struct LaneParams<const N: usize> {
     coupling: Coupling,
     damping: [Lane; N],
+    /// −γ_j, the sense axis' first factor (`ring_rhs`'s `-damping[j] * vyj` negates γ before
+    /// it multiplies, so the same bits; negated once here, not at every stage).
+    neg_damping: [Lane; N],
     stiffness: [Lane; N],
     cubic: [Lane; N],
     force: [Lane; N],
@@ -72,6 +75,7 @@ impl<const N: usize> LaneParams<N> {
         LaneParams {
             coupling: rings[0].coupling,
             damping: per(&|r, j| r.damping[j]),
+            neg_damping: per(&|r, j| -r.damping[j]),
             stiffness: per(&|r, j| r.stiffness[j]),
             cubic: per(&|r, j| r.cubic[j]),
             force: per(&|r, j| r.force[j]),
@@ -88,6 +92,7 @@ impl<const N: usize> LaneParams<N> {
         let r: RingParams<f64> = model.ring();
         for j in 0..N {
             self.damping[j][l] = r.damping[j];
+            self.neg_damping[j][l] = -r.damping[j];
             self.stiffness[j][l] = r.stiffness[j];
             self.cubic[j][l] = r.cubic[j];
             self.force[j][l] = r.force[j];
@@ -208,7 +213,7 @@ macro_rules! lane_kernel {
                         - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
                         + p.coriolis[l] * vy
                         + p.lambda[j][l] * stencil;
-                    let ay = -p.damping[j][l] * vy
+                    let ay = p.neg_damping[j][l] * vy
                         - p.stiffness[j][l] * y
                         - p.cubic[j][l] * y * y * y
                         - p.coriolis[l] * vx;
