@@ -73,15 +73,15 @@ fn jvp<const N: usize, const W: usize>(
     }
 }
 
-/// a + t b, column by column.
+/// a + t b, element by element: the blocks taken as flat arrays of f64 (row after row), which
+/// LLVM vectorizes as they lie in memory. (Loops over rows of W columns, each row's index
+/// opaque so that LLVM would not vectorize them over rows with gathers, kept a bound check
+/// per row and array.)
 #[inline(always)]
 fn axpy<const W: usize>(a: &[[f64; W]], t: f64, b: &[[f64; W]], out: &mut [[f64; W]]) {
-    for i in 0..out.len() {
-        // An opaque row index: otherwise LLVM vectorized this loop over the rows, with
-        // gathers, instead of each row's W columns.
-        let i = std::hint::black_box(i);
-        let (a, b) = (a[i], b[i]);
-        out[i] = std::array::from_fn(|c| a[c] + t * b[c]);
+    let (a, b, out) = (a.as_flattened(), b.as_flattened(), out.as_flattened_mut());
+    for ((o, &a), &b) in out.iter_mut().zip(a).zip(b) {
+        *o = a + t * b;
     }
 }
 
@@ -130,10 +130,11 @@ impl<const W: usize> Block<W> {
         jvp::<N, W>(ring, &stages[2], tmp, c3);
         axpy(v, h, c3, tmp);
         jvp::<N, W>(ring, &stages[3], tmp, c4);
-        for i in 0..v.len() {
-            let i = std::hint::black_box(i); // as in `axpy`
-            let (a, k1, k2, k3, k4) = (v[i], c1[i], c2[i], c3[i], c4[i]);
-            v[i] = std::array::from_fn(|c| a[c] + sixth * (k1[c] + 2.0 * (k2[c] + k3[c]) + k4[c]));
+        // Flat, as in `axpy`.
+        let (k1, k2, k3) = (c1.as_flattened(), c2.as_flattened(), c3.as_flattened());
+        let k4 = c4.as_flattened();
+        for (i, a) in v.as_flattened_mut().iter_mut().enumerate() {
+            *a += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
         }
     }
 }
