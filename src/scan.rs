@@ -423,6 +423,11 @@ pub fn run(
     let io = |e| Error::Io { what: "cannot write", path: path.clone(), source: e };
     // A sweep continues along its rows: it runs as one chunk.
     let per_chunk = if grid.plan.sweep == Sweep::None { chunk } else { range.len() };
+    // The rows are formatted on the CPU backend's threads, or every core beside a GPU.
+    let threads = match integrator.device() {
+        Device::Cpu { threads } => threads,
+        Device::Gpu(..) => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
     let start = Instant::now();
     let (mut diverged, mut steps) = (0, 0.0);
     let mut at = range.start + done.min(range.len());
@@ -434,10 +439,8 @@ pub fn run(
         steps +=
             rows.iter().map(|o| point_ring_steps(&grid.plan, o.transient_periods)).sum::<f64>();
         {
-            let mut w = ::csv::Writer::from_writer(std::io::BufWriter::new(&mut file));
-            for (k, o) in rows.iter().enumerate() {
-                w.write_record(crate::output::row(grid, at + k, o)).map_err(|e| io(e.into()))?;
-            }
+            let mut w = std::io::BufWriter::new(&mut file);
+            crate::output::csv::write_rows(grid, at, &rows, threads, &mut w).map_err(io)?;
             w.flush().map_err(io)?;
         }
         file.sync_data().map_err(io)?;

@@ -24,6 +24,48 @@ impl Output for LongCsv {
     }
 }
 
+/// Rows a thread formats at a time in [`write_rows`]: a few MB of text in memory at once
+/// whatever the chunk's size.
+const ROWS_PER_BATCH: usize = 512;
+
+/// The CSV lines of `results`, the observables of points `start..` of `grid` (no header),
+/// written to `w` in order, formatted on `threads` threads: what a csv writer of one row after
+/// the other writes, the same bytes (each record's text depends only on its cells). Formatting
+/// was a serial ~6 µs per row, 5 % of a 64 × 64 N = 3 scan of 200 periods on two cores.
+pub fn write_rows(
+    grid: &Grid,
+    start: usize,
+    results: &[crate::observables::Observables],
+    threads: usize,
+    w: &mut dyn Write,
+) -> std::io::Result<()> {
+    let threads = threads.max(1);
+    for (b, batch) in results.chunks(ROWS_PER_BATCH * threads).enumerate() {
+        let first = start + b * ROWS_PER_BATCH * threads;
+        let texts: Vec<std::io::Result<Vec<u8>>> = std::thread::scope(|scope| {
+            let parts: Vec<_> = batch
+                .chunks(ROWS_PER_BATCH)
+                .enumerate()
+                .map(|(t, part)| {
+                    scope.spawn(move || {
+                        let mut csv = ::csv::Writer::from_writer(Vec::new());
+                        for (k, o) in part.iter().enumerate() {
+                            let i = first + t * ROWS_PER_BATCH + k;
+                            csv.write_record(super::row(grid, i, o))?;
+                        }
+                        csv.into_inner().map_err(|e| e.into_error())
+                    })
+                })
+                .collect();
+            parts.into_iter().map(|h| h.join().expect("a row formatter panicked")).collect()
+        });
+        for text in texts {
+            w.write_all(&text?)?;
+        }
+    }
+    Ok(())
+}
+
 /// The header of the table at `path`: a CSV, or a Parquet file (told by its first bytes).
 pub fn read_header(path: &Path) -> Result<Vec<String>, String> {
     if super::parquet::is_parquet(path) {
@@ -173,12 +215,38 @@ impl Output for HeatmapCsv {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::observables::diverged;
+    use crate::observables::{diverged, Observables};
 
     fn render(o: &dyn Output, grid: &Grid, table: &Table) -> String {
         let mut buf = Vec::new();
         o.write(grid, table, &mut buf).unwrap();
         String::from_utf8(buf).unwrap()
+    }
+
+    /// Rows formatted in batches on several threads are the bytes one csv writer gives row
+    /// after row, in order: batches full and partial, points starting mid-grid, 1 to 3 threads.
+    #[test]
+    fn rows_formatted_on_threads_are_the_serial_bytes() {
+        let grid = Grid::from_toml(
+            "[model]\nn = 3\n[axes]\nA_d = { from = 1e-4, to = 2e-3, steps = 40 }\n\
+             lambda = { from = -0.9, to = -0.2, steps = 90 }\nOmega_z = [308.0]\n",
+        )
+        .unwrap();
+        let start = 7;
+        let results: Vec<_> = (start..grid.len())
+            .map(|i| Observables { sync_error: i as f64 / 3.0, ..diverged(3, i as u64) })
+            .collect();
+        let mut serial = ::csv::Writer::from_writer(Vec::new());
+        for (k, o) in results.iter().enumerate() {
+            serial.write_record(crate::output::row(&grid, start + k, o)).unwrap();
+        }
+        let serial = serial.into_inner().unwrap();
+        assert!(results.len() > 2 * ROWS_PER_BATCH * 3, "not a batch boundary on 3 threads");
+        for threads in [1, 2, 3] {
+            let mut out = Vec::new();
+            write_rows(&grid, start, &results, threads, &mut out).unwrap();
+            assert!(out == serial, "{threads} threads: other bytes than one writer's");
+        }
     }
 
     #[test]
