@@ -130,7 +130,7 @@ impl<const W: usize> Block<W> {
         jvp::<N, W>(ring, &stages[2], tmp, c3);
         axpy(v, h, c3, tmp);
         jvp::<N, W>(ring, &stages[3], tmp, c4);
-        // Flat, as in `axpy`.
+        // Flat, as in `axpy` (each a + sixth (k1 + 2 (k2 + k3) + k4)).
         let (k1, k2, k3) = (c1.as_flattened(), c2.as_flattened(), c3.as_flattened());
         let k4 = c4.as_flattened();
         for (i, a) in v.as_flattened_mut().iter_mut().enumerate() {

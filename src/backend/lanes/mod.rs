@@ -341,13 +341,14 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
 /// `WRITTEN`: its loops over gyroscopes written out. For N = 2 on both targets: with the
 /// loops LLVM left the loop over lanes of the accelerations at the step's start scalar (41 %
 /// of the samples on AVX-512, 30 % on AVX2); written out, N = 2 ran 2.2× faster on AVX-512
-/// and 1.2× on AVX2 (one thread, AMD EPYC Zen 4, best of eight). Compiled for AVX-512 (`WIDE`,
-/// 32 registers of 8 lanes), for N = 4 and N ≥ 6 ([`each_gyroscope!`] says why, measured on
-/// an Intel Xeon); compiled for AVX2 (16 registers of 4 lanes) for N = 4 only otherwise: on an
-/// AMD EPYC (Zen 3) the written-out kernel there measured 1.15× faster for N = 4 and slower
-/// for N ≥ 6 (0.6–0.8× for N = 6, 8, 12, 16) than the loops. (One kernel choosing per loop with this
-/// constant was as slow as the loops for N = 12 and 16 on AVX-512, though the dead branches
-/// fold away: so two kernels, expanded from one source by `lane_kernel!`.)
+/// and 1.2× on AVX2 (one thread, AMD EPYC Zen 4, best of eight). Compiled for AVX-512
+/// (`WIDE`, 32 registers of 8 lanes), for N = 4 and N ≥ 6 ([`each_gyroscope!`] says why,
+/// measured on an Intel Xeon); compiled for AVX2 (16 registers of 4 lanes) for N = 4 only
+/// otherwise: on an AMD EPYC (Zen 3) the written-out kernel there measured 1.15× faster for
+/// N = 4 and slower for N ≥ 6 (0.6–0.8× for N = 6, 8, 12, 16) than the loops. (One kernel
+/// choosing per loop with this constant was as slow as the loops for N = 12 and 16 on
+/// AVX-512, though the dead branches fold away: so two kernels, expanded from one source by
+/// `lane_kernel!`.)
 ///
 /// `FUSED`: each stage state computed inside its acceleration loop, only its velocities stored
 /// (else one loop writes the whole stage state and the next reads it back, about one load per

@@ -72,8 +72,8 @@ fn noisy_lanes_equal_the_scalar_reference_exactly() {
 /// Every kernel shape, whatever this CPU's build would choose ([`Shape`]): the builds for
 /// AVX2 and for AVX-512 (`WIDE`) of N = 2 (fused against split stages, loops written out), 3
 /// (fused against split, loops), 4 (the same, loops written out), 6 and 8 (split, loops against
-/// written out), called through the
-/// baseline target so that they are checked on any machine; both couplings, noiseless and
+/// written out), called through the baseline target so that they are checked on any machine;
+/// both couplings (in the written-out kernels each one's own compiled stencil), noiseless and
 /// noisy, mass mismatch in one ring; each the scalar reference bit for bit.
 #[test]
 fn every_kernel_shape_equals_the_scalar_reference_exactly() {
