@@ -1,6 +1,6 @@
 //! The colored noise of [`LANES`] rings side by side: each lane's Ornstein–Uhlenbeck path drawn
 //! from its ring's own counter-based stream, the Threefry rounds and the polynomial Box–Muller
-//! computed for all lanes at once (vectorized like the rest of the kernel).
+//! of all lanes computed in one loop over lanes (vectorized like the rest of the kernel).
 //!
 //! Each lane performs exactly the operations of the scalar path (`NoisePath` in
 //! src/integrate.rs, [`Noise::advance`], [`threefry`], [`normals_f64`]), so its forcing is the
@@ -64,7 +64,7 @@ impl<const N: usize> LaneNoise<N> {
             }
         }
         for j in 0..N {
-            let [n0, n1] = normals(threefry_lanes([step as u32, j as u32], &self.schedule));
+            let [n0, n1] = draws([step as u32, j as u32], &self.schedule);
             for l in 0..LANES {
                 let mid = self.decay[l] * self.z[j][l] + self.kick[l] * n0[l];
                 self.z[j][l] = self.decay[l] * mid + self.kick[l] * n1[l];
@@ -75,25 +75,36 @@ impl<const N: usize> LaneNoise<N> {
     }
 }
 
-/// Threefry-2x32-20 of one `counter` under every lane's key ([`threefry`], its rounds written
-/// out so that each rotation is a constant).
+/// The two normals of every lane for `counter`: `normals_f64` of `threefry` of `counter`
+/// under the lane's key (src/model/noise.rs), the same values by the same arithmetic. One lane's rounds and
+/// Box–Muller after the other, in a loop over lanes that LLVM vectorizes whole: with the
+/// rounds taken one at a time across all lanes, its straight-line vectorizer had left half of
+/// the lanes' rounds scalar (two thirds of a noisy N = 3 scan's samples on AVX-512).
 #[inline(always)]
-fn threefry_lanes(counter: [u32; 2], ks: &[Words; 3]) -> [Words; 2] {
-    let mut x0: Words = std::array::from_fn(|l| counter[0].wrapping_add(ks[0][l]));
-    let mut x1: Words = std::array::from_fn(|l| counter[1].wrapping_add(ks[1][l]));
+fn draws(counter: [u32; 2], ks: &[Words; 3]) -> [Lane; 2] {
+    let mut out = [ZERO; 2];
+    for l in 0..LANES {
+        let r = threefry_one(counter, [ks[0][l], ks[1][l], ks[2][l]]);
+        [out[0][l], out[1][l]] = normal_pair(r);
+    }
+    out
+}
+
+/// Threefry-2x32-20 of `counter` under the key schedule `ks` (k0, k1, parity word):
+/// `threefry`, its rounds written out so that each rotation is a constant.
+#[inline(always)]
+fn threefry_one(counter: [u32; 2], ks: [u32; 3]) -> [u32; 2] {
+    let mut x0 = counter[0].wrapping_add(ks[0]);
+    let mut x1 = counter[1].wrapping_add(ks[1]);
     macro_rules! rounds {
         ($($round:literal)*) => {$(
-            for l in 0..LANES {
-                x0[l] = x0[l].wrapping_add(x1[l]);
-                x1[l] = x1[l].rotate_left(ROTATIONS[$round % 8]);
-                x1[l] ^= x0[l];
-            }
+            x0 = x0.wrapping_add(x1);
+            x1 = x1.rotate_left(ROTATIONS[$round % 8]);
+            x1 ^= x0;
             if $round % 4 == 3 {
                 let s: usize = $round / 4 + 1;
-                for l in 0..LANES {
-                    x0[l] = x0[l].wrapping_add(ks[s % 3][l]);
-                    x1[l] = x1[l].wrapping_add(ks[(s + 1) % 3][l]).wrapping_add(s as u32);
-                }
+                x0 = x0.wrapping_add(ks[s % 3]);
+                x1 = x1.wrapping_add(ks[(s + 1) % 3]).wrapping_add(s as u32);
             }
         )*};
     }
@@ -101,28 +112,36 @@ fn threefry_lanes(counter: [u32; 2], ks: &[Words; 3]) -> [Words; 2] {
     [x0, x1]
 }
 
-/// [`normals_f64`] of every lane's two words, the same values by the same arithmetic, with
-/// its two branches as selects (so that the loop over lanes vectorizes): the reduction of
+/// `normals_f64` of two words, the same values by the same arithmetic, with its two
+/// branches as selects (so that a loop over lanes of it vectorizes): the reduction of
 /// m = 2 (r0 >> 8) + 1 to 2^e f, f in [1, 2), read from m's f64 bits rather than from its
 /// leading zeros and an f32 power of two (both exact), and the quarter turn's choice of ±cos,
 /// ±sin by swaps and sign flips.
 #[inline(always)]
+fn normal_pair(r: [u32; 2]) -> [f64; 2] {
+    let m = 2 * (r[0] >> 8) + 1;
+    let bits = (m as f64).to_bits();
+    let f = f64::from_bits((bits & ((1 << 52) - 1)) | (1023 << 52));
+    let big = f > std::f64::consts::SQRT_2;
+    let e = (bits >> 52) as u32 - 1023 + big as u32;
+    let f = if big { f * 0.5 } else { f };
+    let radius = (-2.0 * ln_reduced(e as f64 - 25.0, f)).sqrt();
+    let (q, x) = quarter_turn(r[1] >> 8);
+    let (c, s) = cos_sin_reduced(x);
+    // q = 0: (cos, sin), 1: (−sin, cos), 2: (−cos, −sin), 3: (sin, −cos).
+    let (a, b) = if q & 1 == 1 { (s, c) } else { (c, s) };
+    [
+        radius * if q.wrapping_add(1) & 2 != 0 { -a } else { a },
+        radius * if q & 2 != 0 { -b } else { b },
+    ]
+}
+
+/// [`normal_pair`] of every lane's two words, in a loop over lanes as [`draws`] has it.
+#[cfg(test)]
 fn normals(r: [Words; 2]) -> [Lane; 2] {
     let mut out = [ZERO; 2];
     for l in 0..LANES {
-        let m = 2 * (r[0][l] >> 8) + 1;
-        let bits = (m as f64).to_bits();
-        let f = f64::from_bits((bits & ((1 << 52) - 1)) | (1023 << 52));
-        let big = f > std::f64::consts::SQRT_2;
-        let e = (bits >> 52) as u32 - 1023 + big as u32;
-        let f = if big { f * 0.5 } else { f };
-        let radius = (-2.0 * ln_reduced(e as f64 - 25.0, f)).sqrt();
-        let (q, x) = quarter_turn(r[1][l] >> 8);
-        let (c, s) = cos_sin_reduced(x);
-        // q = 0: (cos, sin), 1: (−sin, cos), 2: (−cos, −sin), 3: (sin, −cos).
-        let (a, b) = if q & 1 == 1 { (s, c) } else { (c, s) };
-        out[0][l] = radius * if q.wrapping_add(1) & 2 != 0 { -a } else { a };
-        out[1][l] = radius * if q & 2 != 0 { -b } else { b };
+        [out[0][l], out[1][l]] = normal_pair([r[0][l], r[1][l]]);
     }
     out
 }
@@ -132,18 +151,21 @@ mod tests {
     use super::*;
     use crate::model::noise::ring_key;
 
-    /// Every lane's Threefry words and normals are the scalar ones bit for bit: random words,
-    /// and words at the ends of both ranges (r0 >> 8 near 0 and 2²⁴, and at √½ where the
-    /// logarithm's reduction switches; every quarter turn of r1).
+    /// Every lane's Threefry words and normals are the scalar ones bit for bit: the draws of
+    /// several counters, random words, and words at the ends of both ranges (r0 >> 8 near 0
+    /// and 2²⁴, and at √½ where the logarithm's reduction switches; every quarter turn of r1).
     #[test]
     fn lane_draws_equal_the_scalar_draws_exactly() {
         let keys: [[u32; 2]; LANES] = std::array::from_fn(|l| ring_key(5, l as u64 * 977));
         let ks = [keys.map(|k| k[0]), keys.map(|k| k[1]), keys.map(|k| PARITY ^ k[0] ^ k[1])];
         for step in [0u32, 1, 63, 64, 1_000_003, u32::MAX] {
             for j in [0u32, 1, 15] {
-                let words = threefry_lanes([step, j], &ks);
+                let got = draws([step, j], &ks);
                 for l in 0..LANES {
-                    assert_eq!([words[0][l], words[1][l]], threefry([step, j], keys[l]));
+                    let ks = [ks[0][l], ks[1][l], ks[2][l]];
+                    assert_eq!(threefry_one([step, j], ks), threefry([step, j], keys[l]));
+                    let want = normals_f64(threefry([step, j], keys[l])).map(f64::to_bits);
+                    assert_eq!([got[0][l].to_bits(), got[1][l].to_bits()], want);
                 }
             }
         }
