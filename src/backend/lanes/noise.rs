@@ -76,10 +76,11 @@ impl<const N: usize> LaneNoise<N> {
 }
 
 /// The two normals of every lane for `counter`: `normals_f64` of `threefry` of `counter`
-/// under the lane's key (src/model/noise.rs), the same values by the same arithmetic. One lane's rounds and
-/// Box–Muller after the other, in a loop over lanes that LLVM vectorizes whole: with the
-/// rounds taken one at a time across all lanes, its straight-line vectorizer had left half of
-/// the lanes' rounds scalar (two thirds of a noisy N = 3 scan's samples on AVX-512).
+/// under the lane's key (src/model/noise.rs), the same values by the same arithmetic. One
+/// lane's rounds and Box–Muller after the other, in a loop over lanes that LLVM vectorizes
+/// whole: with the rounds taken one at a time across all lanes, its straight-line vectorizer
+/// had left half of the lanes' rounds scalar (two thirds of a noisy N = 3 scan's samples on
+/// AVX-512).
 #[inline(always)]
 fn draws(counter: [u32; 2], ks: &[Words; 3]) -> [Lane; 2] {
     let mut out = [ZERO; 2];
