@@ -92,7 +92,8 @@ fn draws(counter: [u32; 2], ks: &[Words; 3]) -> [Lane; 2] {
 }
 
 /// Threefry-2x32-20 of `counter` under the key schedule `ks` (k0, k1, parity word):
-/// `threefry`, its rounds written out so that each rotation is a constant.
+/// `threefry`, its rounds written out so that each rotation is a constant. (`threefry` itself,
+/// inlined into `draws`, kept its loop over rounds there: noisy scans ran 4× slower.)
 #[inline(always)]
 fn threefry_one(counter: [u32; 2], ks: [u32; 3]) -> [u32; 2] {
     let mut x0 = counter[0].wrapping_add(ks[0]);
