@@ -10,6 +10,7 @@ pub mod boundary;
 pub mod classify;
 pub mod cli;
 pub mod continuation;
+pub mod eigen;
 pub mod equilibria;
 pub mod error;
 pub mod evaluate;

@@ -12,6 +12,7 @@ use nalgebra::{Complex, DMatrix, DVector};
 
 use super::batch::Batcher;
 use super::{at, Branch, OrbitPoint, PointType, Row, Settings, Symmetry, LOCATE_TOL};
+use crate::eigen::eigenvalues;
 use crate::floquet::{flow, flow_map, REAL_TOL, REAL_TOL_F32};
 use crate::grid::Param;
 use crate::model::Physical;
@@ -350,8 +351,10 @@ fn crossing(
     found
 }
 
+/// The eigenvalues of `m`; NaN for each where they could not be computed (src/eigen.rs), which
+/// `leading_of` reports as an unknown stability.
 fn multipliers(m: &DMatrix<f64>) -> Vec<Complex<f64>> {
-    m.complex_eigenvalues().iter().copied().collect()
+    eigenvalues(m).unwrap_or_else(|| vec![Complex::new(f64::NAN, f64::NAN); m.nrows()])
 }
 
 /// Follow the branch through `u0` (any state near an orbit) at p = `from` towards `to`.

@@ -15,6 +15,7 @@ use nalgebra::{Complex, DMatrix};
 
 use super::corrector::Follow;
 use super::{at, Branch, OrbitPoint};
+use crate::eigen::eigenvalues;
 use crate::floquet::REAL_TOL;
 use crate::grid::Param;
 use crate::model::Physical;
@@ -114,7 +115,7 @@ impl Plane<'_> {
 
 /// The real multiplier of `m` nearest +1.
 pub(super) fn nearest_one(m: &DMatrix<f64>) -> Option<f64> {
-    let eig: Vec<Complex<f64>> = m.complex_eigenvalues().iter().copied().collect();
+    let eig: Vec<Complex<f64>> = eigenvalues(m)?;
     eig.iter()
         .filter(|z| z.re > 0.0 && z.im.abs() <= REAL_TOL * z.norm().max(1e-300))
         .map(|z| z.re)

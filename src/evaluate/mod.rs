@@ -12,6 +12,7 @@ use std::ops::Range;
 use crate::backend::Integrator;
 use crate::classify::{class_counts, classify, Class};
 use crate::error::Error;
+use crate::floquet::Floquet;
 use crate::grid::Grid;
 use crate::integrate::integrate;
 use crate::model::Physical;
@@ -160,7 +161,7 @@ pub fn add_floquet_of(
     let states: Vec<&[f64]> = due.iter().map(|&k| &rows[k].final_state[..]).collect();
     let found = integrator.multipliers(plan, &ms, &states)?;
     for (k, f) in due.into_iter().zip(found) {
-        rows[k].floquet = Some(f);
+        rows[k].floquet = Some(f).filter(Floquet::is_known);
     }
     Ok(())
 }

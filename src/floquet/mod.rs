@@ -1,7 +1,7 @@
 //! Floquet multipliers of the orbit a point settled on: the variational equations integrated over
 //! one drive period alongside the orbit (RK4 on the combined system, so the monodromy matrix is
 //! the exact linearization of the discrete map the integrator iterates), then the eigenvalues of
-//! that 4N × 4N matrix (nalgebra).
+//! that 4N × 4N matrix (nalgebra's, bounded: src/eigen.rs).
 //!
 //! |μ| < 1 for every multiplier: the orbit is stable. Where the leading multiplier leaves the
 //! unit circle tells the bifurcation: real through +1 a pitchfork or fold, real through −1 a
@@ -13,6 +13,7 @@ use nalgebra::DMatrix;
 
 mod tangent;
 
+use crate::eigen::eigenvalues;
 use crate::model::{DriveTable, Physical, RingParams, Rk4};
 use crate::plan::{step, Plan};
 
@@ -45,6 +46,17 @@ pub struct Floquet {
     pub kind: Kind,
     /// The leading multiplier (re, im).
     pub leading: (f64, f64),
+}
+
+impl Floquet {
+    /// No multiplier could be computed (see [`eigenvalues`]): a scan row shows none.
+    pub const UNKNOWN: Floquet =
+        Floquet { max_abs: f64::NAN, kind: Kind::RealPositive, leading: (f64::NAN, f64::NAN) };
+
+    /// Whether the multipliers are known (not [`Floquet::UNKNOWN`]).
+    pub fn is_known(&self) -> bool {
+        !self.max_abs.is_nan()
+    }
 }
 
 /// Imaginary part (relative to |μ|) under which a multiplier counts as real.
@@ -102,7 +114,7 @@ pub fn leading(m: DMatrix<f64>) -> Floquet {
 /// The leading multiplier, counting it real when |Im μ| < `real_tol` |μ|.
 pub fn leading_within(m: DMatrix<f64>, real_tol: f64) -> Floquet {
     // A monodromy that overflowed (f32 on the GPU) grew past 1e38 in one period: report it as
-    // unbounded; nalgebra's eigenvalue iteration never ends on non-finite entries.
+    // unbounded.
     if !m.iter().all(|v| v.is_finite()) {
         return Floquet {
             max_abs: f64::INFINITY,
@@ -110,7 +122,10 @@ pub fn leading_within(m: DMatrix<f64>, real_tol: f64) -> Floquet {
             leading: (f64::INFINITY, 0.0),
         };
     }
-    leading_of(m.complex_eigenvalues().iter(), real_tol)
+    match eigenvalues(&m) {
+        Some(z) => leading_of(z.iter(), real_tol),
+        None => Floquet::UNKNOWN,
+    }
 }
 
 /// The leading multiplier among `multipliers`, counting it real when |Im μ| < `real_tol` |μ|.
@@ -121,11 +136,15 @@ pub fn leading_of<'a>(
     let mut best = (0.0, (0.0, 0.0));
     for z in multipliers {
         let a = z.norm();
-        if a > best.0 {
+        // A NaN multiplier (not computed) makes the stability unknown.
+        if a > best.0 || a.is_nan() {
             best = (a, (z.re, z.im));
         }
     }
     let (max_abs, (re, im)) = best;
+    if max_abs.is_nan() {
+        return Floquet::UNKNOWN;
+    }
     let kind = if im.abs() > real_tol * max_abs {
         Kind::Complex
     } else if re >= 0.0 {

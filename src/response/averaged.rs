@@ -1,9 +1,10 @@
 //! The averaged equations of one gyroscope in scaled units: residual, Jacobian, stability,
 //! and every fixed point at one drive frequency from the roots of the eliminated polynomial.
 
-use nalgebra::{Complex, Matrix4, Vector4};
+use nalgebra::{Complex, DMatrix, Matrix4, Vector4};
 
 use super::polynomial::{eval, poly_abs2, poly_mul, poly_mul_real, real_roots};
+use crate::eigen::eigenvalues;
 use crate::model::Physical;
 
 /// The averaged single gyroscope in scaled units.
@@ -142,7 +143,11 @@ impl Averaged {
 
     /// Largest real part of the eigenvalues of the Jacobian at `u`.
     pub fn growth(&self, u: &Vector4<f64>, p: f64) -> f64 {
-        self.jacobian(u, p).complex_eigenvalues().iter().map(|z| z.re).fold(f64::MIN, f64::max)
+        let j = self.jacobian(u, p);
+        match eigenvalues(&DMatrix::from_column_slice(4, 4, j.as_slice())) {
+            Some(z) => z.iter().map(|z| z.re).fold(f64::MIN, f64::max),
+            None => f64::NAN,
+        }
     }
 
     pub(super) fn point(&self, u: &Vector4<f64>, p: f64) -> FixedPoint {

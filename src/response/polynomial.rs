@@ -3,6 +3,8 @@
 
 use nalgebra::{Complex, DMatrix};
 
+use crate::eigen::eigenvalues;
+
 type C = Complex<f64>;
 
 /// Product of two complex polynomials (coefficients from the constant term up).
@@ -64,7 +66,10 @@ pub(super) fn real_roots(coefficients: &[f64]) -> Vec<f64> {
     }
     let value =
         |x: f64| scaled.iter().rev().fold((0.0, 0.0), |(v, dv), &k| (v * x + k, dv * x + v));
-    m.complex_eigenvalues()
+    // No candidates where the eigenvalues cannot be computed (src/eigen.rs; not seen for a
+    // companion matrix here): the caller then finds no root of this polynomial.
+    eigenvalues(&m)
+        .unwrap_or_default()
         .iter()
         .filter(|z| z.im.abs() <= 1e-3 * z.norm() + 1e-12 && z.re >= -1e-9)
         .map(|z| {
