@@ -539,19 +539,20 @@ impl Unsettled {
                 plan.max_transient_periods, plan.settle_tolerance
             ),
         };
-        let ranges: Vec<String> = self
+        // Where they lie, axis by axis (nothing to say for a grid without axes).
+        let at: String = self
             .ranges
             .iter()
             .map(|(key, lo, hi)| match lo == hi {
                 true => format!("{key} = {lo}"),
                 false => format!("{key} {lo} to {hi}"),
             })
+            .enumerate()
+            .map(|(i, r)| format!("{}{r}", if i == 0 { "; they lie at " } else { ", " }))
             .collect();
         Some(format!(
-            "{} of {} points had not settled {how}; they lie at {}, and their rows say settled = false",
-            self.count,
-            self.points,
-            ranges.join(", ")
+            "{} of {} points had not settled {how}{at}, and their rows say settled = false",
+            self.count, self.points
         ))
     }
 }

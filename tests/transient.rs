@@ -277,3 +277,42 @@ fn the_settle_warning_locates_the_unsettled_rows_read_back_with_the_heatmaps() {
     let cells = map.lines().skip(1).flat_map(|l| l.split(',').skip(1)).filter(|c| *c == "false");
     assert_eq!(cells.count(), unsettled.len(), "{map}");
 }
+
+/// A grid without axes finishes and says where its unsettled point lies without a place: the
+/// one point here is the one whose monodromy matrix made nalgebra's eigenvalue iteration cycle
+/// for ever and hung the scan (src/eigen.rs), so it also must end (within 60 s, for the 0.01 s
+/// it takes) with its multipliers in its row.
+#[test]
+fn a_point_without_axes_ends_with_its_multipliers_and_an_unplaced_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let grid = "[model]\nn = 3\nA_d = 1.0e-3\nOmega_z = 308.0\nlambda = -0.65894\n\
+                [integration]\nsteps_per_period = 64\ntransient_periods = 100\n\
+                measure_periods = 100\nseed = 1\n";
+    fs::write(d.join("g.toml"), grid).unwrap();
+    let mut child = common::bin()
+        .current_dir(d)
+        .args(["scan", "--grid", "g.toml"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t0.elapsed() > std::time::Duration::from_secs(60) {
+            child.kill().unwrap();
+            panic!("the scan of one point still runs after 60 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let row = &rows(&d.join("g.csv"))[0];
+    // A stable synchronized orbit: twelve multipliers near |μ| = 0.969, the leading complex.
+    assert!((num(row, "floquet_max_abs") - 0.9694).abs() < 1e-3, "{row:?}");
+    assert_eq!((&*row["floquet_kind"], &*row["class"]), ("complex", "synchronized"));
+    // 100 periods are too few for it to settle; the warning has no axis to place it on.
+    assert_eq!(row["settled"], "false");
+    assert!(err.contains("1 of 1 points had not settled by the end of the fixed transient"));
+    assert!(!err.contains("lie at"), "{err}");
+}
