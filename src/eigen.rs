@@ -52,6 +52,19 @@ pub fn eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     bounded(m.clone()).or_else(|| similar.iter().find_map(|form| bounded(form())))
 }
 
+/// The eigenvalues of the symmetric matrix `m`: nalgebra's symmetric QR bounded the same way
+/// (its `symmetric_eigenvalues` is not bounded either), else the real parts of
+/// [`eigenvalues`]; `None` as there.
+pub fn symmetric_eigenvalues(m: &DMatrix<f64>) -> Option<Vec<f64>> {
+    if !m.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    match m.clone().try_symmetric_eigen(f64::EPSILON, sweeps(m.nrows())) {
+        Some(e) => Some(e.eigenvalues.iter().copied().collect()),
+        None => eigenvalues(m).map(|z| z.iter().map(|z| z.re).collect()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -74,6 +87,20 @@ mod tests {
             let m = DMatrix::<f64>::from_fn(dim, dim, |_, _| next());
             let want: Vec<_> = m.complex_eigenvalues().iter().copied().collect();
             assert_eq!(bits(&eigenvalues(&m).unwrap()), bits(&want), "dim {dim}");
+        }
+    }
+
+    /// Where nalgebra's symmetric QR converges, the values are its values bit for bit.
+    #[test]
+    fn symmetric_matrices_give_nalgebras_values_exactly() {
+        for dim in [2, 3, 5, 8, 16] {
+            let m = DMatrix::<f64>::from_fn(dim, dim, |i, j| {
+                (((i + 1) * (j + 1)) as f64 * 0.754_877_666).fract() - 0.5 + (i == j) as u8 as f64
+            });
+            let want: Vec<u64> = m.symmetric_eigenvalues().iter().map(|v| v.to_bits()).collect();
+            let got: Vec<u64> =
+                symmetric_eigenvalues(&m).unwrap().iter().map(|v| v.to_bits()).collect();
+            assert_eq!(got, want, "dim {dim}");
         }
     }
 
@@ -108,6 +135,8 @@ mod tests {
         let mut m = DMatrix::<f64>::identity(4, 4);
         m[(2, 1)] = f64::INFINITY;
         assert_eq!(eigenvalues(&m), None);
+        m[(1, 2)] = f64::INFINITY;
+        assert_eq!(symmetric_eigenvalues(&m), None);
     }
 
     /// The monodromy matrix of the module docs, column by column, as f64 bits.

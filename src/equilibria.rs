@@ -14,6 +14,7 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
+use crate::eigen::symmetric_eigenvalues;
 use crate::output::{cell, Table};
 
 type Cx = Complex<f64>;
@@ -110,6 +111,9 @@ pub fn solve(n: usize, kappa: f64, mu: f64, lambda: f64) -> Vec<Equilibrium> {
                 break;
             }
         }
+        if !x.iter().all(|v| v.is_finite()) {
+            continue;
+        }
         // Zero to rounding (the trivial solution, set II's gyroscope at rest): exactly zero.
         for v in x.iter_mut() {
             if v.abs() < 1e-10 {
@@ -126,8 +130,9 @@ pub fn solve(n: usize, kappa: f64, mu: f64, lambda: f64) -> Vec<Equilibrium> {
         .into_iter()
         .map(|xi| {
             let x: Vec<f64> = xi.iter().map(|v| v * s).collect();
-            let unstable_directions = hessian(&x, kappa, mu, lambda)
-                .symmetric_eigenvalues()
+            // A finite x (the others were dropped above) has a finite Hessian.
+            let unstable_directions = symmetric_eigenvalues(&hessian(&x, kappa, mu, lambda))
+                .unwrap_or_default()
                 .iter()
                 .filter(|&&e| e < 0.0)
                 .count();
