@@ -40,26 +40,33 @@ pub fn write_rows(
     w: &mut dyn Write,
 ) -> std::io::Result<()> {
     let threads = threads.max(1);
+    // The text of `part`, rows `first..` of the grid.
+    let format = |first: usize, part: &[crate::observables::Observables]| {
+        let mut csv = ::csv::Writer::from_writer(Vec::new());
+        for (k, o) in part.iter().enumerate() {
+            csv.write_record(super::row(grid, first + k, o))?;
+        }
+        csv.into_inner().map_err(|e| e.into_error())
+    };
     for (b, batch) in results.chunks(ROWS_PER_BATCH * threads).enumerate() {
         let first = start + b * ROWS_PER_BATCH * threads;
-        let texts: Vec<std::io::Result<Vec<u8>>> = std::thread::scope(|scope| {
-            let parts: Vec<_> = batch
-                .chunks(ROWS_PER_BATCH)
+        let mut parts = batch.chunks(ROWS_PER_BATCH);
+        let head = parts.next().unwrap_or_default();
+        // The first part on this thread, the others on threads of their own (none with one).
+        let (head, rest): (_, Vec<std::io::Result<Vec<u8>>>) = std::thread::scope(|scope| {
+            let spawned: Vec<_> = parts
                 .enumerate()
                 .map(|(t, part)| {
-                    scope.spawn(move || {
-                        let mut csv = ::csv::Writer::from_writer(Vec::new());
-                        for (k, o) in part.iter().enumerate() {
-                            let i = first + t * ROWS_PER_BATCH + k;
-                            csv.write_record(super::row(grid, i, o))?;
-                        }
-                        csv.into_inner().map_err(|e| e.into_error())
-                    })
+                    scope.spawn(move || format(first + (t + 1) * ROWS_PER_BATCH, part))
                 })
                 .collect();
-            parts.into_iter().map(|h| h.join().expect("a row formatter panicked")).collect()
+            let head = format(first, head);
+            (
+                head,
+                spawned.into_iter().map(|h| h.join().expect("a row formatter panicked")).collect(),
+            )
         });
-        for text in texts {
+        for text in std::iter::once(head).chain(rest) {
             w.write_all(&text?)?;
         }
     }
