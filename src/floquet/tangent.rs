@@ -132,9 +132,9 @@ impl<const W: usize> Block<W> {
         jvp::<N, W>(ring, &stages[3], tmp, c4);
         // Flat, as in `axpy` (each a + sixth (k1 + 2 (k2 + k3) + k4)).
         let (k1, k2, k3) = (c1.as_flattened(), c2.as_flattened(), c3.as_flattened());
-        let k4 = c4.as_flattened();
-        for (i, a) in v.as_flattened_mut().iter_mut().enumerate() {
-            *a += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        let k = k1.iter().zip(k2).zip(k3).zip(c4.as_flattened());
+        for (a, (((&k1, &k2), &k3), &k4)) in v.as_flattened_mut().iter_mut().zip(k) {
+            *a += sixth * (k1 + 2.0 * (k2 + k3) + k4);
         }
     }
 }
