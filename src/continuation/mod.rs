@@ -276,8 +276,11 @@ pub fn table(grid: &Grid, param: Param, rows: &[(usize, Vec<Branch>)]) -> crate:
                 }
                 r.push(crate::classify::pattern(&o));
                 r.push(cell(f.max_abs));
-                r.push(f.kind.name().to_string());
-                r.push(p.stable().to_string());
+                // Multipliers that could not be computed (src/eigen.rs): NaN and no kind or
+                // stability, as a scan row shows them.
+                let known = |s: String| if f.is_known() { s } else { String::new() };
+                r.push(known(f.kind.name().to_string()));
+                r.push(known(p.stable().to_string()));
                 r.push(p.point_type.name().to_string());
                 out.push(r);
             }
@@ -285,4 +288,40 @@ pub fn table(grid: &Grid, param: Param, rows: &[(usize, Vec<Branch>)]) -> crate:
         }
     }
     crate::output::Table { header, rows: out }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A point whose multipliers could not be computed shows NaN and neither a kind nor a
+    /// stability (not `real_positive` and `false`), the next point its own.
+    #[test]
+    fn unknown_multipliers_show_no_kind_and_no_stability() {
+        let grid = Grid::from_toml("[model]\nn = 2\n[axes]\nlambda = [-0.5]\n").unwrap();
+        let point = |multipliers: Vec<Complex<f64>>| OrbitPoint {
+            param: -0.5,
+            state: vec![0.0; 8],
+            multipliers,
+            real_tol: crate::floquet::REAL_TOL,
+            point_type: PointType::Regular,
+        };
+        let branch = Branch {
+            start: "scan",
+            parent: None,
+            points: vec![
+                point(vec![Complex::new(f64::NAN, f64::NAN); 8]),
+                point(vec![Complex::new(-0.5, 0.0); 8]),
+            ],
+            end: String::new(),
+            symmetry: Symmetry::default(),
+        };
+        let t = table(&grid, Param::Lambda, &[(0, vec![branch])]);
+        let col = |name: &str| t.header.iter().position(|h| h == name).unwrap();
+        let cells = |r: &Vec<String>| {
+            ["floquet_max_abs", "floquet_kind", "stable"].map(|c| r[col(c)].clone())
+        };
+        assert_eq!(cells(&t.rows[0]), ["NaN", "", ""]);
+        assert_eq!(cells(&t.rows[1]), ["0.5", "real_negative", "true"]);
+    }
 }
