@@ -510,14 +510,14 @@ crate::simd::by_cpu_features! {
 /// The sense-axis forcing of step `k`: drawn from `noise` in a `NOISY` kernel, else
 /// `unforced` (which the noiseless kernel never reads).
 #[inline(always)]
-fn forcing_of<'a, const N: usize, const NOISY: bool>(
+fn forcing_of<'a, const N: usize, const NOISY: bool, const WIDE: bool>(
     noise: &'a mut Option<LaneNoise<N>>,
     k: u64,
     unforced: &'a [[Lane; N]; 3],
 ) -> &'a [[Lane; N]; 3] {
     match noise {
         Some(x) if NOISY => {
-            x.advance(k);
+            x.advance::<WIDE>(k);
             &x.forcing
         }
         _ => unforced,
@@ -555,7 +555,7 @@ fn integrate_generic<const N: usize, const NOISY: bool, const WIDE: bool>(
     macro_rules! step {
         () => {{
             let (forcing, at) =
-                (forcing_of::<N, NOISY>(&mut noise, k, &unforced), drive.at_step(k));
+                (forcing_of::<N, NOISY, WIDE>(&mut noise, k, &unforced), drive.at_step(k));
             rk4_step_forced::<N, NOISY, WIDE>(&p, &mut s, at, forcing, &half, &sixth, &mut stages);
             k += 1;
         }};

@@ -55,16 +55,17 @@ impl<const N: usize> LaneNoise<N> {
         }
     }
 
-    /// Draw the noise of step `step` (`NoisePath::advance`, `Noise::advance`).
+    /// Draw the noise of step `step` (`NoisePath::advance`, `Noise::advance`); `WIDE`: the
+    /// AVX-512 build (see [`draws`]).
     #[inline(always)]
-    pub(super) fn advance(&mut self, step: u64) {
+    pub(super) fn advance<const WIDE: bool>(&mut self, step: u64) {
         for j in 0..N {
             for l in 0..LANES {
                 self.forcing[0][j][l] = self.gain[j][l] * self.z[j][l];
             }
         }
         for j in 0..N {
-            let [n0, n1] = draws([step as u32, j as u32], &self.schedule);
+            let [n0, n1] = draws::<WIDE>([step as u32, j as u32], &self.schedule);
             for l in 0..LANES {
                 let mid = self.decay[l] * self.z[j][l] + self.kick[l] * n0[l];
                 self.z[j][l] = self.decay[l] * mid + self.kick[l] * n1[l];
@@ -76,19 +77,50 @@ impl<const N: usize> LaneNoise<N> {
 }
 
 /// The two normals of every lane for `counter`: `normals_f64` of `threefry` of `counter`
-/// under the lane's key (src/model/noise.rs), the same values by the same arithmetic. One
-/// lane's rounds and Box–Muller after the other, in a loop over lanes that LLVM vectorizes
-/// whole: with the rounds taken one at a time across all lanes, its straight-line vectorizer
-/// had left half of the lanes' rounds scalar (two thirds of a noisy N = 3 scan's samples on
-/// AVX-512).
+/// under the lane's key (src/model/noise.rs), the same values by the same arithmetic, in one
+/// of two shapes that give the same bits. `WIDE` (AVX-512): one lane's rounds and Box–Muller
+/// after the other, in a loop over lanes that LLVM vectorizes whole; with the rounds taken
+/// one at a time across all lanes, its straight-line vectorizer had left half of the lanes'
+/// rounds scalar there (two thirds of a noisy N = 3 scan's samples on Zen 4). On AVX2 (Zen 3)
+/// the rounds across the lanes, then the Box–Muller of every lane, measured faster: noisy
+/// N = 3 and N = 8 λ maps 1.07× and 1.09× the lane after lane loop (whole scans).
 #[inline(always)]
-fn draws(counter: [u32; 2], ks: &[Words; 3]) -> [Lane; 2] {
+fn draws<const WIDE: bool>(counter: [u32; 2], ks: &[Words; 3]) -> [Lane; 2] {
+    if !WIDE {
+        return normals(threefry_lanes(counter, ks));
+    }
     let mut out = [ZERO; 2];
     for l in 0..LANES {
         let r = threefry_one(counter, [ks[0][l], ks[1][l], ks[2][l]]);
         [out[0][l], out[1][l]] = normal_pair(r);
     }
     out
+}
+
+/// [`threefry_one`] of one `counter` under every lane's key schedule, a round at a time across
+/// the lanes (the AVX2 shape of [`draws`]).
+#[inline(always)]
+fn threefry_lanes(counter: [u32; 2], ks: &[Words; 3]) -> [Words; 2] {
+    let mut x0: Words = std::array::from_fn(|l| counter[0].wrapping_add(ks[0][l]));
+    let mut x1: Words = std::array::from_fn(|l| counter[1].wrapping_add(ks[1][l]));
+    macro_rules! rounds {
+        ($($round:literal)*) => {$(
+            for l in 0..LANES {
+                x0[l] = x0[l].wrapping_add(x1[l]);
+                x1[l] = x1[l].rotate_left(ROTATIONS[$round % 8]);
+                x1[l] ^= x0[l];
+            }
+            if $round % 4 == 3 {
+                let s: usize = $round / 4 + 1;
+                for l in 0..LANES {
+                    x0[l] = x0[l].wrapping_add(ks[s % 3][l]);
+                    x1[l] = x1[l].wrapping_add(ks[(s + 1) % 3][l]).wrapping_add(s as u32);
+                }
+            }
+        )*};
+    }
+    rounds!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19);
+    [x0, x1]
 }
 
 /// Threefry-2x32-20 of `counter` under the key schedule `ks` (k0, k1, parity word):
@@ -138,8 +170,8 @@ fn normal_pair(r: [u32; 2]) -> [f64; 2] {
     ]
 }
 
-/// [`normal_pair`] of every lane's two words, in a loop over lanes as [`draws`] has it.
-#[cfg(test)]
+/// [`normal_pair`] of every lane's two words, in a loop over lanes.
+#[inline(always)]
 fn normals(r: [Words; 2]) -> [Lane; 2] {
     let mut out = [ZERO; 2];
     for l in 0..LANES {
@@ -162,12 +194,17 @@ mod tests {
         let ks = [keys.map(|k| k[0]), keys.map(|k| k[1]), keys.map(|k| PARITY ^ k[0] ^ k[1])];
         for step in [0u32, 1, 63, 64, 1_000_003, u32::MAX] {
             for j in [0u32, 1, 15] {
-                let got = draws([step, j], &ks);
+                let (wide, narrow) =
+                    (draws::<true>([step, j], &ks), draws::<false>([step, j], &ks));
+                let words = threefry_lanes([step, j], &ks);
                 for l in 0..LANES {
-                    let ks = [ks[0][l], ks[1][l], ks[2][l]];
-                    assert_eq!(threefry_one([step, j], ks), threefry([step, j], keys[l]));
-                    let want = normals_f64(threefry([step, j], keys[l])).map(f64::to_bits);
-                    assert_eq!([got[0][l].to_bits(), got[1][l].to_bits()], want);
+                    let want = threefry([step, j], keys[l]);
+                    assert_eq!([words[0][l], words[1][l]], want);
+                    assert_eq!(threefry_one([step, j], [ks[0][l], ks[1][l], ks[2][l]]), want);
+                    let want = normals_f64(want).map(f64::to_bits);
+                    for got in [wide, narrow] {
+                        assert_eq!([got[0][l].to_bits(), got[1][l].to_bits()], want);
+                    }
                 }
             }
         }

@@ -74,7 +74,8 @@ fn noisy_lanes_equal_the_scalar_reference_exactly() {
 /// (fused against split, loops), 4 (the same, loops written out), 6 and 8 (split, loops against
 /// written out), called through the baseline target so that they are checked on any machine;
 /// both couplings (in the written-out kernels each one's own compiled stencil), noiseless and
-/// noisy, mass mismatch in one ring; each the scalar reference bit for bit.
+/// noisy (each target's shape of the noise draws), mass mismatch in one ring; each the scalar
+/// reference bit for bit.
 #[test]
 fn every_kernel_shape_equals_the_scalar_reference_exactly() {
     let plan = Plan { transient_periods: 6, measure_periods: 4, ..Plan::default() };
