@@ -53,7 +53,9 @@ pub(super) struct LaneParams<const N: usize> {
     coupling: Coupling,
     damping: [Lane; N],
     /// −γ_j, the sense axis' first factor (`ring_rhs`'s `-damping[j] * vyj` negates γ before
-    /// it multiplies, so the same bits; negated once here, not at every stage).
+    /// it multiplies, so the same bits; negated once here, not at every stage). Measured on
+    /// AVX2 (AMD Zen 3): `bench` N = 3 1.18×, N = 16 1.07× the negation at every stage; on
+    /// AVX-512 (Zen 4) the same within noise.
     neg_damping: [Lane; N],
     stiffness: [Lane; N],
     cubic: [Lane; N],
@@ -119,6 +121,21 @@ pub(super) fn residual<const N: usize>(now: &State<N>, start: &State<N>, l: usiz
 macro_rules! loop_gyroscopes {
     ($n:expr, $j:ident, $body:block) => {
         for $j in 0..$n $body
+    };
+}
+
+/// `$body` for every pair `$j` < `$k` of `$n` gyroscopes, written out ([`each_gyroscope`]; the
+/// test on `$k` > `$j` folds away), in both kernels: loops over j and k that skip k ≤ j kept
+/// their test and branch per pair (12 % of N = 16's samples on AVX2), and a loop over k from
+/// j + 1 LLVM vectorized across pairs, with gathers (N = 16 0.93×). Written out, N = 16
+/// measured 1.03× the loops on AVX2 (Zen 3), N = 3 … 12 the same within noise.
+macro_rules! each_pair {
+    ($n:expr, $j:ident, $k:ident, $body:block) => {
+        each_gyroscope!($n, $j, {
+            each_gyroscope!($n, $k, {
+                if $k > $j $body
+            });
+        })
     };
 }
 
@@ -365,7 +382,8 @@ impl<const N: usize, const WIDE: bool> Shape<N, WIDE> {
 }
 
 /// `LaneSums::$name`, one sample of every lane added, its loops over gyroscopes made by `$each`
-/// (the two kernels' shapes, see [`rk4_step`]). Keep in sync with `Sums::add`.
+/// (the two kernels' shapes, see [`rk4_step`]), the pair sums' by [`each_pair!`] in both. Keep
+/// in sync with `Sums::add`.
 macro_rules! lane_sums_add {
     ($each:ident, $name:ident) => {
         #[inline(always)]
@@ -380,15 +398,11 @@ macro_rules! lane_sums_add {
                     }
                 }
             });
-            $each!(N, j, {
-                $each!(N, k, {
-                    if k > j {
-                        for l in 0..LANES {
-                            let d = x[j][l] - x[k][l];
-                            self.diff2[j][k][l] += d * d;
-                        }
-                    }
-                });
+            each_pair!(N, j, k, {
+                for l in 0..LANES {
+                    let d = x[j][l] - x[k][l];
+                    self.diff2[j][k][l] += d * d;
+                }
             });
         }
     };
