@@ -63,6 +63,10 @@ pub(super) struct LaneParams<const N: usize> {
     lambda: [Lane; N],
     coriolis: Lane,
     pub(super) h: Lane,
+    /// Every gyroscope of every lane has its ring's first gyroscope's coefficients, bit for
+    /// bit (no mass mismatch): a kernel may then read gyroscope 0's for all ([`Shape`]'s
+    /// `UNIFORM`). Kept by [`LaneParams::set`], which changes a lane.
+    uniform: bool,
 }
 
 /// State of `LANES` rings: `s[0]` = X, `s[1]` = X', `s[2]` = Y, `s[3]` = Y', each `[j][l]`.
@@ -74,7 +78,7 @@ impl<const N: usize> LaneParams<N> {
         let per = |f: &dyn Fn(&RingParams<f64>, usize) -> f64| -> [Lane; N] {
             std::array::from_fn(|j| std::array::from_fn(|l| f(&rings[l], j)))
         };
-        LaneParams {
+        let mut p = LaneParams {
             coupling: rings[0].coupling,
             damping: per(&|r, j| r.damping[j]),
             neg_damping: per(&|r, j| -r.damping[j]),
@@ -84,7 +88,25 @@ impl<const N: usize> LaneParams<N> {
             lambda: per(&|r, j| r.lambda[j]),
             coriolis: std::array::from_fn(|l| rings[l].coriolis),
             h: std::array::from_fn(|l| step(&rings[l], plan)),
-        }
+            uniform: false,
+        };
+        p.find_uniformity();
+        p
+    }
+
+    /// [`LaneParams::uniform`] found from the coefficients.
+    fn find_uniformity(&mut self) {
+        let per_gyroscope = [
+            &self.damping,
+            &self.neg_damping,
+            &self.stiffness,
+            &self.cubic,
+            &self.force,
+            &self.lambda,
+        ];
+        self.uniform = per_gyroscope.iter().all(|c| {
+            c.iter().all(|lane| lane.iter().zip(&c[0]).all(|(v, v0)| v.to_bits() == v0.to_bits()))
+        });
     }
 }
 
@@ -102,6 +124,7 @@ impl<const N: usize> LaneParams<N> {
         }
         self.coriolis[l] = r.coriolis;
         self.h[l] = step(&r, plan);
+        self.find_uniformity();
     }
 }
 
@@ -184,7 +207,13 @@ macro_rules! lane_kernel {
         /// `stage[1]` and `stage[3]`, its drive positions to `x_at`.
         #[inline(always)]
         #[expect(clippy::too_many_arguments, reason = "the stage's inputs and outputs")]
-        fn $accel<const N: usize, const NOISY: bool, const STAGED: bool, const C: u8>(
+        fn $accel<
+            const N: usize,
+            const NOISY: bool,
+            const STAGED: bool,
+            const C: u8,
+            const U: bool,
+        >(
             p: &LaneParams<N>,
             s: &State<N>,
             (t, at, a): (&Lane, &State<N>, &Accel<N>),
@@ -205,6 +234,9 @@ macro_rules! lane_kernel {
             $each!(N, j, {
                 let next = if j + 1 == N { 0 } else { j + 1 };
                 let prev = if j == 0 { N - 1 } else { j - 1 };
+                // The gyroscope whose coefficients are read: j's own, or with `U` (uniform
+                // rings, [`LaneParams::uniform`]) the first's, the same bits.
+                let g = if U { 0 } else { j };
                 for l in 0..LANES {
                     let (vx, y, vy) = if STAGED {
                         let vx = s[1][j][l] + t[l] * a[0][j][l];
@@ -224,15 +256,15 @@ macro_rules! lane_kernel {
                     } else {
                         x[prev][l] - x[j][l]
                     };
-                    out[0][j][l] = p.force[j][l] * drive
-                        - p.damping[j][l] * vx
-                        - p.stiffness[j][l] * x[j][l]
-                        - p.cubic[j][l] * x[j][l] * x[j][l] * x[j][l]
+                    out[0][j][l] = p.force[g][l] * drive
+                        - p.damping[g][l] * vx
+                        - p.stiffness[g][l] * x[j][l]
+                        - p.cubic[g][l] * x[j][l] * x[j][l] * x[j][l]
                         + p.coriolis[l] * vy
-                        + p.lambda[j][l] * stencil;
-                    let ay = p.neg_damping[j][l] * vy
-                        - p.stiffness[j][l] * y
-                        - p.cubic[j][l] * y * y * y
+                        + p.lambda[g][l] * stencil;
+                    let ay = p.neg_damping[g][l] * vy
+                        - p.stiffness[g][l] * y
+                        - p.cubic[g][l] * y * y * y
                         - p.coriolis[l] * vx;
                     out[1][j][l] = if NOISY { ay + noise[j][l] } else { ay };
                 }
@@ -240,7 +272,13 @@ macro_rules! lane_kernel {
         }
 
         #[inline(always)]
-        fn $step<const N: usize, const NOISY: bool, const WIDE: bool, const C: u8>(
+        fn $step<
+            const N: usize,
+            const NOISY: bool,
+            const WIDE: bool,
+            const C: u8,
+            const U: bool,
+        >(
             p: &LaneParams<N>,
             s: &mut State<N>,
             drive: [f64; 3],
@@ -254,15 +292,15 @@ macro_rules! lane_kernel {
             let x_at = &mut w.positions;
             // At s itself (not `STAGED`: the stage inputs, `x_at` and the stage state passed
             // are neither read nor written, here and in the split step below).
-            $accel::<N, NOISY, false, C>(p, s, (half, s, a2), drive[0], &noise[0], x_at, s2, a1);
+            $accel::<N, NOISY, false, C, U>(p, s, (half, s, a2), drive[0], &noise[0], x_at, s2, a1);
             if Shape::<N, WIDE>::FUSED {
                 // Each stage state computed where its accelerations are; only its velocities
                 // stored.
                 let f = (drive[1], &noise[1]);
-                $accel::<N, NOISY, true, C>(p, s, (half, s, a1), f.0, f.1, x_at, s2, a2);
-                $accel::<N, NOISY, true, C>(p, s, (half, s2, a2), f.0, f.1, x_at, s3, a3);
+                $accel::<N, NOISY, true, C, U>(p, s, (half, s, a1), f.0, f.1, x_at, s2, a2);
+                $accel::<N, NOISY, true, C, U>(p, s, (half, s2, a2), f.0, f.1, x_at, s3, a3);
                 let e = (drive[2], &noise[2]);
-                $accel::<N, NOISY, true, C>(p, s, (&p.h, s3, a3), e.0, e.1, x_at, s4, a4);
+                $accel::<N, NOISY, true, C, U>(p, s, (&p.h, s3, a3), e.0, e.1, x_at, s4, a4);
             } else {
                 // Each stage state written whole by one loop, its accelerations by the next.
                 // (A macro, not a closure: nothing may end up outside the target-feature
@@ -283,11 +321,11 @@ macro_rules! lane_kernel {
                 }
                 let (f, e) = ((drive[1], &noise[1]), (drive[2], &noise[2]));
                 stage!(half, s, a1, s2);
-                $accel::<N, NOISY, false, C>(p, s2, (half, s, a1), f.0, f.1, x_at, s3, a2);
+                $accel::<N, NOISY, false, C, U>(p, s2, (half, s, a1), f.0, f.1, x_at, s3, a2);
                 stage!(half, s2, a2, s3);
-                $accel::<N, NOISY, false, C>(p, s3, (half, s, a1), f.0, f.1, x_at, s4, a3);
+                $accel::<N, NOISY, false, C, U>(p, s3, (half, s, a1), f.0, f.1, x_at, s4, a3);
                 stage!(&p.h, s3, a3, s4);
-                $accel::<N, NOISY, false, C>(p, s4, (half, s, a1), e.0, e.1, x_at, s2, a4);
+                $accel::<N, NOISY, false, C, U>(p, s4, (half, s, a1), e.0, e.1, x_at, s2, a4);
             }
             // k1 + 2 (k2 + k3) + k4 of each component; the positions' k are the stage states'
             // velocities, so they are summed before the velocities change.
@@ -338,18 +376,23 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
 ) {
     match (Shape::<N, WIDE>::WRITTEN, p.coupling) {
         (true, Coupling::Bidirectional) => {
-            rk4_step_written::<N, NOISY, WIDE, STENCIL_BIDIRECTIONAL>(
+            rk4_step_written::<N, NOISY, WIDE, STENCIL_BIDIRECTIONAL, false>(
                 p, s, drive, noise, half, sixth, w,
             )
         }
         (true, Coupling::Unidirectional) => {
-            rk4_step_written::<N, NOISY, WIDE, STENCIL_UNIDIRECTIONAL>(
+            rk4_step_written::<N, NOISY, WIDE, STENCIL_UNIDIRECTIONAL, false>(
                 p, s, drive, noise, half, sixth, w,
             )
         }
-        (false, _) => {
-            rk4_step_loops::<N, NOISY, WIDE, STENCIL_OF_PARAMS>(p, s, drive, noise, half, sixth, w)
+        (false, _) if Shape::<N, WIDE>::UNIFORM && p.uniform => {
+            rk4_step_loops::<N, NOISY, WIDE, STENCIL_OF_PARAMS, true>(
+                p, s, drive, noise, half, sixth, w,
+            )
         }
+        (false, _) => rk4_step_loops::<N, NOISY, WIDE, STENCIL_OF_PARAMS, false>(
+            p, s, drive, noise, half, sixth, w,
+        ),
     }
 }
 
@@ -374,12 +417,24 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
 /// LLVM makes scalar code of the fused loops (0.5–0.8× for N = 5 … 16, loops written out or
 /// not). Not on AVX-512: on an AMD EPYC (Zen 4) fused N = 3 and 4 measured 0.95× the split
 /// step, N = 2 (written out) the same, N = 6 … 16 (written out) 0.8–1.0× (best of six to ten).
+///
+/// `UNIFORM`: for rings whose gyroscopes all have the same coefficients
+/// ([`LaneParams::uniform`]: no mass mismatch) the loops read the first gyroscope's: the
+/// coefficients the step touches shrink from 6 N lanes to 6 (6 kB to 0.4 kB for N = 16, beside
+/// the step's 24 N lanes of state and stages in a 32 kB L1 cache). On AVX2 from N = 11
+/// ([`UNIFORM_FROM`]): on an AMD EPYC (Zen 3), `bench` N = 11 … 16 measured 1.04–1.14× (best
+/// and median of six and eight runs, alternating), N = 10 0.99–1.10×, N = 3 and 5 the same and
+/// N = 6 and 8 0.93–0.96×. Not on AVX-512, where it was not measured (and N ≥ 6 is written out).
 struct Shape<const N: usize, const WIDE: bool>;
 
 impl<const N: usize, const WIDE: bool> Shape<N, WIDE> {
     const WRITTEN: bool = N == 2 || N == 4 || (WIDE && N >= 6);
     const FUSED: bool = !WIDE && N <= 4;
+    const UNIFORM: bool = !WIDE && N >= UNIFORM_FROM;
 }
+
+/// The smallest ring size of [`Shape`]'s `UNIFORM` kernel on AVX2.
+const UNIFORM_FROM: usize = 11;
 
 /// `LaneSums::$name`, one sample of every lane added, its loops over gyroscopes made by `$each`
 /// (the two kernels' shapes, see [`rk4_step`]), the pair sums' by [`each_pair!`] in both. Keep

@@ -72,10 +72,11 @@ fn noisy_lanes_equal_the_scalar_reference_exactly() {
 /// Every kernel shape, whatever this CPU's build would choose ([`Shape`]): the builds for
 /// AVX2 and for AVX-512 (`WIDE`) of N = 2 (fused against split stages, loops written out), 3
 /// (fused against split, loops), 4 (the same, loops written out), 6 and 8 (split, loops against
-/// written out), called through the baseline target so that they are checked on any machine;
-/// both couplings (in the written-out kernels each one's own compiled stencil), noiseless and
-/// noisy (each target's shape of the noise draws), mass mismatch in one ring; each the scalar
-/// reference bit for bit.
+/// written out), 12 (loops, on AVX2 reading the first gyroscope's coefficients for uniform
+/// rings, against written out), called through the baseline target so that they are checked
+/// on any machine; both couplings (in the written-out kernels each one's own compiled
+/// stencil), noiseless and noisy (each target's shape of the noise draws), uniform rings and
+/// rings with mass mismatch in one of them; each the scalar reference bit for bit.
 #[test]
 fn every_kernel_shape_equals_the_scalar_reference_exactly() {
     let plan = Plan { transient_periods: 6, measure_periods: 4, ..Plan::default() };
@@ -84,6 +85,10 @@ fn every_kernel_shape_equals_the_scalar_reference_exactly() {
             false => (Shape::<N, false>::WRITTEN, Shape::<N, false>::FUSED),
             true => (Shape::<N, true>::WRITTEN, Shape::<N, true>::FUSED),
         };
+        let lanes: Vec<Physical> =
+            (0..LANES).map(|l| models[l.min(models.len() - 1)].clone()).collect();
+        let uniform = LaneParams::<N>::new(&lanes, plan).uniform;
+        assert_eq!(uniform, models.iter().all(|m| m.masses.is_none()), "N = {N}");
         assert_ne!(shape(false), shape(true), "N = {N}: one shape for both targets");
         let noisy = models[0].noise_d != 0.0;
         let [narrow, wide] = if noisy {
@@ -105,15 +110,16 @@ fn every_kernel_shape_equals_the_scalar_reference_exactly() {
                 assert_eq!(
                     rows[i], scalar,
                     "N = {N}, written out {written}, fused {fused}, {coupling:?}, noisy {noisy}, \
-                     ring {i}"
+                     uniform {uniform}, ring {i}"
                 );
             }
         }
     }
     let couplings = [Coupling::Bidirectional, Coupling::Unidirectional];
-    for (n, noise_d, coupling) in [2, 3, 4, 6, 8]
+    for ((n, noise_d, coupling), mismatch) in [2, 3, 4, 6, 8, 12]
         .into_iter()
         .flat_map(|n| [0.0, 1e-13].into_iter().flat_map(move |d| couplings.map(|c| (n, d, c))))
+        .flat_map(|case| [(case, true), (case, false)])
     {
         let models: Vec<Physical> = [-0.9, -0.6, 0.2]
             .iter()
@@ -124,7 +130,8 @@ fn every_kernel_shape_equals_the_scalar_reference_exactly() {
                 noise_d,
                 coupling,
                 point: i as u64,
-                masses: (i == 1).then(|| (0..n).map(|j| 1e-9 + 1e-11 * j as f64).collect()),
+                masses: (mismatch && i == 1)
+                    .then(|| (0..n).map(|j| 1e-9 + 1e-11 * j as f64).collect()),
                 ..Physical::default()
             })
             .collect();
@@ -134,7 +141,8 @@ fn every_kernel_shape_equals_the_scalar_reference_exactly() {
             3 => shapes::<3>(&models, &plan, &states),
             4 => shapes::<4>(&models, &plan, &states),
             6 => shapes::<6>(&models, &plan, &states),
-            _ => shapes::<8>(&models, &plan, &states),
+            8 => shapes::<8>(&models, &plan, &states),
+            _ => shapes::<12>(&models, &plan, &states),
         }
     }
 }
@@ -157,4 +165,25 @@ fn every_ring_size_matches_the_scalar_reference() {
             assert_eq!(lanes[i], integrate::<f64>(m, &plan, &states[i]), "N = {n}, ring {i}");
         }
     }
+}
+
+/// [`LaneParams::uniform`]: rings without mass mismatch, and with equal masses given, are
+/// uniform; one lane with mismatch makes the call not uniform, and putting a uniform ring into
+/// that lane ([`LaneParams::set`], as the adaptive transient does) makes it uniform again.
+#[test]
+fn uniformity_follows_the_lanes_coefficients() {
+    let plan = Plan::default();
+    let ring = |masses: Option<Vec<f64>>| Physical { n: 12, masses, ..Physical::default() };
+    let mut models = vec![ring(None); LANES];
+    models[3] = ring(Some(vec![1e-9; 12]));
+    let mut p = LaneParams::<12>::new(&models, &plan);
+    assert!(p.uniform);
+    let mut masses = vec![1e-9; 12];
+    masses[11] = 1.01e-9;
+    p.set(5, &ring(Some(masses.clone())), &plan);
+    assert!(!p.uniform);
+    p.set(5, &ring(None), &plan);
+    assert!(p.uniform);
+    models[7] = ring(Some(masses));
+    assert!(!LaneParams::<12>::new(&models, &plan).uniform);
 }
