@@ -13,7 +13,7 @@
 )]
 
 use crate::model::{Coupling, DriveTable, Physical, RingParams};
-use crate::observables::{self, terms, Observables, Sums, PER_GYROSCOPE};
+use crate::observables::{self, Observables, Sums};
 use crate::plan::{lock_in_table, step, window_start, Plan, Transient, DIVERGENCE_BOUND};
 use crate::settle::Settling;
 
@@ -436,90 +436,8 @@ impl<const N: usize, const WIDE: bool> Shape<N, WIDE> {
 /// The smallest ring size of [`Shape`]'s `UNIFORM` kernel on AVX2.
 const UNIFORM_FROM: usize = 11;
 
-/// `LaneSums::$name`, one sample of every lane added, its loops over gyroscopes made by `$each`
-/// (the two kernels' shapes, see [`rk4_step`]), the pair sums' by [`each_pair!`] in both. Keep
-/// in sync with `Sums::add`.
-macro_rules! lane_sums_add {
-    ($each:ident, $name:ident) => {
-        #[inline(always)]
-        fn $name(&mut self, s: &State<N>, sin: f64, cos: f64) {
-            self.count += 1;
-            let (x, y) = (&s[0], &s[2]);
-            $each!(N, j, {
-                for l in 0..LANES {
-                    let t = terms(x[j][l], y[j][l], sin, cos);
-                    for k in 0..PER_GYROSCOPE.len() {
-                        self.v[k][j][l] += t[k];
-                    }
-                }
-            });
-            each_pair!(N, j, k, {
-                for l in 0..LANES {
-                    let d = x[j][l] - x[k][l];
-                    self.diff2[j][k][l] += d * d;
-                }
-            });
-        }
-    };
-}
-
-/// Running sums of every lane: those of [`PER_GYROSCOPE`] (`v[k][j][l]`), and the pair sums
-/// in the upper triangle of `diff2`. Keep in sync with `Sums::add`.
-struct LaneSums<const N: usize> {
-    count: u64,
-    v: [[Lane; N]; PER_GYROSCOPE.len()],
-    diff2: [[Lane; N]; N],
-    period_diff: Lane,
-}
-
-impl<const N: usize> LaneSums<N> {
-    fn new() -> Self {
-        LaneSums {
-            count: 0,
-            v: [[ZERO; N]; PER_GYROSCOPE.len()],
-            diff2: [[ZERO; N]; N],
-            period_diff: ZERO,
-        }
-    }
-
-    /// Keep in sync with `Sums::add_period`.
-    fn add_period(&mut self, now: &State<N>, then: &State<N>) {
-        for a in [0, 2] {
-            for j in 0..N {
-                for l in 0..LANES {
-                    let d = (now[a][j][l] - then[a][j][l]).abs();
-                    self.period_diff[l] = self.period_diff[l].max(d);
-                }
-            }
-        }
-    }
-
-    #[inline(always)]
-    fn add<const WIDE: bool>(&mut self, s: &State<N>, sin: f64, cos: f64) {
-        if Shape::<N, WIDE>::WRITTEN {
-            self.add_written(s, sin, cos)
-        } else {
-            self.add_loops(s, sin, cos)
-        }
-    }
-
-    lane_sums_add!(loop_gyroscopes, add_loops);
-    lane_sums_add!(each_gyroscope, add_written);
-
-    /// The sums of lane `l`.
-    fn lane(&self, l: usize) -> Sums {
-        let field = |f: usize| (0..N).map(|j| self.v[f][j][l]).collect::<Vec<f64>>();
-        Sums {
-            n: N,
-            count: self.count,
-            per: std::array::from_fn(field),
-            diff2: crate::observables::pairs(N).map(|(j, k)| self.diff2[j][k][l]).collect(),
-            fold: Vec::new(),
-            u2: Vec::new(),
-            period_diff: self.period_diff[l],
-        }
-    }
-}
+mod sums;
+use sums::LaneSums;
 
 /// Lanes whose state left the bound or stopped being finite; such a lane is frozen at zero
 /// (its row reports `diverged`), so that it cannot slow the others with NaN arithmetic.
