@@ -7,7 +7,7 @@
 //! factor ρ per period (the leading Floquet multiplier's modulus), and the distance still to go
 //! is about r / (1 − ρ): a slow transverse mode (ρ near 1, critical slowing down) has a small
 //! residual but a large distance, and is not taken for rest. So at the end of each block of
-//! [`block_periods`](crate::plan::block_periods) periods, with m the largest residual in the block and m' that of the block
+//! [`block_periods`] periods, with m the largest residual in the block and m' that of the block
 //! before, ρ = (m / m')^(1/B), and the block is calm when ρ < 1 and m / (1 − ρ) is under the
 //! tolerance, or when m itself is a millionth of it (rest to rounding). A ring has settled
 //! after two calm blocks in a row, and not before `min_transient_periods`; it stops at

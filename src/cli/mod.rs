@@ -85,7 +85,7 @@ pub struct ResponseArgs {
     #[command(flatten)]
     pub format: FormatArgs,
     /// Also integrate an up- and a down-sweep of w_d (each point from the previous point's
-    /// final state) with the grid's [integration] settings.
+    /// final state) with the grid's `[integration]` settings.
     #[arg(long)]
     pub sweeps: bool,
     #[command(flatten)]

@@ -132,7 +132,7 @@ pub struct Branch {
 pub struct Symmetry {
     /// Pairs of gyroscopes held equal.
     pub equal: Vec<(usize, usize)>,
-    /// σ of the half-period symmetry u(t + T/2) = −σ u(t) (gyroscope j goes to σ[j]).
+    /// σ of the half-period symmetry u(t + T/2) = −σ u(t) (gyroscope j goes to `σ[j]`).
     pub half: Option<Vec<usize>>,
 }
 

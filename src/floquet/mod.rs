@@ -93,7 +93,7 @@ pub fn flow(phys: &Physical, plan: &Plan, state: &[f64], steps: Range<u64>) -> V
 }
 
 /// The RK4 flow over the steps `steps` from `state` and its Jacobian (the variational
-/// equations stepped alongside, [`tangent`]): [`period_map`] over one period, a half-period
+/// equations stepped alongside, `tangent`): [`period_map`] over one period, a half-period
 /// map over half.
 pub fn flow_map(
     phys: &Physical,

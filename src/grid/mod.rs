@@ -48,7 +48,7 @@ impl Axis {
     /// −0.6799999999999999. Other values (thirds, log axes) are the f64 formula moved to the
     /// shortest decimal within one ulp of it ([`clean`]).
     ///
-    /// The values of an axis are computed once per thread and kept ([`cached`]): a scan asks
+    /// The values of an axis are computed once per thread and kept (`cached`): a scan asks
     /// for them at every point.
     pub fn value(&self, i: usize) -> f64 {
         match &self.scale {
@@ -176,7 +176,7 @@ pub const ROUND_DIGITS: usize = 12;
 /// A parsed, validated grid.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grid {
-    /// Model with every fixed parameter set; swept ones hold their [model] default.
+    /// Model with every fixed parameter set; swept ones hold their `[model]` default.
     pub base: Physical,
     pub axes: Vec<Axis>,
     pub plan: Plan,

@@ -1,10 +1,10 @@
 //! The GPU backend: WGSL compute shaders through wgpu, one invocation per ring, f32 state.
 //!
 //! Instance, adapter, device, bind-group layout and pipelines (one set per ring size, topology
-//! and noise) are built once ([`context`]); a scan uploads parameters and initial states per
+//! and noise) are built once (`context`); a scan uploads parameters and initial states per
 //! batch of rings, chains dispatches of at most [`CHUNK_STEPS`] RK4 steps ([`schedule`]), and
 //! reads back only the per-chunk partial sums of the observables ([`layout`]), which the host
-//! adds up in f64 ([`dispatch`]). Retries and the switch to the CPU are not here: they belong
+//! adds up in f64 (`dispatch`). Retries and the switch to the CPU are not here: they belong
 //! to [`super::fallback`].
 
 mod context;
