@@ -422,9 +422,11 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
 /// ([`LaneParams::uniform`]: no mass mismatch) the loops read the first gyroscope's: the
 /// coefficients the step touches shrink from 6 N lanes to 6 (6 kB to 0.4 kB for N = 16, beside
 /// the step's 24 N lanes of state and stages in a 32 kB L1 cache). On AVX2 from N = 11
-/// ([`UNIFORM_FROM`]): on an AMD EPYC (Zen 3), `bench` N = 11 … 16 measured 1.04–1.14× (best
-/// and median of six and eight runs, alternating), N = 10 0.99–1.10×, N = 3 and 5 the same and
-/// N = 6 and 8 0.93–0.96×. Not on AVX-512, where it was not measured (and N ≥ 6 is written out).
+/// ([`UNIFORM_FROM`]): on an AMD EPYC (Zen 3), `bench` N = 11 … 16 measured 1.04–1.19× at
+/// best (one to four rounds of six to ten runs per size, alternating; medians 0.94–1.17×),
+/// N = 10 0.99×, N = 3 and 5 1.0–1.04× at best but 0.94–1.03× in the medians, N = 6 and 8
+/// 0.93–0.98× (medians 0.86–0.98×; README, "Uniform rings on AVX2"). Not on AVX-512, where it
+/// was not measured (and N ≥ 6 is written out).
 struct Shape<const N: usize, const WIDE: bool>;
 
 impl<const N: usize, const WIDE: bool> Shape<N, WIDE> {
