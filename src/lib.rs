@@ -20,6 +20,7 @@ pub mod integrate;
 pub mod merge;
 pub mod model;
 pub mod observables;
+pub mod orbit;
 pub mod output;
 pub mod plan;
 pub mod refine;

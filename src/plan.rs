@@ -86,7 +86,17 @@ pub enum Transient {
     Fixed,
     /// Each ring until it settles, from `min_transient_periods` to `max_transient_periods`.
     Auto,
+    /// `transient_periods` (default [`SHOOT_TRANSIENT_PERIODS`]), then Newton on the period map
+    /// for the periodic orbit ([`crate::orbit`]); a ring Newton cannot settle integrates as
+    /// `Auto` does. The backends never see it: [`crate::orbit::shoot`] hands them fixed and
+    /// adaptive plans, and a backend given it runs the fixed `transient_periods`.
+    Shoot,
 }
+
+/// `transient = "shoot"`: the default transient before Newton, in drive periods (the issue's
+/// prototype: after 50 periods Newton converged at all 128 points of the example map, after 20
+/// it lost 7; measured again in README, "Shooting").
+pub const SHOOT_TRANSIENT_PERIODS: u64 = 50;
 
 /// Default of `[integration] settle_tolerance` (units of L; see README, "Adaptive transients").
 pub const DEFAULT_SETTLE_TOLERANCE: f64 = 1e-4;
@@ -106,8 +116,14 @@ pub fn longest_transient(plan: &Plan) -> u64 {
     match plan.transient {
         Transient::Fixed => plan.transient_periods,
         Transient::Auto => plan.max_transient_periods,
+        // An estimate: the transient and about six Newton iterations of a small ring.
+        Transient::Shoot => plan.transient_periods + SHOOT_ESTIMATE_PERIODS,
     }
 }
+
+/// What the cost estimates count for a shoot's Newton iterations, in periods of one ring (six
+/// iterations of an N = 3 ring's 13 tangent columns are 78).
+pub const SHOOT_ESTIMATE_PERIODS: u64 = 80;
 
 /// Explicit initial state in SI units: displacement (m) and velocity (m/s) of each axis.
 #[derive(Clone, Debug, PartialEq)]
@@ -198,7 +214,7 @@ pub fn ring_steps(plan: &Plan, points: usize) -> f64 {
 /// counted at their longest).
 pub fn point_ring_steps(plan: &Plan, transient: u64) -> f64 {
     let transient = match plan.transient {
-        Transient::Fixed => plan.transient_periods,
+        Transient::Fixed | Transient::Shoot => plan.transient_periods,
         Transient::Auto => transient,
     };
     runs_per_point(plan) as f64

@@ -21,7 +21,7 @@ pub use crate::output::manifest::{file_sha256, fingerprint, sha256_hex};
 use crate::output::manifest::{
     DeviceRecord, Manifest, RandomDraws, RowSource, ShardRecord, Source,
 };
-use crate::plan::{point_ring_steps, ring_steps, Sweep};
+use crate::plan::{ring_steps, Sweep};
 
 /// `--shard i/n`: part `index` (0-based) of `count` contiguous parts of the grid.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -436,8 +436,7 @@ pub fn run(
         let end = range.end.min(at + per_chunk);
         let rows = crate::evaluate::points(integrator, grid, at..end)?;
         diverged += rows.iter().filter(|o| o.status != Status::Ok).count();
-        steps +=
-            rows.iter().map(|o| point_ring_steps(&grid.plan, o.transient_periods)).sum::<f64>();
+        steps += rows.iter().map(|o| crate::evaluate::ring_steps_of(&grid.plan, o)).sum::<f64>();
         {
             let mut w = std::io::BufWriter::new(&mut file);
             crate::output::csv::write_rows(grid, at, &rows, threads, &mut w).map_err(io)?;
@@ -536,6 +535,10 @@ impl Unsettled {
             ),
             crate::plan::Transient::Auto => format!(
                 "within max_transient_periods = {} (raise it, or loosen settle_tolerance = {:e})",
+                plan.max_transient_periods, plan.settle_tolerance
+            ),
+            crate::plan::Transient::Shoot => format!(
+                "by Newton nor by integrating up to max_transient_periods = {} (raise it, or loosen settle_tolerance = {:e})",
                 plan.max_transient_periods, plan.settle_tolerance
             ),
         };

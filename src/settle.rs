@@ -52,7 +52,7 @@ impl Settling {
             tolerance: plan.settle_tolerance,
             min: plan.min_transient_periods,
             max: match plan.transient {
-                Transient::Fixed => plan.transient_periods,
+                Transient::Fixed | Transient::Shoot => plan.transient_periods,
                 Transient::Auto => plan.max_transient_periods,
             },
             block: block_periods(plan),

@@ -91,6 +91,19 @@ impl Integrator for CpuBackend {
         }))
     }
 
+    /// f64 period maps and monodromies in one pass (the orbit stepped with its tangents),
+    /// rings in parallel.
+    fn period_maps(
+        &self,
+        plan: &Plan,
+        models: &[Physical],
+        states: &[&[f64]],
+    ) -> Result<Vec<(Vec<f64>, nalgebra::DMatrix<f64>)>, Error> {
+        Ok(self.pool.install(|| {
+            models.par_iter().zip(states).map(|(m, s)| floquet::period_map(m, plan, s)).collect()
+        }))
+    }
+
     fn describe(&self) -> String {
         format!("cpu (f64 reference integrator, {} threads)", self.threads)
     }

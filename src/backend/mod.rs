@@ -48,6 +48,27 @@ pub trait Integrator: Sync {
         steps: u32,
     ) -> Result<Vec<nalgebra::DMatrix<f64>>, Error>;
 
+    /// The period map P of `models` from `states` (each at a period start) and its Jacobian,
+    /// the monodromy matrix: the state one period later, computed in f64 here, and M from
+    /// [`Integrator::jacobians`] (f32 arithmetic on a GPU). What Newton on P(u) − u = 0 takes
+    /// ([`crate::orbit`]).
+    fn period_maps(
+        &self,
+        plan: &Plan,
+        models: &[Physical],
+        states: &[&[f64]],
+    ) -> Result<Vec<(Vec<f64>, nalgebra::DMatrix<f64>)>, Error> {
+        use rayon::prelude::*;
+        let period = plan.steps_per_period as u64;
+        let ends: Vec<Vec<f64>> = models
+            .par_iter()
+            .zip(states)
+            .map(|(m, s)| crate::floquet::flow(m, plan, s, 0..period))
+            .collect();
+        let jacobians = self.jacobians(plan, models, states, plan.steps_per_period)?;
+        Ok(ends.into_iter().zip(jacobians).collect())
+    }
+
     /// Name of the backend and device, for stderr.
     fn describe(&self) -> String;
 

@@ -17,7 +17,9 @@ use crate::grid::Grid;
 use crate::integrate::integrate;
 use crate::model::Physical;
 use crate::observables::{self, Observables, Status};
-use crate::plan::{initial_state, runs_per_point, seeded_state, Plan, Sweep};
+use crate::observables::{SettledBy, Shooting};
+use crate::plan::{initial_state, point_ring_steps, runs_per_point, seeded_state, Plan, Sweep};
+use crate::plan::Transient;
 
 /// Rings per backend call of [`points`] (runs of all points of one chunk of the grid).
 const CHUNK_RINGS: usize = 1 << 18;
@@ -61,7 +63,10 @@ pub fn points_of(
                 states.push(s);
             }
         }
-        let out = integrator.run_rings(plan, &models, &states)?;
+        let out = match plan.transient {
+            Transient::Shoot => crate::orbit::shoot::run_rings(integrator, plan, &models, &states)?,
+            _ => integrator.run_rings(plan, &models, &states)?,
+        };
         let mut chunk: Vec<Observables> = out.chunks(runs).map(|r| summarize(plan, r)).collect();
         if plan.floquet {
             add_floquet_of(integrator, plan, chunk_points, &mut chunk)?;
@@ -121,6 +126,7 @@ pub fn summarize(plan: &Plan, runs: &[Observables]) -> Observables {
     let bounded: Vec<&Observables> = main.iter().filter(|o| o.status == Status::Ok).collect();
     row.transient_periods = bounded.iter().map(|o| o.transient_periods).max().unwrap_or(0);
     row.settled = !bounded.is_empty() && bounded.iter().all(|o| o.settled);
+    row.shooting = shooting_of(main, runs);
     if plan.compare_uncoupled {
         let ok: Vec<&Observables> = reference.iter().filter(|o| o.status == Status::Ok).collect();
         let phases: Vec<f64> = ok.iter().flat_map(|o| o.window_phases.iter().copied()).collect();
@@ -130,9 +136,34 @@ pub fn summarize(plan: &Plan, runs: &[Observables]) -> Observables {
     row
 }
 
+/// How the runs of one point settled under `transient = "shoot"` (`None` under the others):
+/// by Newton if every run of `main` (the realizations and starts) did, the most Newton
+/// iterations and the largest residual of them, and the ring-steps of all `runs`.
+fn shooting_of(main: &[Observables], runs: &[Observables]) -> Option<Shooting> {
+    let each: Vec<Shooting> = main.iter().filter_map(|o| o.shooting).collect();
+    let first = *each.first()?;
+    let shot = each.iter().all(|s| s.by == SettledBy::Shoot);
+    Some(Shooting {
+        by: if shot { SettledBy::Shoot } else { SettledBy::Integrate },
+        newton_iterations: each.iter().map(|s| s.newton_iterations).max().unwrap_or(0),
+        residual: each.iter().map(|s| s.residual).fold(first.residual, f64::max),
+        ring_steps: runs.iter().filter_map(|o| o.shooting).map(|s| s.ring_steps).sum(),
+    })
+}
+
+/// The ring-steps a row of `plan` took, over all its runs: counted by the shoot
+/// ([`Shooting::ring_steps`]), else from its transient ([`point_ring_steps`]).
+pub fn ring_steps_of(plan: &Plan, row: &Observables) -> f64 {
+    match row.shooting {
+        Some(s) => s.ring_steps,
+        None => point_ring_steps(plan, row.transient_periods),
+    }
+}
+
 /// Fill in the Floquet multipliers of rows `start..` of `grid` from their final states: every
 /// bounded, noiseless row that is not `unlocked` (a noisy orbit has no monodromy, and an
-/// unlocked point's final state is no periodic orbit: their Floquet columns stay empty).
+/// unlocked point's final state is no periodic orbit: their Floquet columns stay empty) and
+/// has none yet (a shoot's orbit has those of its last monodromy).
 pub fn add_floquet(
     integrator: &dyn Integrator,
     grid: &Grid,
@@ -153,6 +184,7 @@ pub fn add_floquet_of(
     let due: Vec<usize> = (0..rows.len())
         .filter(|&k| {
             rows[k].status == Status::Ok
+                && rows[k].floquet.is_none()
                 && models[k].noise_d == 0.0
                 && classify(&rows[k]) != Class::Unlocked
         })

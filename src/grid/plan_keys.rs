@@ -11,7 +11,7 @@ use toml::{Table, Value};
 use super::parse::{integer, number, path, type_name, unknown_key, Result};
 use super::resolved::float;
 use crate::error::GridError;
-use crate::plan::{Plan, Sweep, Transient, CHUNK_STEPS};
+use crate::plan::{Plan, Sweep, Transient, CHUNK_STEPS, SHOOT_TRANSIENT_PERIODS};
 
 /// One `[integration]` key.
 pub struct PlanKey {
@@ -48,7 +48,7 @@ enum Kind {
 }
 
 const SWEEPS: [Sweep; 3] = [Sweep::None, Sweep::Up, Sweep::Down];
-const TRANSIENTS: [Transient; 2] = [Transient::Fixed, Transient::Auto];
+const TRANSIENTS: [Transient; 3] = [Transient::Fixed, Transient::Auto, Transient::Shoot];
 
 /// Every `[integration]` key, in the order the resolved grid writes them.
 pub const PLAN_KEYS: [PlanKey; 15] = [
@@ -73,8 +73,8 @@ pub const PLAN_KEYS: [PlanKey; 15] = [
     PlanKey {
         name: "transient",
         kind: Kind::Choice {
-            names: &["fixed", "auto"],
-            hint: "transient_periods for every ring, or each ring until it settles",
+            names: &["fixed", "auto", "shoot"],
+            hint: "transient_periods for every ring, each ring until it settles, or a short transient and Newton on the period map",
             get: |p| TRANSIENTS.iter().position(|&t| t == p.transient).expect("a transient"),
             set: |p, i| p.transient = TRANSIENTS[i],
         },
@@ -249,13 +249,14 @@ pub fn parse_integration(t: &Table) -> Result<Plan> {
             key.parse(v, &mut plan)?;
         }
     }
-    if plan.transient == Transient::Auto {
-        if t.contains_key("transient_periods") {
-            return Err(GridError::key(
-                "integration.transient_periods",
-                "fixes the transient; with transient = \"auto\" give min_transient_periods and max_transient_periods instead",
-            ));
-        }
+    if plan.transient == Transient::Auto && t.contains_key("transient_periods") {
+        return Err(GridError::key(
+            "integration.transient_periods",
+            "fixes the transient; with transient = \"auto\" give min_transient_periods and max_transient_periods instead",
+        ));
+    }
+    // `shoot` integrates as `auto` does where Newton cannot settle a ring.
+    if plan.transient != Transient::Fixed {
         if plan.settle_tolerance <= 0.0 || !plan.settle_tolerance.is_finite() {
             return Err(GridError::key(
                 "integration.settle_tolerance",
@@ -274,7 +275,22 @@ pub fn parse_integration(t: &Table) -> Result<Plan> {
         if plan.steps_per_period as u64 > CHUNK_STEPS {
             return Err(GridError::key(
                 "integration.steps_per_period",
-                format!("with transient = \"auto\" at most {CHUNK_STEPS} (the settle check runs per dispatch of whole periods)"),
+                format!("with transient = \"{}\" at most {CHUNK_STEPS} (the settle check runs per dispatch of whole periods)", if plan.transient == Transient::Auto { "auto" } else { "shoot" }),
+            ));
+        }
+    }
+    if plan.transient == Transient::Shoot {
+        // A periodic orbit needs a short wait and a window of whole periods, one per window.
+        if !t.contains_key("transient_periods") {
+            plan.transient_periods = SHOOT_TRANSIENT_PERIODS;
+        }
+        if !t.contains_key("measure_periods") {
+            plan.measure_periods = plan.windows as u64;
+        }
+        if plan.sweep != Sweep::None {
+            return Err(GridError::key(
+                "integration.sweep",
+                "cannot be combined with transient = \"shoot\" yet: use transient = \"fixed\" or \"auto\" for a sweep",
             ));
         }
     }

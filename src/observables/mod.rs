@@ -82,7 +82,41 @@ pub struct Observables {
     pub transient_periods: u64,
     /// Whether the ring had settled by the end of its transient ([`crate::settle`]).
     pub settled: bool,
+    /// With `transient = "shoot"`: how the ring settled (Newton or integration), in how many
+    /// iterations, and its ring-steps; `None` for the other transients.
+    pub shooting: Option<Shooting>,
     pub status: Status,
+}
+
+/// How a ring of a `transient = "shoot"` plan reached its steady state
+/// ([`crate::orbit::shoot`]): the `settled_by`, `newton_iterations` and `shoot_residual`
+/// columns, and the ring-steps the scan counts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shooting {
+    pub by: SettledBy,
+    /// Newton iterations over every shot of the ring (those before a fall-back included).
+    pub newton_iterations: u32,
+    /// max |P(u) − u| of the orbit found (units of L; NaN for an integrated ring).
+    pub residual: f64,
+    /// Ring-steps spent: the transients, every Newton iteration's tangent columns and orbit
+    /// (4N + 1 rings over a period), the window.
+    pub ring_steps: f64,
+}
+
+/// `settled_by`: whether Newton found the periodic orbit, or the ring was integrated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SettledBy {
+    Shoot,
+    Integrate,
+}
+
+impl SettledBy {
+    pub fn name(self) -> &'static str {
+        match self {
+            SettledBy::Shoot => "shoot",
+            SettledBy::Integrate => "integrate",
+        }
+    }
 }
 
 impl Observables {
@@ -261,6 +295,7 @@ impl Observables {
             diverged_period: None,
             transient_periods: 0,
             settled: false,
+            shooting: None,
             status: Status::Diverged,
         }
     }

@@ -17,6 +17,7 @@ use crate::classify::{classify, pattern, Class};
 use crate::error::Error;
 use crate::grid::{Grid, Param};
 use crate::observables::{Field, Observables, Status, NUMERIC};
+use crate::plan::Transient;
 
 /// A scan's results as text cells: one row per grid point, in grid order.
 pub struct Table {
@@ -39,13 +40,13 @@ pub fn columns(grid: &Grid) -> Vec<String> {
             "diverged_period",
             "transient_periods_used",
             "settled",
-            "class",
-            "pattern",
-            "phase_drift",
-            "phase_jitter",
         ]
         .map(String::from),
     );
+    if plan.transient == Transient::Shoot {
+        h.extend(["settled_by", "newton_iterations", "shoot_residual"].map(String::from));
+    }
+    h.extend(["class", "pattern", "phase_drift", "phase_jitter"].map(String::from));
     if plan.compare_uncoupled {
         h.extend(
             [
@@ -128,6 +129,15 @@ pub fn row_at(grid: &Grid, coords: &[f64], o: &Observables) -> Vec<String> {
         _ => String::new(),
     });
     r.push(o.settled.to_string());
+    if grid.plan.transient == Transient::Shoot {
+        match &o.shooting {
+            Some(s) => {
+                r.extend([s.by.name().to_string(), s.newton_iterations.to_string()]);
+                r.push(cell(s.residual));
+            }
+            None => r.extend(std::iter::repeat_n(String::new(), 3)),
+        }
+    }
     r.push(class.name().to_string());
     r.push(if o.status == Status::Ok { pattern(o) } else { String::new() });
     r.extend([cell(o.phase_drift), cell(o.phase_jitter)]);

@@ -43,8 +43,9 @@ pub enum Kind {
 }
 
 /// Names (dictionary-encoded strings) among the columns gyroscan writes.
-const TEXT: [&str; 10] = [
+const TEXT: [&str; 11] = [
     "coupling",
+    "settled_by",
     "floquet_kind",
     "status",
     "class",
@@ -57,8 +58,9 @@ const TEXT: [&str; 10] = [
 ];
 
 /// Counts, indices and ring sizes.
-const INT: [&str; 9] = [
+const INT: [&str; 10] = [
     "n",
+    "newton_iterations",
     "diverged_period",
     "transient_periods_used",
     "realizations_ok",
