@@ -150,6 +150,7 @@ pub fn merge(shards: &[PathBuf], out: &Path, format: Format) -> Result<Merged, E
             .and_then(|table| Unsettled::of_table(&grid, &table))
             .map_err(|e| Error::Backend(format!("cannot read back {}: {e}", out.display())))?;
         manifest.settle_warning = u.warning(&grid.plan);
+        manifest.settled_by = u.settled_by;
     }
     let mpath = Manifest::path_for(out);
     staged.write(&mpath, |w| manifest.write_to(w))?;

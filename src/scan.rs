@@ -202,6 +202,7 @@ impl Outcome {
             diverged: self.diverged,
             unsettled: 0,
             settle_warning: None,
+            settled_by: None,
             backend: DeviceRecord::from(&integrator.device()),
             sweep: grid.plan.sweep.name().into(),
             seed: grid.plan.seed,
@@ -473,13 +474,19 @@ pub struct Unsettled {
     pub points: usize,
     /// (axis, its smallest and largest cell among them).
     pub ranges: Vec<(String, String, String)>,
+    /// Under `transient = "shoot"`: the points by how they settled.
+    pub settled_by: Option<crate::output::manifest::SettledByCounts>,
 }
 
 impl Unsettled {
-    /// The columns they are found from: the swept axes, `status` and `settled`.
+    /// The columns they are found from: the swept axes, `status` and `settled` (and
+    /// `settled_by` under `transient = "shoot"`).
     pub fn columns(grid: &Grid) -> Vec<String> {
         let mut names: Vec<String> = grid.axes.iter().map(|a| a.param.key().to_string()).collect();
         names.extend(["status".to_string(), "settled".to_string()]);
+        if grid.plan.transient == crate::plan::Transient::Shoot {
+            names.push("settled_by".to_string());
+        }
         names
     }
 
@@ -520,7 +527,14 @@ impl Unsettled {
                 (axis.param.key().to_string(), cell(lo), cell(hi))
             })
             .collect();
-        Ok(Unsettled { count: rows.len(), points: table.rows.len(), ranges })
+        let settled_by = at.get(k + 2).map(|&c| {
+            let count = |by: &str| table.rows.iter().filter(|r| r[c] == by).count();
+            crate::output::manifest::SettledByCounts {
+                shoot: count("shoot"),
+                integrate: count("integrate"),
+            }
+        });
+        Ok(Unsettled { count: rows.len(), points: table.rows.len(), ranges, settled_by })
     }
 
     /// The warning for stderr and the manifest, if any point had not settled.

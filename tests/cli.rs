@@ -193,6 +193,7 @@ fn bad_grid_files_exit_2_naming_the_key_and_write_nothing() {
         ("[axes]\nlambda = [-0.9, inf]\n", "`axes.lambda[1]` (line 2): must be a finite number"),
         ("[integration]\nmeasure_periods = 0\n", "`integration.measure_periods` (line 2)"),
         ("[integration]\ntransient_periods = -5\n", "`integration.transient_periods` (line 2)"),
+        ("[integration]\ntransient = \"shot\"\n", "`integration.transient` (line 2): must be \"fixed\", \"auto\" or \"shoot\""),
         ("[model]\nmasses = \"heavy\"\n", "`model.masses` (line 2): must be an array of numbers"),
         ("[model]\nn = 100000\n", "`model.n` (line 2): must be an integer from 2 to 1024"),
         ("[integration]\nwindows = 500\n", "`integration.windows` (line 2)"),

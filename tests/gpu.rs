@@ -763,3 +763,40 @@ fn steered_batches_give_the_same_rows() {
         }
     }
 }
+
+/// `transient = "shoot"` on the GPU (f32 transient, windows and tangents; the period map's
+/// residual in f64): the rows of a map across λ_c agree with the CPU's shoot within the GPU
+/// tolerances of README, the same verdict wherever λ is farther than 1e-4 from λ_c, nearly
+/// every point settled by Newton on both.
+#[test]
+fn gpu_shoot_rows_agree_with_the_cpu_shoot() {
+    use gyroscan::observables::SettledBy;
+    let Some(gpu) = gpu() else { return };
+    let grid = Grid::from_toml(
+        "[model]\nOmega_z = 308.0\n[axes]\nA_d = [5e-4, 1e-3, 2e-3]\n\
+         lambda = [-0.9, -0.895, -0.89, -0.885, -0.882, -0.875, -0.87, -0.86]\n\
+         [integration]\ntransient = \"shoot\"\n",
+    )
+    .unwrap();
+    let cpu = gyroscan::backend::cpu::CpuBackend::new(2).unwrap();
+    let c = gyroscan::evaluate::points(&cpu, &grid, 0..grid.len()).unwrap();
+    let g = gyroscan::evaluate::points(&gpu, &grid, 0..grid.len()).unwrap();
+    let index: Vec<usize> = (0..grid.len()).collect();
+    let r = Report::compare(&c, &g, &index);
+    eprintln!("{}", r.render());
+    assert!(r.amp <= AMP_TOL, "amp {}", r.amp);
+    assert!(r.phase <= PHASE_TOL, "phase {}", r.phase);
+    assert!(r.mean_rms <= MEAN_TOL, "mean {}", r.mean_rms);
+    assert!(r.statuses.is_empty());
+    for (i, (a, b)) in c.iter().zip(&g).enumerate() {
+        let m = grid.point(i).model;
+        // λ_c ≈ −0.8837 at A_d = 1e-3 and moves by under 1e-3 over this A_d range.
+        if (m.lambda + 0.8836).abs() > 2e-3 {
+            assert_eq!(classify(a), classify(b), "A_d {} λ {}", m.a_d, m.lambda);
+        }
+    }
+    for rows in [&c, &g] {
+        let shot = rows.iter().filter(|o| o.shooting.unwrap().by == SettledBy::Shoot).count();
+        assert!(shot >= 22, "{shot} of 24 by Newton");
+    }
+}

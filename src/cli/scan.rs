@@ -168,6 +168,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     let unsettled = crate::scan::Unsettled::of_table(&grid, &table).map_err(read_back)?;
     let mut manifest = outcome.manifest(&name, &grid, shard, backend.as_ref(), written);
     manifest.unsettled = unsettled.count;
+    manifest.settled_by = unsettled.settled_by;
     let warning = unsettled.warning(&grid.plan);
     manifest.settle_warning = warning.clone();
     if format == Format::Parquet {
@@ -184,11 +185,15 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
             k => format!(", {k} rows kept from the unfinished run"),
         };
         eprintln!(
-            "gyroscan: {points} points in {:.2} s ({:.3e} ring-steps/s), {} diverged, {} unsettled{resumed}",
+            "gyroscan: {points} points in {:.2} s ({:.3e} ring-steps/s), {} diverged, {} unsettled{}{resumed}",
             outcome.seconds,
             outcome.ring_steps / outcome.seconds.max(1e-9),
             outcome.diverged,
-            unsettled.count
+            unsettled.count,
+            match unsettled.settled_by {
+                Some(c) => format!(", {} by Newton, {} integrated", c.shoot, c.integrate),
+                None => String::new(),
+            }
         );
         if let Some(w) = &warning {
             eprintln!("gyroscan: warning: {w}");

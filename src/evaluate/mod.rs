@@ -63,10 +63,7 @@ pub fn points_of(
                 states.push(s);
             }
         }
-        let out = match plan.transient {
-            Transient::Shoot => crate::orbit::shoot::run_rings(integrator, plan, &models, &states)?,
-            _ => integrator.run_rings(plan, &models, &states)?,
-        };
+        let out = run_rings(integrator, plan, &models, &states)?;
         let mut chunk: Vec<Observables> = out.chunks(runs).map(|r| summarize(plan, r)).collect();
         if plan.floquet {
             add_floquet_of(integrator, plan, chunk_points, &mut chunk)?;
@@ -134,6 +131,20 @@ pub fn summarize(plan: &Plan, runs: &[Observables]) -> Observables {
         row.phase_jitter_uncoupled = Some(observables::pooled_jitter(&ok));
     }
     row
+}
+
+/// The runs of `models` from `states` under `plan`: the backend's, or under `transient =
+/// "shoot"` the shoot's ([`crate::orbit::shoot::run_rings`]) on the backend.
+pub fn run_rings(
+    integrator: &dyn Integrator,
+    plan: &Plan,
+    models: &[Physical],
+    states: &[Vec<f64>],
+) -> Result<Vec<Observables>, Error> {
+    match plan.transient {
+        Transient::Shoot => crate::orbit::shoot::run_rings(integrator, plan, models, states),
+        _ => integrator.run_rings(plan, models, states),
+    }
 }
 
 /// How the runs of one point settled under `transient = "shoot"` (`None` under the others):

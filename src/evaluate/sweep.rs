@@ -6,16 +6,20 @@
 //! of `perturbation` · L): a synchronized ring is symmetric to the last bit and would otherwise
 //! stay synchronized where that state is unstable. Each row runs in sequence; the rows of the
 //! other axes run side by side, in one batch per step, on whatever backend is given.
+//!
+//! Under `transient = "shoot"` a carried point needs no transient: Newton starts from the
+//! previous point's orbit (plus the kick) and follows its branch; the first point of a row,
+//! and one after a diverged point, shoot from a fresh start after the plan's transient.
 
 use std::ops::Range;
 
-use super::{add_floquet, summarize};
+use super::{add_floquet, run_rings, summarize};
 use crate::backend::Integrator;
 use crate::error::Error;
 use crate::grid::Grid;
 use crate::model::Physical;
 use crate::observables::{Observables, Status};
-use crate::plan::{initial_state, Plan, Sweep};
+use crate::plan::{initial_state, Plan, Sweep, Transient};
 
 /// [`super::points`] of a sweep (one realization): with `initial_conditions = K > 1` the grid
 /// is swept K times, start r from [`Plan::start_seed`]`(0, r)`; the rows are those of start 0
@@ -75,7 +79,7 @@ pub fn run(
     let mut carried: Vec<Option<(Physical, Vec<f64>)>> = vec![None; rows];
     for k in order {
         let models: Vec<Physical> = (0..rows).map(|r| grid.point(r * last + k).model).collect();
-        let starts: Vec<Vec<f64>> = models
+        let starts: Vec<(bool, Vec<f64>)> = models
             .iter()
             .zip(&carried)
             .map(|(model, carried)| match (carried, direction) {
@@ -83,12 +87,33 @@ pub fn run(
                 // the last bit and would stay so even where that is unstable.
                 (Some((prev, state)), Sweep::Up | Sweep::Down) => {
                     let kick = initial_state(model, plan, None);
-                    rescale(state, prev, model).iter().zip(&kick).map(|(a, b)| a + b).collect()
+                    let s = rescale(state, prev, model);
+                    (true, s.iter().zip(&kick).map(|(a, b)| a + b).collect())
                 }
-                _ => initial_state(model, plan, grid.initial.as_ref()),
+                _ => (false, initial_state(model, plan, grid.initial.as_ref())),
             })
             .collect();
-        let observed = integrator.run_rings(plan, &models, &starts)?;
+        let observed = match plan.transient {
+            Transient::Shoot => {
+                // Carried rings shoot at once from the previous orbit; fresh ones after the
+                // transient.
+                let on = Plan { transient_periods: 0, ..plan.clone() };
+                let mut observed: Vec<Option<Observables>> = vec![None; rows];
+                for (carry, p) in [(true, &on), (false, plan)] {
+                    let pick: Vec<usize> = (0..rows).filter(|&r| starts[r].0 == carry).collect();
+                    let ms: Vec<Physical> = pick.iter().map(|&r| models[r].clone()).collect();
+                    let ss: Vec<Vec<f64>> = pick.iter().map(|&r| starts[r].1.clone()).collect();
+                    for (&r, o) in pick.iter().zip(run_rings(integrator, p, &ms, &ss)?) {
+                        observed[r] = Some(o);
+                    }
+                }
+                observed.into_iter().map(|o| o.expect("every ring runs")).collect()
+            }
+            _ => {
+                let states: Vec<Vec<f64>> = starts.into_iter().map(|(_, s)| s).collect();
+                integrator.run_rings(plan, &models, &states)?
+            }
+        };
         for (r, (o, model)) in observed.into_iter().zip(models).enumerate() {
             // A diverged point hands nothing on: the next starts afresh.
             carried[r] = (o.status == Status::Ok).then(|| (model, o.final_state.clone()));

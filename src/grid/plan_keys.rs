@@ -287,12 +287,6 @@ pub fn parse_integration(t: &Table) -> Result<Plan> {
         if !t.contains_key("measure_periods") {
             plan.measure_periods = plan.windows as u64;
         }
-        if plan.sweep != Sweep::None {
-            return Err(GridError::key(
-                "integration.sweep",
-                "cannot be combined with transient = \"shoot\" yet: use transient = \"fixed\" or \"auto\" for a sweep",
-            ));
-        }
     }
     if plan.windows as u64 > plan.measure_periods {
         return Err(GridError::key(

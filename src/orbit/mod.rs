@@ -17,6 +17,15 @@ use nalgebra::{DMatrix, DVector, LU};
 /// of one period leaves ~1e-15 of it).
 pub const RESIDUAL_TOL: f64 = 1e-10;
 
+/// ... and the Newton step to the orbit under this fraction of it: a residual r leaves the ring
+/// about r/(1 − μ) off the orbit, far more than r where a mode is nearly neutral (1 − μ = 2e-4
+/// in the buckled N = 3 ring at λ = −0.884).
+pub const STEP_TOL: f64 = 1e-9;
+
+/// A residual this small (relative to the scale) is f64 round-off of one period's flow: on the
+/// orbit whatever the step says.
+pub const ROUND_OFF: f64 = 1e-13;
+
 /// Evaluations of the period map (with its monodromy or without) allowed per shot before the
 /// ring is integrated instead.
 pub const MAX_ITERATIONS: u32 = 40;
@@ -119,7 +128,14 @@ impl Newton {
             return Outcome::Failed;
         }
         let s = scale(&self.u);
-        if residual <= RESIDUAL_TOL * s {
+        let Some(mut du) = chord.lu.solve(&(-f)) else { return Outcome::Failed };
+        let size = du.amax();
+        if !size.is_finite() {
+            return Outcome::Failed;
+        }
+        // On the orbit: a small residual, and a small Newton step (near a nearly neutral mode,
+        // 1 − μ small, a small residual is still far off: the step says how far).
+        if residual <= RESIDUAL_TOL * s && (size <= STEP_TOL * s || residual <= ROUND_OFF * s) {
             let away = norm(&self.u.iter().zip(&chord.at).map(|(a, b)| a - b).collect::<Vec<_>>());
             if fresh || away <= NEAR * s {
                 return Outcome::Converged { residual, m: chord.m.clone() };
@@ -143,11 +159,6 @@ impl Newton {
             self.chord = None;
             self.last = residual;
             return Outcome::Continue;
-        }
-        let Some(mut du) = chord.lu.solve(&(-f)) else { return Outcome::Failed };
-        let size = du.amax();
-        if !size.is_finite() {
-            return Outcome::Failed;
         }
         let cap = STEP_CAP * s.max(STEP_FLOOR);
         if size > cap {

@@ -6,7 +6,7 @@
 //!
 //! 1. `transient_periods` (default [`SHOOT_TRANSIENT_PERIODS`]) of plain integration on the
 //!    backend, so that Newton starts near the orbit the ring is heading for.
-//! 2. Newton on P(u) − u = 0 ([`newton_step`]) from there, at most [`MAX_ITERATIONS`].
+//! 2. Newton on P(u) − u = 0 ([`Newton`]) from there, at most [`MAX_ITERATIONS`].
 //! 3. On the orbit found, the multipliers of its monodromy: every |μ| < 1, done. A real μ > 1 (a
 //!    saddle: the synchronized orbit below λ_c, the (0, +s, −s) pattern) is left along its
 //!    unstable direction on the side the ring was drifting to ([`unstable_direction`]), by a

@@ -65,6 +65,9 @@ pub struct Manifest {
     pub unsettled: usize,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settle_warning: Option<String>,
+    /// Under `transient = "shoot"`: how many points settled by Newton, how many integrated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settled_by: Option<SettledByCounts>,
     pub backend: DeviceRecord,
     pub sweep: String,
     pub seed: u64,
@@ -107,6 +110,13 @@ fn is_csv(f: &str) -> bool {
 
 /// What computed a run of rows: the backend, adapter and precision a resume must not mix
 /// silently (threads and chunking do not change a byte, so they are left out).
+/// The points of a `transient = "shoot"` scan by how they settled (the `settled_by` column).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SettledByCounts {
+    pub shoot: usize,
+    pub integrate: usize,
+}
+
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Source {
     pub kind: String,
@@ -290,6 +300,12 @@ impl Manifest {
             diverged: parts.iter().map(|p| p.1.diverged).sum(),
             unsettled: parts.iter().map(|p| p.1.unsettled).sum(),
             settle_warning: None,
+            settled_by: parts.iter().try_fold(SettledByCounts::default(), |a, p| {
+                p.1.settled_by.map(|b| SettledByCounts {
+                    shoot: a.shoot + b.shoot,
+                    integrate: a.integrate + b.integrate,
+                })
+            }),
             resumed_rows: parts.iter().map(|p| p.1.resumed_rows).sum(),
             ring_steps,
             seconds,
