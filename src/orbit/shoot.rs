@@ -6,7 +6,9 @@
 //!
 //! 1. `transient_periods` (default [`SHOOT_TRANSIENT_PERIODS`]) of plain integration on the
 //!    backend, so that Newton starts near the orbit the ring is heading for.
-//! 2. Newton on P(u) − u = 0 ([`Newton`]) from there, at most [`MAX_ITERATIONS`].
+//! 2. Newton on P(u) − u = 0 ([`Newton`]) from there, at most [`MAX_ITERATIONS`]
+//!    evaluations; where it does not converge, [`RESHOOT_PERIODS`] more of integration from
+//!    the shot's start and a new shot, at most [`MAX_RESHOOTS`] times.
 //! 3. On the orbit found, the multipliers of its monodromy: every |μ| < 1, done. A real μ > 1 (a
 //!    saddle: the synchronized orbit below λ_c, the (0, +s, −s) pattern) is left along its
 //!    unstable direction on the side the ring was drifting to ([`unstable_direction`]), by a
@@ -17,9 +19,10 @@
 //! 4. The window (`measure_periods`, default `windows`: one period per window) on the orbit,
 //!    on the backend, and the multipliers of the last monodromy (no separate Floquet pass).
 //!
-//! A ring Newton does not settle (no convergence: a torus, chaos, a fluttering unidirectional
-//! ring; an unstable orbit with a complex or negative leading multiplier; kicks used up)
-//! integrates on from the end of its transient as `transient = "auto"` does; a noisy ring (no
+//! A ring Newton does not settle (no convergence after its reshoots: a torus, chaos, a
+//! fluttering unidirectional ring; an unstable orbit with a complex or negative leading
+//! multiplier; kicks used up) integrates on from its last shot's start as `transient = "auto"`
+//! does; a noisy ring (no
 //! periodic orbit) integrates a fixed transient. Those measure at least [`INTEGRATED_MEASURE`]
 //! periods. Every ring's row says how it settled ([`Shooting`]).
 
@@ -59,6 +62,10 @@ fn kick_periods(mu: f64) -> u64 {
     }
 }
 
+/// Periods integrated before a new shot where Newton did not converge, and how many times.
+pub const RESHOOT_PERIODS: u64 = 100;
+pub const MAX_RESHOOTS: u32 = 2;
+
 /// The window of a ring that integrates instead: at least the fixed default's 100 periods (a
 /// motion that is not periodic needs more than one period per window).
 pub const INTEGRATED_MEASURE: u64 = 100;
@@ -76,8 +83,6 @@ struct Ring {
     newton: Newton,
     /// Where this shot started (the end of a transient or of a kick's periods).
     start: Vec<f64>,
-    /// The end of the first transient: where an integrated ring goes on from.
-    transient_end: Vec<f64>,
     /// Evaluations of the period map over all shots.
     total: u32,
     /// Periods integrated before the window (transient and kicks), and ring-steps so far.
@@ -86,6 +91,7 @@ struct Ring {
     /// The saddle last left, the direction it was left along and the kick index used.
     saddle: Option<(Vec<f64>, Vec<f64>, usize)>,
     kicks: u32,
+    reshoots: u32,
     state: State,
 }
 
@@ -145,13 +151,13 @@ pub fn run_rings(
             };
             Ring {
                 start: u.clone(),
-                transient_end: u.clone(),
                 newton: Newton::new(u),
                 total: 0,
                 periods: plan.transient_periods,
                 ring_steps,
                 saddle: None,
                 kicks: 0,
+                reshoots: 0,
                 state,
             }
         })
@@ -195,7 +201,7 @@ pub fn run_rings(
                 Outcome::Continue
                     if ring.newton.evaluations < MAX_ITERATIONS
                         && !crate::plan::out_of_bounds(&ring.newton.u) => {}
-                _ => ring.state = State::Integrate,
+                _ => reshoot(ring, model, plan),
             }
         });
     }
@@ -231,10 +237,10 @@ pub fn run_rings(
         ..plan.clone()
     };
     let fm: Vec<Physical> = off.iter().map(|&k| ms[k].clone()).collect();
-    let fs: Vec<Vec<f64>> = off.iter().map(|&k| rings[k].transient_end.clone()).collect();
+    let fs: Vec<Vec<f64>> = off.iter().map(|&k| rings[k].start.clone()).collect();
     for (&k, o) in off.iter().zip(integrator.run_rings(&auto, &fm, &fs)?) {
         let ring = &rings[k];
-        let before = plan.transient_periods;
+        let before = ring.periods;
         let steps = ring.ring_steps
             + match o.status {
                 Status::Ok => (o.transient_periods + auto.measure_periods) as f64 * p,
@@ -305,6 +311,27 @@ fn transient<'a>(
             _ => Err(o),
         })
         .collect())
+}
+
+/// Newton did not converge from where ring `ring`'s shot started (too far from the orbit after
+/// the transient or a kick): [`RESHOOT_PERIODS`] more of integration from there and a new
+/// shot, at most [`MAX_RESHOOTS`] times; then it integrates.
+fn reshoot(ring: &mut Ring, model: &Physical, plan: &Plan) {
+    if ring.reshoots >= MAX_RESHOOTS {
+        ring.state = State::Integrate;
+        return;
+    }
+    let period = plan.steps_per_period as u64;
+    let start = flow(model, plan, &ring.start, 0..RESHOOT_PERIODS * period);
+    ring.reshoots += 1;
+    ring.periods += RESHOOT_PERIODS;
+    ring.ring_steps += (RESHOOT_PERIODS * period) as f64;
+    if crate::plan::out_of_bounds(&start) {
+        ring.state = State::Integrate;
+        return;
+    }
+    ring.newton = Newton::new(start.clone());
+    ring.start = start;
 }
 
 /// Ring `ring` has converged on an orbit with monodromy `m`: done if stable or on a saddle it
