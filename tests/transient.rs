@@ -193,7 +193,17 @@ fn bad_adaptive_transients_are_refused() {
             "integration.min_transient_periods",
             "more than max_transient_periods = 200",
         ),
-        ("transient = \"sometimes\"\n", "integration.transient", "\"fixed\" or \"auto\""),
+        ("transient = \"sometimes\"\n", "integration.transient", "\"fixed\", \"auto\" or \"shoot\""),
+        (
+            "transient = \"shoot\"\nsettle_tolerance = 0.0\n",
+            "integration.settle_tolerance",
+            "positive",
+        ),
+        (
+            "transient = \"shoot\"\nsteps_per_period = 4096\n",
+            "integration.steps_per_period",
+            "with transient = \"shoot\" at most",
+        ),
     ];
     for (integration, key, fix) in cases {
         fs::write(

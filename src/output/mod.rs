@@ -9,6 +9,7 @@ pub mod parquet;
 pub mod picture;
 pub mod response_csv;
 pub mod slice;
+pub mod unsettled;
 
 use std::io::Write;
 use std::path::Path;
