@@ -21,8 +21,8 @@ pub use crate::output::manifest::{file_sha256, fingerprint, sha256_hex};
 use crate::output::manifest::{
     DeviceRecord, Manifest, RandomDraws, RowSource, ShardRecord, Source,
 };
-use crate::plan::{ring_steps, Sweep};
 pub use crate::output::unsettled::Unsettled;
+use crate::plan::{ring_steps, Sweep};
 
 /// `--shard i/n`: part `index` (0-based) of `count` contiguous parts of the grid.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

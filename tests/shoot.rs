@@ -87,7 +87,8 @@ fn reference(grid: &Grid) -> (Vec<f64>, gyroscan::floquet::Floquet) {
     let model = grid.point(0).model;
     let plan = &grid.plan;
     let p = plan.steps_per_period as u64;
-    let mut u = flow(&model, plan, &gyroscan::plan::initial_state(&model, plan, None), 0..30000 * p);
+    let mut u =
+        flow(&model, plan, &gyroscan::plan::initial_state(&model, plan, None), 0..30000 * p);
     for _ in 0..20 {
         let (pu, m) = period_map(&model, plan, &u);
         let f = nalgebra::DVector::from_iterator(u.len(), pu.iter().zip(&u).map(|(a, b)| a - b));
@@ -169,7 +170,8 @@ fn just_above_lambda_c_shooting_ends_synchronized() {
 /// its unstable multiplier, settled by Newton, as integration reports it.
 #[test]
 fn a_symmetric_start_reports_the_saddle_it_cannot_leave() {
-    let toml = |integration: &str| format!("{}[initial]\nx = [0.0, 0.0, 0.0]\n", at(-0.884, integration));
+    let toml =
+        |integration: &str| format!("{}[initial]\nx = [0.0, 0.0, 0.0]\n", at(-0.884, integration));
     let cpu = cpu();
     let (_, shot) = rows(&cpu, &toml("transient = \"shoot\"\nfloquet = true\n"));
     let (_, fixed) = rows(&cpu, &toml("floquet = true\n"));
@@ -221,11 +223,9 @@ fn noisy_points_integrate_as_fixed_does() {
 /// The same grid gives the same rows whatever the threads and the chunks it is cut into.
 #[test]
 fn shoot_rows_do_not_depend_on_threads_or_chunks() {
-    let toml = format!(
-        "[model]\nn = 3\nOmega_z = 308.0\n[axes]\nA_d = [5e-4, 1e-3, 2e-3]\n\
-         lambda = {{ from = -0.89, to = -0.878, steps = 7 }}\n[integration]\ntransient = \"shoot\"\n"
-    );
-    let grid = Grid::from_toml(&toml).unwrap();
+    let toml = "[model]\nn = 3\nOmega_z = 308.0\n[axes]\nA_d = [5e-4, 1e-3, 2e-3]\n\
+                lambda = { from = -0.89, to = -0.878, steps = 7 }\n[integration]\ntransient = \"shoot\"\n";
+    let grid = Grid::from_toml(toml).unwrap();
     let whole = points(&CpuBackend::new(1).unwrap(), &grid, 0..grid.len()).unwrap();
     let two = CpuBackend::new(2).unwrap();
     let mut cut = points(&two, &grid, 0..5).unwrap();

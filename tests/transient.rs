@@ -193,7 +193,11 @@ fn bad_adaptive_transients_are_refused() {
             "integration.min_transient_periods",
             "more than max_transient_periods = 200",
         ),
-        ("transient = \"sometimes\"\n", "integration.transient", "\"fixed\", \"auto\" or \"shoot\""),
+        (
+            "transient = \"sometimes\"\n",
+            "integration.transient",
+            "\"fixed\", \"auto\" or \"shoot\"",
+        ),
         (
             "transient = \"shoot\"\nsettle_tolerance = 0.0\n",
             "integration.settle_tolerance",

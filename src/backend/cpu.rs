@@ -98,7 +98,7 @@ impl Integrator for CpuBackend {
         plan: &Plan,
         models: &[Physical],
         states: &[&[f64]],
-    ) -> Result<Vec<(Vec<f64>, nalgebra::DMatrix<f64>)>, Error> {
+    ) -> Result<Vec<super::PeriodMap>, Error> {
         Ok(self.pool.install(|| {
             models.par_iter().zip(states).map(|(m, s)| floquet::period_map(m, plan, s)).collect()
         }))

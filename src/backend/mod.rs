@@ -17,6 +17,9 @@ use crate::observables::Observables;
 use crate::plan::Plan;
 
 /// A backend: integrates rings and the variational equations around their orbits.
+/// P(u), the state one period on, and its Jacobian M (the monodromy matrix).
+pub type PeriodMap = (Vec<f64>, nalgebra::DMatrix<f64>);
+
 pub trait Integrator: Sync {
     /// Integrate `models` from their dimensionless `states` through the plan's transient and
     /// measurement windows; observables in the order of `models`.
@@ -57,7 +60,7 @@ pub trait Integrator: Sync {
         plan: &Plan,
         models: &[Physical],
         states: &[&[f64]],
-    ) -> Result<Vec<(Vec<f64>, nalgebra::DMatrix<f64>)>, Error> {
+    ) -> Result<Vec<PeriodMap>, Error> {
         use rayon::prelude::*;
         let period = plan.steps_per_period as u64;
         let ends: Vec<Vec<f64>> = models

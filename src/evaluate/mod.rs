@@ -18,8 +18,8 @@ use crate::integrate::integrate;
 use crate::model::Physical;
 use crate::observables::{self, Observables, Status};
 use crate::observables::{SettledBy, Shooting};
-use crate::plan::{initial_state, point_ring_steps, runs_per_point, seeded_state, Plan, Sweep};
 use crate::plan::Transient;
+use crate::plan::{initial_state, point_ring_steps, runs_per_point, seeded_state, Plan, Sweep};
 
 /// Rings per backend call of [`points`] (runs of all points of one chunk of the grid).
 const CHUNK_RINGS: usize = 1 << 18;

@@ -232,7 +232,11 @@ mod tests {
         for (transient, most) in [(0, MAX_ITERATIONS), (50, 10)] {
             let start = crate::floquet::flow(&p, &plan, &[0.0; 12], 0..transient * 64);
             let (newton, m) = converge(&p, &plan, start);
-            assert!(newton.evaluations <= most, "after {transient}: {} evaluations", newton.evaluations);
+            assert!(
+                newton.evaluations <= most,
+                "after {transient}: {} evaluations",
+                newton.evaluations
+            );
             check_orbit(&p, &plan, &newton.u, &m);
         }
     }

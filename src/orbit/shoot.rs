@@ -77,6 +77,12 @@ pub const NOISY_TRANSIENT: u64 = 1000;
 /// scale.
 const SAME_ORBIT: f64 = 1e-6;
 
+/// P(u) at a ring's iterate, and M there where it was computed.
+type Evaluation = (Vec<f64>, Option<DMatrix<f64>>);
+
+/// The state at the end of a ring's transient, or the row of a ring that diverged in it.
+type TransientEnd = Result<Vec<f64>, Box<Observables>>;
+
 /// Where one ring stands.
 struct Ring {
     /// Newton on the current shot.
@@ -98,9 +104,12 @@ struct Ring {
 enum State {
     Newton,
     /// On an orbit: stable, or a saddle it has no drift to leave.
-    Orbit { floquet: Floquet, residual: f64 },
+    Orbit {
+        floquet: Floquet,
+        residual: f64,
+    },
     Integrate,
-    Diverged(Observables),
+    Diverged(Box<Observables>),
 }
 
 /// The rows of `models` from `states` under a `transient = "shoot"` plan, in order: what
@@ -181,7 +190,7 @@ pub fn run_rings(
             chord.par_iter().map(|&k| flow(&ms[k], plan, &rings[k].newton.u, 0..period)).collect();
         // Each ring takes its evaluation (its Newton step, the multipliers of an orbit found,
         // a kick off a saddle) on its own: in parallel.
-        let mut taken: Vec<Option<(Vec<f64>, Option<DMatrix<f64>>)>> = Vec::new();
+        let mut taken: Vec<Option<Evaluation>> = Vec::new();
         taken.resize_with(rings.len(), || None);
         for (&k, (pu, m)) in full.iter().zip(maps) {
             taken[k] = Some((pu, Some(m)));
@@ -254,7 +263,7 @@ pub fn run_rings(
     }
     for (k, ring) in rings.into_iter().enumerate() {
         if let State::Diverged(o) = ring.state {
-            out[clean[k]] = Some(integrated(o, 0, ring.ring_steps));
+            out[clean[k]] = Some(integrated(*o, 0, ring.ring_steps));
         }
     }
     Ok(out.into_iter().map(|o| o.expect("every ring has its row")).collect())
@@ -286,13 +295,17 @@ fn transient<'a>(
     plan: &Plan,
     models: &[Physical],
     states: impl Iterator<Item = &'a [f64]>,
-) -> Result<Vec<Result<Vec<f64>, Observables>>, Error> {
+) -> Result<Vec<TransientEnd>, Error> {
     let states: Vec<Vec<f64>> = states.map(<[f64]>::to_vec).collect();
     let t = plan.transient_periods;
     if t < 2 {
         // Shorter than the backend's shortest run (a window of two periods): here, in f64.
         let steps = t * plan.steps_per_period as u64;
-        return Ok(models.iter().zip(&states).map(|(m, s)| Ok(flow(m, plan, s, 0..steps))).collect());
+        return Ok(models
+            .iter()
+            .zip(&states)
+            .map(|(m, s)| Ok(flow(m, plan, s, 0..steps)))
+            .collect());
     }
     // The backend's run of t − 2 periods and a window of 2: its final state is t periods on.
     let run = Plan {
@@ -308,7 +321,7 @@ fn transient<'a>(
         .into_iter()
         .map(|o| match o.status {
             Status::Ok => Ok(o.final_state),
-            _ => Err(o),
+            _ => Err(Box::new(o)),
         })
         .collect())
 }
@@ -336,7 +349,14 @@ fn reshoot(ring: &mut Ring, model: &Physical, plan: &Plan) {
 
 /// Ring `ring` has converged on an orbit with monodromy `m`: done if stable or on a saddle it
 /// cannot leave, else kicked off the saddle and shot again, or integrated.
-fn on_orbit(ring: &mut Ring, model: &Physical, plan: &Plan, m: &DMatrix<f64>, residual: f64, tol: f64) {
+fn on_orbit(
+    ring: &mut Ring,
+    model: &Physical,
+    plan: &Plan,
+    m: &DMatrix<f64>,
+    residual: f64,
+    tol: f64,
+) {
     let floquet = leading_within(m.clone(), tol);
     let stable = !floquet.is_known() || floquet.max_abs < 1.0;
     if stable {
@@ -351,7 +371,8 @@ fn on_orbit(ring: &mut Ring, model: &Physical, plan: &Plan, m: &DMatrix<f64>, re
     let s = scale(&ring.newton.u);
     // Back on the saddle just left: kick harder along the same direction.
     let again = ring.saddle.as_ref().filter(|(saddle, _, _)| {
-        norm(&saddle.iter().zip(&ring.newton.u).map(|(a, b)| a - b).collect::<Vec<_>>()) < SAME_ORBIT * s
+        norm(&saddle.iter().zip(&ring.newton.u).map(|(a, b)| a - b).collect::<Vec<_>>())
+            < SAME_ORBIT * s
     });
     let (direction, kick) = match again {
         Some((_, w, k)) if k + 1 < KICKS.len() => (w.clone(), k + 1),
@@ -372,7 +393,8 @@ fn on_orbit(ring: &mut Ring, model: &Physical, plan: &Plan, m: &DMatrix<f64>, re
         }
     };
     let size = KICKS[kick] * kick_scale(&ring.newton.u, model.n);
-    let kicked: Vec<f64> = ring.newton.u.iter().zip(&direction).map(|(a, w)| a + size * w).collect();
+    let kicked: Vec<f64> =
+        ring.newton.u.iter().zip(&direction).map(|(a, w)| a + size * w).collect();
     let (most, period) = (kick_periods(floquet.leading.0), plan.steps_per_period as u64);
     let (mut start, mut periods, mut last) = (kicked, 0, 0.0);
     while periods < most {
@@ -403,6 +425,7 @@ fn on_orbit(ring: &mut Ring, model: &Physical, plan: &Plan, m: &DMatrix<f64>, re
 /// synchronized one's, which has none).
 fn kick_scale(u: &[f64], n: usize) -> f64 {
     let x = &u[..n];
-    let spread = x.iter().fold(f64::MIN, |m, v| m.max(*v)) - x.iter().fold(f64::MAX, |m, v| m.min(*v));
+    let spread =
+        x.iter().fold(f64::MIN, |m, v| m.max(*v)) - x.iter().fold(f64::MAX, |m, v| m.min(*v));
     spread.max(1e-1 * scale(u))
 }
