@@ -261,3 +261,20 @@ fn a_sweep_shoots_along_the_branch_and_keeps_the_hysteresis() {
         assert!(by_newton >= 22, "{direction}: {by_newton} of 25 by Newton");
     }
 }
+
+/// Past N = 64 Newton costs more than integrating (the monodromy's 4N + 1 columns, the LU of
+/// 4N × 4N): an N = 80 ring integrates as `auto` does, the same row but for how it settled.
+#[test]
+fn large_rings_integrate_as_auto_does() {
+    let toml = |transient: &str| {
+        format!("[model]\nn = 80\n[axes]\nlambda = [-0.5]\n[integration]\ntransient = \"{transient}\"\n")
+    };
+    let cpu = cpu();
+    let (_, shot) = rows(&cpu, &toml("shoot"));
+    let (_, auto) = rows(&cpu, &toml("auto"));
+    assert_eq!(shooting(&shot[0]).by, SettledBy::Integrate);
+    assert_eq!(
+        format!("{:?}", Observables { shooting: None, ..shot[0].clone() }),
+        format!("{:?}", auto[0])
+    );
+}

@@ -22,9 +22,10 @@
 //! A ring Newton does not settle (no convergence after its reshoots: a torus, chaos, a
 //! fluttering unidirectional ring; an unstable orbit with a complex or negative leading
 //! multiplier; kicks used up) integrates on from its last shot's start as `transient = "auto"`
-//! does; a noisy ring (no
-//! periodic orbit) integrates a fixed transient. Those measure at least [`INTEGRATED_MEASURE`]
-//! periods. Every ring's row says how it settled ([`Shooting`]).
+//! does; a noisy ring (no periodic orbit) integrates a fixed transient; a ring of more than
+//! [`MAX_N`] gyroscopes integrates as `auto` does from its start. Those measure at least
+//! [`INTEGRATED_MEASURE`] periods.
+//! Every ring's row says how it settled ([`Shooting`]).
 
 use nalgebra::DMatrix;
 use rayon::prelude::*;
@@ -61,6 +62,14 @@ fn kick_periods(mu: f64) -> u64 {
         false => KICK_PERIODS,
     }
 }
+
+/// The largest ring that shoots: past it the monodromy's 4N + 1 columns and the LU of its
+/// 4N × 4N cost more than integrating (measured: N = 32 0.35 and N = 64 0.68 of the fixed
+/// 1000-period run's ring-steps, N = 16 0.20); a larger ring integrates as `auto` does.
+pub const MAX_N: usize = 64;
+
+/// The most bytes one batch's Newton state may hold (every ring iterating keeps M and an LU).
+const BATCH_BYTES: usize = 1 << 28;
 
 /// Periods integrated before a new shot where Newton did not converge, and how many times.
 pub const RESHOOT_PERIODS: u64 = 100;
@@ -127,11 +136,41 @@ pub fn run_rings(
         Device::Gpu(_, Precision::F32) => REAL_TOL_F32,
         _ => REAL_TOL,
     };
+    // Each ring iterating holds M and the LU of M − I: batches small enough to hold them.
+    let per_ring = models.iter().map(|m| 16 * (4 * m.n) * (4 * m.n)).max().unwrap_or(1);
+    let group = (BATCH_BYTES / per_ring).max(1);
+    if models.len() > group {
+        let mut out = Vec::with_capacity(models.len());
+        for (ms, ss) in models.chunks(group).zip(states.chunks(group)) {
+            out.extend(run_rings(integrator, plan, ms, ss)?);
+        }
+        return Ok(out);
+    }
     let mut out: Vec<Option<Observables>> = vec![None; models.len()];
+
+    // Rings past MAX_N: integrated as `auto` does, from the start (Newton would cost more).
+    let (large, small): (Vec<usize>, Vec<usize>) =
+        (0..models.len()).partition(|&i| models[i].n > MAX_N && models[i].noise_d == 0.0);
+    if !large.is_empty() {
+        let auto = Plan {
+            transient: Transient::Auto,
+            measure_periods: plan.measure_periods.max(INTEGRATED_MEASURE),
+            ..plan.clone()
+        };
+        let ms: Vec<Physical> = large.iter().map(|&i| models[i].clone()).collect();
+        let ss: Vec<Vec<f64>> = large.iter().map(|&i| states[i].clone()).collect();
+        for (&i, o) in large.iter().zip(integrator.run_rings(&auto, &ms, &ss)?) {
+            let steps = match o.status {
+                Status::Ok => (o.transient_periods + auto.measure_periods) as f64 * p,
+                _ => o.diverged_period.unwrap_or(0) as f64 * p,
+            };
+            out[i] = Some(integrated(o, 0, steps));
+        }
+    }
 
     // Noisy rings have no periodic orbit: a fixed transient, as `fixed` integrates them.
     let (noisy, clean): (Vec<usize>, Vec<usize>) =
-        (0..models.len()).partition(|&i| models[i].noise_d > 0.0);
+        small.into_iter().partition(|&i| models[i].noise_d > 0.0);
     if !noisy.is_empty() {
         let fixed = Plan {
             transient: Transient::Fixed,
