@@ -14,8 +14,9 @@ use crate::floquet::{Floquet, Kind};
 use crate::grid::{Axis, Grid, Param};
 use crate::integrate::integrate;
 use crate::model::{Coupling, Physical};
+use crate::orbit::synchronized_orbit;
 use crate::output::{cell, Table};
-use crate::plan::{InitialState, Plan};
+use crate::plan::Plan;
 
 /// One row of the locus.
 #[derive(Clone, Debug, PartialEq)]
@@ -32,16 +33,6 @@ pub struct Crossing {
     /// −(κ + 3μ⟨x²⟩) / σ_max with ⟨x²⟩ of the synchronized orbit and σ_max the largest
     /// eigenvalue of the ring's negative Laplacian (bidirectional rings only).
     pub linear_estimate: f64,
-}
-
-/// The synchronized orbit of `model`: its state at a period start after the transient.
-pub fn synchronized_orbit(model: &Physical, plan: &Plan) -> Vec<f64> {
-    let n = model.n;
-    let rest =
-        InitialState { x: vec![0.0; n], vx: vec![0.0; n], y: vec![0.0; n], vy: vec![0.0; n] };
-    let s0 = crate::plan::initial_state(model, plan, Some(&rest));
-    let settle = Plan { measure_periods: 2, ..plan.clone() };
-    integrate::<f64>(model, &settle, &s0).final_state
 }
 
 /// Largest eigenvalue of −L for the ring's coupling stencil L (bidirectional): 4 sin²(πq/N)

@@ -191,7 +191,7 @@ pub fn branches_on(
     if !scan.final_state.is_empty() {
         out.push(follow(&row, &scan.final_state, (from, to), "scan"));
     }
-    let sync = crate::boundary::synchronized_orbit(&base, plan);
+    let sync = crate::orbit::synchronized_orbit(&base, plan);
     let same = out
         .first()
         .and_then(|b: &Branch| b.points.first())

@@ -2,7 +2,8 @@
 //! (one drive period of the scan's own RK4, [`crate::floquet::period_map`]), found by Newton on
 //! P(u) − u = 0 with the monodromy M = ∂P/∂u as its Jacobian, and how to leave one that is
 //! unstable along its unstable direction ([`unstable_direction`]). [`shoot`] runs it for
-//! whole batches of rings on a backend: what `transient = "shoot"` does.
+//! whole batches of rings on a backend: what `transient = "shoot"` does. The synchronized
+//! orbit that `boundary` and `continue` start from lives here too ([`synchronized_orbit`]).
 //!
 //! Newton's step solves (M − I) δ = −(P(u) − u). It converges in a few iterations whatever the
 //! damping and does not slow down near the pitchfork as integration does: the transverse mode
@@ -12,6 +13,9 @@
 pub mod shoot;
 
 use nalgebra::{DMatrix, DVector, LU};
+
+use crate::model::Physical;
+use crate::plan::{InitialState, Plan};
 
 /// Newton has converged when max |P(u) − u| is under this fraction of max |u| (f64 rounding
 /// of one period leaves ~1e-15 of it).
@@ -212,6 +216,19 @@ pub fn unstable_direction(m: &DMatrix<f64>, mu: f64, d: &[f64]) -> Option<Vec<f6
     }
     // (M − σ)⁻³ multiplies the component c v by 1 / (μ − σ)³ < 0: the drift's side is −w.
     Some(w.iter().map(|x| -x).collect())
+}
+
+/// The synchronized orbit of `model`: its state at a period start after `plan`'s transient,
+/// integrated from rest, an exactly symmetric start (which stays exactly symmetric in floating
+/// point, also where the orbit is unstable). `boundary` bisects its multipliers and
+/// `continue` starts the synchronized branch from it.
+pub fn synchronized_orbit(model: &Physical, plan: &Plan) -> Vec<f64> {
+    let n = model.n;
+    let rest =
+        InitialState { x: vec![0.0; n], vx: vec![0.0; n], y: vec![0.0; n], vy: vec![0.0; n] };
+    let s0 = crate::plan::initial_state(model, plan, Some(&rest));
+    let settle = Plan { measure_periods: 2, ..plan.clone() };
+    crate::integrate::integrate::<f64>(model, &settle, &s0).final_state
 }
 
 #[cfg(test)]
