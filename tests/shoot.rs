@@ -278,3 +278,61 @@ fn large_rings_integrate_as_auto_does() {
         format!("{:?}", auto[0])
     );
 }
+
+/// A measurement for README, not a check (run it with `cargo test --release --test shoot --
+/// --ignored --nocapture`): Newton with no transient at all, started from each stable
+/// mean-value equilibrium of the averaged equations (`equilibria`, x_j the means, everything
+/// else 0), below λ_c on the N = 3 map: how often it converges, in how many evaluations, onto
+/// what. Asserts only that it ran.
+#[test]
+#[ignore]
+fn newton_from_the_mean_value_equilibria_with_no_transient() {
+    use gyroscan::floquet::{leading, period_map};
+    use gyroscan::orbit::{Newton, Outcome};
+    let (mut tried, mut converged, mut stable, mut evaluations) = (0, 0, 0, 0u32);
+    let mut found = std::collections::BTreeMap::new();
+    for a_d in [5e-4, 1e-3, 2e-3] {
+        for k in 0..8 {
+            let lambda = -0.90 + 0.002 * k as f64;
+            let grid = Grid::from_toml(&format!(
+                "[model]\nn = 3\nOmega_z = 308.0\nA_d = {a_d}\nlambda = {lambda}\n[integration]\n"
+            ))
+            .unwrap();
+            let model = grid.point(0).model;
+            let length = model.scales().length;
+            for e in gyroscan::equilibria::solve(3, model.stiffness, model.cubic, lambda) {
+                if !e.stable() {
+                    continue;
+                }
+                tried += 1;
+                let mut u = vec![0.0; 12];
+                u[..3].iter_mut().zip(&e.x).for_each(|(a, x)| *a = x / length);
+                let mut newton = Newton::new(u);
+                let outcome = loop {
+                    let (pu, m) = period_map(&model, &grid.plan, &newton.u);
+                    let m = newton.needs_jacobian().then_some(m);
+                    match newton.take(&pu, m) {
+                        Outcome::Continue if newton.evaluations < 40 => {}
+                        o => break o,
+                    }
+                };
+                evaluations += newton.evaluations;
+                if let Outcome::Converged { m, .. } = outcome {
+                    converged += 1;
+                    let f = leading(m);
+                    stable += (f.max_abs < 1.0) as u32;
+                    let x = &newton.u[..3];
+                    let spread = x.iter().cloned().fold(f64::MIN, f64::max)
+                        - x.iter().cloned().fold(f64::MAX, f64::min);
+                    let kind = if spread < 1e-6 { "synchronized" } else { "buckled" };
+                    *found.entry((e.pattern(), kind, f.max_abs < 1.0)).or_insert(0) += 1;
+                }
+            }
+        }
+    }
+    eprintln!(
+        "{tried} stable equilibria: {converged} converged ({stable} onto a stable orbit), {:.1} evaluations each; (equilibrium pattern, orbit, stable): {found:?}",
+        evaluations as f64 / tried as f64
+    );
+    assert!(tried > 0);
+}
