@@ -104,6 +104,10 @@ impl Integrator for CpuBackend {
         }))
     }
 
+    fn in_pool(&self, work: &mut (dyn FnMut() + Send)) {
+        self.pool.install(work)
+    }
+
     fn describe(&self) -> String {
         format!("cpu (f64 reference integrator, {} threads)", self.threads)
     }

@@ -108,6 +108,11 @@ impl Integrator for Fallback {
         )
     }
 
+    /// The CPU's pool, the one its fallback runs on.
+    fn in_pool(&self, work: &mut (dyn FnMut() + Send)) {
+        self.cpu.in_pool(work)
+    }
+
     /// The GPU's name: what computes the rows unless [`Integrator::warnings`] says otherwise.
     fn describe(&self) -> String {
         self.gpu.describe()

@@ -72,6 +72,13 @@ pub trait Integrator: Sync {
         Ok(ends.into_iter().zip(jacobians).collect())
     }
 
+    /// Run `work` on the threads this backend computes on: the CPU backend's pool (so that
+    /// `--threads` also holds for the host work of an analysis that drives the backend, such
+    /// as the shoot's Newton steps), elsewhere the caller's.
+    fn in_pool(&self, work: &mut (dyn FnMut() + Send)) {
+        work()
+    }
+
     /// Name of the backend and device, for stderr.
     fn describe(&self) -> String;
 

@@ -225,8 +225,13 @@ pub fn run_rings(
         let fu: Vec<&[f64]> = full.iter().map(|&k| &rings[k].newton.u[..]).collect();
         let maps = integrator.period_maps(plan, &fm, &fu)?;
         let period = plan.steps_per_period as u64;
-        let flows: Vec<Vec<f64>> =
-            chord.par_iter().map(|&k| flow(&ms[k], plan, &rings[k].newton.u, 0..period)).collect();
+        let mut flows: Vec<Vec<f64>> = Vec::new();
+        integrator.in_pool(&mut || {
+            flows = chord
+                .par_iter()
+                .map(|&k| flow(&ms[k], plan, &rings[k].newton.u, 0..period))
+                .collect();
+        });
         // Each ring takes its evaluation (its Newton step, the multipliers of an orbit found,
         // a kick off a saddle) on its own: in parallel.
         let mut taken: Vec<Option<Evaluation>> = Vec::new();
@@ -237,20 +242,24 @@ pub fn run_rings(
         for (&k, pu) in chord.iter().zip(flows) {
             taken[k] = Some((pu, None));
         }
-        rings.par_iter_mut().zip(taken).zip(&ms).for_each(|((ring, taken), model)| {
-            let Some((pu, m)) = taken else { return };
-            let columns = if m.is_some() { 4 * model.n + 1 } else { 1 };
-            ring.ring_steps += columns as f64 * p;
-            ring.total += 1;
-            match ring.newton.take(&pu, m) {
-                Outcome::Converged { residual, m } => {
-                    on_orbit(ring, model, plan, &m, residual, tolerance)
+        let mut taken = Some(taken);
+        integrator.in_pool(&mut || {
+            let Some(taken) = taken.take() else { return };
+            rings.par_iter_mut().zip(taken).zip(&ms).for_each(|((ring, taken), model)| {
+                let Some((pu, m)) = taken else { return };
+                let columns = if m.is_some() { 4 * model.n + 1 } else { 1 };
+                ring.ring_steps += columns as f64 * p;
+                ring.total += 1;
+                match ring.newton.take(&pu, m) {
+                    Outcome::Converged { residual, m } => {
+                        on_orbit(ring, model, plan, &m, residual, tolerance)
+                    }
+                    Outcome::Continue
+                        if ring.newton.evaluations < MAX_ITERATIONS
+                            && !crate::plan::out_of_bounds(&ring.newton.u) => {}
+                    _ => reshoot(ring, model, plan),
                 }
-                Outcome::Continue
-                    if ring.newton.evaluations < MAX_ITERATIONS
-                        && !crate::plan::out_of_bounds(&ring.newton.u) => {}
-                _ => reshoot(ring, model, plan),
-            }
+            });
         });
     }
 
