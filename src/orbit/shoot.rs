@@ -152,18 +152,9 @@ pub fn run_rings(
     let (large, small): (Vec<usize>, Vec<usize>) =
         (0..models.len()).partition(|&i| models[i].n > MAX_N && models[i].noise_d == 0.0);
     if !large.is_empty() {
-        let auto = Plan {
-            transient: Transient::Auto,
-            measure_periods: plan.measure_periods.max(INTEGRATED_MEASURE),
-            ..plan.clone()
-        };
         let ms: Vec<Physical> = large.iter().map(|&i| models[i].clone()).collect();
         let ss: Vec<Vec<f64>> = large.iter().map(|&i| states[i].clone()).collect();
-        for (&i, o) in large.iter().zip(integrator.run_rings(&auto, &ms, &ss)?) {
-            let steps = match o.status {
-                Status::Ok => (o.transient_periods + auto.measure_periods) as f64 * p,
-                _ => o.diverged_period.unwrap_or(0) as f64 * p,
-            };
+        for (&i, (o, steps)) in large.iter().zip(integrate_as_auto(integrator, plan, &ms, &ss)?) {
             out[i] = Some(integrated(o, 0, steps));
         }
     }
@@ -288,22 +279,11 @@ pub fn run_rings(
     // The rings Newton did not settle integrate on, as `auto` does.
     let off: Vec<usize> =
         (0..rings.len()).filter(|&k| matches!(rings[k].state, State::Integrate)).collect();
-    let auto = Plan {
-        transient: Transient::Auto,
-        measure_periods: plan.measure_periods.max(INTEGRATED_MEASURE),
-        ..plan.clone()
-    };
     let fm: Vec<Physical> = off.iter().map(|&k| ms[k].clone()).collect();
     let fs: Vec<Vec<f64>> = off.iter().map(|&k| rings[k].start.clone()).collect();
-    for (&k, o) in off.iter().zip(integrator.run_rings(&auto, &fm, &fs)?) {
+    for (&k, (o, steps)) in off.iter().zip(integrate_as_auto(integrator, plan, &fm, &fs)?) {
         let ring = &rings[k];
-        let before = ring.periods;
-        let steps = ring.ring_steps
-            + match o.status {
-                Status::Ok => (o.transient_periods + auto.measure_periods) as f64 * p,
-                _ => o.diverged_period.unwrap_or(0) as f64 * p,
-            };
-        let mut o = integrated(o, before, steps);
+        let mut o = integrated(o, ring.periods, ring.ring_steps + steps);
         if let Some(s) = &mut o.shooting {
             s.newton_iterations = ring.total;
         }
@@ -315,6 +295,33 @@ pub fn run_rings(
         }
     }
     Ok(out.into_iter().map(|o| o.expect("every ring has its row")).collect())
+}
+
+/// `models` from `starts` integrated as `transient = "auto"` does, with a window of at least
+/// [`INTEGRATED_MEASURE`] periods: each row with the ring-steps its run took.
+fn integrate_as_auto(
+    integrator: &dyn Integrator,
+    plan: &Plan,
+    models: &[Physical],
+    starts: &[Vec<f64>],
+) -> Result<Vec<(Observables, f64)>, Error> {
+    let auto = Plan {
+        transient: Transient::Auto,
+        measure_periods: plan.measure_periods.max(INTEGRATED_MEASURE),
+        ..plan.clone()
+    };
+    let p = plan.steps_per_period as f64;
+    Ok(integrator
+        .run_rings(&auto, models, starts)?
+        .into_iter()
+        .map(|o| {
+            let periods = match o.status {
+                Status::Ok => o.transient_periods + auto.measure_periods,
+                _ => o.diverged_period.unwrap_or(0),
+            };
+            (o, periods as f64 * p)
+        })
+        .collect())
 }
 
 /// The row of a ring that integrated, after `before` periods of a transient that ran before
