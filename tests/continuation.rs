@@ -380,7 +380,8 @@ fn the_branch_point_continues_as_the_lambda_c_curve_of_a_d() {
 /// multipliers' verdict; three rows of A_d in one batch per Newton step.
 #[test]
 fn gpu_jacobians_follow_the_cpu_branches() {
-    use gyroscan::continuation::{branches_on, Batcher, Seat};
+    use gyroscan::continuation::branches_on;
+    use gyroscan::orbit::{Batcher, Seat};
     let Some(gpu) = common::gpu() else { return };
     let grid = Grid::from_toml(
         "[model]\nOmega_z = 308.0\n[axes]\nA_d = { from = 1.0e-3, to = 1.2e-3, steps = 3 }\nlambda = { from = -0.86, to = -0.90, steps = 2 }\n",

@@ -8,11 +8,12 @@ use rayon::prelude::*;
 use super::{default_out, read_grid, ContinueArgs};
 use crate::backend::Integrator;
 use crate::continuation::{
-    branches, branches_on, follow_fold, follow_locus, locus_table, table, Batcher, Branch, Locus,
-    PointType, Seat, Settings,
+    branches, branches_on, follow_fold, follow_locus, locus_table, table, Branch, Locus, PointType,
+    Settings,
 };
 use crate::error::{Error, GridError};
 use crate::grid::{Grid, Param};
+use crate::orbit::{Batcher, Seat};
 use crate::output::manifest::Provenance;
 use crate::output::picture::{render_branches, write_picture, PlotSpec};
 use crate::output::slice::Where;

@@ -1,289 +1,114 @@
-//! The corrector and the march along one branch: Newton on the orbit condition with the
-//! pseudo-arclength condition, tangents, step control, and the location of special points.
-//!
-//! The orbit condition is P(u; p) − u = 0, or on a branch with the spatio-temporal symmetry
-//! u(t + T/2) = −σ u(t) (σ a permutation of the gyroscopes) the half-period condition
-//! H(u; p) + σ u = 0, H the flow over the first half period: its solutions are the fixed points
-//! of P with that symmetry, and the modes that break it (a buckled N = 3 ring's nearly neutral
-//! orientation) are out of its kernel. The multipliers are those of the whole period either way:
-//! M = (σ M_H)² on the symmetric branch.
+//! The corrector and the march along one branch: Newton on the orbit condition
+//! ([`crate::orbit::Condition`], full or half-period) with the pseudo-arclength condition,
+//! tangents, step control, and the location of special points.
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use super::batch::Batcher;
-use super::{at, Branch, OrbitPoint, PointType, Row, Settings, Symmetry, LOCATE_TOL};
+use super::{Branch, OrbitPoint, PointType, Row, Settings, Symmetry, LOCATE_TOL};
 use crate::eigen::eigenvalues;
-use crate::floquet::{flow, flow_map, REAL_TOL, REAL_TOL_F32};
-use crate::grid::Param;
-use crate::model::Physical;
-use crate::plan::Plan;
+use crate::floquet::{REAL_TOL, REAL_TOL_F32};
+use crate::orbit::{alike, Condition, Solved};
 
-/// The follower of one row: the base model, the parameter, the plan, the branch's symmetry.
-pub(super) struct Follow<'a> {
-    pub base: &'a Physical,
-    pub param: Param,
-    pub plan: &'a Plan,
-    /// Pairs of gyroscopes held equal (the isotropy subspace of a switched branch): Newton
-    /// steps and tangents are projected onto it, so that a nearly neutral mode out of it (the
-    /// orientation of a buckled N = 3 ring) cannot carry the branch onto another pattern.
-    pub equal: Vec<(usize, usize)>,
-    /// σ of a branch followed by its half-period condition (gyroscope j goes to σ[j]).
-    pub half: Option<Vec<usize>>,
-    /// Where the Jacobians come from: None, f64 on this thread with the residual; a batcher,
-    /// the backend's (f32 on a GPU) for all rows at once, the residual staying f64 here.
-    pub jac: Option<&'a Batcher<'a>>,
+/// Under what imaginary part (relative) a multiplier counts as real, and how far outside the
+/// circle one must be to count as outside: f64 Jacobians, or f32 ones from a GPU.
+fn margins(f: &Condition) -> (f64, f64) {
+    match f.jac {
+        None => (REAL_TOL, OUTSIDE),
+        Some(_) => (REAL_TOL_F32, OUTSIDE_F32),
+    }
 }
 
-/// A corrected point with what the next step needs.
-pub(super) struct Solved {
-    pub u: Vec<f64>,
-    pub p: f64,
-    /// The Jacobian of the orbit condition in u (M − I, or M_H + σ).
-    pub j: DMatrix<f64>,
-    /// The monodromy matrix over one period.
-    pub m: DMatrix<f64>,
-    /// The orbit condition's derivative in p.
-    pub dp: DVector<f64>,
-}
-
-/// The orbit condition at one (u, p) as the fold locus takes it: residual, Jacobian in u,
-/// derivative in p, monodromy.
-pub(super) type Residual = (DVector<f64>, DMatrix<f64>, DVector<f64>, DMatrix<f64>);
-
-/// The orbit condition at one (u, p): its residual, its Jacobians, the monodromy.
-struct Eval {
-    f: DVector<f64>,
-    j: DMatrix<f64>,
-    dp: DVector<f64>,
-    m: DMatrix<f64>,
-}
-
-impl Follow<'_> {
-    pub fn new<'a>(base: &'a Physical, param: Param, plan: &'a Plan) -> Follow<'a> {
-        Follow { base, param, plan, equal: Vec::new(), half: None, jac: None }
-    }
-
-    /// The same follower with f64 Jacobians of its own (for locating special points).
-    fn exact(&self) -> Follow<'_> {
-        Follow {
-            equal: self.equal.clone(),
-            half: self.half.clone(),
-            ..Follow::new(self.base, self.param, self.plan)
+/// The pseudo-arclength corrector from the predictor (û, p̂) along tangent `t`; with the
+/// number of Newton iterations it took.
+pub(super) fn correct(
+    f: &Condition,
+    u0: &[f64],
+    p0: f64,
+    t: &DVector<f64>,
+) -> Option<(Solved, usize)> {
+    let dim = u0.len();
+    let (mut u, mut p) = (u0.to_vec(), p0);
+    // Start in the subspace, where the projected steps then keep every iterate.
+    let mut v = DVector::from_iterator(dim + 1, u.iter().copied().chain([p]));
+    f.project(&mut v);
+    u.iter_mut().zip(v.iter()).for_each(|(a, b)| *a = *b);
+    for it in 1..=12 {
+        let e = f.eval(&u, p)?;
+        // Converged on the residual (relative to the state, whose rounding floors it):
+        // near a branch point the Jacobian is nearly singular and the step itself stays
+        // at rounding noise.
+        let scale = u.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        if e.f.amax() < 1e-10 * scale && it > 1 {
+            return Some((Solved { u, p, j: e.j, m: e.m, dp: e.dp }, it - 1));
         }
-    }
-
-    /// Under what imaginary part (relative) a multiplier counts as real, and how far outside
-    /// the circle one must be to count as outside: f64 Jacobians, or f32 ones from a GPU.
-    fn margins(&self) -> (f64, f64) {
-        match self.jac {
-            None => (REAL_TOL, OUTSIDE),
-            Some(_) => (REAL_TOL_F32, OUTSIDE_F32),
-        }
-    }
-
-    /// Project the state part of `v` (its first 4N entries) orthogonally onto the subspace of
-    /// `equal`: every class of gyroscopes the pairs join takes its mean.
-    fn project(&self, v: &mut DVector<f64>) {
-        let n = self.base.n;
-        if self.equal.is_empty() {
-            return;
-        }
-        // The class of each gyroscope: the smallest index it is joined to.
-        let mut class: Vec<usize> = (0..n).collect();
-        loop {
-            let mut changed = false;
-            for &(j, k) in &self.equal {
-                let c = class[j].min(class[k]);
-                if class[j] != c || class[k] != c {
-                    (class[j], class[k], changed) = (c, c, true);
-                }
-            }
-            if !changed {
-                break;
-            }
-        }
-        for a in 0..4 {
-            let mut sum = vec![0.0; n];
-            let mut count = vec![0usize; n];
-            for j in 0..n {
-                sum[class[j]] += v[a * n + j];
-                count[class[j]] += 1;
-            }
-            for j in 0..n {
-                v[a * n + j] = sum[class[j]] / count[class[j]] as f64;
-            }
-        }
-    }
-
-    /// The permutation matrix of σ on the state (every one of the four blocks).
-    fn sigma(&self, sigma: &[usize]) -> DMatrix<f64> {
-        let n = self.base.n;
-        let mut s = DMatrix::zeros(4 * n, 4 * n);
-        for a in 0..4 {
-            for (j, &k) in sigma.iter().enumerate() {
-                s[(a * n + j, a * n + k)] = 1.0;
-            }
-        }
-        s
-    }
-
-    /// The orbit condition, its Jacobian in u and the monodromy at (u, p); ∂/∂p by a central
-    /// difference of the flow.
-    fn eval(&self, u: &[f64], p: f64) -> Option<Eval> {
-        let period = self.plan.steps_per_period as u64;
-        let steps = match self.half {
-            Some(_) => 0..period / 2,
-            None => 0..period,
-        };
-        let model = at(self.base, self.param, p);
-        let (fu, mf) = match self.jac {
-            None => flow_map(&model, self.plan, u, steps.clone()),
-            Some(b) => {
-                let fu = flow(&model, self.plan, u, steps.clone());
-                (fu, b.jacobian(&model, u, steps.end as u32)?)
-            }
-        };
-        let dim = u.len();
-        let hp = 1e-6 * p.abs().max(1e-3);
-        let plus = flow(&at(self.base, self.param, p + hp), self.plan, u, steps.clone());
-        let minus = flow(&at(self.base, self.param, p - hp), self.plan, u, steps);
-        let dp =
-            DVector::from_iterator(dim, plus.iter().zip(&minus).map(|(a, b)| (a - b) / (2.0 * hp)));
-        let fu = DVector::from_vec(fu);
-        let u = DVector::from_column_slice(u);
-        match &self.half {
-            None => {
-                let j = &mf - DMatrix::identity(dim, dim);
-                Some(Eval { f: fu - u, j, dp, m: mf })
-            }
-            Some(sigma) => {
-                let s = self.sigma(sigma);
-                let f = fu + &s * u;
-                let sm = &s * &mf;
-                Some(Eval { f, j: mf + s, dp, m: &sm * &sm })
-            }
-        }
-    }
-
-    /// The orbit condition at (u, p) for the fold locus: residual, Jacobian in u, derivative in
-    /// p, monodromy.
-    pub(super) fn residual(&self, u: &[f64], p: f64) -> Option<Residual> {
-        self.eval(u, p).map(|e| (e.f, e.j, e.dp, e.m))
-    }
-
-    /// [`Follow::project`] for the fold locus.
-    pub(super) fn project_state(&self, v: &mut DVector<f64>) {
-        self.project(v)
-    }
-
-    /// Newton at fixed p from `u`.
-    pub fn polish(&self, u: &[f64], p: f64) -> Option<Solved> {
-        let mut v = DVector::from_column_slice(u);
-        self.project(&mut v);
-        let mut u: Vec<f64> = v.iter().copied().collect();
-        for _ in 0..30 {
-            let e = self.eval(&u, p)?;
-            let mut du = e.j.clone().lu().solve(&(-&e.f))?;
-            self.project(&mut du);
-            u.iter_mut().zip(du.iter()).for_each(|(a, d)| *a += d);
-            if du.amax() < 1e-12 && e.f.amax() < 1e-9 {
-                return Some(Solved { u, p, j: e.j, m: e.m, dp: e.dp });
-            }
-            if !du.amax().is_finite() || du.amax() > 1e3 {
-                return None;
-            }
-        }
-        None
-    }
-
-    /// The pseudo-arclength corrector from the predictor (û, p̂) along tangent `t`; with the
-    /// number of Newton iterations it took.
-    pub fn correct(&self, u0: &[f64], p0: f64, t: &DVector<f64>) -> Option<(Solved, usize)> {
-        let dim = u0.len();
-        let (mut u, mut p) = (u0.to_vec(), p0);
-        // Start in the subspace, where the projected steps then keep every iterate.
-        let mut v = DVector::from_iterator(dim + 1, u.iter().copied().chain([p]));
-        self.project(&mut v);
-        u.iter_mut().zip(v.iter()).for_each(|(a, b)| *a = *b);
-        for it in 1..=12 {
-            let e = self.eval(&u, p)?;
-            // Converged on the residual (relative to the state, whose rounding floors it):
-            // near a branch point the Jacobian is nearly singular and the step itself stays
-            // at rounding noise.
-            let scale = u.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-            if e.f.amax() < 1e-10 * scale && it > 1 {
-                return Some((Solved { u, p, j: e.j, m: e.m, dp: e.dp }, it - 1));
-            }
-            let mut a = DMatrix::zeros(dim + 1, dim + 1);
-            a.view_mut((0, 0), (dim, dim)).copy_from(&e.j);
-            a.view_mut((0, dim), (dim, 1)).copy_from(&e.dp);
-            a.view_mut((dim, 0), (1, dim + 1)).copy_from(&t.transpose());
-            let along: f64 =
-                (0..dim).map(|i| t[i] * (u[i] - u0[i])).sum::<f64>() + t[dim] * (p - p0);
-            let mut rhs = DVector::zeros(dim + 1);
-            rhs.rows_mut(0, dim).copy_from(&(-&e.f));
-            rhs[dim] = -along;
-            let mut dx = a.lu().solve(&rhs)?;
-            if !dx.amax().is_finite() {
-                return None;
-            }
-            self.project(&mut dx);
-            u.iter_mut().zip(dx.iter()).for_each(|(x, d)| *x += d);
-            p += dx[dim];
-        }
-        None
-    }
-
-    /// The special point `kind` on the arc from `cur` along `t` within `ds`, by bisection: for
-    /// a fold on the sign of the tangent's p component, else on whether the multipliers outside
-    /// the unit circle are still counted as at `cur` (`counts`); to [`LOCATE_TOL`] in p.
-    fn locate(
-        &self,
-        cur: &Solved,
-        t: &DVector<f64>,
-        ds: f64,
-        kind: &PointType,
-        counts: (usize, usize, usize),
-    ) -> Option<Solved> {
-        let dim = cur.u.len();
-        let (mut a, mut b) = (0.0, ds);
-        let mut found = None;
-        while (b - a) * t[dim].abs().max(1e-3) > LOCATE_TOL {
-            let x = 0.5 * (a + b);
-            let pu: Vec<f64> = (0..dim).map(|i| cur.u[i] + x * t[i]).collect();
-            let Some((s, _)) = self.correct(&pu, cur.p + x * t[dim], t) else {
-                break;
-            };
-            let before = match kind {
-                PointType::Lp => {
-                    self.tangent(&s, t).is_some_and(|tt| tt[dim].signum() == t[dim].signum())
-                }
-                _ => outside(&multipliers(&s.m), self.margins()) == counts,
-            };
-            if before {
-                a = x;
-            } else {
-                b = x;
-            }
-            found = Some(s);
-        }
-        found
-    }
-
-    /// The unit tangent at `s` oriented along `prev`.
-    pub fn tangent(&self, s: &Solved, prev: &DVector<f64>) -> Option<DVector<f64>> {
-        let dim = s.u.len();
         let mut a = DMatrix::zeros(dim + 1, dim + 1);
-        a.view_mut((0, 0), (dim, dim)).copy_from(&s.j);
-        a.view_mut((0, dim), (dim, 1)).copy_from(&s.dp);
-        a.view_mut((dim, 0), (1, dim + 1)).copy_from(&prev.transpose());
-        let mut e = DVector::zeros(dim + 1);
-        e[dim] = 1.0;
-        let mut t = a.lu().solve(&e)?;
-        self.project(&mut t);
-        let norm = t.norm();
-        (norm.is_finite() && norm > 0.0).then(|| t / norm)
+        a.view_mut((0, 0), (dim, dim)).copy_from(&e.j);
+        a.view_mut((0, dim), (dim, 1)).copy_from(&e.dp);
+        a.view_mut((dim, 0), (1, dim + 1)).copy_from(&t.transpose());
+        let along: f64 = (0..dim).map(|i| t[i] * (u[i] - u0[i])).sum::<f64>() + t[dim] * (p - p0);
+        let mut rhs = DVector::zeros(dim + 1);
+        rhs.rows_mut(0, dim).copy_from(&(-&e.f));
+        rhs[dim] = -along;
+        let mut dx = a.lu().solve(&rhs)?;
+        if !dx.amax().is_finite() {
+            return None;
+        }
+        f.project(&mut dx);
+        u.iter_mut().zip(dx.iter()).for_each(|(x, d)| *x += d);
+        p += dx[dim];
     }
+    None
+}
+
+/// The special point `kind` on the arc from `cur` along `t` within `ds`, by bisection: for
+/// a fold on the sign of the tangent's p component, else on whether the multipliers outside
+/// the unit circle are still counted as at `cur` (`counts`); to [`LOCATE_TOL`] in p.
+fn locate(
+    f: &Condition,
+    cur: &Solved,
+    t: &DVector<f64>,
+    ds: f64,
+    kind: &PointType,
+    counts: (usize, usize, usize),
+) -> Option<Solved> {
+    let dim = cur.u.len();
+    let (mut a, mut b) = (0.0, ds);
+    let mut found = None;
+    while (b - a) * t[dim].abs().max(1e-3) > LOCATE_TOL {
+        let x = 0.5 * (a + b);
+        let pu: Vec<f64> = (0..dim).map(|i| cur.u[i] + x * t[i]).collect();
+        let Some((s, _)) = correct(f, &pu, cur.p + x * t[dim], t) else {
+            break;
+        };
+        let before = match kind {
+            PointType::Lp => {
+                tangent(f, &s, t).is_some_and(|tt| tt[dim].signum() == t[dim].signum())
+            }
+            _ => outside(&multipliers(&s.m), margins(f)) == counts,
+        };
+        if before {
+            a = x;
+        } else {
+            b = x;
+        }
+        found = Some(s);
+    }
+    found
+}
+
+/// The unit tangent at `s` oriented along `prev`.
+pub(super) fn tangent(f: &Condition, s: &Solved, prev: &DVector<f64>) -> Option<DVector<f64>> {
+    let dim = s.u.len();
+    let mut a = DMatrix::zeros(dim + 1, dim + 1);
+    a.view_mut((0, 0), (dim, dim)).copy_from(&s.j);
+    a.view_mut((0, dim), (dim, 1)).copy_from(&s.dp);
+    a.view_mut((dim, 0), (1, dim + 1)).copy_from(&prev.transpose());
+    let mut e = DVector::zeros(dim + 1);
+    e[dim] = 1.0;
+    let mut t = a.lu().solve(&e)?;
+    f.project(&mut t);
+    let norm = t.norm();
+    (norm.is_finite() && norm > 0.0).then(|| t / norm)
 }
 
 /// How far outside the unit circle a multiplier must be to count as outside: a multiplier
@@ -365,7 +190,7 @@ pub fn follow(row: &Row, u0: &[f64], (from, to): (f64, f64), start: &'static str
     // λ_c) the corrector's system is nearly singular along the kernel, and its rounding would
     // otherwise throw the iterates off the branch's subspace.
     let equal = alike(u0, base.n, 1e-8);
-    let f = Follow { equal, jac, ..Follow::new(base, param, plan) };
+    let f = Condition { equal, jac, ..Condition::new(base, param, plan) };
     let mut branch = Branch {
         start,
         parent: None,
@@ -380,7 +205,7 @@ pub fn follow(row: &Row, u0: &[f64], (from, to): (f64, f64), start: &'static str
     let dim = cur.u.len();
     let mut t = DVector::zeros(dim + 1);
     t[dim] = (to - from).signum();
-    let t = f.tangent(&cur, &t).unwrap_or(t);
+    let t = tangent(&f, &cur, &t).unwrap_or(t);
     march(&f, cur, t, (from.min(to), from.max(to)), settings, branch)
 }
 
@@ -388,14 +213,14 @@ pub fn follow(row: &Row, u0: &[f64], (from, to): (f64, f64), start: &'static str
 /// with f64 Jacobians the answer stands; with f32 ones (GPU) the two tangents are taken again
 /// from f64 ones, since next to a branch point the tangent's system is nearly singular and
 /// f32 rounding can flip its p component.
-fn turned_exactly(f: &Follow, cur: &Solved, next: &Solved, t: &DVector<f64>) -> bool {
+fn turned_exactly(f: &Condition, cur: &Solved, next: &Solved, t: &DVector<f64>) -> bool {
     if f.jac.is_none() {
         return true;
     }
     let exact = f.exact();
     let again = |s: &Solved| {
         let e = exact.eval(&s.u, s.p)?;
-        exact.tangent(&Solved { u: s.u.clone(), p: s.p, j: e.j, m: e.m, dp: e.dp }, t)
+        tangent(&exact, &e.solved(&s.u, s.p), t)
     };
     let dim = cur.u.len();
     match (again(cur), again(next)) {
@@ -408,32 +233,18 @@ fn turned_exactly(f: &Follow, cur: &Solved, next: &Solved, t: &DVector<f64>) -> 
 /// within their accuracy of the unit circle (next to a branch point, or the nearly neutral
 /// orientation of a buckled N = 3 ring), its multipliers are taken again from f64 ones, so that
 /// `stable` says what the CPU says.
-fn push_judged(f: &Follow, b: &mut Branch, s: &Solved) {
-    let (real_tol, margin) = f.margins();
+fn push_judged(f: &Condition, b: &mut Branch, s: &Solved) {
+    let (real_tol, margin) = margins(f);
     let near =
         |m: &DMatrix<f64>| multipliers(m).iter().any(|z| (z.norm() - 1.0).abs() < margin - 1.0);
     if f.jac.is_some() && near(&s.m) {
         let exact = f.exact();
         if let Some(e) = exact.eval(&s.u, s.p) {
-            let s = Solved { u: s.u.clone(), p: s.p, j: e.j, m: e.m, dp: e.dp };
-            return push(b, &s, PointType::Regular, exact.margins().0);
+            let s = e.solved(&s.u, s.p);
+            return push(b, &s, PointType::Regular, margins(&exact).0);
         }
     }
     push(b, s, PointType::Regular, real_tol)
-}
-
-/// The pairs of gyroscopes whose four coordinates in `u` agree within `tol` of its size.
-pub(super) fn alike(u: &[f64], n: usize, tol: f64) -> Vec<(usize, usize)> {
-    let size = u.iter().fold(1e-3f64, |m, v| m.max(v.abs()));
-    let mut pairs = Vec::new();
-    for j in 0..n {
-        for k in j + 1..n {
-            if (0..4).all(|a| (u[a * n + j] - u[a * n + k]).abs() <= tol * size) {
-                pairs.push((j, k));
-            }
-        }
-    }
-    pairs
 }
 
 /// Push `s` onto `b` as a point of kind `kind`, its multipliers counted real under `real_tol`.
@@ -450,7 +261,7 @@ fn push(b: &mut Branch, s: &Solved, kind: PointType, real_tol: f64) {
 /// Continue from the corrected point `cur` along the unit tangent `t` until the range
 /// `(lo, hi)` or a limit ends the branch.
 pub(super) fn march(
-    f: &Follow,
+    f: &Condition,
     mut cur: Solved,
     mut t: DVector<f64>,
     (lo, hi): (f64, f64),
@@ -469,7 +280,7 @@ pub(super) fn march(
         }
         let pred_u: Vec<f64> = (0..dim).map(|i| cur.u[i] + ds * t[i]).collect();
         let pred_p = cur.p + ds * t[dim];
-        let Some((next, its)) = f.correct(&pred_u, pred_p, &t) else {
+        let Some((next, its)) = correct(f, &pred_u, pred_p, &t) else {
             ds *= 0.5;
             if ds < settings.ds_min {
                 branch.end =
@@ -482,7 +293,7 @@ pub(super) fn march(
             branch.end = format!("the end of the {} range", param.key());
             break;
         }
-        let Some(tn) = f.tangent(&next, &t) else {
+        let Some(tn) = tangent(f, &next, &t) else {
             branch.end = format!("a singular tangent at {} = {}", param.key(), next.p);
             break;
         };
@@ -497,15 +308,15 @@ pub(super) fn march(
         // A special point between: located by bisection along the arc from `cur`.
         let special = match turned {
             true => Some(PointType::Lp),
-            false => crossing(&ma, &mb, f.margins()),
+            false => crossing(&ma, &mb, margins(f)),
         };
         if let Some(kind) = special {
             // Located with f64 Jacobians whatever gave the branch's (one row at a time).
             let exact = f.exact();
             let counts =
-                exact.eval(&cur.u, cur.p).map(|e| outside(&multipliers(&e.m), exact.margins()));
-            if let Some(s) = counts.and_then(|c| exact.locate(&cur, &t, ds, &kind, c)) {
-                push(&mut branch, &s, kind, exact.margins().0);
+                exact.eval(&cur.u, cur.p).map(|e| outside(&multipliers(&e.m), margins(&exact)));
+            if let Some(s) = counts.and_then(|c| locate(&exact, &cur, &t, ds, &kind, c)) {
+                push(&mut branch, &s, kind, margins(&exact).0);
             }
         }
         push_judged(f, &mut branch, &next);

@@ -11,12 +11,12 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::corrector::Follow;
 use super::locus::{nearest_one, Locus, LocusPoint};
-use super::{at, Branch, OrbitPoint};
+use super::{Branch, OrbitPoint};
 use crate::floquet::flow;
 use crate::grid::Param;
 use crate::model::Physical;
+use crate::orbit::{at, Condition};
 use crate::plan::Plan;
 
 /// The augmented system of one row.
@@ -34,11 +34,11 @@ struct Fold<'a> {
 type X = (Vec<f64>, f64, f64);
 
 impl Fold<'_> {
-    fn follower<'m>(&'m self, model: &'m Physical) -> Follow<'m> {
-        Follow {
+    fn follower<'m>(&'m self, model: &'m Physical) -> Condition<'m> {
+        Condition {
             equal: self.branch.symmetry.equal.clone(),
             half: self.branch.symmetry.half.clone(),
-            ..Follow::new(model, self.params.0, self.plan)
+            ..Condition::new(model, self.params.0, self.plan)
         }
     }
 
@@ -94,7 +94,7 @@ impl Fold<'_> {
         for i in 0..dim {
             let mut e = DVector::zeros(dim);
             e[i] = 1.0;
-            f.project_state(&mut e);
+            f.project(&mut e);
             if let Some((_, d)) = done.iter().find(|(v, _)| *v == e) {
                 a[(dim, i)] = *d;
                 continue;
@@ -143,7 +143,7 @@ impl Fold<'_> {
                 return None;
             }
             let model = at(self.base, self.params.1, x.2);
-            self.follower(&model).project_state(&mut dx);
+            self.follower(&model).project(&mut dx);
             x.0.iter_mut().zip(dx.iter()).for_each(|(v, d)| *v += d);
             x.1 += dx[dim] * wp;
             x.2 += dx[dim + 1] * wq;
@@ -180,13 +180,15 @@ pub fn follow_fold(
     let widths = ((p_to - p_from).abs(), (q_to - q_from).abs());
     let dim = lp.state.len();
     let basis = {
-        let f =
-            Follow { equal: branch.symmetry.equal.clone(), ..Follow::new(base, params.0, plan) };
+        let f = Condition {
+            equal: branch.symmetry.equal.clone(),
+            ..Condition::new(base, params.0, plan)
+        };
         let mut columns: Vec<DVector<f64>> = Vec::new();
         for i in 0..dim {
             let mut e = DVector::zeros(dim);
             e[i] = 1.0;
-            f.project_state(&mut e);
+            f.project(&mut e);
             let e = &e / e.norm();
             if !columns.iter().any(|c| (c - &e).amax() < 1e-12) {
                 columns.push(e);

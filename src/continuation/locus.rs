@@ -13,12 +13,12 @@
 
 use nalgebra::{Complex, DMatrix};
 
-use super::corrector::Follow;
-use super::{at, Branch, OrbitPoint};
+use super::{Branch, OrbitPoint};
 use crate::eigen::eigenvalues;
 use crate::floquet::REAL_TOL;
 use crate::grid::Param;
 use crate::model::Physical;
+use crate::orbit::{at, Condition};
 use crate::output::{axis_cell, cell, Table};
 use crate::plan::Plan;
 
@@ -59,10 +59,10 @@ impl Plane<'_> {
     /// g(p, q) = μ* − 1 and the orbit, by Newton from `u` in the branch's subspace.
     fn g(&self, p: f64, q: f64, u: &[f64]) -> Option<(f64, Vec<f64>)> {
         let model = at(self.base, self.params.1, q);
-        let f = Follow {
+        let f = Condition {
             equal: self.branch.symmetry.equal.clone(),
             half: self.branch.symmetry.half.clone(),
-            ..Follow::new(&model, self.params.0, self.plan)
+            ..Condition::new(&model, self.params.0, self.plan)
         };
         let s = f.polish(u, p)?;
         let mu = nearest_one(&s.m)?;

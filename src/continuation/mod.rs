@@ -13,7 +13,6 @@
 //! instead), of the second a period doubling `PD`, of the third a torus `NS`; each is located by
 //! bisection along the arc to [`LOCATE_TOL`] in p.
 
-mod batch;
 mod corrector;
 mod fold;
 mod locus;
@@ -21,7 +20,6 @@ mod switch;
 
 use nalgebra::Complex;
 
-pub use batch::{Batcher, Seat};
 pub use corrector::follow;
 pub use fold::follow_fold;
 pub use locus::{follow_locus, locus_table, Locus};
@@ -32,6 +30,7 @@ use crate::grid::{Grid, Param};
 use crate::integrate::integrate;
 use crate::model::Physical;
 use crate::observables::Observables;
+use crate::orbit::{at, Batcher};
 use crate::plan::{initial_state, Plan, Transient};
 
 /// How far in p a special point is located.
@@ -145,13 +144,6 @@ pub struct Row<'a> {
     pub plan: &'a Plan,
     pub settings: Settings,
     pub jac: Option<&'a Batcher<'a>>,
-}
-
-/// The model of `base` at `param` = `v`.
-fn at(base: &Physical, param: Param, v: f64) -> Physical {
-    let mut m = base.clone();
-    param.set(&mut m, v);
-    m
 }
 
 /// The orbit observables of a point: its one-period lock-in values, as the scan defines them.

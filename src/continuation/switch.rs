@@ -3,10 +3,11 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::corrector::{march, Follow};
-use super::{at, Branch, OrbitPoint, Row};
+use super::corrector::{correct, march, tangent};
+use super::{Branch, OrbitPoint, Row};
 use crate::floquet::period_map;
 use crate::model::{Coupling, Physical};
+use crate::orbit::{at, Condition};
 use crate::plan::Plan;
 
 /// A direction off the branch point with the symmetry its branch is held in: pairs of
@@ -163,7 +164,12 @@ pub fn switch(row: &Row, bp: &OrbitPoint, range: (f64, f64), parent: usize) -> V
     directions
         .into_iter()
         .map(|d| {
-            let f = Follow { equal: d.equal, half: d.half, jac, ..Follow::new(base, param, plan) };
+            let f = Condition {
+                equal: d.equal,
+                half: d.half,
+                jac,
+                ..Condition::new(base, param, plan)
+            };
             let mut branch = Branch {
                 start: "BP",
                 parent: Some(parent),
@@ -178,7 +184,7 @@ pub fn switch(row: &Row, bp: &OrbitPoint, range: (f64, f64), parent: usize) -> V
             let mut h = 1e-2 * scale;
             let first = loop {
                 let u: Vec<f64> = (0..dim).map(|i| bp.state[i] + h * v[i]).collect();
-                if let Some((s, _)) = f.correct(&u, bp.param, &t) {
+                if let Some((s, _)) = correct(&f, &u, bp.param, &t) {
                     break Some(s);
                 }
                 h *= 0.5;
@@ -191,7 +197,7 @@ pub fn switch(row: &Row, bp: &OrbitPoint, range: (f64, f64), parent: usize) -> V
                     format!("no branch found off the BP at {} = {}", param.key(), bp.param);
                 return branch;
             };
-            let Some(t) = f.tangent(&first, &t) else {
+            let Some(t) = tangent(&f, &first, &t) else {
                 branch.end =
                     format!("a singular tangent off the BP at {} = {}", param.key(), bp.param);
                 return branch;

@@ -10,7 +10,12 @@
 //! that relaxes by a factor ρ ≈ 1 per period is one eigenvalue ρ − 1 of M − I, small but
 //! resolved.
 
+mod batch;
+mod condition;
 pub mod shoot;
+
+pub use batch::{Batcher, Seat};
+pub use condition::{alike, at, Condition, Eval, Residual, Solved};
 
 use nalgebra::{DMatrix, DVector, LU};
 
