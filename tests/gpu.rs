@@ -800,3 +800,23 @@ fn gpu_shoot_rows_agree_with_the_cpu_shoot() {
         assert!(shot >= 22, "{shot} of 24 by Newton");
     }
 }
+
+/// `gyroscan validate` on the example map with `transient = "shoot"`: each backend shoots (the
+/// CPU's is the reference), rows compared as orbits up to the ring's symmetries; every point
+/// that both settled by Newton within the GPU tolerances, at most a handful next to λ_c left to
+/// integration on one of them (6 of 2048 measured on lavapipe).
+#[test]
+fn gpu_validate_passes_on_the_shoot_example_map() {
+    let Some(gpu) = gpu() else { return };
+    let text = std::fs::read_to_string("examples/adlambda.toml").unwrap();
+    let text = text.replace("transient_periods = 1000", "transient = \"shoot\"");
+    let text = text.replace("measure_periods = 100\n", "");
+    let grid = Grid::from_toml(&text).unwrap();
+    let index: Vec<usize> = (0..grid.len()).collect();
+    let r = gyroscan::validate::compare_backends(&grid, &gpu, 2, &index).unwrap();
+    eprintln!("{}", r.render());
+    assert!(r.passed(), "{}", r.render());
+    let off = r.off_orbit.as_ref().expect("a shoot grid compares orbits");
+    assert!(off.len() <= 20, "{} of 2048 points not settled by Newton on both", off.len());
+    assert!(r.verdicts.is_empty() && r.statuses.is_empty());
+}
