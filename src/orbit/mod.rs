@@ -3,7 +3,8 @@
 //! P(u) − u = 0 with the monodromy M = ∂P/∂u as its Jacobian, and how to leave one that is
 //! unstable along its unstable direction ([`unstable_direction`]). [`shoot`] runs it for
 //! whole batches of rings on a backend: what `transient = "shoot"` does. The synchronized
-//! orbit that `boundary` and `continue` start from lives here too ([`synchronized_orbit`]).
+//! orbit that `boundary` and `continue` start from lives here too ([`synchronized_orbit`]), and
+//! the orbit condition `continue` corrects ([`Condition`], full or half-period symmetric).
 //!
 //! Newton's step solves (M − I) δ = −(P(u) − u). It converges in a few iterations whatever the
 //! damping and does not slow down near the pitchfork as integration does: the transverse mode
