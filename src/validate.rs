@@ -479,7 +479,7 @@ mod tests {
         let n3 = crate::model::Physical::default();
         let sym = ring_symmetries(&n3);
         assert_eq!(sym.len(), 6, "{sym:?}");
-        let r = Report::compare_orbits(&[c.clone()], &[g.clone()], &[4], &[sym.clone()]);
+        let r = Report::compare_orbits(&[c.clone()], &[g.clone()], &[4], std::slice::from_ref(&sym));
         assert!((r.amp - 3e-5).abs() < 1e-12 && r.mean < 1e-12, "{r:?}");
         assert!(r.passed() && r.off_orbit == Some(vec![]), "{r:?}");
         assert!(!Report::compare(&[c.clone()], &[g.clone()], &[4]).passed());
