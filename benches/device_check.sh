@@ -18,15 +18,16 @@ cd "$(dirname "$0")/.."
 prepare() {
     set -e
     mkdir -p target/device
-    # The test binaries of the GPU tests, f32 and f64, by the names cargo gives them; the
-    # binary after them, as the tests build it (with the fault-injection feature, which reads
-    # GYROSCAN_INJECT_GPU_FAULT only when it is set), since some GPU tests inject faults.
-    cargo test --release --test gpu --test gpu_f64 --no-run --message-format=json 2>/dev/null \
+    # The integration tests' binary (tests/suite/, the GPU tests among its modules) by the
+    # name cargo gives it, and the binary the tests run (the one `cargo build` makes: every
+    # build reads GYROSCAN_INJECT_GPU_FAULT, which some GPU tests set).
+    cargo build --release
+    cargo test --release --test suite --no-run --message-format=json 2>/dev/null \
         | python3 -c 'import json, shutil, sys
 for l in sys.stdin:
     m = json.loads(l)
-    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] in ("gpu", "gpu_f64"):
-        shutil.copy(m["executable"], "target/device/" + m["target"]["name"] + "_tests")'
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == "suite":
+        shutil.copy(m["executable"], "target/device/suite_tests")'
     cp target/release/gyroscan target/device/gyroscan
     ls -la target/device
 }
@@ -72,12 +73,13 @@ run() {
     done
     step validate_f32 120 "$bin" validate --grid examples/adlambda.toml
     step validate_f64 120 "$bin" validate --grid examples/adlambda.toml --precision f64
-    if [ -x target/device/gpu_tests ]; then
+    # The GPU tests: the modules gpu:: and gpu_f64:: of the suite.
+    if [ -x target/device/suite_tests ]; then
         for t in gpu gpu_f64; do
-            step "${t}_tests" 240 env GYROSCAN_BIN="$PWD/$bin" GYROSCAN_REQUIRE_GPU=1 "target/device/${t}_tests"
+            step "${t}_tests" 240 env GYROSCAN_BIN="$PWD/$bin" GYROSCAN_REQUIRE_GPU=1 target/device/suite_tests "${t}::"
         done
     else
-        step gpu_tests 600 env GYROSCAN_REQUIRE_GPU=1 cargo test --release --test gpu --test gpu_f64
+        step gpu_tests 600 env GYROSCAN_REQUIRE_GPU=1 cargo test --release --test suite -- gpu::  gpu_f64::
     fi
 
 }

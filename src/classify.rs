@@ -80,7 +80,7 @@ pub fn class_counts(runs: &[Observables]) -> Vec<u32> {
     counts
 }
 
-/// The class of a point (see [`Class`] and README for the rules).
+/// The class of a point (see [`Class`] and docs/output.md for the rules).
 pub fn classify(o: &Observables) -> Class {
     if o.status == Status::Diverged {
         return Class::Diverged;

@@ -24,7 +24,7 @@ pub struct Plan {
     /// Seed of the initial perturbation.
     pub seed: u64,
     /// Size of the seeded random initial displacement, as a fraction of the length scale
-    /// L = |A_d| / (c w0) (see README).
+    /// L = |A_d| / (c w0) (see docs/model.md).
     pub perturbation: f64,
     /// Whether to compute the Floquet multipliers of every point's final orbit.
     pub floquet: bool,
@@ -95,10 +95,10 @@ pub enum Transient {
 
 /// `transient = "shoot"`: the default transient before Newton, in drive periods (the issue's
 /// prototype: after 50 periods Newton converged at all 128 points of the example map, after 20
-/// it lost 7; measured again in README, "Shooting").
+/// it lost 7; measured again in docs/transients.md).
 pub const SHOOT_TRANSIENT_PERIODS: u64 = 50;
 
-/// Default of `[integration] settle_tolerance` (units of L; see README, "Adaptive transients").
+/// Default of `[integration] settle_tolerance` (units of L; see docs/transients.md).
 pub const DEFAULT_SETTLE_TOLERANCE: f64 = 1e-4;
 
 /// RK4 steps per dispatch of the GPU, well under lavapipe's 65,535 loop iterations per

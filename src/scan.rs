@@ -105,7 +105,7 @@ pub const CHUNK_WORK_GPU: f64 = 6e10;
 pub const MAX_CHUNK_GYROSCOPES: usize = 3 << 16;
 /// The largest automatic chunk of rings of 3 on the CPU.
 pub const MAX_CHUNK_POINTS: usize = MAX_CHUNK_GYROSCOPES / 3;
-/// The memory a scan stays within at the largest chunk, as README measured it (358 MB peak
+/// The memory a scan stays within at the largest chunk, as docs/reliability.md measured it (358 MB peak
 /// for a 10⁶-point N = 3 grid) with some room.
 pub const MEMORY_BOUND_MB: u64 = 400;
 
@@ -121,7 +121,7 @@ pub fn peak_rss_bytes() -> Option<u64> {
 pub const MAX_SECONDS: f64 = 86_400.0;
 
 /// A rough estimate of a scan's time on `backend`: (seconds, the rate it assumes, in
-/// gyroscope-steps per second). The rates are the lower ends of what README's "Speed" measured
+/// gyroscope-steps per second). The rates are the lower ends of what docs/performance.md measured
 /// on the 2-core development machine (CPU f64 lanes: 8e7 per thread, noisy 3e7; the scalar
 /// path of noisy rings larger than the lanes: 4e6 per thread; lavapipe: 1e8 in all) and, for a
 /// hardware GPU, an assumed 5e9 (not measured here).

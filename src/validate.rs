@@ -1,6 +1,6 @@
 //! GPU (f32 or f64) against the CPU reference (f64) on the same points: the largest deviation
 //! of each observable and pass/fail against the tolerances of the GPU's precision, documented
-//! in README.
+//! in docs/gpu.md ("GPU tolerances").
 
 use crate::backend::gpu::GpuBackend;
 use crate::error::Error;
@@ -159,7 +159,7 @@ pub const PHASE_MIN_AMP: f64 = 1e-3;
 /// between the halves of its window cannot be compared more finely). The per-gyroscope means
 /// are reported too but not held to it: near the pitchfork the orientation of the buckling
 /// pattern is nearly neutral and drifts over thousands of periods, and f32 round-off moves it
-/// (see README, "GPU tolerances").
+/// (see docs/gpu.md, "GPU tolerances").
 pub const MEAN_TOL: f64 = 1e-3;
 /// A point is synchronized when sync_error is below this.
 pub const SYNC_THRESHOLD: f64 = 1e-3;
@@ -172,7 +172,7 @@ pub struct Tolerances {
     pub mean: f64,
     /// Whether every point must have the CPU's class and pattern (the buckled pattern's
     /// orientation included) and each gyroscope's mean be within `mean`: in f64, where no
-    /// round-off moves the nearly neutral orientation; not in f32 (README, "GPU tolerances").
+    /// round-off moves the nearly neutral orientation; not in f32 (docs/gpu.md, "GPU tolerances").
     pub exact_classes: bool,
     /// |Δμ| of the leading Floquet multipliers, where held (f64).
     pub floquet: Option<f64>,
@@ -368,7 +368,7 @@ impl Report {
                 format!("multiplier max |Δμ|         {d:.3e}  (tolerance {tol:e})  {}\n", mark(d <= tol))
             }
             (Some(d), None) => format!(
-                "multiplier max |Δμ|         {d:.3e}  (not held in f32: round-off splits degenerate pairs, README \"Floquet multipliers\")\n"
+                "multiplier max |Δμ|         {d:.3e}  (not held in f32: round-off splits degenerate pairs, docs/output.md)\n"
             ),
         };
         let orbits = match &self.off_orbit {
@@ -479,7 +479,8 @@ mod tests {
         let n3 = crate::model::Physical::default();
         let sym = ring_symmetries(&n3);
         assert_eq!(sym.len(), 6, "{sym:?}");
-        let r = Report::compare_orbits(&[c.clone()], &[g.clone()], &[4], std::slice::from_ref(&sym));
+        let r =
+            Report::compare_orbits(&[c.clone()], &[g.clone()], &[4], std::slice::from_ref(&sym));
         assert!((r.amp - 3e-5).abs() < 1e-12 && r.mean < 1e-12, "{r:?}");
         assert!(r.passed() && r.off_orbit == Some(vec![]), "{r:?}");
         assert!(!Report::compare(&[c.clone()], &[g.clone()], &[4]).passed());

@@ -302,7 +302,7 @@ fn class_map(grid: &Grid, slice: &GridSlice, wheres: &[Where]) -> Result<PlotSpe
 /// The time `points` of `grid` take on `backend`: (seconds, gyroscope-steps/s, how that rate
 /// was found). On a GPU it is measured, on the bench workload (1024 rings, 20 periods) with
 /// the grid's largest ring, which also compiles the shader the scan then uses; on the CPU, and
-/// for noisy rings, it is the rough rate of [`crate::scan::estimate`] (README's "Speed"), and
+/// for noisy rings, it is the rough rate of [`crate::scan::estimate`] (docs/performance.md), and
 /// so it is while the tests inject GPU faults (`GYROSCAN_INJECT_GPU_FAULT` counts the device's
 /// read-backs, which a measuring run would take its share of).
 fn estimate(

@@ -72,7 +72,7 @@ impl Param {
         }
     }
 
-    /// SI unit, for messages and README.
+    /// SI unit, for messages and docs/grid.md.
     pub fn unit(self) -> &'static str {
         match self {
             Param::N | Param::Coupling => "1",

@@ -14,7 +14,7 @@ pub const MAX_N: usize = 1024;
 /// Largest number of values of one axis.
 pub const MAX_AXIS_STEPS: u64 = 1_000_000;
 
-/// Keys the grid file accepts (see README, "Grid file").
+/// Keys the grid file accepts (see docs/grid.md).
 pub const SECTIONS: [&str; 6] = ["model", "axes", "integration", "initial", "boundary", "refine"];
 /// Keys of `[refine]`.
 pub const REFINE_KEYS: [&str; 4] = ["levels", "on", "threshold", "max_points"];
@@ -29,9 +29,9 @@ pub const MODEL_KEYS: [&str; Param::ALL.len() + 1] = {
     }
     out
 };
-/// Keys the grid file accepts (see README, "Grid file").
+/// Keys the grid file accepts (see docs/grid.md).
 pub const INITIAL_KEYS: [&str; 4] = ["x", "vx", "y", "vy"];
-/// Keys the grid file accepts (see README, "Grid file").
+/// Keys the grid file accepts (see docs/grid.md).
 pub const AXIS_KEYS: [&str; 4] = ["from", "to", "steps", "scale"];
 
 pub(super) type Result<T> = std::result::Result<T, GridError>;

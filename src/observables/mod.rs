@@ -63,7 +63,7 @@ pub struct Observables {
     /// Phase of Σ_j y_j in each measurement window (radians), the samples of `phase_drift`.
     pub window_phases: Vec<f64>,
     /// RMS deviation of `window_phases` (of every realization) from their circular mean, in
-    /// radians (see README, "Phase drift").
+    /// radians (see docs/robustness.md, "Phase drift").
     pub phase_drift: f64,
     /// RMS deviation of the window phases from each realization's own circular mean, pooled
     /// over realizations (radians): the temporal part of `phase_drift`, what noise does.

@@ -200,7 +200,7 @@ impl From<&Device> for DeviceRecord {
     }
 }
 
-/// How every random number of the scan can be drawn again (README, "Realizations and noise"),
+/// How every random number of the scan can be drawn again (docs/robustness.md),
 /// with the mass draws u_j of each realization listed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RandomDraws {

@@ -80,6 +80,37 @@ pub fn cell(v: f64) -> String {
     }
 }
 
+/// `v`, one of `values` (the values an axis takes), as a person reads it in a message or a
+/// label: the shortest decimal within a twentieth of the gap to its nearest other value, so
+/// that neighbours stay apart (−0.8867 for −0.8866666666666667 among 64 values from −0.9 to
+/// −0.86), written as [`cell`] writes it; the topology's name for `coupling`. The CSV keeps
+/// every digit ([`axis_cell`]).
+pub fn shown(param: Param, v: f64, values: &[f64]) -> String {
+    if param == Param::Coupling {
+        return axis_cell(param, v);
+    }
+    cell(rounded(v, values))
+}
+
+/// [`shown`]'s number: `v` itself where its shortest decimal has at most 6 significant digits
+/// (a value the user wrote, or a round lattice value), else to the fewest significant digits
+/// within a twentieth of the gap to its nearest other value in `values` (`v` itself where it
+/// has none, or is not finite).
+pub fn rounded(v: f64, values: &[f64]) -> f64 {
+    let digits = format!("{:e}", v.abs());
+    let digits =
+        digits.split('e').next().map_or(0, |m| m.chars().filter(char::is_ascii_digit).count());
+    let gap =
+        values.iter().map(|w| (w - v).abs()).filter(|&d| d > 0.0).fold(f64::INFINITY, f64::min);
+    if digits <= 6 || !v.is_finite() || !gap.is_finite() {
+        return v;
+    }
+    (1..17)
+        .filter_map(|p| format!("{:.*e}", p - 1, v).parse::<f64>().ok())
+        .find(|r| (r - v).abs() <= gap / 20.0)
+        .unwrap_or(v)
+}
+
 /// An axis value as the CSV writes it: the topology's name for `coupling`, else [`cell`].
 pub fn axis_cell(param: Param, v: f64) -> String {
     match param {
@@ -231,4 +262,30 @@ pub fn write_all(outputs: &[Box<dyn Output>], grid: &Grid, table: &Table) -> Res
         staged.write(o.path(), |w| o.write(grid, table, w))?;
     }
     staged.commit()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Messages show the digits that tell an axis's values apart, no more.
+    #[test]
+    fn a_value_is_shown_to_the_digits_its_neighbours_need() {
+        use crate::grid::{Axis, Scale};
+        let axis = |from, to, steps, scale| Axis { param: Param::Lambda, from, to, steps, scale };
+        let lambda = axis(-0.9, -0.86, 64, Scale::Linear).values();
+        let v = lambda[21];
+        assert_eq!(format!("{v}"), "-0.8866666666666667");
+        assert_eq!(shown(Param::Lambda, v, &lambda), "-0.8867");
+        // Every value stays apart from its neighbours.
+        let all: Vec<f64> = lambda.iter().map(|&v| rounded(v, &lambda)).collect();
+        assert!(all.windows(2).all(|w| w[1] > w[0]), "{all:?}");
+        // Log axes and small values keep the CSV's notation; a single value is shown whole.
+        let a_d = axis(1e-4, 2e-3, 32, Scale::Log).values();
+        assert_eq!(shown(Param::AD, a_d[5], &a_d), cell(1.62e-4));
+        assert_eq!(shown(Param::OmegaZ, 308.123456789, &[308.123456789]), "308.123456789");
+        assert_eq!(shown(Param::Lambda, -0.5, &[-0.9, -0.5]), "-0.5");
+        // What the user wrote stays as written, whatever the gaps.
+        assert_eq!(shown(Param::OmegaZ, 308.0, &[0.0, 308.0, 1000.0]), "308");
+    }
 }

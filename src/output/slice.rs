@@ -58,7 +58,8 @@ pub fn nearest(values: &[f64], param: Param, asked: &str) -> Result<(usize, bool
         .enumerate()
         .min_by(|a, b| (a.1 - want).abs().total_cmp(&(b.1 - want).abs()))
         .ok_or_else(|| format!("`{}` has no values", param.key()))?;
-    Ok((i, values[i] == want))
+    // The value as messages show it ([`super::shown`]) counts as that value.
+    Ok((i, values[i] == want || super::rounded(values[i], values) == want))
 }
 
 /// What a slice of a grid keeps: the axes it fixes, and the swept axes it leaves free.
@@ -96,7 +97,7 @@ impl GridSlice {
             if !exact {
                 notes.push(format!(
                     "{w}: the nearest value of the grid is {}",
-                    axis_cell(axis.param, values[i])
+                    super::shown(axis.param, values[i], &values)
                 ));
             }
             fixed.push((k, i));
@@ -142,10 +143,11 @@ pub fn facet_name(grid: &Grid, facet: &[(usize, usize)]) -> String {
         .join(".")
 }
 
-/// The values of axis `k` of `grid` as the CSV writes them.
+/// The values of axis `k` of `grid` as messages show them ([`super::shown`]).
 pub fn axis_cells(grid: &Grid, k: usize) -> Vec<String> {
     let a = &grid.axes[k];
-    a.values().iter().map(|&v| axis_cell(a.param, v)).collect()
+    let values = a.values();
+    values.iter().map(|&v| super::shown(a.param, v, &values)).collect()
 }
 
 /// The index of the grid point whose axis `k` takes value `index[k]`.

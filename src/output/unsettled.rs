@@ -62,7 +62,15 @@ impl Unsettled {
                 };
                 let lo = rows.iter().min_by(|x, y| value(x).total_cmp(&value(y)));
                 let hi = rows.iter().max_by(|x, y| value(x).total_cmp(&value(y)));
-                let cell = |r: Option<&Vec<&String>>| r.map_or(String::new(), |r| r[a].clone());
+                // Clean numbers for a person: to the digits that tell the axis's values apart.
+                let all: Vec<f64> =
+                    table.rows.iter().filter_map(|r| r[at[a]].parse().ok()).collect();
+                let cell = |r: Option<&Vec<&String>>| {
+                    r.map_or(String::new(), |r| match (axis.param, r[a].parse::<f64>()) {
+                        (crate::grid::Param::Coupling, _) | (_, Err(_)) => r[a].clone(),
+                        (p, Ok(v)) => crate::output::shown(p, v, &all),
+                    })
+                };
                 (axis.param.key().to_string(), cell(lo), cell(hi))
             })
             .collect();

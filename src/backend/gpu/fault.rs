@@ -1,6 +1,6 @@
-//! Injected device faults, for testing the recovery (`GYROSCAN_INJECT_GPU_FAULT`). Only a
-//! build with the `fault-injection` feature reads the variable: the tests' build (Cargo.toml
-//! turns it on for them), never a user's `cargo build` or `cargo install`.
+//! Injected device faults, for testing the recovery (`GYROSCAN_INJECT_GPU_FAULT`). Read at run
+//! time by every build, so that the tests run the binary `cargo build` makes (one compile of
+//! the library for both); unset, as it is for every user, nothing is injected.
 
 use crate::error::Error;
 
@@ -11,10 +11,6 @@ use crate::error::Error;
 ///   hold, an error that takes the uncaptured-error path of a real out-of-memory error;
 /// - `lost:K`: the device is destroyed just before read-back K (a lost device).
 #[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(
-    not(feature = "fault-injection"),
-    expect(dead_code, reason = "only the fault-injection build makes one")
-)]
 pub(super) enum Fault {
     Once(usize),
     After(usize),
@@ -23,13 +19,7 @@ pub(super) enum Fault {
 }
 
 impl Fault {
-    /// The fault `GYROSCAN_INJECT_GPU_FAULT` asks for; none without the feature.
-    #[cfg(not(feature = "fault-injection"))]
-    pub(super) fn from_env() -> Option<Fault> {
-        None
-    }
-
-    #[cfg(feature = "fault-injection")]
+    /// The fault `GYROSCAN_INJECT_GPU_FAULT` asks for; none where it is unset or malformed.
     pub(super) fn from_env() -> Option<Fault> {
         let v = std::env::var("GYROSCAN_INJECT_GPU_FAULT").ok()?;
         let (mode, k) = v.split_once(':')?;

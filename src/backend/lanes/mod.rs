@@ -425,7 +425,7 @@ fn rk4_step_forced<const N: usize, const NOISY: bool, const WIDE: bool>(
 /// ([`UNIFORM_FROM`]): on an AMD EPYC (Zen 3), `bench` N = 11 … 16 measured 1.04–1.19× at
 /// best (one to four rounds of six to ten runs per size, alternating; medians 0.94–1.17×),
 /// N = 10 0.99×, N = 3 and 5 1.0–1.04× at best but 0.94–1.03× in the medians, N = 6 and 8
-/// 0.93–0.98× (medians 0.86–0.98×; README, "Uniform rings on AVX2"). Not on AVX-512, where it
+/// 0.93–0.98× (medians 0.86–0.98×; docs/performance.md, "Uniform rings on AVX2"). Not on AVX-512, where it
 /// was not measured (and N ≥ 6 is written out).
 struct Shape<const N: usize, const WIDE: bool>;
 

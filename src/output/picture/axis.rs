@@ -105,8 +105,8 @@ impl MapAxis {
                 }
                 let v = self.values[i as usize];
                 match self.param {
-                    Some(p) => crate::output::axis_cell(p, v),
-                    None => crate::output::cell(v),
+                    Some(p) => crate::output::shown(p, v, &self.values),
+                    None => crate::output::cell(crate::output::rounded(v, &self.values)),
                 }
             }
             Kind::Log => format!("{:.1e}", 10f64.powf(t)),

@@ -59,7 +59,7 @@ pub fn render_branches(csv: &Path, spec: &PlotSpec, out: &Path) -> Result<Vec<St
             return Err(Error::NeedsWhere {
                 what: format!("plot {}", csv.display()),
                 axis: header[i].clone(),
-                values: values.iter().map(|&v| crate::output::axis_cell(param, v)).collect(),
+                values: values.iter().map(|&v| crate::output::shown(param, v, &values)).collect(),
             });
         };
         let (k, exact) = crate::output::slice::nearest(&values, param, &w.value)
@@ -67,7 +67,7 @@ pub fn render_branches(csv: &Path, spec: &PlotSpec, out: &Path) -> Result<Vec<St
         if !exact {
             notes.push(format!(
                 "--where {w}: the nearest value in the CSV is {}",
-                crate::output::axis_cell(param, values[k])
+                crate::output::shown(param, values[k], &values)
             ));
         }
         chosen.push((i, values[k]));

@@ -110,7 +110,7 @@ impl Map {
                     let title = format!(
                         "{} = {}{}",
                         symbol(&table.header[*k]),
-                        axis_cell(*param, v),
+                        crate::output::shown(*param, v, values),
                         unit_suffix(&table.header[*k])
                     );
                     let rows = rows
@@ -288,7 +288,7 @@ fn slice_rows<'t>(
             return Err(Error::NeedsWhere {
                 what: format!("plot {}", csv.display()),
                 axis: table.header[k].clone(),
-                values: values.iter().map(|&v| axis_cell(param, v)).collect(),
+                values: values.iter().map(|&v| crate::output::shown(param, v, &values)).collect(),
             });
         }
     }

@@ -61,7 +61,10 @@ pub fn render_response(
                 return Err(Error::NeedsWhere {
                     what: format!("plot {}", csv.display()),
                     axis: axis.clone(),
-                    values: values.iter().map(|&v| crate::output::axis_cell(param, v)).collect(),
+                    values: values
+                        .iter()
+                        .map(|&v| crate::output::shown(param, v, &values))
+                        .collect(),
                 })
             }
             Some(w) => {
@@ -70,7 +73,7 @@ pub fn render_response(
                 if !exact {
                     notes.push(format!(
                         "--where {w}: the nearest value in the CSV is {}",
-                        crate::output::axis_cell(param, values[i])
+                        crate::output::shown(param, values[i], &values)
                     ));
                 }
                 chosen = Some(values[i]);

@@ -2,7 +2,7 @@
 //! reference. Without an adapter these tests print why and pass, unless GYROSCAN_REQUIRE_GPU=1
 //! (set by .ci/run after installing lavapipe), where a missing adapter fails them.
 
-mod common;
+use crate::common;
 
 use gyroscan::backend::gpu::GpuBackend;
 use gyroscan::classify::{classify, pattern};

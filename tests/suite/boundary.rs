@@ -1,6 +1,6 @@
 //! `gyroscan boundary`: the Floquet locus of the pitchfork against simulation and the scan.
 
-mod common;
+use crate::common;
 
 use std::fs;
 

@@ -5,7 +5,7 @@
 //! polynomials). Without an adapter these tests print why and pass,
 //! unless GYROSCAN_REQUIRE_GPU=1 (CI), where they fail.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::Path;

@@ -1,6 +1,6 @@
 //! Maps that refine themselves where the region changes (`[refine]`).
 
-mod common;
+use crate::common;
 
 use gyroscan::backend::cpu::CpuBackend;
 use gyroscan::boundary::locate;

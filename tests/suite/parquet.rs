@@ -3,7 +3,7 @@
 //! shards merged to the unsharded file's bytes, read back by `plot` and by pyarrow (a killed
 //! Parquet scan resumed to the same bytes: tests/resume.rs).
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::Path;

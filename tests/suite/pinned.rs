@@ -12,7 +12,7 @@
 //! 5e-14 relative of the previous ones (the means, of 1e-9 size near zero, within 1.2e-12),
 //! the same classes.
 
-mod common;
+use crate::common;
 
 use common::{gyroscan, stderr};
 

@@ -1,6 +1,6 @@
 //! `gyroscan trace`: the waveforms of one point, from the same seeded start as its scan row.
 
-mod common;
+use crate::common;
 
 use std::fs;
 

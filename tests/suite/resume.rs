@@ -2,7 +2,7 @@
 //! shards and `merge`,
 //! and `--manifest` reruns, all byte for byte against one uninterrupted scan.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::process::Stdio;

@@ -1,7 +1,7 @@
 //! Adaptive transients (`[integration] transient = "auto"`): each point integrates as long as it
 //! needs to settle, and no point that did not settle passes silently.
 
-mod common;
+use crate::common;
 
 use std::collections::HashMap;
 use std::fs;

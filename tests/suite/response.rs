@@ -2,7 +2,7 @@
 //! sweeps of the same CSV, the jumps of the hysteresis loop at the saddle-nodes, and the
 //! equilibria of eq. (B2a).
 
-mod common;
+use crate::common;
 
 use std::fs;
 

@@ -1,6 +1,6 @@
 //! `gyroscan continue`: branches of periodic orbits through their bifurcations.
 
-mod common;
+use crate::common;
 
 use gyroscan::boundary::locate;
 use gyroscan::continuation::{branches, PointType, Settings};

@@ -1,7 +1,7 @@
 //! `gyroscan plot` and `scan --png`: the picture shows every cell where the CSV puts it, in the
 //! colour of its value.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::Path;

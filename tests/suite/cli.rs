@@ -1,6 +1,6 @@
 //! The real `gyroscan` binary on small grids: outputs, determinism, and bad input.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::Path;

@@ -2,7 +2,7 @@
 //! SIGTERM at a chunk boundary, a resume that will not mix backends unless told, and a resume
 //! of a finished scan that does nothing.
 
-mod common;
+use crate::common;
 
 use std::fs;
 use std::path::Path;
