@@ -7,9 +7,9 @@
 //! being one ring-step.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use gyroscan::backend::cpu::CpuBackend;
-use gyroscan::bench::bench_grid;
-use gyroscan::evaluate::{points, single_runs};
+use gyroscan::engine::backend::cpu::CpuBackend;
+use gyroscan::engine::bench::bench_grid;
+use gyroscan::engine::evaluate::{points, single_runs};
 use gyroscan::grid::Grid;
 
 fn bench(c: &mut Criterion) {
@@ -20,7 +20,7 @@ fn bench(c: &mut Criterion) {
     for n in [3, 8] {
         // The workload of `gyroscan bench`: 4096 couplings across λ_c, 50 + 50 periods.
         let grid = bench_grid(n, 4096, 100);
-        let ring_steps = gyroscan::plan::ring_steps(&grid.plan, grid.len());
+        let ring_steps = gyroscan::physics::plan::ring_steps(&grid.plan, grid.len());
         group.throughput(Throughput::Elements(ring_steps as u64));
         group.bench_function(format!("N={n} threads={threads}"), |b| {
             b.iter(|| single_runs(&cpu, &grid, 0..grid.len()).unwrap())
@@ -38,7 +38,7 @@ fn bench(c: &mut Criterion) {
              [integration]\ntransient_periods = 100\nmeasure_periods = 100\n"
         ))
         .unwrap();
-        let ring_steps = gyroscan::plan::ring_steps(&grid.plan, grid.len());
+        let ring_steps = gyroscan::physics::plan::ring_steps(&grid.plan, grid.len());
         group.throughput(Throughput::Elements(ring_steps as u64));
         group.bench_function(format!("32x32 {name} threads={threads}"), |b| {
             b.iter(|| points(&cpu, &grid, 0..grid.len()).unwrap())

@@ -7,7 +7,7 @@
 //! `cargo bench --bench fp_peak` (x86_64 with AVX-512 or AVX2; elsewhere it says so).
 //!
 //! The kernel's operations per RK4 step of one register of rings, counted from
-//! `src/backend/lanes/mod.rs`: per gyroscope and stage 26 (16 for the drive axis with its
+//! `src/engine/backend/lanes/mod.rs`: per gyroscope and stage 26 (16 for the drive axis with its
 //! stencil, 10 for the sense axis with its negated damping), 2 per state component and stage
 //! state (three of them), 6 per component for the final sum: 152 N; a measured step adds the
 //! running sums, 11 per gyroscope and 3 per pair. `gyroscan bench` measures half its periods,

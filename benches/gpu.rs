@@ -5,9 +5,9 @@
 //! being one ring-step.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use gyroscan::backend::gpu::GpuBackend;
-use gyroscan::bench::bench_grid;
-use gyroscan::evaluate::single_runs;
+use gyroscan::engine::backend::gpu::GpuBackend;
+use gyroscan::engine::bench::bench_grid;
+use gyroscan::engine::evaluate::single_runs;
 
 fn bench(c: &mut Criterion) {
     let gpu = match GpuBackend::new(None) {
@@ -21,7 +21,7 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     for n in [3, 8] {
         let grid = bench_grid(n, 4096, 100);
-        let ring_steps = gyroscan::plan::ring_steps(&grid.plan, grid.len());
+        let ring_steps = gyroscan::physics::plan::ring_steps(&grid.plan, grid.len());
         group.throughput(Throughput::Elements(ring_steps as u64));
         single_runs(&gpu, &grid, 0..64).unwrap();
         group.bench_function(format!("N={n} {}", gpu.adapter_info().name), |b| {

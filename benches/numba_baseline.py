@@ -110,7 +110,7 @@ def check(got, state, lam, table, h, spp, f, gam, k, beta, g):
 
 
 def rate(rings, periods, fastmath, steps_per_period=64):
-    # Table I defaults, dimensionless as in benches/numpy_baseline.py and src/model.
+    # Table I defaults, dimensionless as in benches/numpy_baseline.py and src/physics/model.
     m, c, kappa, mu = 1.0e-9, 5.1472e-7, 2.6494, 2.933
     wd, ad, omega = 5.165e4, 1.0e-3, 308.0
     w0 = math.sqrt(kappa / m)

@@ -3,7 +3,7 @@
 vectorized over the rings with numpy, in float32 and float64. Prints ring-steps per second.
 
 Not part of CI. Run: python3 benches/numpy_baseline.py [--rings 4096] [--periods 20] [--n 3]
-Same dimensionless equations as src/model (see README), same default parameters, bidirectional
+Same dimensionless equations as src/physics/model (see README), same default parameters, bidirectional
 ring, drive from a table indexed by the step number.
 """
 import argparse

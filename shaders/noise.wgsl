@@ -1,6 +1,6 @@
 // Counter-based random numbers for the sense-axis noise: Threefry-2x32 with 20 rounds, turned
 // into normals by Box-Muller (`normals`, in noise_f32.wgsl or noise_f64.wgsl after this file).
-// Keep in sync with src/model/noise.rs (`threefry`). The rounds are unrolled: lavapipe counts
+// Keep in sync with src/physics/model/noise.rs (`threefry`). The rounds are unrolled: lavapipe counts
 // every loop iteration of an invocation against a cap of 65,535.
 
 const PARITY: u32 = 0x1BD11BDAu;

@@ -1,5 +1,5 @@
 // Two standard normals from two random words (Box-Muller) in f32. Keep in sync with
-// `box_muller` in src/model/noise.rs.
+// `box_muller` in src/physics/model/noise.rs.
 fn normals(r: vec2<u32>) -> vec2<real> {
     let scale = 1.0 / 16777216.0;
     let u1 = (f32(r.x >> 8u) + 0.5) * scale;

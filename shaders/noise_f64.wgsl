@@ -1,6 +1,6 @@
 // Two standard normals from two random words (Box-Muller) in f64, from polynomials: WGSL has
 // no f64 log, sin or cos (and naga's are invalid SPIR-V, gfx-rs/wgpu#6087). Keep in sync with
-// `normals_f64` in src/model/noise.rs, which says how; within 4 ulp of the CPU's normals.
+// `normals_f64` in src/physics/model/noise.rs, which says how; within 4 ulp of the CPU's normals.
 
 const LG1: f64 = 6.666666666666735130e-01;
 const LG2: f64 = 3.999999999940941908e-01;

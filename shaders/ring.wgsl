@@ -1,10 +1,10 @@
 // The gyroscope ring on the GPU: one invocation integrates one ring (one parameter point) for
 // one chunk of RK4 steps, its state kept in `state` between chunks.
 //
-// Keep in sync with src/model/ring.rs (`ring_rhs`), src/model/rk4.rs (`Rk4::step`) and
-// src/observables.rs (`Sums::add`), and the noise blocks with `Noise::advance` in
-// src/model/noise.rs (shaders/noise.wgsl is appended when the ring has noise). This file is a
-// template: src/backend/gpu/wgsl.rs expands
+// Keep in sync with src/physics/model/ring.rs (`ring_rhs`), src/physics/model/rk4.rs (`Rk4::step`) and
+// src/physics/observables.rs (`Sums::add`), and the noise blocks with `Noise::advance` in
+// src/physics/model/noise.rs (shaders/noise.wgsl is appended when the ring has noise). This file is a
+// template: src/engine/backend/gpu/wgsl.rs expands
 // every `{{...}}` line for one ring size N with the gyroscope loops unrolled (on lavapipe,
 // per-invocation arrays indexed in loops ran 45x slower than unrolled code). Variable names
 // follow the Rust: gyroscope j is `g{j}` = (X, X', Y, Y'), its coefficients `c{j}` =
@@ -150,7 +150,7 @@ fn measure(@builtin(global_invocation_id) id: vec3<u32>) {
 // chunk.steps steps of a drive period (one whole period for the monodromy) from its stored state
 // (a period start) together with the tangent that starts as the unit vector e_c, and writes the
 // tangent's end into `sums` (4N floats at (r 4N + c) 4N). Keep in sync with `flow_map` in
-// src/floquet.rs.
+// src/physics/floquet.rs.
 @compute @workgroup_size(64)
 fn variational(@builtin(global_invocation_id) id: vec3<u32>) {
     let r = id.x / (4u * N);

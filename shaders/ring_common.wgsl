@@ -1,6 +1,6 @@
 // What shaders/ring.wgsl and shaders/ring_group.wgsl share, included by both where they say
 // {{COMMON}}: the float type, the constants of the ring's buffers (from `Layout` in
-// src/backend/gpu/layout.rs), the dispatch uniforms and bindings, one gyroscope's derivative
+// src/engine/backend/gpu/layout.rs), the dispatch uniforms and bindings, one gyroscope's derivative
 // and linearization, the RK4 combination, and the small helpers. Its {{...}} blocks are
 // expanded by the including shader's generator, for its own `Ring` (one ring's gyroscopes, or
 // one invocation's slots).
@@ -23,7 +23,7 @@ const STATE: u32 = {{STATE}}u;
 // SUMS_FIXED floats and FOLD_N per step of the period (see `sums_len`).
 const SUMS_FIXED: u32 = {{SUMS_FIXED}}u;
 const FOLD_N: u32 = {{FOLD_N}}u;
-// Offsets into a ring's slices, from `Layout` in src/backend/gpu/layout.rs (which also gives
+// Offsets into a ring's slices, from `Layout` in src/engine/backend/gpu/layout.rs (which also gives
 // the unrolled per-gyroscope indices below): the Coriolis factor and the step h in `params`,
 // the divergence flag in `state`, period_diff in `sums`.
 const P_CORIOLIS: u32 = {{P_CORIOLIS}}u;
@@ -36,7 +36,7 @@ const U_FOLD: u32 = {{U_FOLD}}u;
 // `Chunk::resid` of a chunk that writes no residuals.
 const NO_RESIDUAL: u32 = 0xffffffffu;
 
-// Keep in sync with `Chunk` in src/backend/gpu/mod.rs.
+// Keep in sync with `Chunk` in src/engine/backend/gpu/mod.rs.
 struct Chunk {
     rings: u32,
     steps: u32,
@@ -75,7 +75,7 @@ fn gyro_rhs(s: vec4<real>, c: vec4<real>, l: real, drive: real, stencil: real) -
 }
 
 // One gyroscope's linearized derivative along the tangent `v`; `stencil` is the coupling of
-// the tangent. Keep in sync with `ring_jvp` in src/model/ring.rs.
+// the tangent. Keep in sync with `ring_jvp` in src/physics/model/ring.rs.
 fn gyro_jvp(s: vec4<real>, v: vec4<real>, c: vec4<real>, l: real, stencil: real) -> vec4<real> {
     let dax = -c.x * v.y - c.y * v.x - 3.0 * c.z * s.x * s.x * v.x + coriolis * v.w + l * stencil;
     let day = -c.x * v.w - c.y * v.z - 3.0 * c.z * s.z * s.z * v.z - coriolis * v.y;
@@ -126,7 +126,7 @@ fn next_phase(i: u32, period: u32) -> u32 {
 
 // The tangent `v0` carried along the orbit from `s0` over `steps` RK4 steps from a period
 // start: the orbit and its linearization stepped together. Mirrors `flow_map` in
-// src/floquet.rs.
+// src/physics/floquet.rs.
 fn tangent_flow(s0: Ring, v0: Ring, steps: u32) -> Ring {
     var s = s0;
     var v = v0;

@@ -4,10 +4,10 @@
 // 0..G-1, gyroscope j = lid G + g; slots past N idle), the neighbours' drive displacements
 // passed through workgroup memory at every RK4 stage, for one chunk of RK4 steps.
 //
-// The mirror of shaders/ring.wgsl (same buffers, same `Layout` of src/backend/gpu/layout.rs,
-// same arithmetic per gyroscope: `ring_rhs` in src/model/ring.rs, `Rk4::step` in
-// src/model/rk4.rs, the folded sums of `Sums::add` in src/observables/sums.rs). A template:
-// src/backend/gpu/group.rs expands every `{{...}}` line for one N with the slot loops
+// The mirror of shaders/ring.wgsl (same buffers, same `Layout` of src/engine/backend/gpu/layout.rs,
+// same arithmetic per gyroscope: `ring_rhs` in src/physics/model/ring.rs, `Rk4::step` in
+// src/physics/model/rk4.rs, the folded sums of `Sums::add` in src/physics/observables/sums.rs). A template:
+// src/engine/backend/gpu/group.rs expands every `{{...}}` line for one N with the slot loops
 // unrolled (no per-invocation array), and the loops over invocations too (lavapipe stops an
 // invocation after 65,535 loop iterations in all, so no loop runs inside the step loop).
 

@@ -2,9 +2,9 @@
 //! text or (`--json`) one JSON document for scripts such as `benches/device_check.sh`.
 
 use super::BenchArgs;
-use crate::backend::cpu::CpuBackend;
-use crate::backend::Integrator;
-use crate::bench::{bench_grid, time};
+use crate::engine::backend::cpu::CpuBackend;
+use crate::engine::backend::Integrator;
+use crate::engine::bench::{bench_grid, time};
 use crate::error::Error;
 use crate::output::manifest::DeviceRecord;
 

@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use super::{default_out, read_grid, BoundaryArgs};
-use crate::boundary::{locus_along, BoundaryError};
+use crate::analyses::boundary::{locus_along, BoundaryError};
 use crate::error::Error;
 use crate::grid::Param;
 use crate::output::manifest::Provenance;
@@ -27,13 +27,13 @@ pub fn run(args: BoundaryArgs) -> Result<(), Error> {
     let record = super::outputs_of_grid(&args.grid, &out)?;
     let backend = args.device.open(&grid, args.quiet)?;
     let start = Instant::now();
-    let (others, rows) = crate::backend::cpu::pool(args.device.adapter.threads())?
+    let (others, rows) = crate::engine::backend::cpu::pool(args.device.adapter.threads())?
         .install(|| locus_along(&grid, param, backend.as_ref()))
         .map_err(|e| match e {
             BoundaryError::Grid(source) => Error::Grid { path: name.clone(), source },
             BoundaryError::Device(e) => e,
         })?;
-    let table = crate::boundary::table_along(param, &others, &rows);
+    let table = crate::analyses::boundary::table_along(param, &others, &rows);
     let provenance = Provenance::of_grid("boundary", &name, &grid, &out, &[param]);
     let outputs: Vec<Box<dyn Output>> = vec![
         format.long_table(&out, provenance.metadata()),

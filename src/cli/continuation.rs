@@ -6,14 +6,14 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::{default_out, read_grid, ContinueArgs};
-use crate::backend::Integrator;
-use crate::continuation::{
+use crate::analyses::continuation::{
     branches, branches_on, follow_fold, follow_locus, locus_table, table, Branch, Locus, PointType,
     Settings,
 };
+use crate::engine::backend::Integrator;
+use crate::engine::orbit::{Batcher, Seat};
 use crate::error::{Error, GridError};
 use crate::grid::{Grid, Param};
-use crate::orbit::{Batcher, Seat};
 use crate::output::manifest::Provenance;
 use crate::output::picture::{render_branches, write_picture, PlotSpec};
 use crate::output::slice::Where;
@@ -57,8 +57,8 @@ pub fn run(args: ContinueArgs) -> Result<(), Error> {
     let threads = args.device.adapter.threads();
     let (found, batched) = match backend.device().kind() {
         "cpu" => {
-            let found: Vec<(usize, Vec<Branch>)> =
-                crate::backend::cpu::pool(threads)?.install(|| {
+            let found: Vec<(usize, Vec<Branch>)> = crate::engine::backend::cpu::pool(threads)?
+                .install(|| {
                     rows.par_iter().map(|&i| (i, branches(&grid, i, param, settings))).collect()
                 });
             (found, None)
@@ -187,48 +187,49 @@ fn run_locus(
     let others: Vec<usize> =
         (0..grid.axes.len()).filter(|&j| grid.axes[j].param != param && j != k2).collect();
     let threads = args.device.adapter.threads();
-    let found: Vec<(Vec<f64>, Vec<Locus>)> = crate::backend::cpu::pool(threads)?.install(|| {
-        rows.par_iter()
-            .map(|&i| {
-                let point = grid.point(i);
-                let bs = branches(grid, i, param, settings);
-                let base = &point.model;
-                // Each special point once: a fold curve that runs through a cusp comes back as
-                // the other fold of the same branch, whose curve it then already is.
-                let mut loci: Vec<Locus> = Vec::new();
-                for (j, b) in bs.iter().enumerate() {
-                    for p in b
-                        .points
-                        .iter()
-                        .filter(|p| matches!(p.point_type, PointType::Bp | PointType::Lp))
-                    {
-                        let on = |l: &Locus| {
-                            l.points.iter().any(|x| {
-                                x.q == a2.from && (x.p - p.param).abs() <= 1e-7 * p.param.abs()
-                            })
-                        };
-                        if loci.iter().any(on) {
-                            continue;
+    let found: Vec<(Vec<f64>, Vec<Locus>)> =
+        crate::engine::backend::cpu::pool(threads)?.install(|| {
+            rows.par_iter()
+                .map(|&i| {
+                    let point = grid.point(i);
+                    let bs = branches(grid, i, param, settings);
+                    let base = &point.model;
+                    // Each special point once: a fold curve that runs through a cusp comes back as
+                    // the other fold of the same branch, whose curve it then already is.
+                    let mut loci: Vec<Locus> = Vec::new();
+                    for (j, b) in bs.iter().enumerate() {
+                        for p in b
+                            .points
+                            .iter()
+                            .filter(|p| matches!(p.point_type, PointType::Bp | PointType::Lp))
+                        {
+                            let on = |l: &Locus| {
+                                l.points.iter().any(|x| {
+                                    x.q == a2.from && (x.p - p.param).abs() <= 1e-7 * p.param.abs()
+                                })
+                            };
+                            if loci.iter().any(on) {
+                                continue;
+                            }
+                            let follow = match p.point_type {
+                                PointType::Lp => follow_fold,
+                                _ => follow_locus,
+                            };
+                            loci.push(follow(
+                                base,
+                                &grid.plan,
+                                (param, param2),
+                                (j, b),
+                                p,
+                                ((a.from, a.to), (a2.from, a2.to)),
+                                args.max_points as usize,
+                            ));
                         }
-                        let follow = match p.point_type {
-                            PointType::Lp => follow_fold,
-                            _ => follow_locus,
-                        };
-                        loci.push(follow(
-                            base,
-                            &grid.plan,
-                            (param, param2),
-                            (j, b),
-                            p,
-                            ((a.from, a.to), (a2.from, a2.to)),
-                            args.max_points as usize,
-                        ));
                     }
-                }
-                (others.iter().map(|&j| point.coords[j]).collect(), loci)
-            })
-            .collect()
-    });
+                    (others.iter().map(|&j| point.coords[j]).collect(), loci)
+                })
+                .collect()
+        });
     let other_params: Vec<Param> = others.iter().map(|&j| grid.axes[j].param).collect();
     let table = locus_table(&other_params, (param, param2), &found);
     let mut provenance = Provenance::of_grid("continue", name, grid, &out, &[param]);

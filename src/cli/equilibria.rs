@@ -1,8 +1,8 @@
 //! `gyroscan equilibria`: every mean-value equilibrium of a ring (eq. B2a), to stdout or a CSV.
 
 use super::EquilibriaArgs;
+use crate::atomic;
 use crate::error::Error;
-use crate::output::atomic;
 use crate::output::cell;
 use crate::output::csv::write_table;
 use crate::output::manifest::Provenance;
@@ -23,8 +23,8 @@ pub fn run(args: EquilibriaArgs) -> Result<(), Error> {
         ));
     }
     let n = args.n as usize;
-    let found = crate::equilibria::solve(n, args.stiffness, args.cubic, args.lambda);
-    let table = crate::equilibria::table(n, &found);
+    let found = crate::analyses::equilibria::solve(n, args.stiffness, args.cubic, args.lambda);
+    let table = crate::analyses::equilibria::table(n, &found);
     let (format, _) = args.format.resolve(args.out.as_deref(), |_| PathBuf::new())?;
     match &args.out {
         None if format == Format::Parquet => Err(Error::Usage(

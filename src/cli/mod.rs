@@ -18,14 +18,14 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Parser, Subcommand};
 
-use crate::backend::gpu::GpuBackend;
-use crate::backend::{self, Choice, Integrator};
+use crate::atomic::same_file;
+use crate::engine::backend::gpu::GpuBackend;
+use crate::engine::backend::{self, Choice, Integrator};
 use crate::error::{Error, Unfinished};
 use crate::grid::{Grid, DEFAULT_GRID};
-use crate::output::atomic::same_file;
 use crate::output::check_paths;
+use crate::output::scan::Shard;
 use crate::output::slice::{GridSlice, Where};
-use crate::scan::Shard;
 pub use format::{FormatArg, FormatArgs};
 
 #[derive(Parser, Debug)]
@@ -280,10 +280,10 @@ pub enum PrecisionArg {
 }
 
 impl PrecisionArg {
-    pub fn precision(self) -> crate::backend::gpu::Precision {
+    pub fn precision(self) -> crate::engine::backend::gpu::Precision {
         match self {
-            PrecisionArg::F32 => crate::backend::gpu::Precision::F32,
-            PrecisionArg::F64 => crate::backend::gpu::Precision::F64,
+            PrecisionArg::F32 => crate::engine::backend::gpu::Precision::F32,
+            PrecisionArg::F64 => crate::engine::backend::gpu::Precision::F64,
         }
     }
 }
@@ -310,14 +310,14 @@ impl AdapterArgs {
 
 impl DeviceArgs {
     /// The backend these arguments ask for, for `grid`; with `auto`, says on stderr (unless
-    /// `quiet`) which it took and from what measured rates ([`crate::auto`]).
+    /// `quiet`) which it took and from what measured rates ([`crate::engine::auto`]).
     pub fn open(&self, grid: &Grid, quiet: bool) -> Result<Box<dyn Integrator>, Error> {
         let (adapter, threads) = (self.adapter.adapter.as_deref(), self.adapter.threads());
         let precision = self.adapter.precision.precision();
         let choice = match self.backend {
             BackendArg::Auto => {
                 let (backend, note) =
-                    crate::auto::open(adapter, threads, precision, grid).map_err(flags)?;
+                    crate::engine::auto::open(adapter, threads, precision, grid).map_err(flags)?;
                 if let (Some(note), false) = (note, quiet) {
                     eprintln!("gyroscan: {note}");
                 }

@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use super::PlotArgs;
+use crate::atomic::same_file;
 use crate::error::Error;
-use crate::output::atomic::same_file;
 use crate::output::picture::{self, write_picture, PlotSpec};
 
 /// Draw with `render` into the picture `out` (nothing left behind when it fails) and print its

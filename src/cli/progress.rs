@@ -80,7 +80,7 @@ impl Progress {
                 let secs = self.start.elapsed().as_secs_f64();
                 let per_second = (done - first) as f64 / secs.max(1e-9);
                 let eta = match per_second > 0.0 {
-                    true => crate::scan::duration((total - done) as f64 / per_second),
+                    true => crate::output::scan::duration((total - done) as f64 / per_second),
                     false => "unknown".to_string(),
                 };
                 eprintln!(

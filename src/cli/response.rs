@@ -10,7 +10,7 @@ use crate::output::{write_all, Output};
 
 pub fn run(args: ResponseArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(Some(&args.grid))?;
-    crate::response::check(&grid).map_err(|(key, message)| Error::Grid {
+    crate::analyses::response::check(&grid).map_err(|(key, message)| Error::Grid {
         path: name.clone(),
         source: GridError::key(key, message),
     })?;
@@ -20,7 +20,7 @@ pub fn run(args: ResponseArgs) -> Result<(), Error> {
     let record = super::outputs_of_grid(&args.grid, &out)?;
     let start = Instant::now();
     let backend = if args.sweeps { Some(args.device.open(&grid, args.quiet)?) } else { None };
-    let table = crate::response::table(&grid, backend.as_deref())?;
+    let table = crate::analyses::response::table(&grid, backend.as_deref())?;
     let provenance = Provenance::of_grid("response", &name, &grid, &out, &[]);
     let outputs: Vec<Box<dyn Output>> = vec![
         format.long_table(&out, provenance.metadata()),

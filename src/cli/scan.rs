@@ -5,17 +5,17 @@ use std::path::Path;
 
 use super::progress::Progress;
 use super::{check_outputs, default_out, flags, read_grid, ScanArgs};
-use crate::backend::{Device, Integrator};
+use crate::atomic::same_file;
+use crate::engine::backend::{Device, Integrator};
 use crate::error::Error;
 use crate::grid::Grid;
-use crate::output::atomic::same_file;
 use crate::output::csv::HeatmapCsv;
 use crate::output::manifest::{Manifest, ManifestFile};
 use crate::output::picture::{self, write_picture, PlotSpec};
+use crate::output::scan::{Resume, Shard};
 use crate::output::slice::{axis_cells, GridSlice, Where};
 use crate::output::{write_all, Format, Output};
-use crate::plan::{ring_steps, Sweep};
-use crate::scan::{Resume, Shard};
+use crate::physics::plan::{ring_steps, Sweep};
 
 pub fn run(args: ScanArgs) -> Result<(), Error> {
     let (name, grid) = match &args.manifest {
@@ -91,7 +91,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     } else {
         String::new()
     };
-    let on = crate::evaluate::describe(backend.as_ref(), &grid);
+    let on = crate::engine::evaluate::describe(backend.as_ref(), &grid);
     if !args.quiet {
         for n in &slice.notes {
             eprintln!("gyroscan: --where {n}");
@@ -103,30 +103,31 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     }
     let device = backend.device();
     let (seconds, rate, how) = estimate(backend.as_ref(), &grid, points)?;
-    if seconds > crate::scan::MAX_SECONDS && !args.force {
+    if seconds > crate::output::scan::MAX_SECONDS && !args.force {
         return Err(Error::Usage(format!(
             "grid {name}: {points} points, {steps:.2e} ring-steps of N <= {}, {} on {on} \
              (at a {how} {rate:.0e} gyroscope-steps/s) and {} MB of memory at most: more than a \
              day; shrink the grid or pass --force",
             grid.max_n(),
-            crate::scan::duration(seconds),
-            crate::scan::MEMORY_BOUND_MB,
+            crate::output::scan::duration(seconds),
+            crate::output::scan::MEMORY_BOUND_MB,
         )));
     }
     if !args.quiet {
         eprintln!(
             "gyroscan: estimate: {} on {on} (at a {how} {rate:.0e} gyroscope-steps/s)",
-            crate::scan::duration(seconds)
+            crate::output::scan::duration(seconds)
         );
     }
-    let chunk = crate::scan::chunk_points(&grid, &device, args.chunk_points.map(|k| k as usize));
+    let chunk =
+        crate::output::scan::chunk_points(&grid, &device, args.chunk_points.map(|k| k as usize));
     let mut progress = Progress::new(points, args.quiet, args.progress_interval);
-    let partial = crate::scan::partial_path(&out);
+    let partial = crate::output::scan::partial_path(&out);
     let mut report =
         |done: usize, total: usize, rate: f64| progress.report(done, total, rate, &partial);
     let resume = Resume { on: args.resume, allow_mixed: args.allow_mixed };
     let outcome =
-        crate::scan::run(&grid, backend.as_ref(), shard, &out, resume, chunk, &mut report)
+        crate::output::scan::run(&grid, backend.as_ref(), shard, &out, resume, chunk, &mut report)
             .map_err(super::flags)?;
     progress.finish();
     if !args.quiet {
@@ -138,7 +139,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     // picture, and converted at the end for a Parquet one.
     let rows = match format {
         Format::Csv => {
-            crate::scan::finish(&out)?;
+            crate::output::scan::finish(&out)?;
             out.clone()
         }
         Format::Parquet => partial.clone(),
@@ -153,7 +154,7 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
     }
     // Read back once: the heatmaps' columns and those that find the unsettled points.
     let mut wanted = args.heatmap.clone();
-    for c in crate::scan::Unsettled::columns(&grid) {
+    for c in crate::output::scan::Unsettled::columns(&grid) {
         if !wanted.contains(&c) {
             wanted.push(c);
         }
@@ -165,19 +166,19 @@ pub fn run(args: ScanArgs) -> Result<(), Error> {
         .map(|(_, p)| p.display().to_string())
         .chain(outputs.iter().map(|o| o.path().display().to_string()))
         .collect();
-    let unsettled = crate::scan::Unsettled::of_table(&grid, &table).map_err(read_back)?;
+    let unsettled = crate::output::scan::Unsettled::of_table(&grid, &table).map_err(read_back)?;
     let mut manifest = outcome.manifest(&name, &grid, shard, backend.as_ref(), written);
     manifest.unsettled = unsettled.count;
     manifest.settled_by = unsettled.settled_by;
     let warning = unsettled.warning(&grid.plan);
     manifest.settle_warning = warning.clone();
     if format == Format::Parquet {
-        crate::scan::finish_parquet(&out, &mut manifest)?;
+        crate::output::scan::finish_parquet(&out, &mut manifest)?;
     }
     outputs.push(Box::new(ManifestFile { path: manifest_path, manifest }));
     write_all(&outputs, &grid, &table)?;
     if format == Format::Parquet {
-        crate::scan::drop_partial(&out);
+        crate::output::scan::drop_partial(&out);
     }
     if !args.quiet {
         let resumed = match outcome.resumed_rows {
@@ -221,7 +222,7 @@ fn finished(
     paths: &[&Path],
     quiet: bool,
 ) -> bool {
-    if crate::scan::partial_path(out).exists() || !out.exists() {
+    if crate::output::scan::partial_path(out).exists() || !out.exists() {
         return false;
     }
     let say = |why: String| {
@@ -233,12 +234,12 @@ fn finished(
     let Ok(m) = Manifest::read(record) else {
         return say(format!("{} has no readable manifest at {}", out.display(), record.display()));
     };
-    if m.grid_sha256 != crate::scan::fingerprint(grid)
+    if m.grid_sha256 != crate::output::scan::fingerprint(grid)
         || (m.shard.index, m.shard.count) != (shard.index, shard.count)
     {
         return say(format!("{} was written for another grid or shard", out.display()));
     }
-    match crate::scan::file_sha256(out) {
+    match crate::output::scan::file_sha256(out) {
         Ok(sha) if sha == m.csv_sha256 => {}
         _ => {
             return say(format!(
@@ -302,7 +303,7 @@ fn class_map(grid: &Grid, slice: &GridSlice, wheres: &[Where]) -> Result<PlotSpe
 /// The time `points` of `grid` take on `backend`: (seconds, gyroscope-steps/s, how that rate
 /// was found). On a GPU it is measured, on the bench workload (1024 rings, 20 periods) with
 /// the grid's largest ring, which also compiles the shader the scan then uses; on the CPU, and
-/// for noisy rings, it is the rough rate of [`crate::scan::estimate`] (docs/performance.md), and
+/// for noisy rings, it is the rough rate of [`crate::output::scan::estimate`] (docs/performance.md), and
 /// so it is while the tests inject GPU faults (`GYROSCAN_INJECT_GPU_FAULT` counts the device's
 /// read-backs, which a measuring run would take its share of).
 fn estimate(
@@ -314,11 +315,11 @@ fn estimate(
     let faults = std::env::var_os("GYROSCAN_INJECT_GPU_FAULT").is_some();
     if matches!(device, Device::Gpu(..)) && !grid.has_noise() && !faults {
         let n = grid.max_n();
-        let rate = crate::bench::calibrate(backend, n, false)? * n as f64;
+        let rate = crate::engine::bench::calibrate(backend, n, false)? * n as f64;
         let gyroscope_steps = ring_steps(&grid.plan, points) * n as f64;
         return Ok((gyroscope_steps / rate, rate, "measured"));
     }
-    let (seconds, rate) = crate::scan::estimate(grid, points, &device);
+    let (seconds, rate) = crate::output::scan::estimate(grid, points, &device);
     Ok((seconds, rate, "rough"))
 }
 
@@ -344,7 +345,7 @@ fn run_refined(
             "{flag} does not work with [refine] yet: drop it (the refined map is written whole, as its long CSV)"
         )));
     }
-    let (lattice, _) = crate::refine::check(grid)
+    let (lattice, _) = crate::analyses::refine::check(grid)
         .map_err(|source| Error::Grid { path: name.to_string(), source })?;
     if !args.wheres.is_empty() && args.heatmap.is_empty() && !args.png {
         return Err(Error::Usage(
@@ -392,13 +393,13 @@ fn run_refined(
     if !args.quiet {
         eprintln!(
             "gyroscan: estimate: {} for level 0 on {} (at a {how} {rate:.0e} gyroscope-steps/s), {} more at most if every cell refined",
-            crate::scan::duration(per_point * grid.len() as f64),
+            crate::output::scan::duration(per_point * grid.len() as f64),
             backend.describe(),
-            crate::scan::duration(per_point * (finest as f64 - grid.len() as f64).max(0.0)),
+            crate::output::scan::duration(per_point * (finest as f64 - grid.len() as f64).max(0.0)),
         );
     }
     let cost = (!args.force && per_point > 0.0).then(|| {
-        let most = (crate::scan::MAX_SECONDS / per_point) as u64;
+        let most = (crate::output::scan::MAX_SECONDS / per_point) as u64;
         let why = format!(
             "more than a day on {} at a rough {rate:.0e} gyroscope-steps/s ({most} points)",
             backend.describe()
@@ -407,8 +408,8 @@ fn run_refined(
     });
     // The rows of every chunk go to the partial CSV as they are computed: a killed run resumes
     // from them (`--resume`) to the same bytes.
-    let partial = crate::scan::partial_path(out);
-    let meta = crate::scan::partial_meta_path(out);
+    let partial = crate::output::scan::partial_path(out);
+    let meta = crate::output::scan::partial_meta_path(out);
     let fingerprint = crate::output::manifest::sha256_hex(grid.resolved_toml().as_bytes());
     let mut recorded = serde_json::Value::Null;
     let resumed = match (partial.exists(), args.resume) {
@@ -438,9 +439,9 @@ fn run_refined(
     // What computed the rows so far: a resume on another backend, adapter or precision is
     // refused unless --allow-mixed, as for a scan.
     let source = crate::output::manifest::Source::of(&backend.device());
-    let sources = crate::scan::go_on_with(
+    let sources = crate::output::scan::go_on_with(
         &partial,
-        crate::scan::sources_of(&recorded),
+        crate::output::scan::sources_of(&recorded),
         resumed.len(),
         &source,
         args.allow_mixed,
@@ -452,7 +453,7 @@ fn run_refined(
     };
     let meta_record = serde_json::json!({
         "grid_sha256": fingerprint,
-        "sources": crate::scan::sources_json(&sources),
+        "sources": crate::output::scan::sources_json(&sources),
     });
     std::fs::write(&meta, meta_record.to_string() + "\n").map_err(io(&meta))?;
     if resumed.is_empty() {
@@ -461,7 +462,7 @@ fn run_refined(
             path: partial.clone(),
             source: e.into(),
         })?;
-        w.write_record(crate::refine::header(grid))
+        w.write_record(crate::analyses::refine::header(grid))
             .and_then(|_| w.flush().map_err(Into::into))
             .map_err(|e| Error::Io {
                 what: "cannot write",
@@ -477,7 +478,8 @@ fn run_refined(
     // known); signals stop the refinement once a chunk's rows are on disk.
     let mut stop = Progress::open_ended(args.quiet, args.progress_interval);
     let mut kept = resumed.len();
-    let (first, level) = (kept, crate::refine::header(grid).iter().position(|h| h == "level"));
+    let (first, level) =
+        (kept, crate::analyses::refine::header(grid).iter().position(|h| h == "level"));
     let mut keep = |rows: &[Vec<String>]| -> Result<(), Error> {
         let mut w = ::csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
         for r in rows {
@@ -502,9 +504,12 @@ fn run_refined(
             )
         })
     };
-    let within =
-        crate::refine::Within { cost, chunk: args.chunk_points.map(|k| k as usize), resumed };
-    let refined = crate::refine::refine_within(backend.as_ref(), grid, within, &mut keep)
+    let within = crate::analyses::refine::Within {
+        cost,
+        chunk: args.chunk_points.map(|k| k as usize),
+        resumed,
+    };
+    let refined = crate::analyses::refine::refine_within(backend.as_ref(), grid, within, &mut keep)
         .map_err(super::flags)?;
     if let (true, Some(s)) = (refined.points.is_empty(), &refined.stopped) {
         for p in [&partial, &meta] {
@@ -528,7 +533,7 @@ fn run_refined(
     if let Some(s) = &refined.stopped {
         provenance.notes.push(format!("stopped: {s}"));
     }
-    for r in crate::scan::row_sources(&sources, evaluated) {
+    for r in crate::output::scan::row_sources(&sources, evaluated) {
         provenance.notes.push(format!(
             "points {}..{} in the order computed on {} (resumed with --allow-mixed)",
             r.rows[0], r.rows[1], r.source

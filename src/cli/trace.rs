@@ -1,8 +1,8 @@
 //! `gyroscan trace`: one point's waveforms and the spectrum of its sense output.
 
 use super::{check_outputs, default_out, read_grid, TraceArgs};
+use crate::atomic::Staged;
 use crate::error::Error;
-use crate::output::atomic::Staged;
 use crate::output::csv::write_table;
 use crate::output::picture::{render_trace, Format, Waveforms};
 use crate::output::slice::{axis_cells, point_index};
@@ -47,7 +47,7 @@ pub fn run(args: TraceArgs) -> Result<(), Error> {
         )));
     }
     check_outputs(&[&out, &spectrum, &picture])?;
-    let t = crate::trace::trace(&grid, point, periods)
+    let t = crate::analyses::trace::trace(&grid, point, periods)
         .map_err(|m| Error::Usage(format!("--point/--periods: {m}")))?;
     let mut staged = Staged::new();
     staged.write(&out, |w| write_table(&t.table(), w))?;

@@ -1,9 +1,9 @@
 //! `gyroscan validate`: grid points on the GPU (f32 or f64) against the CPU reference (f64).
 
 use super::{read_grid, ValidateArgs};
-use crate::backend::Integrator;
+use crate::analyses::validate::{compare_backends, sample, DEFAULT_SAMPLE};
+use crate::engine::backend::Integrator;
 use crate::error::Error;
-use crate::validate::{compare_backends, sample, DEFAULT_SAMPLE};
 
 pub fn run(args: ValidateArgs) -> Result<(), Error> {
     let (name, grid) = read_grid(args.grid.as_deref())?;

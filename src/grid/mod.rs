@@ -11,8 +11,8 @@ pub use parse::{AXIS_KEYS, INITIAL_KEYS, MAX_AXIS_STEPS, MAX_N, MODEL_KEYS, SECT
 pub use plan_keys::{INTEGRATION_KEYS, MAX_WINDOWS, PLAN_KEYS};
 
 use crate::error::GridError;
-use crate::model::Physical;
-use crate::plan::{InitialState, Plan};
+use crate::physics::model::Physical;
+use crate::physics::plan::{InitialState, Plan};
 
 /// The grid of `examples/adlambda.toml`, run by `gyroscan scan` without `--grid`.
 pub const DEFAULT_GRID: &str = include_str!("../../examples/adlambda.toml");
@@ -239,13 +239,13 @@ impl Grid {
             ));
         }
         let plan = &grid.plan;
-        if grid.has_noise() && plan.transient == crate::plan::Transient::Auto {
+        if grid.has_noise() && plan.transient == crate::physics::plan::Transient::Auto {
             return Err(GridError::key(
                 "integration.transient",
                 "\"auto\" judges a ring at rest when its motion repeats every period, which noise never lets it do: give transient_periods (a fixed transient) for a noisy grid",
             ));
         }
-        let steps = (crate::plan::longest_transient(plan) + plan.measure_periods)
+        let steps = (crate::physics::plan::longest_transient(plan) + plan.measure_periods)
             .saturating_mul(plan.steps_per_period as u64);
         if grid.has_noise() && steps >= u32::MAX as u64 {
             return Err(GridError::key(
@@ -394,8 +394,8 @@ mod tests {
         assert_eq!(g.len(), 4);
         assert_eq!(g.max_n(), 8);
         let p = g.point(3).model;
-        assert_eq!((p.n, p.coupling), (8, crate::model::Coupling::Unidirectional));
-        assert_eq!(g.point(1).model.coupling, crate::model::Coupling::Unidirectional);
+        assert_eq!((p.n, p.coupling), (8, crate::physics::model::Coupling::Unidirectional));
+        assert_eq!(g.point(1).model.coupling, crate::physics::model::Coupling::Unidirectional);
         assert_eq!(g.point(1).model.n, 3);
         assert_eq!(crate::output::axis_cell(Param::Coupling, 1.0), "unidirectional");
     }

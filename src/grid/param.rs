@@ -1,6 +1,6 @@
 //! The model parameters a grid may fix in `[model]` or sweep in `[axes]`.
 
-use crate::model::{Coupling, Physical};
+use crate::physics::model::{Coupling, Physical};
 
 /// A model parameter, named as in the grid file and the CSV header. Every one is held as an
 /// f64 on an axis: the ring size `n` as an integer, `coupling` as 0 (bidirectional) or 1

@@ -6,8 +6,8 @@ use super::param::Param;
 use super::plan_keys::parse_integration;
 use super::{Axis, Grid, Scale};
 use crate::error::GridError;
-use crate::model::{Coupling, Physical};
-use crate::plan::InitialState;
+use crate::physics::model::{Coupling, Physical};
+use crate::physics::plan::InitialState;
 
 /// Largest ring the grid accepts.
 pub const MAX_N: usize = 1024;
@@ -74,7 +74,8 @@ fn parse_table(text: &str) -> Result<Grid> {
     let integration = parse_integration(integration_table)?;
     base.mass_seed = integration.seed;
     let swept = |p: Param| axes.iter().any(|a| a.param == p && a.steps > 1);
-    if (swept(Param::N) || swept(Param::Coupling)) && integration.sweep != crate::plan::Sweep::None
+    if (swept(Param::N) || swept(Param::Coupling))
+        && integration.sweep != crate::physics::plan::Sweep::None
     {
         return Err(GridError::key(
             "integration.sweep",
@@ -120,7 +121,7 @@ fn parse_table(text: &str) -> Result<Grid> {
         }
     }
     let refine = parse_refine(&root)?;
-    if refine.is_some() && integration.sweep != crate::plan::Sweep::None {
+    if refine.is_some() && integration.sweep != crate::physics::plan::Sweep::None {
         return Err(GridError::key(
             "refine",
             "a map cannot refine itself along a sweep (its points depend on their neighbours along the last axis): drop [refine] or integration.sweep",
@@ -130,7 +131,7 @@ fn parse_table(text: &str) -> Result<Grid> {
 }
 
 /// `[refine]`, where the file has it. What `on` names and which axes are refined is checked
-/// against the grid by [`crate::refine`].
+/// against the grid by [`crate::analyses::refine`].
 fn parse_refine(root: &Table) -> Result<Option<super::Refine>> {
     let Some(v) = root.get("refine") else { return Ok(None) };
     let Value::Table(t) = v else {

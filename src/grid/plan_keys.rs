@@ -11,7 +11,7 @@ use toml::{Table, Value};
 use super::parse::{integer, number, path, type_name, unknown_key, Result};
 use super::resolved::float;
 use crate::error::GridError;
-use crate::plan::{Plan, Sweep, Transient, CHUNK_STEPS, SHOOT_TRANSIENT_PERIODS};
+use crate::physics::plan::{Plan, Sweep, Transient, CHUNK_STEPS, SHOOT_TRANSIENT_PERIODS};
 
 /// One `[integration]` key.
 pub struct PlanKey {

@@ -35,13 +35,13 @@ const ROWS_PER_BATCH: usize = 512;
 pub fn write_rows(
     grid: &Grid,
     start: usize,
-    results: &[crate::observables::Observables],
+    results: &[crate::physics::observables::Observables],
     threads: usize,
     w: &mut dyn Write,
 ) -> std::io::Result<()> {
     let threads = threads.max(1);
     // The text of `part`, rows `first..` of the grid.
-    let format = |first: usize, part: &[crate::observables::Observables]| {
+    let format = |first: usize, part: &[crate::physics::observables::Observables]| {
         let mut csv = ::csv::Writer::from_writer(Vec::new());
         for (k, o) in part.iter().enumerate() {
             csv.write_record(super::row(grid, first + k, o))?;
@@ -222,7 +222,7 @@ impl Output for HeatmapCsv {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::observables::{diverged, Observables};
+    use crate::physics::observables::{diverged, Observables};
 
     fn render(o: &dyn Output, grid: &Grid, table: &Table) -> String {
         let mut buf = Vec::new();

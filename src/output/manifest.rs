@@ -9,11 +9,12 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::{atomic, axis_cell, Output, Table};
-use crate::backend::Device;
+use super::{axis_cell, Output, Table};
+use crate::atomic;
+use crate::engine::backend::Device;
 use crate::error::Error;
 use crate::grid::{Grid, Param};
-use crate::model::params::mass_draw;
+use crate::physics::model::params::mass_draw;
 
 fn hex(digest: &[u8]) -> String {
     digest.iter().map(|b| format!("{b:02x}")).collect()
@@ -465,8 +466,8 @@ pub fn fixed_beside(csv: &Path) -> Result<Option<Vec<(Param, f64)>>, String> {
             let param = Param::from_key(key)
                 .ok_or_else(|| format!("{name}: `{key}` is not a model parameter"))?;
             let v = match param {
-                Param::Coupling => crate::model::Coupling::from_name(cell)
-                    .and_then(|c| crate::model::Coupling::ALL.iter().position(|&a| a == c))
+                Param::Coupling => crate::physics::model::Coupling::from_name(cell)
+                    .and_then(|c| crate::physics::model::Coupling::ALL.iter().position(|&a| a == c))
                     .map(|i| i as f64),
                 _ => cell.parse().ok(),
             };

@@ -1,24 +1,26 @@
-//! Writers of results. Every format renders the same table of cells (see [`Table`]) and sits
-//! behind [`Output`]; [`write_all`] writes all outputs of a command atomically ([`atomic`]).
+//! The output layer: writers of results, and the scan that produces them chunk by chunk.
+//! Every format renders the same table of cells (see [`Table`]) and sits behind [`Output`];
+//! [`write_all`] writes all outputs of a command atomically ([`crate::atomic`]). [`scan`] runs
+//! a grid in chunks into a partial file (resume, shards); [`merge`] joins shards.
 
-pub mod atomic;
 pub mod csv;
 pub mod manifest;
-
+pub mod merge;
 pub mod parquet;
 pub mod picture;
 pub mod response_csv;
+pub mod scan;
 pub mod slice;
 pub mod unsettled;
 
 use std::io::Write;
 use std::path::Path;
 
-use crate::classify::{classify, pattern, Class};
 use crate::error::Error;
 use crate::grid::{Grid, Param};
-use crate::observables::{Field, Observables, Status, NUMERIC};
-use crate::plan::Transient;
+use crate::physics::classify::{classify, pattern, Class};
+use crate::physics::observables::{Field, Observables, Status, NUMERIC};
+use crate::physics::plan::Transient;
 
 /// A scan's results as text cells: one row per grid point, in grid order.
 pub struct Table {
@@ -81,7 +83,7 @@ pub fn cell(v: f64) -> String {
 }
 
 /// `v`, one of `values` (the values an axis takes), as a person reads it in a message or a
-/// label: the shortest decimal within a twentieth of the gap to its nearest other value, so
+/// label: the shortest decimal within a tenth of the gap to its nearest other value, so
 /// that neighbours stay apart (−0.8867 for −0.8866666666666667 among 64 values from −0.9 to
 /// −0.86), written as [`cell`] writes it; the topology's name for `coupling`. The CSV keeps
 /// every digit ([`axis_cell`]).
@@ -94,7 +96,7 @@ pub fn shown(param: Param, v: f64, values: &[f64]) -> String {
 
 /// [`shown`]'s number: `v` itself where its shortest decimal has at most 6 significant digits
 /// (a value the user wrote, or a round lattice value), else to the fewest significant digits
-/// within a twentieth of the gap to its nearest other value in `values` (`v` itself where it
+/// within a tenth of the gap to its nearest other value in `values` (`v` itself where it
 /// has none, or is not finite).
 pub fn rounded(v: f64, values: &[f64]) -> f64 {
     let digits = format!("{:e}", v.abs());
@@ -107,7 +109,7 @@ pub fn rounded(v: f64, values: &[f64]) -> f64 {
     }
     (1..17)
         .filter_map(|p| format!("{:.*e}", p - 1, v).parse::<f64>().ok())
-        .find(|r| (r - v).abs() <= gap / 20.0)
+        .find(|r| (r - v).abs() <= gap / 10.0)
         .unwrap_or(v)
 }
 
@@ -252,12 +254,12 @@ pub trait Output {
 
 /// Check before any work that every one of `paths` can be written (creating nothing).
 pub fn check_paths(paths: &[&Path]) -> Result<(), Error> {
-    paths.iter().try_for_each(|p| atomic::check_writable(p))
+    paths.iter().try_for_each(|p| crate::atomic::check_writable(p))
 }
 
 /// Write every output of `table` atomically, as one [`atomic::Staged`] set: all or none.
 pub fn write_all(outputs: &[Box<dyn Output>], grid: &Grid, table: &Table) -> Result<(), Error> {
-    let mut staged = atomic::Staged::new();
+    let mut staged = crate::atomic::Staged::new();
     for o in outputs {
         staged.write(o.path(), |w| o.write(grid, table, w))?;
     }

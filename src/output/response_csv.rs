@@ -1,5 +1,5 @@
 //! The columns and values of a `gyroscan response` CSV, shared by its writer
-//! ([`crate::response::table`]) and its plotter ([`super::picture::render_response`]).
+//! ([`crate::analyses::response::table`]) and its plotter ([`super::picture::render_response`]).
 
 /// What a row is: a point of the averaged equations, or of the up- or down-sweep.
 pub const SOURCE: &str = "source";

@@ -7,7 +7,7 @@ use std::str::FromStr;
 use super::axis_cell;
 use crate::error::Error;
 use crate::grid::{Grid, Param};
-use crate::model::Coupling;
+use crate::physics::model::Coupling;
 
 /// `KEY=VALUE`: fix parameter KEY at the value nearest VALUE (a number, or for `coupling` a
 /// topology's name).

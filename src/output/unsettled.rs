@@ -23,7 +23,7 @@ impl Unsettled {
     pub fn columns(grid: &Grid) -> Vec<String> {
         let mut names: Vec<String> = grid.axes.iter().map(|a| a.param.key().to_string()).collect();
         names.extend(["status".to_string(), "settled".to_string()]);
-        if grid.plan.transient == crate::plan::Transient::Shoot {
+        if grid.plan.transient == crate::physics::plan::Transient::Shoot {
             names.push("settled_by".to_string());
         }
         names
@@ -52,7 +52,7 @@ impl Unsettled {
             .map(|(a, axis)| {
                 let value = |r: &&Vec<&String>| -> f64 {
                     match axis.param {
-                        crate::grid::Param::Coupling => crate::model::Coupling::ALL
+                        crate::grid::Param::Coupling => crate::physics::model::Coupling::ALL
                             .iter()
                             .position(|c| c.name() == *r[a])
                             .unwrap_or(0)
@@ -85,20 +85,20 @@ impl Unsettled {
     }
 
     /// The warning for stderr and the manifest, if any point had not settled.
-    pub fn warning(&self, plan: &crate::plan::Plan) -> Option<String> {
+    pub fn warning(&self, plan: &crate::physics::plan::Plan) -> Option<String> {
         if self.count == 0 {
             return None;
         }
         let how = match plan.transient {
-            crate::plan::Transient::Fixed => format!(
+            crate::physics::plan::Transient::Fixed => format!(
                 "by the end of the fixed transient of {} periods (raise transient_periods, or use transient = \"auto\")",
                 plan.transient_periods
             ),
-            crate::plan::Transient::Auto => format!(
+            crate::physics::plan::Transient::Auto => format!(
                 "within max_transient_periods = {} (raise it, or loosen settle_tolerance = {:e})",
                 plan.max_transient_periods, plan.settle_tolerance
             ),
-            crate::plan::Transient::Shoot => format!(
+            crate::physics::plan::Transient::Shoot => format!(
                 "by Newton nor by integrating up to max_transient_periods = {} (raise it, or loosen settle_tolerance = {:e})",
                 plan.max_transient_periods, plan.settle_tolerance
             ),

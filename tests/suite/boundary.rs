@@ -4,13 +4,13 @@ use crate::common;
 
 use std::fs;
 
-use gyroscan::backend::cpu::CpuBackend;
-use gyroscan::boundary::{locate, locus};
-use gyroscan::classify::{classify, Class};
-use gyroscan::floquet::Kind;
+use gyroscan::analyses::boundary::{locate, locus};
+use gyroscan::engine::backend::cpu::CpuBackend;
 use gyroscan::grid::Grid;
-use gyroscan::model::{Coupling, Physical};
-use gyroscan::plan::Plan;
+use gyroscan::physics::classify::{classify, Class};
+use gyroscan::physics::floquet::Kind;
+use gyroscan::physics::model::{Coupling, Physical};
+use gyroscan::physics::plan::Plan;
 
 /// N = 3, A_d = 1e-3, Ω_z = 308: the multiplier that crosses is real and positive (a
 /// pitchfork), at the λ_c the simulation finds (−0.8836538 with a 3000-period transient,
@@ -59,7 +59,7 @@ fn locus_agrees_with_the_class_boundary_of_the_scan() {
     .unwrap();
     let cpu = CpuBackend::new(2).unwrap();
     let (_, rows) = locus(&grid, &cpu).unwrap();
-    let scan = gyroscan::evaluate::single_runs(&cpu, &grid, 0..grid.len()).unwrap();
+    let scan = gyroscan::engine::evaluate::single_runs(&cpu, &grid, 0..grid.len()).unwrap();
     let steps = grid.axes[1].steps;
     let mut checked = 0;
     for (r, crossing) in rows.iter().enumerate() {
@@ -108,8 +108,8 @@ fn boundary_command_writes_the_locus_and_refuses_a_grid_without_lambda() {
 /// A_d is where λ_c, bisected along λ at that A_d, is −0.884 again.
 #[test]
 fn the_boundary_along_a_d_is_the_boundary_along_lambda_read_the_other_way() {
-    use gyroscan::boundary::locate_along;
-    let cpu = gyroscan::backend::cpu::CpuBackend::new(2).unwrap();
+    use gyroscan::analyses::boundary::locate_along;
+    let cpu = gyroscan::engine::backend::cpu::CpuBackend::new(2).unwrap();
     let at = Physical { lambda: -0.884, ..Physical::default() };
     let c = locate_along(
         std::slice::from_ref(&at),

@@ -1,9 +1,9 @@
 //! Solution classes (Table II of the paper) on real runs of the CPU reference.
 
-use gyroscan::classify::{classify, pattern, Class};
-use gyroscan::evaluate::reference_point as run_point;
+use gyroscan::engine::evaluate::reference_point as run_point;
 use gyroscan::grid::Grid;
-use gyroscan::observables::Observables;
+use gyroscan::physics::classify::{classify, pattern, Class};
+use gyroscan::physics::observables::Observables;
 
 fn point(toml: &str) -> Observables {
     run_point(&Grid::from_toml(toml).unwrap(), 0)
@@ -42,7 +42,7 @@ fn three_gyroscopes_split_into_two_alike_and_one_different() {
 /// Laplacian is 4 for even N), and just below it the pattern is a standing wave +s, −s, +s, −s.
 #[test]
 fn even_rings_buckle_into_standing_waves_near_minus_kappa_over_four() {
-    let p = gyroscan::model::Physical::default();
+    let p = gyroscan::physics::model::Physical::default();
     for n in [4, 8] {
         let a = ring(n, -0.5).amp_x[0];
         let estimate = -(p.stiffness + 1.5 * p.cubic * a * a) / 4.0;
@@ -67,7 +67,11 @@ fn fluttering_unidirectional_ring_is_unlocked() {
     // Its row has no multipliers: a non-periodic final state is no orbit to have them.
     let grid = Grid::from_toml(&toml(0.1)).unwrap();
     let o = Observables {
-        floquet: Some(gyroscan::floquet::floquet(&grid.point(0).model, &grid.plan, &o.final_state)),
+        floquet: Some(gyroscan::physics::floquet::floquet(
+            &grid.point(0).model,
+            &grid.plan,
+            &o.final_state,
+        )),
         ..o
     };
     let header = gyroscan::output::columns(&grid);
@@ -90,10 +94,11 @@ fn seeded_starts_give_the_fraction_of_each_class() {
     let text = |k: u32| {
         format!("[axes]\nlambda = [-0.89, -0.87]\n[integration]\ninitial_conditions = {k}\n")
     };
-    let cpu = gyroscan::backend::cpu::CpuBackend::new(2).unwrap();
+    let cpu = gyroscan::engine::backend::cpu::CpuBackend::new(2).unwrap();
     let many = Grid::from_toml(&text(8)).unwrap();
-    let rows = gyroscan::evaluate::points(&cpu, &many, 0..2).unwrap();
-    let one = gyroscan::evaluate::points(&cpu, &Grid::from_toml(&text(1)).unwrap(), 0..2).unwrap();
+    let rows = gyroscan::engine::evaluate::points(&cpu, &many, 0..2).unwrap();
+    let one = gyroscan::engine::evaluate::points(&cpu, &Grid::from_toml(&text(1)).unwrap(), 0..2)
+        .unwrap();
     let split = Class::ALL.iter().position(|&c| c == Class::Split).unwrap();
     let sync = Class::ALL.iter().position(|&c| c == Class::Synchronized).unwrap();
     assert_eq!(rows[0].class_counts[split], 8, "{:?}", rows[0].class_counts);

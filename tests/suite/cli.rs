@@ -316,7 +316,7 @@ fn robustness_scan_writes_statistics_and_the_mass_draws() {
     assert_eq!(u[0].as_array().unwrap().len(), 4);
     let g = gyroscan::grid::Grid::from_toml(grid).unwrap();
     // Realization 2 of point 2 (one start per realization: run 2 of the point).
-    let r2 = gyroscan::evaluate::runs_of(&g, 2).swap_remove(2).0;
+    let r2 = gyroscan::engine::evaluate::runs_of(&g, 2).swap_remove(2).0;
     let m = 1e-9 * (1.0 + 0.1 * u[2][3].as_f64().unwrap());
     assert_eq!(r2.mass_of(3), m);
 }

@@ -2,11 +2,11 @@
 
 use crate::common;
 
-use gyroscan::boundary::locate;
-use gyroscan::continuation::{branches, PointType, Settings};
+use gyroscan::analyses::boundary::locate;
+use gyroscan::analyses::continuation::{branches, PointType, Settings};
 use gyroscan::grid::{Grid, Param};
-use gyroscan::model::Physical;
-use gyroscan::plan::Plan;
+use gyroscan::physics::model::Physical;
+use gyroscan::physics::plan::Plan;
 
 /// N = 3, A_d = 1e-3, Ω_z = 308, λ from −0.86 down to −0.90: the synchronized branch has a
 /// branch point at the λ_c that `boundary` bisects (within 1e-7), and continues past it as a
@@ -71,7 +71,7 @@ fn a_stiffening_resonance_folds_at_the_saddle_nodes() {
         folds.iter().map(|&i| b.points[i].param).collect::<Vec<_>>()
     );
     let (upper, lower) = (b.points[folds[0]].param, b.points[folds[1]].param);
-    let table = gyroscan::response::table(&grid, None).unwrap();
+    let table = gyroscan::analyses::response::table(&grid, None).unwrap();
     let kind = table.header.iter().position(|h| h == "kind").unwrap();
     let w = table.header.iter().position(|h| h == "drive_frequency").unwrap();
     let mut sn: Vec<f64> = table
@@ -147,13 +147,18 @@ fn the_stable_buckled_branch_is_the_state_the_scan_falls_onto() {
         m.lambda = p.param;
         m
     };
-    let o = gyroscan::continuation::observables(&grid.point(0).model, Param::Lambda, &grid.plan, p);
-    assert_eq!(gyroscan::classify::pattern(&o), "abb");
+    let o = gyroscan::analyses::continuation::observables(
+        &grid.point(0).model,
+        Param::Lambda,
+        &grid.plan,
+        p,
+    );
+    assert_eq!(gyroscan::physics::classify::pattern(&o), "abb");
     let long = Plan { transient_periods: 20_000, ..grid.plan.clone() };
-    let scan = gyroscan::integrate::integrate::<f64>(
+    let scan = gyroscan::physics::integrate::integrate::<f64>(
         &model,
         &long,
-        &gyroscan::plan::initial_state(&model, &long, None),
+        &gyroscan::physics::plan::initial_state(&model, &long, None),
     );
     let spread = |m: &[f64]| {
         let mean = m.iter().sum::<f64>() / m.len() as f64;
@@ -193,14 +198,14 @@ fn the_saddle_branch_is_unbuckled_in_one_gyroscope_and_unstable() {
             .iter()
             .min_by(|x, y| (x.param - lambda).abs().total_cmp(&(y.param - lambda).abs()))
             .unwrap();
-        let o = gyroscan::continuation::observables(model, Param::Lambda, &grid.plan, p);
+        let o = gyroscan::analyses::continuation::observables(model, Param::Lambda, &grid.plan, p);
         let s = o.mean_x[1].abs();
         assert!(s > 1e-3 && o.mean_x[0].abs() < 1e-12 * s.max(1.0) + 1e-15, "{:?}", o.mean_x);
         assert!((o.mean_x[1] + o.mean_x[2]).abs() < 1e-12, "{:?}", o.mean_x);
-        assert_eq!(gyroscan::classify::pattern(&o), "abc");
+        assert_eq!(gyroscan::physics::classify::pattern(&o), "abc");
         // A fixed point of the full period, not only of the half-period condition.
         let m = Physical { lambda: p.param, ..model.clone() };
-        let (next, _) = gyroscan::floquet::period_map(&m, &grid.plan, &p.state);
+        let (next, _) = gyroscan::physics::floquet::period_map(&m, &grid.plan, &p.state);
         let size = p.state.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let gap = next.iter().zip(&p.state).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
         assert!(gap < 1e-9 * size, "P(u) - u = {gap} at {}", p.param);
@@ -238,9 +243,13 @@ fn even_rings_branch_onto_the_alternating_pattern() {
         );
         let switched = found.iter().find(|b| b.start == "BP").expect("a switched branch");
         let p = &switched.points[switched.points.len() / 2];
-        let o =
-            gyroscan::continuation::observables(&grid.point(0).model, Param::Lambda, &grid.plan, p);
-        assert_eq!(gyroscan::classify::pattern(&o), "ab".repeat(n / 2), "N = {n}");
+        let o = gyroscan::analyses::continuation::observables(
+            &grid.point(0).model,
+            Param::Lambda,
+            &grid.plan,
+            p,
+        );
+        assert_eq!(gyroscan::physics::classify::pattern(&o), "ab".repeat(n / 2), "N = {n}");
         assert!(p.stable() && o.mean_x[0] * o.mean_x[1] < 0.0, "N = {n}: {:?}", o.mean_x);
     }
 }
@@ -380,8 +389,8 @@ fn the_branch_point_continues_as_the_lambda_c_curve_of_a_d() {
 /// multipliers' verdict; three rows of A_d in one batch per Newton step.
 #[test]
 fn gpu_jacobians_follow_the_cpu_branches() {
-    use gyroscan::continuation::branches_on;
-    use gyroscan::orbit::{Batcher, Seat};
+    use gyroscan::analyses::continuation::branches_on;
+    use gyroscan::engine::orbit::{Batcher, Seat};
     let Some(gpu) = common::gpu() else { return };
     let grid = Grid::from_toml(
         "[model]\nOmega_z = 308.0\n[axes]\nA_d = { from = 1.0e-3, to = 1.2e-3, steps = 3 }\nlambda = { from = -0.86, to = -0.90, steps = 2 }\n",
@@ -411,15 +420,16 @@ fn gpu_jacobians_follow_the_cpu_branches() {
     for (&i, g) in rows.iter().zip(&on_gpu) {
         let c = branches(&grid, i, Param::Lambda, settings);
         let model = grid.point(i).model;
-        let pattern = |b: &gyroscan::continuation::Branch| {
+        let pattern = |b: &gyroscan::analyses::continuation::Branch| {
             let p = &b.points[b.points.len() / 2];
-            let o = gyroscan::continuation::observables(&model, Param::Lambda, &grid.plan, p);
-            gyroscan::classify::pattern(&o)
+            let o =
+                gyroscan::analyses::continuation::observables(&model, Param::Lambda, &grid.plan, p);
+            gyroscan::physics::classify::pattern(&o)
         };
         assert_eq!(g.len(), c.len());
         for (gb, cb) in g.iter().zip(&c) {
             assert_eq!(pattern(gb), pattern(cb));
-            let bps = |b: &gyroscan::continuation::Branch| -> Vec<f64> {
+            let bps = |b: &gyroscan::analyses::continuation::Branch| -> Vec<f64> {
                 b.points.iter().filter(|p| p.point_type == PointType::Bp).map(|p| p.param).collect()
             };
             let (x, y) = (bps(gb), bps(cb));
@@ -427,11 +437,11 @@ fn gpu_jacobians_follow_the_cpu_branches() {
             assert!(x.iter().zip(&y).all(|(a, b)| (a - b).abs() < 1e-9), "GPU {x:?}, CPU {y:?}");
             for p in gb.points.iter().step_by(7) {
                 let m = Physical { lambda: p.param, ..model.clone() };
-                let (next, mono) = gyroscan::floquet::period_map(&m, &grid.plan, &p.state);
+                let (next, mono) = gyroscan::physics::floquet::period_map(&m, &grid.plan, &p.state);
                 let size = p.state.iter().fold(0.0f64, |a, v| a.max(v.abs()));
                 let gap = next.iter().zip(&p.state).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
                 assert!(gap < 1e-9 * size, "P(u) - u = {gap} at {}", p.param);
-                let exact = gyroscan::floquet::leading(mono);
+                let exact = gyroscan::physics::floquet::leading(mono);
                 if (exact.max_abs - 1.0).abs() > 1e-4 {
                     assert_eq!(p.stable(), exact.max_abs < 1.0, "{} {exact:?}", p.param);
                 }
@@ -511,7 +521,7 @@ fn the_folds_of_a_stiffening_resonance_continue_in_the_drive_amplitude() {
             factor * cusp
         ))
         .unwrap();
-        let table = gyroscan::response::table(&grid, None).unwrap();
+        let table = gyroscan::analyses::response::table(&grid, None).unwrap();
         let kind = table.header.iter().position(|h| h == "kind").unwrap();
         let sn = table.rows.iter().filter(|r| r[kind] == "saddle_node").count();
         assert_eq!(sn, count, "A_d = {factor} x {cusp}");

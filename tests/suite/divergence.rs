@@ -1,10 +1,10 @@
 //! Points that blow up (a negative cubic stiffness driven hard) are frozen and flagged with the
 //! period at which they were caught; their neighbours in the same batch are untouched.
 
-use gyroscan::backend::gpu::GpuBackend;
-use gyroscan::evaluate::reference_point as run_point;
+use gyroscan::engine::backend::gpu::GpuBackend;
+use gyroscan::engine::evaluate::reference_point as run_point;
 use gyroscan::grid::Grid;
-use gyroscan::observables::Status;
+use gyroscan::physics::observables::Status;
 
 const MIXED: &str = "[model]\ncubic = -2000.0\nlambda = 0.5\n\
                      [axes]\nA_d = [1e-4, 2e-2, 2e-4, 5e-2, 3e-4]\n\
@@ -13,8 +13,8 @@ const MIXED: &str = "[model]\ncubic = -2000.0\nlambda = 0.5\n\
 #[test]
 fn diverging_points_are_flagged_with_their_period_on_the_cpu() {
     let grid = Grid::from_toml(MIXED).unwrap();
-    let rows = gyroscan::evaluate::points(
-        &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+    let rows = gyroscan::engine::evaluate::points(
+        &gyroscan::engine::backend::cpu::CpuBackend::new(2).unwrap(),
         &grid,
         0..5,
     )
@@ -48,9 +48,9 @@ fn diverging_points_are_flagged_on_the_gpu_too() {
     let grid = Grid::from_toml(MIXED).unwrap();
     // Through Backend::run, so with the Floquet pass on the GPU (whose f32 monodromy of a
     // violent orbit may overflow: that once hung the eigenvalue solver).
-    let g = gyroscan::evaluate::points(&gpu, &grid, 0..5).unwrap();
-    let c = gyroscan::evaluate::points(
-        &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+    let g = gyroscan::engine::evaluate::points(&gpu, &grid, 0..5).unwrap();
+    let c = gyroscan::engine::evaluate::points(
+        &gyroscan::engine::backend::cpu::CpuBackend::new(2).unwrap(),
         &grid,
         0..5,
     )

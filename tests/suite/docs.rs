@@ -173,5 +173,5 @@ fn the_readme_shows_the_example_grid_it_runs() {
     let file = std::fs::read_to_string(root().join("examples/my_ring.toml")).unwrap();
     let block = readme.split("```toml\n").nth(1).and_then(|b| b.split("```").next()).unwrap();
     assert_eq!(block, file, "README's ```toml block differs from examples/my_ring.toml");
-    gyroscan::io::grid::Grid::from_toml(&file).unwrap();
+    gyroscan::grid::Grid::from_toml(&file).unwrap();
 }

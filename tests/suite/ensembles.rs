@@ -1,16 +1,20 @@
 //! Realizations, colored noise and phase drift (eq. 8): what a row of a robustness scan means.
 
-use gyroscan::evaluate::reference_point as run_point;
+use gyroscan::engine::evaluate::reference_point as run_point;
 use gyroscan::grid::Grid;
-use gyroscan::observables::{phase_spread, Observables};
+use gyroscan::physics::observables::{phase_spread, Observables};
 
 fn grid(body: &str) -> Grid {
     Grid::from_toml(body).unwrap()
 }
 
 fn cpu(g: &Grid) -> Vec<Observables> {
-    gyroscan::evaluate::points(&gyroscan::backend::cpu::CpuBackend::new(2).unwrap(), g, 0..g.len())
-        .unwrap()
+    gyroscan::engine::evaluate::points(
+        &gyroscan::engine::backend::cpu::CpuBackend::new(2).unwrap(),
+        g,
+        0..g.len(),
+    )
+    .unwrap()
 }
 
 const SHORT: &str = "transient_periods = 200\nmeasure_periods = 40\nwindows = 4\n";
@@ -59,7 +63,7 @@ fn realizations_are_the_runs_with_seed_plus_r() {
     assert!(row.phase_jitter < row.phase_drift, "the mass draws add to the temporal spread");
     // The masses of realization r are those of the grid with seed 5 + r.
     let g = grid(&body(6, ""));
-    let runs = gyroscan::evaluate::runs_of(&grid(&body(5, "realizations = 3\n")), 0);
+    let runs = gyroscan::engine::evaluate::runs_of(&grid(&body(5, "realizations = 3\n")), 0);
     assert_eq!(runs.len(), 3);
     assert_eq!(runs[1].0.mass_of(2), g.point(0).model.mass_of(2));
 }

@@ -159,7 +159,7 @@ proptest! {
             shards.push(csv);
         }
         let out = dir.path().join("out.csv");
-        prop_assert!(gyroscan::merge::merge(&shards, &out, gyroscan::output::Format::Csv).is_err());
+        prop_assert!(gyroscan::output::merge::merge(&shards, &out, gyroscan::output::Format::Csv).is_err());
         prop_assert!(!Path::new(&out).exists());
     }
 }

@@ -4,14 +4,14 @@
 
 use crate::common;
 
-use gyroscan::backend::gpu::GpuBackend;
-use gyroscan::classify::{classify, pattern};
-use gyroscan::evaluate::reference_point as run_point;
+use gyroscan::analyses::validate::{Report, AMP_TOL, MEAN_TOL, PHASE_TOL, SYNC_THRESHOLD};
+use gyroscan::engine::backend::gpu::GpuBackend;
+use gyroscan::engine::evaluate::reference_point as run_point;
 use gyroscan::grid::{Grid, DEFAULT_GRID};
-use gyroscan::integrate::integrate;
-use gyroscan::observables::{Observables, Status};
-use gyroscan::plan::initial_state;
-use gyroscan::validate::{Report, AMP_TOL, MEAN_TOL, PHASE_TOL, SYNC_THRESHOLD};
+use gyroscan::physics::classify::{classify, pattern};
+use gyroscan::physics::integrate::integrate;
+use gyroscan::physics::observables::{Observables, Status};
+use gyroscan::physics::plan::initial_state;
 
 use common::gpu;
 
@@ -26,7 +26,7 @@ fn gpu_rows_equal_the_rust_f32_mirror() {
              [integration]\ntransient_periods = 300\nmeasure_periods = 20\n"
         ))
         .unwrap();
-        let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
+        let rows = gyroscan::engine::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
         for (i, g) in rows.iter().enumerate() {
             let m = grid.point(i).model;
             let s0 = initial_state(&m, &grid.plan, None);
@@ -48,7 +48,7 @@ fn gpu_rows_equal_the_rust_f32_mirror() {
 /// amplitudes within 1e-5 of the largest mean or amplitude, the same class and pattern, every
 /// point bounded; returns the GPU rows and the mirror's.
 fn follow_the_f32_mirror(gpu: &GpuBackend, grid: &Grid) -> Vec<(Observables, Observables)> {
-    let rows = gyroscan::evaluate::single_runs(gpu, grid, 0..grid.len()).unwrap();
+    let rows = gyroscan::engine::evaluate::single_runs(gpu, grid, 0..grid.len()).unwrap();
     rows.into_iter()
         .enumerate()
         .map(|(i, g)| {
@@ -78,7 +78,7 @@ fn follow_the_f32_mirror(gpu: &GpuBackend, grid: &Grid) -> Vec<(Observables, Obs
 fn folded_rings_equal_the_rust_f32_mirror() {
     let Some(gpu) = gpu() else { return };
     let n = 24;
-    assert!(n > gyroscan::observables::PAIRWISE_MAX);
+    assert!(n > gyroscan::physics::observables::PAIRWISE_MAX);
     let grid = Grid::from_toml(&format!(
         "[model]\nn = {n}\n[axes]\nlambda = [-1.2, -0.9, -0.5, -0.3]\n\
          [integration]\ntransient_periods = 300\nmeasure_periods = 32\nfloquet = false\n"
@@ -120,7 +120,7 @@ fn example_map_agrees_with_the_cpu_reference() {
     let Some(gpu) = gpu() else { return };
     let grid = Grid::from_toml(DEFAULT_GRID).unwrap();
     let index: Vec<usize> = (0..grid.len()).step_by(3).collect();
-    let g_all = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
+    let g_all = gyroscan::engine::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
     let cpu: Vec<_> = index.iter().map(|&i| run_point(&grid, i)).collect();
     let g: Vec<_> = index.iter().map(|&i| g_all[i].clone()).collect();
     let r = Report::compare(&cpu, &g, &index);
@@ -171,7 +171,7 @@ fn example_map_agrees_with_the_cpu_reference() {
 fn figs_5_and_6_on_the_gpu() {
     let Some(gpu) = gpu() else { return };
     let grid = Grid::from_toml("[axes]\nlambda = [-0.884, -0.883]\n").unwrap();
-    let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..2).unwrap();
+    let rows = gyroscan::engine::evaluate::single_runs(&gpu, &grid, 0..2).unwrap();
     assert!(rows[0].sync_error > 0.1, "λ = −0.884: {}", rows[0].sync_error);
     assert!(rows[1].sync_error < SYNC_THRESHOLD, "λ = −0.883: {}", rows[1].sync_error);
     let c = run_point(&grid, 1);
@@ -191,7 +191,7 @@ fn diverging_point_does_not_spoil_the_batch() {
          [integration]\ntransient_periods = 200\nmeasure_periods = 20\n",
     )
     .unwrap();
-    let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..3).unwrap();
+    let rows = gyroscan::engine::evaluate::single_runs(&gpu, &grid, 0..3).unwrap();
     assert_eq!(
         rows.iter().map(|o| o.status).collect::<Vec<_>>(),
         [Status::Ok, Status::Diverged, Status::Ok]
@@ -210,9 +210,9 @@ fn ranges_give_the_same_rows_as_one_run() {
         "[axes]\nlambda = { from = -0.9, to = -0.8, steps = 7 }\n[integration]\ntransient_periods = 100\nmeasure_periods = 10\n",
     )
     .unwrap();
-    let whole = gyroscan::evaluate::single_runs(&gpu, &grid, 0..7).unwrap();
-    let mut parts = gyroscan::evaluate::single_runs(&gpu, &grid, 0..3).unwrap();
-    parts.extend(gyroscan::evaluate::single_runs(&gpu, &grid, 3..7).unwrap());
+    let whole = gyroscan::engine::evaluate::single_runs(&gpu, &grid, 0..7).unwrap();
+    let mut parts = gyroscan::engine::evaluate::single_runs(&gpu, &grid, 0..3).unwrap();
+    parts.extend(gyroscan::engine::evaluate::single_runs(&gpu, &grid, 3..7).unwrap());
     assert_eq!(whole, parts);
 }
 
@@ -353,14 +353,14 @@ fn auto_chooses_from_rates_measured_and_cached_per_device() {
 /// monodromy matrix of the CPU, and through it the leading multipliers of a map.
 #[test]
 fn gpu_monodromy_matches_the_cpu() {
-    use gyroscan::floquet::monodromy;
+    use gyroscan::physics::floquet::monodromy;
     let Some(gpu) = gpu() else { return };
     let grid = Grid::from_toml(
         "[axes]\nlambda = [-0.89, -0.8835, -0.5]\n[integration]\ntransient_periods = 600\nmeasure_periods = 10\n",
     )
     .unwrap();
-    let rows = gyroscan::evaluate::points(
-        &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+    let rows = gyroscan::engine::evaluate::points(
+        &gyroscan::engine::backend::cpu::CpuBackend::new(2).unwrap(),
         &grid,
         0..3,
     )
@@ -381,9 +381,9 @@ fn gpu_monodromy_matches_the_cpu() {
     }
     let grid = Grid::from_toml(DEFAULT_GRID).unwrap();
     let (gr, cr) = (
-        gyroscan::evaluate::points(&gpu, &grid, 0..grid.len()).unwrap(),
-        gyroscan::evaluate::points(
-            &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+        gyroscan::engine::evaluate::points(&gpu, &grid, 0..grid.len()).unwrap(),
+        gyroscan::engine::evaluate::points(
+            &gyroscan::engine::backend::cpu::CpuBackend::new(2).unwrap(),
             &grid,
             0..grid.len(),
         )
@@ -402,8 +402,8 @@ fn gpu_monodromy_matches_the_cpu() {
 /// within the bisection tolerance, the same (real, positive) crossing multiplier.
 #[test]
 fn boundary_on_the_gpu_matches_the_cpu() {
-    use gyroscan::backend::cpu::CpuBackend;
-    use gyroscan::boundary::locus;
+    use gyroscan::analyses::boundary::locus;
+    use gyroscan::engine::backend::cpu::CpuBackend;
     let Some(gpu) = gpu() else { return };
     let grid = Grid::from_toml(
         "[axes]\nA_d = [1e-4, 1e-3, 2e-3]\nlambda = [-0.90, -0.86]\n[boundary]\ntolerance = 1e-7\n",
@@ -432,7 +432,7 @@ fn mismatched_masses_agree_with_the_cpu() {
         let grid =
             Grid::from_toml(&format!("[model]\nn = 5\n{masses}\n[axes]\nlambda = {lambdas}\n"))
                 .unwrap();
-        let g = gyroscan::evaluate::single_runs(&gpu, &grid, 0..4).unwrap();
+        let g = gyroscan::engine::evaluate::single_runs(&gpu, &grid, 0..4).unwrap();
         let c: Vec<_> = (0..4).map(|i| run_point(&grid, i)).collect();
         let r = Report::compare(&c, &g, &[0, 1, 2, 3]);
         assert!(r.passed(), "{masses}: {}", r.render());
@@ -443,7 +443,7 @@ fn mismatched_masses_agree_with_the_cpu() {
 /// equal to the Rust f32 Box–Muller within f32 round-off of log, sin and cos.
 #[test]
 fn gpu_noise_stream_is_the_cpu_stream() {
-    use gyroscan::model::noise::{box_muller, ring_key, threefry};
+    use gyroscan::physics::model::noise::{box_muller, ring_key, threefry};
     let Some(gpu) = gpu() else { return };
     let key = ring_key(12345, 678);
     for j in [0u32, 5] {
@@ -473,7 +473,7 @@ fn noisy_rings_on_the_gpu_follow_the_cpu_paths() {
              windows = 4\nfloquet = false\n"
         ))
         .unwrap();
-        let rows = gyroscan::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
+        let rows = gyroscan::engine::evaluate::single_runs(&gpu, &grid, 0..grid.len()).unwrap();
         for (i, g) in rows.iter().enumerate() {
             let m = grid.point(i).model;
             let s0 = initial_state(&m, &grid.plan, None);
@@ -509,8 +509,8 @@ fn zero_noise_rows_on_the_gpu_equal_the_deterministic_scan() {
             .unwrap();
     let plain = Grid::from_toml(&format!("[axes]\nlambda = [-0.9, -0.7]\n{short}")).unwrap();
     let (a, b) = (
-        gyroscan::evaluate::points(&gpu, &noisy, 0..4).unwrap(),
-        gyroscan::evaluate::points(&gpu, &plain, 0..2).unwrap(),
+        gyroscan::engine::evaluate::points(&gpu, &noisy, 0..4).unwrap(),
+        gyroscan::engine::evaluate::points(&gpu, &plain, 0..2).unwrap(),
     );
     assert_eq!(a[0], b[0]);
     assert_eq!(a[1], b[1]);
@@ -519,9 +519,9 @@ fn zero_noise_rows_on_the_gpu_equal_the_deterministic_scan() {
         "[model]\nmass_spread = 0.1\n[axes]\nlambda = [-0.9, -0.7]\n{short}realizations = 3\n"
     ))
     .unwrap();
-    let rows = gyroscan::evaluate::points(&gpu, &many, 0..2).unwrap();
-    let cpu = gyroscan::evaluate::points(
-        &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+    let rows = gyroscan::engine::evaluate::points(&gpu, &many, 0..2).unwrap();
+    let cpu = gyroscan::engine::evaluate::points(
+        &gyroscan::engine::backend::cpu::CpuBackend::new(2).unwrap(),
         &many,
         0..2,
     )
@@ -529,7 +529,7 @@ fn zero_noise_rows_on_the_gpu_equal_the_deterministic_scan() {
     for (g, c) in rows.iter().zip(&cpu) {
         let (ge, ce) = (g.ensemble.as_ref().unwrap(), c.ensemble.as_ref().unwrap());
         assert_eq!((ge.ok, ge.total), (3, 3));
-        let k = gyroscan::observables::Observables::numeric_names(3)
+        let k = gyroscan::physics::observables::Observables::numeric_names(3)
             .iter()
             .position(|c| c == "sense_amplitude")
             .unwrap();
@@ -739,7 +739,7 @@ fn steered_batches_give_the_same_rows() {
     ] {
         let run = || {
             let (before, overlapped) = (gpu.read_backs(), gpu.overlapped_batches());
-            let rows = gyroscan::evaluate::single_runs(&gpu, &g, 0..g.len()).unwrap();
+            let rows = gyroscan::engine::evaluate::single_runs(&gpu, &g, 0..g.len()).unwrap();
             (format!("{rows:?}"), gpu.read_backs() - before, gpu.overlapped_batches() - overlapped)
         };
         gpu.set_dispatch_target(None);
@@ -758,7 +758,7 @@ fn steered_batches_give_the_same_rows() {
         assert!(steered == whole, "steered batches changed the rows");
         // Fixed transients run batch after batch with the next one submitted before the
         // current one is read back (adaptive transients go through transit.rs, one at a time).
-        if g.plan.transient == gyroscan::plan::Transient::Fixed {
+        if g.plan.transient == gyroscan::physics::plan::Transient::Fixed {
             assert!(overlapped > 0, "no batch was submitted while another was in flight");
         }
     }
@@ -770,7 +770,7 @@ fn steered_batches_give_the_same_rows() {
 /// every point settled by Newton on both.
 #[test]
 fn gpu_shoot_rows_agree_with_the_cpu_shoot() {
-    use gyroscan::observables::SettledBy;
+    use gyroscan::physics::observables::SettledBy;
     let Some(gpu) = gpu() else { return };
     let grid = Grid::from_toml(
         "[model]\nOmega_z = 308.0\n[axes]\nA_d = [5e-4, 1e-3, 2e-3]\n\
@@ -778,9 +778,9 @@ fn gpu_shoot_rows_agree_with_the_cpu_shoot() {
          [integration]\ntransient = \"shoot\"\n",
     )
     .unwrap();
-    let cpu = gyroscan::backend::cpu::CpuBackend::new(2).unwrap();
-    let c = gyroscan::evaluate::points(&cpu, &grid, 0..grid.len()).unwrap();
-    let g = gyroscan::evaluate::points(&gpu, &grid, 0..grid.len()).unwrap();
+    let cpu = gyroscan::engine::backend::cpu::CpuBackend::new(2).unwrap();
+    let c = gyroscan::engine::evaluate::points(&cpu, &grid, 0..grid.len()).unwrap();
+    let g = gyroscan::engine::evaluate::points(&gpu, &grid, 0..grid.len()).unwrap();
     let index: Vec<usize> = (0..grid.len()).collect();
     let r = Report::compare(&c, &g, &index);
     eprintln!("{}", r.render());
@@ -813,7 +813,7 @@ fn gpu_validate_passes_on_the_shoot_example_map() {
     let text = text.replace("measure_periods = 100\n", "");
     let grid = Grid::from_toml(&text).unwrap();
     let index: Vec<usize> = (0..grid.len()).collect();
-    let r = gyroscan::validate::compare_backends(&grid, &gpu, 2, &index).unwrap();
+    let r = gyroscan::analyses::validate::compare_backends(&grid, &gpu, 2, &index).unwrap();
     eprintln!("{}", r.render());
     assert!(r.passed(), "{}", r.render());
     let off = r.off_orbit.as_ref().expect("a shoot grid compares orbits");

@@ -11,7 +11,7 @@ use std::fs;
 use std::path::Path;
 
 use common::{gyroscan, stderr};
-use gyroscan::backend::gpu::{GpuBackend, Precision};
+use gyroscan::engine::backend::gpu::{GpuBackend, Precision};
 
 /// The f64 GPU backend, or `None` with a printed reason (a failure under GYROSCAN_REQUIRE_GPU=1).
 fn gpu_f64() -> Option<GpuBackend> {
@@ -167,7 +167,7 @@ fn noisy_f64_scans_follow_the_cpu_within_1e_9() {
 /// the CPU's `box_muller::<f64>`.
 #[test]
 fn f64_noise_draws_are_the_polynomial_normals() {
-    use gyroscan::model::noise::{box_muller, normals_f64, ring_key, threefry};
+    use gyroscan::physics::model::noise::{box_muller, normals_f64, ring_key, threefry};
     let Some(gpu) = gpu_f64() else { return };
     let key = ring_key(12345, 678);
     let (mut exact, mut total) = (0, 0);

@@ -1,8 +1,8 @@
 //! Mass mismatch (eq. 8): seeded draws m_j = m (1 + s u_j) and what they do to the ring.
 
-use gyroscan::evaluate::reference_point as run_point;
+use gyroscan::engine::evaluate::reference_point as run_point;
 use gyroscan::grid::Grid;
-use gyroscan::model::Physical;
+use gyroscan::physics::model::Physical;
 
 fn grid(body: &str) -> Grid {
     Grid::from_toml(body).unwrap()

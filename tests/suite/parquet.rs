@@ -126,7 +126,7 @@ fn a_parquet_scan_holds_the_csv_values_typed_with_its_grid() {
     assert_eq!(m["format"], "parquet");
     assert_eq!(
         m["csv_sha256"].as_str().unwrap(),
-        gyroscan::scan::file_sha256(&d.join("a.parquet")).unwrap()
+        gyroscan::output::scan::file_sha256(&d.join("a.parquet")).unwrap()
     );
     // Nothing left beside it: no partial CSV.
     assert!(!d.join(".a.parquet.partial").exists());

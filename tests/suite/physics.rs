@@ -1,9 +1,9 @@
 //! Physics of the ring against closed forms and the paper (CPU reference integrator, f64).
 
-use gyroscan::integrate::integrate;
-use gyroscan::model::{Coupling, Physical};
-use gyroscan::observables::{Observables, Status};
-use gyroscan::plan::{initial_state, Plan};
+use gyroscan::physics::integrate::integrate;
+use gyroscan::physics::model::{Coupling, Physical};
+use gyroscan::physics::observables::{Observables, Status};
+use gyroscan::physics::plan::{initial_state, Plan};
 
 fn run(phys: &Physical, plan: &Plan) -> Observables {
     let s0 = initial_state(phys, plan, None);
@@ -234,7 +234,7 @@ fn unidirectional_ring_flutters_above_the_damping_threshold() {
 /// default perturbed start buckles.
 #[test]
 fn symmetric_start_stays_synchronized_where_that_state_is_unstable() {
-    use gyroscan::evaluate::reference_point as run_point;
+    use gyroscan::engine::evaluate::reference_point as run_point;
     use gyroscan::grid::Grid;
     let symmetric = Grid::from_toml("[model]\nlambda = -0.884\n[initial]\nx = [0.0, 0.0, 0.0]\n");
     let perturbed = Grid::from_toml("[model]\nlambda = -0.884\n");

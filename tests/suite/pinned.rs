@@ -164,7 +164,7 @@ fn reduced_example_grids_give_the_recorded_bytes() {
             "scan" => assert_eq!(record["grid"].as_str(), Some(file.as_str()), "{name}"),
             c => assert_eq!(record["command"].as_str(), Some(c), "{name}: {record}"),
         }
-        let got = gyroscan::scan::file_sha256(&d.join(csv)).unwrap();
+        let got = gyroscan::output::scan::file_sha256(&d.join(csv)).unwrap();
         if got != sha {
             wrong.push(format!("{name}: {csv} has SHA-256 {got}, recorded {sha}"));
         }
@@ -177,7 +177,7 @@ fn reduced_example_grids_give_the_recorded_bytes() {
         record["fixed"],
         serde_json::json!({"n": "3", "stiffness": "2.6494", "cubic": "2.933", "lambda": "-1.2"})
     );
-    let got = gyroscan::scan::file_sha256(&d.join("eq.csv")).unwrap();
+    let got = gyroscan::output::scan::file_sha256(&d.join("eq.csv")).unwrap();
     if got != "eb7babb3173377b41ea704e09625af128e48dc1d3a83a46da0702df518a5ba1d" {
         wrong.push(format!("equilibria: eq.csv has SHA-256 {got}"));
     }

@@ -2,10 +2,10 @@
 
 use crate::common;
 
-use gyroscan::backend::cpu::CpuBackend;
-use gyroscan::boundary::locate;
-use gyroscan::classify::classify;
+use gyroscan::analyses::boundary::locate;
+use gyroscan::engine::backend::cpu::CpuBackend;
 use gyroscan::grid::Grid;
+use gyroscan::physics::classify::classify;
 
 const MAP: &str = "[model]\nOmega_z = 308.0\n[axes]\nA_d = { from = 1.0e-4, to = 2.0e-3, steps = 9 }\nlambda = { from = -0.90, to = -0.86, steps = 9 }\n[integration]\ntransient_periods = 1000\nmeasure_periods = 100\nseed = 1\n";
 
@@ -20,9 +20,9 @@ const MAP: &str = "[model]\nOmega_z = 308.0\n[axes]\nA_d = { from = 1.0e-4, to =
 fn a_refined_map_is_the_uniform_one_for_a_tenth_of_the_points() {
     let grid = Grid::from_toml(&format!("{MAP}[refine]\nlevels = 3\n")).unwrap();
     let cpu = CpuBackend::new(2).unwrap();
-    let refined = gyroscan::refine::refine(&cpu, &grid).unwrap();
+    let refined = gyroscan::analyses::refine::refine(&cpu, &grid).unwrap();
     let fine = Grid::from_toml(&MAP.replace("steps = 9", "steps = 65")).unwrap();
-    let uniform = gyroscan::evaluate::points(&cpu, &fine, 0..fine.len()).unwrap();
+    let uniform = gyroscan::engine::evaluate::points(&cpu, &fine, 0..fine.len()).unwrap();
     assert!(refined.points.len() * 10 < fine.len(), "{} points", refined.points.len());
     for (ix, r) in &refined.points {
         let i = ix[0] * 65 + ix[1];
@@ -32,7 +32,7 @@ fn a_refined_map_is_the_uniform_one_for_a_tenth_of_the_points() {
     let (mut far, mut agree) = (0, 0);
     for a in 0..65 {
         let a_d = fine.axes[0].value(a);
-        let m = gyroscan::model::Physical { a_d, omega_z: 308.0, ..Default::default() };
+        let m = gyroscan::physics::model::Physical { a_d, omega_z: 308.0, ..Default::default() };
         let c = locate(&m, &fine.plan, -0.90, -0.86, 1e-9).lambda_c;
         let mut edge = None;
         for l in 0..65 {
@@ -136,12 +136,12 @@ fn gpu_and_cpu_refine_the_same_cells_away_from_lambda_c() {
     let grid = Grid::from_toml(&format!("{MAP}[refine]\nlevels = 2\n")).unwrap();
     let cpu = CpuBackend::new(2).unwrap();
     let (a, b) = (
-        gyroscan::refine::refine(&cpu, &grid).unwrap(),
-        gyroscan::refine::refine(&gpu, &grid).unwrap(),
+        gyroscan::analyses::refine::refine(&cpu, &grid).unwrap(),
+        gyroscan::analyses::refine::refine(&gpu, &grid).unwrap(),
     );
     let fine = &a.lattice.fine;
     let lambda_c = |i: usize| {
-        let m = gyroscan::model::Physical {
+        let m = gyroscan::physics::model::Physical {
             a_d: fine[0].value(i),
             omega_z: 308.0,
             ..Default::default()
@@ -176,26 +176,27 @@ fn measure_the_example_map_refined_five_levels() {
     let grid = Grid::from_toml(&format!("{map}[refine]\nlevels = 5\n")).unwrap();
     let cpu = CpuBackend::new(2).unwrap();
     let t = std::time::Instant::now();
-    let refined = gyroscan::refine::refine(&cpu, &grid).unwrap();
+    let refined = gyroscan::analyses::refine::refine(&cpu, &grid).unwrap();
     let refine_s = t.elapsed().as_secs_f64();
     let fine = Grid::from_toml(&map.replace("steps = 33", "steps = 1025")).unwrap();
     let mut picks: Vec<usize> = (0..20_000u64)
         .map(|k| {
-            (gyroscan::model::random::uniform(7, k).abs() * fine.len() as f64) as usize % fine.len()
+            (gyroscan::physics::model::random::uniform(7, k).abs() * fine.len() as f64) as usize
+                % fine.len()
         })
         .collect();
     picks.sort();
     picks.dedup();
     let models: Vec<_> = picks.iter().map(|&i| fine.point(i).model).collect();
     let t = std::time::Instant::now();
-    let uniform = gyroscan::evaluate::points_of(&cpu, &fine, &models).unwrap();
+    let uniform = gyroscan::engine::evaluate::points_of(&cpu, &fine, &models).unwrap();
     let sample_s = t.elapsed().as_secs_f64();
     let (mut far, mut agree) = (0, 0);
     let mut lambda_c = std::collections::HashMap::new();
     for (&i, u) in picks.iter().zip(&uniform) {
         let (a, l) = (i / 1025, i % 1025);
         let c = *lambda_c.entry(a).or_insert_with(|| {
-            let m = gyroscan::model::Physical {
+            let m = gyroscan::physics::model::Physical {
                 a_d: fine.axes[0].value(a),
                 omega_z: 308.0,
                 ..Default::default()
@@ -269,7 +270,7 @@ fn the_edge_of_a_refined_map_follows_lambda_c() {
     let plan = Grid::from_toml(MAP).unwrap().plan;
     let h = 0.04 / 64.0;
     for &(a_d, l) in &pts {
-        let m = gyroscan::model::Physical { a_d, omega_z: 308.0, ..Default::default() };
+        let m = gyroscan::physics::model::Physical { a_d, omega_z: 308.0, ..Default::default() };
         let c = locate(&m, &plan, -0.90, -0.86, 1e-9).lambda_c;
         assert!((l - c).abs() <= h, "edge point ({a_d}, {l}), λ_c = {c}");
     }
@@ -285,13 +286,13 @@ fn a_three_axis_refinement_finds_the_boundary_surface() {
     let map = "[axes]\nA_d = { from = 1.0e-4, to = 2.0e-3, steps = 5 }\nlambda = { from = -0.90, to = -0.86, steps = 5 }\nOmega_z = { from = 0.0, to = 1000.0, steps = 3 }\n[integration]\ntransient_periods = 1000\nmeasure_periods = 100\n[refine]\nlevels = 2\n";
     let grid = Grid::from_toml(map).unwrap();
     let cpu = CpuBackend::new(2).unwrap();
-    let refined = gyroscan::refine::refine(&cpu, &grid).unwrap();
+    let refined = gyroscan::analyses::refine::refine(&cpu, &grid).unwrap();
     let fine = &refined.lattice.fine;
     assert_eq!((fine[0].steps, fine[1].steps, fine[2].steps), (17, 17, 9));
     let h = 0.04 / 16.0;
     for a in 0..17 {
         for w in 0..9 {
-            let m = gyroscan::model::Physical {
+            let m = gyroscan::physics::model::Physical {
                 a_d: fine[0].value(a),
                 omega_z: fine[2].value(w),
                 ..Default::default()
@@ -320,7 +321,8 @@ fn a_three_axis_refinement_finds_the_boundary_surface() {
     );
     for r in surface.rows.iter().step_by(25) {
         let v: Vec<f64> = r[1..].iter().map(|c| c.parse().unwrap()).collect();
-        let m = gyroscan::model::Physical { a_d: v[0], omega_z: v[2], ..Default::default() };
+        let m =
+            gyroscan::physics::model::Physical { a_d: v[0], omega_z: v[2], ..Default::default() };
         let c = locate(&m, &grid.plan, -0.90, -0.86, 1e-9).lambda_c;
         assert!((v[1] - c).abs() <= h, "surface corner {v:?}, λ_c = {c}");
     }
@@ -416,8 +418,8 @@ fn a_list_axis_splits_the_map_into_refinements_of_their_own() {
     let alone = Grid::from_toml(&format!("{MAP}[refine]\nlevels = 2\n")).unwrap();
     let cpu = CpuBackend::new(2).unwrap();
     let (both, one) = (
-        gyroscan::refine::refine(&cpu, &grid).unwrap(),
-        gyroscan::refine::refine(&cpu, &alone).unwrap(),
+        gyroscan::analyses::refine::refine(&cpu, &grid).unwrap(),
+        gyroscan::analyses::refine::refine(&cpu, &alone).unwrap(),
     );
     assert_eq!(both.lattice.refined, [1, 2]);
     let at308: Vec<_> = both.points.iter().filter(|p| p.0[0] == 1).collect();

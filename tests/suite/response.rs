@@ -6,8 +6,8 @@ use crate::common;
 
 use std::fs;
 
-use gyroscan::model::Physical;
-use gyroscan::response::Averaged;
+use gyroscan::analyses::response::Averaged;
+use gyroscan::physics::model::Physical;
 
 /// One CSV row of `gyroscan response`.
 struct Row {

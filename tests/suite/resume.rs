@@ -179,7 +179,7 @@ fn manifest_reruns_the_same_scan() {
     }
     assert_eq!(
         m["csv_sha256"].as_str().unwrap(),
-        gyroscan::scan::file_sha256(&d.join("a.csv")).unwrap()
+        gyroscan::output::scan::file_sha256(&d.join("a.csv")).unwrap()
     );
     let o = gyroscan(d, &["scan", "--manifest", "a.json", "--backend", "cpu", "--quiet"]);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -2,12 +2,12 @@
 //! transient, checked against long integrations, an independent Newton reference and the
 //! cases where it must integrate instead.
 
-use gyroscan::backend::cpu::CpuBackend;
-use gyroscan::backend::Integrator;
-use gyroscan::classify::{classify, pattern, Class};
-use gyroscan::evaluate::{points, ring_steps_of};
+use gyroscan::engine::backend::cpu::CpuBackend;
+use gyroscan::engine::backend::Integrator;
+use gyroscan::engine::evaluate::{points, ring_steps_of};
 use gyroscan::grid::Grid;
-use gyroscan::observables::{Observables, SettledBy};
+use gyroscan::physics::classify::{classify, pattern, Class};
+use gyroscan::physics::observables::{Observables, SettledBy};
 
 const MAP: &str = "[model]\nn = 3\nOmega_z = 308.0\n[axes]\n\
                    A_d = { from = 1.0e-4, to = 2.0e-3, steps = 32 }\n\
@@ -23,7 +23,7 @@ fn rows(integrator: &dyn Integrator, toml: &str) -> (Grid, Vec<Observables>) {
     (grid, rows)
 }
 
-fn shooting(o: &Observables) -> gyroscan::observables::Shooting {
+fn shooting(o: &Observables) -> gyroscan::physics::observables::Shooting {
     o.shooting.expect("a shoot row says how it settled")
 }
 
@@ -39,7 +39,7 @@ fn the_example_map_shoots_to_the_classes_of_long_runs_with_a_fifth_of_the_work()
     let fixed_steps = 2048.0 * 1100.0 * 64.0;
     let steps: f64 = shot.iter().map(|o| ring_steps_of(&grid.plan, o)).sum();
     assert!(steps <= 0.2 * fixed_steps, "{:.3} of the fixed run", steps / fixed_steps);
-    let (_, crossings) = gyroscan::boundary::locus(&long_grid, &cpu).unwrap();
+    let (_, crossings) = gyroscan::analyses::boundary::locus(&long_grid, &cpu).unwrap();
     let lambda_c = |a_d: f64| {
         crossings.iter().find(|c| c.coords[0] == a_d).map(|c| c.lambda_c).expect("a row")
     };
@@ -82,13 +82,17 @@ fn spread(means: &[f64]) -> f64 {
 /// from the scan's start (six e-folds of the orientation's relaxation at λ = −0.884), then
 /// plain Newton on the period map (exact monodromy every step, no chord, no cap) to 1e-13; the
 /// orbit's means over one period and its leading multiplier.
-fn reference(grid: &Grid) -> (Vec<f64>, gyroscan::floquet::Floquet) {
-    use gyroscan::floquet::{flow, leading, period_map};
+fn reference(grid: &Grid) -> (Vec<f64>, gyroscan::physics::floquet::Floquet) {
+    use gyroscan::physics::floquet::{flow, leading, period_map};
     let model = grid.point(0).model;
     let plan = &grid.plan;
     let p = plan.steps_per_period as u64;
-    let mut u =
-        flow(&model, plan, &gyroscan::plan::initial_state(&model, plan, None), 0..30000 * p);
+    let mut u = flow(
+        &model,
+        plan,
+        &gyroscan::physics::plan::initial_state(&model, plan, None),
+        0..30000 * p,
+    );
     for _ in 0..20 {
         let (pu, m) = period_map(&model, plan, &u);
         let f = nalgebra::DVector::from_iterator(u.len(), pu.iter().zip(&u).map(|(a, b)| a - b));
@@ -158,7 +162,13 @@ fn below_lambda_c_shooting_reaches_the_slowly_relaxing_buckled_orbit() {
 #[test]
 fn just_above_lambda_c_shooting_ends_synchronized() {
     let grid = Grid::from_toml(&at(-0.88, "")).unwrap();
-    let c = gyroscan::boundary::locate(&grid.point(0).model, &grid.plan, -0.885, -0.882, 1e-9);
+    let c = gyroscan::analyses::boundary::locate(
+        &grid.point(0).model,
+        &grid.plan,
+        -0.885,
+        -0.882,
+        1e-9,
+    );
     let (_, shot) = rows(&cpu(), &at(c.lambda_c + 2e-5, "transient = \"shoot\"\n"));
     assert_eq!(classify(&shot[0]), Class::Synchronized, "sync_error {}", shot[0].sync_error);
     assert_eq!(shooting(&shot[0]).by, SettledBy::Shoot);
@@ -287,8 +297,8 @@ fn large_rings_integrate_as_auto_does() {
 #[test]
 #[ignore]
 fn newton_from_the_mean_value_equilibria_with_no_transient() {
-    use gyroscan::floquet::{leading, period_map};
-    use gyroscan::orbit::{Newton, Outcome};
+    use gyroscan::engine::orbit::{Newton, Outcome};
+    use gyroscan::physics::floquet::{leading, period_map};
     let (mut tried, mut converged, mut stable, mut evaluations) = (0, 0, 0, 0u32);
     let mut found = std::collections::BTreeMap::new();
     for a_d in [5e-4, 1e-3, 2e-3] {
@@ -300,7 +310,8 @@ fn newton_from_the_mean_value_equilibria_with_no_transient() {
             .unwrap();
             let model = grid.point(0).model;
             let length = model.scales().length;
-            for e in gyroscan::equilibria::solve(3, model.stiffness, model.cubic, lambda) {
+            for e in gyroscan::analyses::equilibria::solve(3, model.stiffness, model.cubic, lambda)
+            {
                 if !e.stable() {
                     continue;
                 }

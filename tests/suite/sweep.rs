@@ -1,16 +1,16 @@
 //! Continuation sweeps: hysteresis where there is bistability, none at the ring's pitchfork.
 
-use gyroscan::classify::classify;
 use gyroscan::grid::Grid;
-use gyroscan::observables::Observables;
+use gyroscan::physics::classify::classify;
+use gyroscan::physics::observables::Observables;
 
 fn sweep(body: &str, direction: &str) -> Vec<Observables> {
     let grid = Grid::from_toml(&format!(
         "{body}\n[integration]\nsweep = \"{direction}\"\nfloquet = false\n"
     ))
     .unwrap();
-    gyroscan::evaluate::points(
-        &gyroscan::backend::cpu::CpuBackend::new(2).unwrap(),
+    gyroscan::engine::evaluate::points(
+        &gyroscan::engine::backend::cpu::CpuBackend::new(2).unwrap(),
         &grid,
         0..grid.len(),
     )

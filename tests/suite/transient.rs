@@ -294,7 +294,7 @@ fn the_settle_warning_locates_the_unsettled_rows_read_back_with_the_heatmaps() {
 
 /// A grid without axes finishes and says where its unsettled point lies without a place: the
 /// one point here is the one whose monodromy matrix made nalgebra's eigenvalue iteration cycle
-/// for ever and hung the scan (src/eigen.rs), so it also must end (within 60 s, for the 0.01 s
+/// for ever and hung the scan (src/physics/eigen.rs), so it also must end (within 60 s, for the 0.01 s
 /// it takes) with its multipliers in its row.
 #[test]
 fn a_point_without_axes_ends_with_its_multipliers_and_an_unplaced_warning() {

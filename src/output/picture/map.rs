@@ -198,7 +198,10 @@ impl Map {
         }
         // Categories in the order of the classes where they are classes.
         let order = |name: &str| {
-            crate::classify::Class::ALL.iter().position(|c| c.name() == name).unwrap_or(usize::MAX)
+            crate::physics::classify::Class::ALL
+                .iter()
+                .position(|c| c.name() == name)
+                .unwrap_or(usize::MAX)
         };
         let mut legend: Vec<(String, RGBColor)> =
             categories.keys().cloned().map(|n| (n, BLACK)).collect();
@@ -363,7 +366,7 @@ where
     }
     // The grid's fixed parameters: those of the paper's maps always, the others where they
     // are not Table I's.
-    let table_i = crate::model::Physical::default();
+    let table_i = crate::physics::model::Physical::default();
     let always = |p: Param| matches!(p, Param::N | Param::AD | Param::Lambda | Param::OmegaZ);
     let mut model: Vec<(Param, f64)> = map.model.iter().flatten().copied().collect();
     model.sort_by_key(|&(p, _)| !always(p));

@@ -280,7 +280,7 @@ pub fn unit(column: &str) -> &'static str {
         };
     }
     let base = column.trim_end_matches("_std");
-    if let Some(q) = crate::observables::quantity(base) {
+    if let Some(q) = crate::physics::observables::quantity(base) {
         return q.unit;
     }
     // phase_drift, phase_jitter and their uncoupled values (rad), and their ratios.
@@ -400,7 +400,7 @@ pub fn write_picture(
     picture: &Path,
     render: impl FnOnce(&Path) -> Result<(), Error>,
 ) -> Result<(), Error> {
-    let mut staged = super::atomic::Staged::new();
+    let mut staged = crate::atomic::Staged::new();
     let tmp = staged.temp_for(picture);
     render(&tmp)?;
     staged.commit()

@@ -39,17 +39,17 @@ pub fn gyroscan(dir: &Path, args: &[&str]) -> Output {
 /// The GPU backend, or `None` with a printed reason where no adapter exists; with
 /// `GYROSCAN_REQUIRE_GPU=1` (CI) a missing adapter is a failure, never a skip.
 #[allow(dead_code)]
-pub fn gpu() -> Option<gyroscan::backend::gpu::GpuBackend> {
-    gpu_in(gyroscan::backend::gpu::Precision::F32)
+pub fn gpu() -> Option<gyroscan::engine::backend::gpu::GpuBackend> {
+    gpu_in(gyroscan::engine::backend::gpu::Precision::F32)
 }
 
 /// [`gpu`] computing in `precision` (f64 needs an adapter with SHADER_F64).
 #[allow(dead_code)]
 pub fn gpu_in(
-    precision: gyroscan::backend::gpu::Precision,
-) -> Option<gyroscan::backend::gpu::GpuBackend> {
-    use gyroscan::backend::Integrator;
-    match gyroscan::backend::gpu::GpuBackend::new_in(None, precision) {
+    precision: gyroscan::engine::backend::gpu::Precision,
+) -> Option<gyroscan::engine::backend::gpu::GpuBackend> {
+    use gyroscan::engine::backend::Integrator;
+    match gyroscan::engine::backend::gpu::GpuBackend::new_in(None, precision) {
         Ok(g) => {
             eprintln!("GPU tests on {}", g.describe());
             Some(g)
