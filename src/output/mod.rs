@@ -257,7 +257,7 @@ pub fn check_paths(paths: &[&Path]) -> Result<(), Error> {
     paths.iter().try_for_each(|p| crate::atomic::check_writable(p))
 }
 
-/// Write every output of `table` atomically, as one [`atomic::Staged`] set: all or none.
+/// Write every output of `table` atomically, as one [`crate::atomic::Staged`] set: all or none.
 pub fn write_all(outputs: &[Box<dyn Output>], grid: &Grid, table: &Table) -> Result<(), Error> {
     let mut staged = crate::atomic::Staged::new();
     for o in outputs {

@@ -25,7 +25,7 @@ pub struct Condition<'a> {
     /// steps and tangents are projected onto it, so that a nearly neutral mode out of it (the
     /// orientation of a buckled N = 3 ring) cannot carry the branch onto another pattern.
     pub equal: Vec<(usize, usize)>,
-    /// σ of a branch followed by its half-period condition (gyroscope j goes to σ[j]).
+    /// σ of a branch followed by its half-period condition (gyroscope j goes to `σ[j]`).
     pub half: Option<Vec<usize>>,
     /// Where the Jacobians come from: None, f64 on this thread with the residual; a batcher,
     /// the backend's (f32 on a GPU) for all rows at once, the residual staying f64 here.

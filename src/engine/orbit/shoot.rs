@@ -40,7 +40,7 @@ use crate::physics::plan::{Plan, Transient};
 
 pub use crate::physics::plan::SHOOT_TRANSIENT_PERIODS;
 
-/// Kicks off a saddle, in units of its scale ([`kick_scale`]), tried in turn while Newton comes
+/// Kicks off a saddle, in units of its scale (`kick_scale`), tried in turn while Newton comes
 /// back to the same saddle.
 pub const KICKS: [f64; 4] = [0.03, 0.1, 0.3, 1.0];
 
