@@ -86,13 +86,15 @@ def scan(
     out: Union[str, os.PathLike, None] = None,
     adapter: Optional[str] = None,
     precision: Optional[str] = None,
+    chunk_points: Optional[int] = None,
 ) -> Scan:
     """Scan every point of ``grid``; the rows as a :class:`Scan` (an Arrow table).
 
     The options are ``gyroscan scan``'s, with its defaults: ``backend`` ("auto", "cpu" or
     "gpu"), ``threads`` (CPU threads; all cores by default), ``where`` ("KEY=VALUE" slices),
     ``adapter`` (a substring of a GPU adapter's name), ``precision`` ("f32" or "f64" on the
-    GPU). ``out`` keeps the Parquet file (and its manifest beside it); without it they are
+    GPU), ``chunk_points`` (points per chunk: a Ctrl-C stops at the next chunk boundary, with
+    KeyboardInterrupt). ``out`` keeps the Parquet file (and its manifest beside it); without it they are
     written to a temporary directory and removed. Bad grids raise :class:`GridError` with the
     command line's message.
     """
@@ -113,6 +115,8 @@ def scan(
             args += ["--adapter", adapter]
         if precision is not None:
             args += ["--precision", precision]
+        if chunk_points is not None:
+            args += ["--chunk-points", str(chunk_points)]
         _run(args)
         table = pq.read_table(target)
         manifest = json.loads(target.with_suffix(".json").read_text())

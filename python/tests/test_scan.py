@@ -44,3 +44,26 @@ def test_a_misspelt_key_raises_grid_error_naming_it():
         gyroscan.scan(bad, backend="cpu")
     assert isinstance(e.value, ValueError)
     assert "lambda" in str(e.value)
+
+
+def test_ctrl_c_stops_a_scan_at_its_next_chunk_and_raises_keyboard_interrupt(tmp_path):
+    import _thread
+    import threading
+    import time
+
+    slow = {
+        "model": {"n": 16},
+        "axes": {"lambda": {"from": -0.9, "to": -0.3, "steps": 96}},
+        "integration": {"transient_periods": 20000, "measure_periods": 100},
+    }
+    out = tmp_path / "slow.parquet"
+    threading.Timer(1.0, _thread.interrupt_main).start()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        gyroscan.scan(slow, backend="cpu", out=out, chunk_points=2)
+    # Stopped within a chunk of work (seconds), not at the end of the scan; nothing but the
+    # resumable partial file is left.
+    assert time.monotonic() - t0 < 30
+    assert not out.exists()
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert all(n.startswith(".slow.parquet.partial") for n in left), left

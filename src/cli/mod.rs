@@ -8,7 +8,7 @@ mod equilibria;
 mod format;
 mod merge;
 mod plot;
-mod progress;
+pub mod progress;
 mod response;
 mod scan;
 mod trace;

@@ -120,15 +120,31 @@ impl Progress {
     }
 }
 
+/// The stop flag of an embedding that handles signals itself ([`embedded_stop`]).
+static EMBEDDED: std::sync::OnceLock<Arc<AtomicUsize>> = std::sync::OnceLock::new();
+
+/// For a program that runs gyroscan's commands in its own process and handles signals itself
+/// (the Python package, whose Ctrl-C is a KeyboardInterrupt): from the first call on, no
+/// command installs a signal handler, and storing a signal's number (2 for SIGINT) into the
+/// returned flag stops a running scan at its next chunk boundary as that signal would, its rows
+/// kept in the partial file for `--resume`. The embedder resets it to 0 before a command.
+pub fn embedded_stop() -> Arc<AtomicUsize> {
+    Arc::clone(EMBEDDED.get_or_init(|| Arc::new(AtomicUsize::new(0))))
+}
+
 /// The first SIGINT or SIGTERM since [`Stop::catch`] (0: none yet).
 struct Stop(Arc<AtomicUsize>);
 
 impl Stop {
     /// Catch SIGINT and SIGTERM: the first is remembered (and said on stderr unless `quiet`),
-    /// a second ends the process at once with 128 + its number.
+    /// a second ends the process at once with 128 + its number. In an embedding
+    /// ([`embedded_stop`]) the embedder's flag instead, no handler installed.
     #[cfg(unix)]
     fn catch(quiet: bool) -> Stop {
         use signal_hook::consts::{SIGINT, SIGTERM};
+        if let Some(flag) = EMBEDDED.get() {
+            return Stop(Arc::clone(flag));
+        }
         let seen = Arc::new(AtomicUsize::new(0));
         if let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) {
             let flag = Arc::clone(&seen);
@@ -151,7 +167,7 @@ impl Stop {
 
     #[cfg(not(unix))]
     fn catch(_quiet: bool) -> Stop {
-        Stop(Arc::new(AtomicUsize::new(0)))
+        Stop(EMBEDDED.get().map_or_else(|| Arc::new(AtomicUsize::new(0)), Arc::clone))
     }
 
     fn signal(&self) -> Option<(&'static str, u8)> {
