@@ -160,14 +160,18 @@ pub fn clean(v: f64) -> f64 {
     if !v.is_finite() || v == 0.0 {
         return v;
     }
-    let digits = |x: f64| {
-        let e = format!("{:e}", x.abs());
-        e.split('e').next().map_or(usize::MAX, |m| m.chars().filter(char::is_ascii_digit).count())
-    };
+    let digits = significant_digits;
     [v.next_down(), v.next_up()]
         .into_iter()
         .filter(|x| digits(*x) <= ROUND_DIGITS)
         .fold(v, |best, x| if digits(x) < digits(best) { x } else { best })
+}
+
+/// The significant digits of `x`'s shortest round-trip decimal (1 for 0.5, 16 for
+/// −0.8866666666666667).
+pub fn significant_digits(x: f64) -> usize {
+    let e = format!("{:e}", x.abs());
+    e.split('e').next().map_or(usize::MAX, |m| m.chars().filter(char::is_ascii_digit).count())
 }
 
 /// Most significant digits of a decimal [`clean`] calls round.

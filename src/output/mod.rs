@@ -99,9 +99,7 @@ pub fn shown(param: Param, v: f64, values: &[f64]) -> String {
 /// within a tenth of the gap to its nearest other value in `values` (`v` itself where it
 /// has none, or is not finite).
 pub fn rounded(v: f64, values: &[f64]) -> f64 {
-    let digits = format!("{:e}", v.abs());
-    let digits =
-        digits.split('e').next().map_or(0, |m| m.chars().filter(char::is_ascii_digit).count());
+    let digits = crate::grid::significant_digits(v);
     let gap =
         values.iter().map(|w| (w - v).abs()).filter(|&d| d > 0.0).fold(f64::INFINITY, f64::min);
     if digits <= 6 || !v.is_finite() || !gap.is_finite() {
