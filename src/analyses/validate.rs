@@ -3,12 +3,12 @@
 //! in docs/gpu.md ("GPU tolerances").
 
 use crate::engine::backend::gpu::GpuBackend;
-use crate::engine::evaluate::{reference_point, run_rings, single_runs};
+use crate::engine::evaluate::{first_runs, reference_point, run_rings, single_runs};
 use crate::error::Error;
 use crate::grid::Grid;
 use crate::physics::model::{Coupling, Physical};
 use crate::physics::observables::{wrap, Observables, SettledBy, Status};
-use crate::physics::plan::{initial_state, Transient};
+use crate::physics::plan::Transient;
 
 /// Largest sample `validate` takes by default.
 pub const DEFAULT_SAMPLE: usize = 4096;
@@ -36,9 +36,7 @@ pub fn compare_backends(
     let shoot = grid.plan.transient == Transient::Shoot;
     let (gpu_rows, cpu_rows) = if shoot {
         let cpu = crate::engine::backend::cpu::CpuBackend::new(threads)?;
-        let models: Vec<Physical> = index.iter().map(|&i| grid.point(i).model).collect();
-        let states: Vec<Vec<f64>> =
-            models.iter().map(|m| initial_state(m, &grid.plan, grid.initial.as_ref())).collect();
+        let (models, states) = first_runs(grid, index.iter().copied());
         (
             run_rings(gpu, &grid.plan, &models, &states)?,
             run_rings(&cpu, &grid.plan, &models, &states)?,

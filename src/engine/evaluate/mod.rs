@@ -213,10 +213,13 @@ pub fn add_floquet_of(
     Ok(())
 }
 
-/// Each point of `range` of `grid` with its start from the grid's seed (or its explicit
+/// Each of `points` of `grid` with its start from the grid's seed (or its explicit
 /// `[initial]` state): one run per point, what `validate` compares.
-pub fn first_runs(grid: &Grid, range: Range<usize>) -> (Vec<Physical>, Vec<Vec<f64>>) {
-    let models: Vec<Physical> = range.map(|i| grid.point(i).model).collect();
+pub fn first_runs(
+    grid: &Grid,
+    points: impl IntoIterator<Item = usize>,
+) -> (Vec<Physical>, Vec<Vec<f64>>) {
+    let models: Vec<Physical> = points.into_iter().map(|i| grid.point(i).model).collect();
     let states =
         models.iter().map(|m| initial_state(m, &grid.plan, grid.initial.as_ref())).collect();
     (models, states)
