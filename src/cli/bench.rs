@@ -8,7 +8,11 @@ use crate::engine::bench::{bench_grid, time};
 use crate::error::Error;
 use crate::output::manifest::DeviceRecord;
 
-pub fn run(args: BenchArgs) -> Result<(), Error> {
+pub fn run(mut args: BenchArgs) -> Result<(), Error> {
+    if let Some(out) = &args.out {
+        super::check_outputs(&[out])?;
+        args.json = true;
+    }
     let mut backends: Vec<Box<dyn Integrator>> = Vec::new();
     if !args.no_cpu {
         backends.push(Box::new(CpuBackend::new(args.adapter.threads())?));
@@ -82,7 +86,11 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
             "runs": runs,
             "not_benchmarked": skipped,
         });
-        println!("{}", serde_json::to_string_pretty(&doc).expect("serializable"));
+        let text = serde_json::to_string_pretty(&doc).expect("serializable");
+        match &args.out {
+            Some(out) => crate::atomic::write_file(out, |w| writeln!(w, "{text}"))?,
+            None => println!("{text}"),
+        }
     }
     Ok(())
 }

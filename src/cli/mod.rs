@@ -4,6 +4,7 @@
 mod bench;
 mod boundary;
 mod continuation;
+pub mod embed;
 mod equilibria;
 mod format;
 mod merge;
@@ -464,6 +465,10 @@ pub struct ValidateArgs {
     pub sample: Option<u64>,
     #[command(flatten)]
     pub adapter: AdapterArgs,
+    /// Also write the comparison as one JSON document to FILE.json (deviations, tolerances,
+    /// the points that differ, the verdict), written on FAIL too.
+    #[arg(long, value_name = "FILE.json")]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -487,6 +492,9 @@ pub struct BenchArgs {
     /// N, rings, ring-steps/s, seconds) instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Write that JSON document to FILE.json instead of stdout (implies --json).
+    #[arg(long, value_name = "FILE.json")]
+    pub out: Option<PathBuf>,
     /// GPU batches in flight at once: 2 overlaps one batch's upload, read-back and reduction
     /// with the device's work on the next; 1 runs them in turn (to measure what the overlap
     /// gains). The rows are the same either way.
@@ -526,7 +534,8 @@ fn read_grid(path: Option<&Path>) -> Result<(String, Grid), Error> {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .map_err(|e| Error::Usage(format!("cannot read grid file {}: {e}", p.display())))?;
-            (p.display().to_string(), text)
+            let name = embed::EMBEDDED.get().and_then(|e| e.name_of(p));
+            (name.unwrap_or_else(|| p.display().to_string()), text)
         }
         None => {
             ("(embedded default: examples/adlambda.toml)".to_string(), DEFAULT_GRID.to_string())

@@ -37,6 +37,9 @@ impl Progress {
         });
         let lines =
             (!quiet && !terminal).then(|| (Duration::from_secs_f64(interval), Instant::now()));
+        if let Some(e) = super::embed::EMBEDDED.get() {
+            e.total.store(points, Ordering::SeqCst);
+        }
         Progress { bar, lines, stop: Stop::catch(quiet), start: Instant::now(), first: None }
     }
 
@@ -68,6 +71,10 @@ impl Progress {
         partial: &std::path::Path,
     ) -> Result<(), Error> {
         let first = *self.first.get_or_insert(done);
+        if let Some(e) = super::embed::EMBEDDED.get() {
+            e.done.store(done, Ordering::SeqCst);
+            e.total.store(total, Ordering::SeqCst);
+        }
         if let Some(b) = &self.bar {
             b.set_position(done as u64);
             if rate > 0.0 {
@@ -120,30 +127,18 @@ impl Progress {
     }
 }
 
-/// The stop flag of an embedding that handles signals itself ([`embedded_stop`]).
-static EMBEDDED: std::sync::OnceLock<Arc<AtomicUsize>> = std::sync::OnceLock::new();
-
-/// For a program that runs gyroscan's commands in its own process and handles signals itself
-/// (the Python package, whose Ctrl-C is a KeyboardInterrupt): from the first call on, no
-/// command installs a signal handler, and storing a signal's number (2 for SIGINT) into the
-/// returned flag stops a running scan at its next chunk boundary as that signal would, its rows
-/// kept in the partial file for `--resume`. The embedder resets it to 0 before a command.
-pub fn embedded_stop() -> Arc<AtomicUsize> {
-    Arc::clone(EMBEDDED.get_or_init(|| Arc::new(AtomicUsize::new(0))))
-}
-
 /// The first SIGINT or SIGTERM since [`Stop::catch`] (0: none yet).
 struct Stop(Arc<AtomicUsize>);
 
 impl Stop {
     /// Catch SIGINT and SIGTERM: the first is remembered (and said on stderr unless `quiet`),
     /// a second ends the process at once with 128 + its number. In an embedding
-    /// ([`embedded_stop`]) the embedder's flag instead, no handler installed.
+    /// ([`super::embed::embedded`]) the embedder's flag instead, no handler installed.
     #[cfg(unix)]
     fn catch(quiet: bool) -> Stop {
         use signal_hook::consts::{SIGINT, SIGTERM};
-        if let Some(flag) = EMBEDDED.get() {
-            return Stop(Arc::clone(flag));
+        if let Some(e) = super::embed::EMBEDDED.get() {
+            return Stop(Arc::clone(&e.stop));
         }
         let seen = Arc::new(AtomicUsize::new(0));
         if let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) {
@@ -167,7 +162,11 @@ impl Stop {
 
     #[cfg(not(unix))]
     fn catch(_quiet: bool) -> Stop {
-        Stop(EMBEDDED.get().map_or_else(|| Arc::new(AtomicUsize::new(0)), Arc::clone))
+        Stop(
+            super::embed::EMBEDDED
+                .get()
+                .map_or_else(|| Arc::new(AtomicUsize::new(0)), |e| Arc::clone(&e.stop)),
+        )
     }
 
     fn signal(&self) -> Option<(&'static str, u8)> {

@@ -820,3 +820,39 @@ fn gpu_validate_passes_on_the_shoot_example_map() {
     assert!(off.len() <= 20, "{} of 2048 points not settled by Newton on both", off.len());
     assert!(r.verdicts.is_empty() && r.statuses.is_empty());
 }
+
+/// `validate --out` and `bench --out` write their JSON documents to the file (what the Python
+/// package reads back): the report's deviations within its tolerances and `passed`, the
+/// bench's runs; nothing of it on stdout for bench.
+#[test]
+fn validate_and_bench_write_their_json_to_out() {
+    let Some(_gpu) = gpu() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("g.toml"),
+        "[axes]\nlambda = [-0.9, -0.87]\n[integration]\ntransient_periods = 100\nmeasure_periods = 20\n",
+    )
+    .unwrap();
+    let o = common::gyroscan(d, &["validate", "--grid", "g.toml", "--out", "v.json"]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("v.json")).unwrap()).unwrap();
+    assert_eq!(v["passed"], true);
+    assert_eq!(v["points"], 2);
+    assert!(v["amplitude"].as_f64().unwrap() <= v["tolerances"]["amplitude"].as_f64().unwrap());
+    assert_eq!(v["device"]["kind"], "gpu");
+    let args = ["bench", "--rings", "64", "--periods", "4", "--n", "3", "--out", "b.json"];
+    let o = common::gyroscan(d, &args);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    assert!(o.stdout.is_empty(), "{}", String::from_utf8_lossy(&o.stdout));
+    let b: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("b.json")).unwrap()).unwrap();
+    let kinds: Vec<&str> = b["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["device"]["kind"].as_str().unwrap())
+        .collect();
+    assert_eq!(kinds, ["cpu", "gpu"]);
+}
