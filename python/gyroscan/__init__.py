@@ -315,6 +315,9 @@ def scan(
     shard: Optional[str] = None,
     chunk_points: Optional[int] = None,
     force: bool = False,
+    heatmap: Sequence[str] = (),
+    where: Optional[Where] = None,
+    png: bool = False,
     progress: bool = True,
 ) -> Scan:
     """Integrate one ring per point of ``grid``; its rows as a :class:`Scan`.
@@ -326,7 +329,9 @@ def scan(
     unfinished scan into the same ``out``, keeping its rows), ``allow_mixed``, ``shard``
     ("I/N": part I of N; join with :func:`merge`), ``chunk_points`` (points per chunk written
     to disk: a Ctrl-C stops at the next chunk boundary), ``force`` (run a grid estimated at
-    more than a day of work).
+    more than a day of work), ``heatmap`` (columns written as matrix CSVs over the first two
+    axes), ``where`` (``{"Omega_z": 308}``: the value held in those matrices and the picture),
+    ``png`` (the class map of a two-axis grid); the last three write beside ``out``.
 
     ``out`` keeps the table (``.csv`` or ``.parquet``, by its extension) and its manifest
     (``.json``) beside it, the bytes ``gyroscan scan --out`` writes; without it they are
@@ -350,6 +355,13 @@ def scan(
             args += ["--chunk-points", chunk_points]
         if force:
             args.append("--force")
+        if (heatmap or png) and out is None:
+            raise GridError("heatmap and png write files beside the table: give out= as well")
+        for z in heatmap:
+            args += ["--heatmap", z]
+        args += _wheres(where)
+        if png:
+            args.append("--png")
         _call(args, progress, "scan")
         return Scan(_read(target), _record(target), target if out is not None else None)
 
@@ -395,6 +407,7 @@ def continue_(
     out: Optional[Path] = None,
     max_points: int = 2000,
     max_branches: int = 16,
+    png: bool = False,
     backend: str = "auto",
     adapter: Optional[str] = None,
     threads: Optional[int] = None,
@@ -402,8 +415,8 @@ def continue_(
 ) -> Table:
     """The branches of periodic orbits along ``along``, stable or not, with their stability
     and special points: ``gyroscan continue``. With ``locus="A_d"`` the curve of each branch
-    point across that axis instead (laid out as a :func:`boundary` table). Columns as
-    docs/continue.md says."""
+    point across that axis instead (laid out as a :func:`boundary` table). ``png`` draws the
+    bifurcation diagram beside ``out``. Columns as docs/continue.md says."""
     with tempfile.TemporaryDirectory(prefix="gyroscan-") as d:
         tmp = pathlib.Path(d)
         path = _GridFile(grid, tmp)
@@ -412,6 +425,10 @@ def continue_(
         if locus is not None:
             args += ["--locus", locus]
         args += ["--max-points", max_points, "--max-branches", max_branches, "--quiet"]
+        if png:
+            if out is None:
+                raise GridError("png writes the diagram beside the table: give out= as well")
+            args.append("--png")
         args += _device(backend, adapter, threads, precision)
         _call(args)
         return Table(_read(target), _record(target), target if out is not None else None)

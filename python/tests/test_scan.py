@@ -159,3 +159,12 @@ def test_the_progress_bar_is_tqdms_and_ends_at_the_grids_points():
     off = gyroscan._Bar(False, "scan")
     off(3, 8)
     assert off.bar is None
+
+
+def test_heatmaps_and_the_class_map_go_beside_out(tmp_path):
+    out = tmp_path / "m.csv"
+    gyroscan.scan(SMALL, backend="cpu", out=out, heatmap=["sync_error"], png=True, progress=False)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert "m.png" in names and any(n.startswith("m.sync_error") for n in names), names
+    with pytest.raises(gyroscan.GridError, match="out="):
+        gyroscan.scan(SMALL, backend="cpu", png=True)
