@@ -23,6 +23,7 @@ import json
 import os
 import pathlib
 import tempfile
+import threading
 from typing import Any, Dict, Iterable, Mapping, Optional, Sequence, Union
 
 from ._gyroscan import GridError, GyroscanError
@@ -71,7 +72,7 @@ class _GridFile:
             self.name = "(grid dict)"
             return
         text = os.fspath(grid)
-        if "\n" not in text and "=" not in text:
+        if isinstance(grid, os.PathLike) or ("\n" not in text and "=" not in text):
             self.path = pathlib.Path(text)
             if not self.path.is_file():
                 raise GridError(f"grid file {text}: no such file; give a path, TOML text or a dict")
@@ -95,8 +96,8 @@ def _read(path: pathlib.Path):
         return pq.read_table(path)
     import pyarrow.csv as pc
 
-    # The CSV writes "NaN" for a missing value; keep every other cell as the reader types it.
-    options = pc.ConvertOptions(null_values=[], strings_can_be_null=False)
+    # As the Parquet file holds them: "NaN" a float NaN, an empty cell null.
+    options = pc.ConvertOptions(null_values=[""], strings_can_be_null=True)
     return pc.read_csv(path, convert_options=options)
 
 
@@ -135,8 +136,22 @@ def _wheres(where: Optional[Where]) -> list:
     """``--where`` words of a dict ``{"lambda": -0.88}`` or of ``["lambda=-0.88", ...]``."""
     if where is None:
         return []
-    pairs = [f"{k}={v!r}" for k, v in where.items()] if isinstance(where, Mapping) else list(where)
-    return [w for p in pairs for w in ("--where", str(p))]
+    if isinstance(where, Mapping):
+        pairs = [f"{k}={_word(v)}" for k, v in where.items()]
+    else:
+        pairs = [str(p) for p in where]
+    return [w for p in pairs for w in ("--where", p)]
+
+
+def _word(v: Any) -> str:
+    """A value as the command line takes it: a name as it is, a number in full (numpy's too)."""
+    import numbers
+
+    if isinstance(v, str):
+        return v
+    if isinstance(v, numbers.Integral):
+        return repr(int(v))
+    return repr(float(v))
 
 
 class _Bar:
@@ -164,15 +179,21 @@ class _Bar:
             self.bar.close()
 
 
+# The commands of one process share the engine's stop flag and progress counters: one at a time
+# (a second thread's call waits for the first).
+_ONE_AT_A_TIME = threading.Lock()
+
+
 def _call(args: list, progress: bool = False, what: str = "gyroscan") -> None:
     """Run the command ``args``; a grid among them written by the package is named as such."""
     named = next((a.named() for a in args if isinstance(a, _GridFile)), None)
-    bar = _Bar(progress, what)
-    try:
-        _run([os.fspath(a) if isinstance(a, _GridFile) else str(a) for a in args],
-             bar if progress else None, named)
-    finally:
-        bar.close()
+    words = [os.fspath(a) if isinstance(a, _GridFile) else str(a) for a in args]
+    with _ONE_AT_A_TIME:
+        bar = _Bar(progress, what)
+        try:
+            _run(words, bar if progress else None, named)
+        finally:
+            bar.close()
 
 
 class Table:
@@ -306,7 +327,7 @@ def scan(
     grid: Grid,
     *,
     out: Optional[Path] = None,
-    backend: str = "auto",
+    backend: Optional[str] = None,
     adapter: Optional[str] = None,
     threads: Optional[int] = None,
     precision: Optional[str] = None,
@@ -324,7 +345,7 @@ def scan(
 
     ``gyroscan scan``'s options with its defaults: ``backend`` ("auto": the faster of the GPU
     and the CPU as measured here, the CPU without an adapter; "cpu"; "gpu": an error without
-    an adapter), ``adapter`` (a substring of a GPU adapter's name), ``threads`` (CPU threads;
+    an adapter; by default $GYROSCAN_BACKEND, else "auto", as on the command line), ``adapter`` (a substring of a GPU adapter's name), ``threads`` (CPU threads;
     all cores by default), ``precision`` ("f32" or "f64" on the GPU), ``resume`` (finish the
     unfinished scan into the same ``out``, keeping its rows), ``allow_mixed``, ``shard``
     ("I/N": part I of N; join with :func:`merge`), ``chunk_points`` (points per chunk written
@@ -381,7 +402,7 @@ def boundary(
     along: str = "lambda",
     *,
     out: Optional[Path] = None,
-    backend: str = "auto",
+    backend: Optional[str] = None,
     adapter: Optional[str] = None,
     threads: Optional[int] = None,
     precision: Optional[str] = None,
@@ -408,7 +429,7 @@ def continue_(
     max_points: int = 2000,
     max_branches: int = 16,
     png: bool = False,
-    backend: str = "auto",
+    backend: Optional[str] = None,
     adapter: Optional[str] = None,
     threads: Optional[int] = None,
     precision: Optional[str] = None,
@@ -439,7 +460,7 @@ def response(
     *,
     sweeps: bool = False,
     out: Optional[Path] = None,
-    backend: str = "auto",
+    backend: Optional[str] = None,
     adapter: Optional[str] = None,
     threads: Optional[int] = None,
     precision: Optional[str] = None,

@@ -2,6 +2,8 @@
 
 import math
 
+import numpy as np
+import pyarrow as pa
 import pytest
 
 import gyroscan
@@ -45,7 +47,11 @@ def test_continue_finds_the_branch_point_at_lambda_c():
 
 
 def test_continue_writes_the_command_lines_table(tmp_path, cli):
-    gyroscan.continue_(FIG4, "lambda", backend="cpu", out=tmp_path / "py.parquet")
+    # Read back from CSV, the columns keep the types Parquet gives them (an empty cell null).
+    c = gyroscan.continue_(FIG4, "lambda", backend="cpu", out=tmp_path / "py.csv")
+    p = gyroscan.continue_(FIG4, "lambda", backend="cpu", out=tmp_path / "py.parquet")
+    assert pa.types.is_integer(c.table.schema.field("parent_branch").type)
+    assert c.to_pandas()["point_type"].isna().sum() == p.to_pandas()["point_type"].isna().sum() > 0
     assert same_bytes_as_the_command_line(tmp_path / "py.parquet", cli, "continue", "--grid",
                                           FIG4, "--along", "lambda", "--backend", "cpu", "--quiet")
 
@@ -80,7 +86,8 @@ def test_equilibria_below_lambda_c_match_their_closed_forms():
 
 def test_a_trace_is_its_rows_point_by_where_or_by_number():
     grid = ROOT / "examples/adlambda.toml"
-    by_where = gyroscan.trace(grid, where={"lambda": -0.89, "A_d": 1e-3}, periods=5)
+    # numpy's scalars, as a notebook has them, are numbers too.
+    by_where = gyroscan.trace(grid, where={"lambda": np.float64(-0.89), "A_d": 1e-3}, periods=5)
     # Row-major, the last axis fastest: A_d index 15 (nearest 1e-3 of 32), λ index 6 of 64.
     a_d = [1e-4 + i * (2e-3 - 1e-4) / 31 for i in range(32)]
     i = min(range(32), key=lambda k: abs(a_d[k] - 1e-3))

@@ -168,3 +168,22 @@ def test_heatmaps_and_the_class_map_go_beside_out(tmp_path):
     assert "m.png" in names and any(n.startswith("m.sync_error") for n in names), names
     with pytest.raises(gyroscan.GridError, match="out="):
         gyroscan.scan(SMALL, backend="cpu", png=True)
+
+
+def test_two_threads_scan_one_after_the_other(tmp_path):
+    # They share the engine's stop flag and progress counters: the second waits, and each gets
+    # its own grid's rows.
+    other = dict(SMALL, axes={"lambda": [-0.9, -0.88, -0.87]})
+    results = {}
+
+    def run(name, grid):
+        results[name] = gyroscan.scan(grid, backend="cpu", progress=False)
+
+    threads = [threading.Thread(target=run, args=("a", SMALL)),
+               threading.Thread(target=run, args=("b", other))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert results["a"].num_rows == 10 and results["b"].num_rows == 3
+    assert results["a"].to_pandas().equals(gyroscan.scan(SMALL, backend="cpu", progress=False).to_pandas())
