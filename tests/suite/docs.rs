@@ -175,3 +175,28 @@ fn the_readme_shows_the_example_grid_it_runs() {
     assert_eq!(block, file, "README's ```toml block differs from examples/my_ring.toml");
     gyroscan::grid::Grid::from_toml(&file).unwrap();
 }
+
+/// docs/cluster.md shows the Slurm scripts that tests/slurm/run.sh submits: each file of
+/// examples/slurm/ is one of its ```bash blocks, whole.
+#[test]
+fn the_cluster_page_shows_the_slurm_scripts_the_slurm_test_submits() {
+    let page = std::fs::read_to_string(root().join("docs/cluster.md")).unwrap();
+    let blocks: Vec<&str> =
+        page.split("```bash\n").skip(1).filter_map(|b| b.split("```").next()).collect();
+    let mut shown = 0;
+    for entry in std::fs::read_dir(root().join("examples/slurm")).unwrap() {
+        let path = entry.unwrap().path();
+        let file = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            blocks.contains(&file.as_str()),
+            "docs/cluster.md has no ```bash block equal to {}",
+            path.display()
+        );
+        shown += 1;
+    }
+    assert_eq!(shown, 3, "examples/slurm/ should hold shards.sbatch, merge.sbatch, submit.sh");
+    let test = std::fs::read_to_string(root().join("tests/slurm/run.sh")).unwrap();
+    for script in ["submit.sh", "shards.sbatch", "merge.sbatch"] {
+        assert!(test.contains(&format!("$SCRIPTS/{script}")), "run.sh does not submit {script}");
+    }
+}
