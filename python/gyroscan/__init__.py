@@ -196,6 +196,18 @@ def _call(args: list, progress: bool = False, what: str = "gyroscan") -> None:
             bar.close()
 
 
+def _table(command: str, grid: Optional[Grid], out: Optional[Path], args: list) -> "Table":
+    """Run a command that writes one table (``--out``, CSV or Parquet) and read it back."""
+    with tempfile.TemporaryDirectory(prefix="gyroscan-") as d:
+        tmp = pathlib.Path(d)
+        target = _target(out, tmp, f"{command}.parquet")
+        words = [command]
+        if grid is not None:
+            words += ["--grid", _GridFile(grid, tmp)]
+        _call([*words, "--out", target, *_format(target), *args])
+        return Table(_read(target), _record(target), target if out is not None else None)
+
+
 class Table:
     """The rows a command wrote, as an Arrow table (``table``), with the JSON record written
     beside them (``record``: the scan's manifest, or a command's provenance).
@@ -410,14 +422,8 @@ def boundary(
     """The critical value of ``along`` (λ_c by default) where the synchronized state loses its
     stability, for every combination of the grid's other axes: ``gyroscan boundary``. The
     grid's ``along`` axis brackets the search. Columns as docs/boundary.md says."""
-    with tempfile.TemporaryDirectory(prefix="gyroscan-") as d:
-        tmp = pathlib.Path(d)
-        path = _GridFile(grid, tmp)
-        target = _target(out, tmp, "boundary.parquet")
-        args = ["boundary", "--grid", path, "--along", along, "--out", target, *_format(target)]
-        args += ["--quiet", *_device(backend, adapter, threads, precision)]
-        _call(args)
-        return Table(_read(target), _record(target), target if out is not None else None)
+    args = ["--along", along, "--quiet", *_device(backend, adapter, threads, precision)]
+    return _table("boundary", grid, out, args)
 
 
 def continue_(
@@ -438,21 +444,15 @@ def continue_(
     and special points: ``gyroscan continue``. With ``locus="A_d"`` the curve of each branch
     point across that axis instead (laid out as a :func:`boundary` table). ``png`` draws the
     bifurcation diagram beside ``out``. Columns as docs/continue.md says."""
-    with tempfile.TemporaryDirectory(prefix="gyroscan-") as d:
-        tmp = pathlib.Path(d)
-        path = _GridFile(grid, tmp)
-        target = _target(out, tmp, "branches.parquet")
-        args = ["continue", "--grid", path, "--along", along, "--out", target, *_format(target)]
-        if locus is not None:
-            args += ["--locus", locus]
-        args += ["--max-points", max_points, "--max-branches", max_branches, "--quiet"]
-        if png:
-            if out is None:
-                raise GridError("png writes the diagram beside the table: give out= as well")
-            args.append("--png")
-        args += _device(backend, adapter, threads, precision)
-        _call(args)
-        return Table(_read(target), _record(target), target if out is not None else None)
+    args = ["--along", along, "--max-points", max_points, "--max-branches", max_branches]
+    if locus is not None:
+        args += ["--locus", locus]
+    if png:
+        if out is None:
+            raise GridError("png writes the diagram beside the table: give out= as well")
+        args.append("--png")
+    args += ["--quiet", *_device(backend, adapter, threads, precision)]
+    return _table("continue", grid, out, args)
 
 
 def response(
@@ -468,16 +468,9 @@ def response(
     """The frequency response of one gyroscope along the grid's ``drive_frequency`` axis
     (rad/s): every branch of the averaged equations with its stability and saddle-nodes, and
     with ``sweeps`` the simulated up- and down-sweeps: ``gyroscan response``."""
-    with tempfile.TemporaryDirectory(prefix="gyroscan-") as d:
-        tmp = pathlib.Path(d)
-        path = _GridFile(grid, tmp)
-        target = _target(out, tmp, "response.parquet")
-        args = ["response", "--grid", path, "--out", target, *_format(target), "--quiet"]
-        if sweeps:
-            args.append("--sweeps")
-        args += _device(backend, adapter, threads, precision)
-        _call(args)
-        return Table(_read(target), _record(target), target if out is not None else None)
+    args = ["--sweeps"] if sweeps else []
+    args += ["--quiet", *_device(backend, adapter, threads, precision)]
+    return _table("response", grid, out, args)
 
 
 def equilibria(
@@ -491,14 +484,9 @@ def equilibria(
     """Every mean-value equilibrium of the ring (eq. B2a) with its stability, for ring size
     ``n``, κ = ``stiffness`` (N/m), μ = ``cubic`` (N/m³) and λ = ``lambda_`` (N/m), Table I's
     values by default: ``gyroscan equilibria``."""
-    with tempfile.TemporaryDirectory(prefix="gyroscan-") as d:
-        tmp = pathlib.Path(d)
-        target = _target(out, tmp, "equilibria.parquet")
-        args = ["equilibria", "--n", n, "--stiffness", repr(float(stiffness)),
-                "--cubic", repr(float(cubic)), "--lambda", repr(float(lambda_)),
-                "--out", target, *_format(target)]
-        _call(args)
-        return Table(_read(target), _record(target), target if out is not None else None)
+    args = ["--n", n, "--stiffness", _word(float(stiffness)), "--cubic", _word(float(cubic)),
+            "--lambda", _word(float(lambda_))]
+    return _table("equilibria", None, out, args)
 
 
 def trace(

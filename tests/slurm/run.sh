@@ -28,6 +28,8 @@ source tests/slurm/cluster.sh
 
 WORK=$(mktemp -d /tmp/gyroscan-slurm.XXXXXX)
 trap 'slurm_stop; rm -rf "$WORK"' EXIT
+trap 'exit 130' INT
+trap 'exit 143' TERM
 # The jobs find gyroscan on PATH, as on a cluster where it is installed.
 mkdir -p "$WORK/bin"
 ln -s "$BIN" "$WORK/bin/gyroscan"
