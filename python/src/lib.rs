@@ -43,7 +43,7 @@ fn run(
     let shared = gyroscan::cli::embed::embedded();
     shared.reset();
     *shared.grid_name.lock().unwrap_or_else(|e| e.into_inner()) = grid_name;
-    let (result, interrupt) = py.detach(|| {
+    let (result, interrupt, shown) = py.detach(|| {
         std::thread::scope(|s| {
             let command = s.spawn(move || gyroscan::cli::run(cli));
             let mut interrupt = None;
@@ -72,11 +72,16 @@ fn run(
                     }
                 }
             }
-            (command.join(), interrupt)
+            (command.join(), interrupt, shown)
         })
     });
     if let Some(e) = interrupt {
         return Err(e);
+    }
+    // The last chunk may have ended between two looks: the bar ends where the scan did.
+    let last = (shared.done.load(Ordering::SeqCst), shared.total.load(Ordering::SeqCst));
+    if let (Some(f), true) = (&progress, last != shown && last.1 > 0) {
+        f.call1(py, last)?;
     }
     let result = result.map_err(|_| GyroscanError::new_err("gyroscan panicked"))?;
     result.map_err(|e| match e.exit_code() {
