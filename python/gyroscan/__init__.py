@@ -34,6 +34,7 @@ from ._gyroscan import toml_of_dict as _toml_of_dict
 __all__ = [
     "GridError",
     "GyroscanError",
+    "GyroscanWarning",
     "Table",
     "Scan",
     "Trace",
@@ -53,6 +54,13 @@ __all__ = [
 # "XDG_RUNTIME_DIR is invalid" at every adapter enumeration on a machine without a desktop.
 if "MESA_VK_DEVICE_SELECT" not in os.environ and "NODEVICE_SELECT" not in os.environ:
     os.environ["NODEVICE_SELECT"] = "1"
+
+
+
+class GyroscanWarning(UserWarning):
+    """What the command line says on stderr as `gyroscan: warning:`: a device problem (a retry,
+    the switch to the CPU), points that had not settled by the end of their transient."""
+
 
 Grid = Union[str, os.PathLike, Mapping[str, Any]]
 Path = Union[str, os.PathLike]
@@ -396,7 +404,23 @@ def scan(
         if png:
             args.append("--png")
         _call(args, progress, "scan")
-        return Scan(_read(target), _record(target), target if out is not None else None)
+        result = Scan(_read(target), _record(target), target if out is not None else None)
+        _warn(result.manifest)
+        return result
+
+
+def _warn(manifest: dict) -> None:
+    """A scan's warnings, which the command line prints on stderr, as Python warnings."""
+    import warnings
+
+    for w in manifest.get("warnings", []):
+        warnings.warn(w, GyroscanWarning, stacklevel=3)
+    unsettled, points = manifest.get("unsettled", 0), manifest.get("points", 0)
+    if unsettled:
+        warnings.warn(
+            f"{unsettled} of {points} points had not settled by the end of their transient, "
+            "and their rows say settled = false (raise transient_periods, or use "
+            'transient = "auto"; docs/transients.md)', GyroscanWarning, stacklevel=3)
 
 
 def merge(shards: Iterable[Path], out: Path) -> Scan:

@@ -8,7 +8,7 @@ import pyarrow as pa
 import pytest
 
 import gyroscan
-from conftest import ROOT, SMALL, need
+from conftest import ROOT, SMALL, have_gpu, need
 
 
 def test_the_example_map_has_its_2048_rows():
@@ -187,3 +187,17 @@ def test_two_threads_scan_one_after_the_other(tmp_path):
         t.join()
     assert results["a"].num_rows == 10 and results["b"].num_rows == 3
     assert results["a"].to_pandas().equals(gyroscan.scan(SMALL, backend="cpu", progress=False).to_pandas())
+
+
+def test_unsettled_points_and_device_problems_are_python_warnings(monkeypatch):
+    with pytest.warns(gyroscan.GyroscanWarning, match="10 of 10 points had not settled"):
+        gyroscan.scan(SMALL, backend="cpu", progress=False)
+    # A GPU that fails every dispatch: the scan goes on on the CPU, as on the command line,
+    # and says so.
+    if not have_gpu():
+        pytest.skip("no GPU adapter to fail")
+    monkeypatch.setenv("GYROSCAN_INJECT_GPU_FAULT", "after:0")
+    with pytest.warns(gyroscan.GyroscanWarning, match="the rest of the scan runs on the CPU"):
+        t = gyroscan.scan(SMALL, backend="gpu", progress=False)
+    assert t.num_rows == 10
+    assert t.manifest["warnings"] and t.manifest["backend"]["kind"] == "gpu"
