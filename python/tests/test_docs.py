@@ -38,3 +38,17 @@ def test_every_function_is_in_the_pages_table():
     for name in gyroscan.__all__:
         if name[0].islower():
             assert f"`{name}(" in page, name
+
+
+def test_the_readmes_python_line_prints_2048():
+    import shlex
+    import subprocess
+    import sys
+
+    readme = (ROOT / "README.md").read_text()
+    line = next(t for t in readme.splitlines() if t.startswith("python3 -c "))
+    command, _, shown = line.partition("#")
+    words = shlex.split(command)
+    words[0] = sys.executable
+    out = subprocess.run(words, cwd=ROOT, check=True, capture_output=True, text=True).stdout
+    assert out.strip() == shown.strip() == "2048"
