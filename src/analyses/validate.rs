@@ -78,9 +78,8 @@ pub fn compare_backends(
 pub fn ring_symmetries(model: &Physical) -> Vec<Vec<usize>> {
     let r = model.ring::<f64>();
     let n = r.n;
-    let uniform = [&r.damping, &r.stiffness, &r.cubic, &r.force, &r.lambda]
-        .iter()
-        .all(|v| v.iter().all(|&x| x == v[0]));
+    // All gyroscopes alike: the rotation by one maps the coefficients onto themselves.
+    let uniform = r.alike_under(&(0..n).map(|j| (j + 1) % n).collect::<Vec<_>>());
     let mut g = vec![(0..n).collect::<Vec<usize>>()];
     if !uniform || !r.noise_gain.is_empty() {
         return g;

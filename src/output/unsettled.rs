@@ -50,7 +50,7 @@ impl Unsettled {
             .iter()
             .enumerate()
             .map(|(a, axis)| {
-                let value = |r: &&Vec<&String>| -> f64 {
+                let value = |r: &Vec<&String>| -> f64 {
                     match axis.param {
                         crate::grid::Param::Coupling => crate::physics::model::Coupling::ALL
                             .iter()
@@ -60,15 +60,18 @@ impl Unsettled {
                         _ => r[a].parse().unwrap_or(f64::NAN),
                     }
                 };
-                let lo = rows.iter().min_by(|x, y| value(x).total_cmp(&value(y)));
-                let hi = rows.iter().max_by(|x, y| value(x).total_cmp(&value(y)));
+                // Each cell parsed once: the order of the rows, then the one to show.
+                let values: Vec<f64> = rows.iter().map(value).collect();
+                let lo = (0..rows.len()).min_by(|&x, &y| values[x].total_cmp(&values[y]));
+                let hi = (0..rows.len()).max_by(|&x, &y| values[x].total_cmp(&values[y]));
                 // Clean numbers for a person: to the digits that tell the axis's values apart.
                 let all: Vec<f64> =
                     table.rows.iter().filter_map(|r| r[at[a]].parse().ok()).collect();
-                let cell = |r: Option<&Vec<&String>>| {
-                    r.map_or(String::new(), |r| match (axis.param, r[a].parse::<f64>()) {
-                        (crate::grid::Param::Coupling, _) | (_, Err(_)) => r[a].clone(),
-                        (p, Ok(v)) => crate::output::shown(p, v, &all),
+                let cell = |i: Option<usize>| {
+                    i.map_or(String::new(), |i| match axis.param {
+                        crate::grid::Param::Coupling => rows[i][a].clone(),
+                        _ if values[i].is_nan() => rows[i][a].clone(),
+                        p => crate::output::shown(p, values[i], &all),
                     })
                 };
                 (axis.param.key().to_string(), cell(lo), cell(hi))

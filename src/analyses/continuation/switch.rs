@@ -23,10 +23,9 @@ struct Direction {
 /// of steps per period (the drive's sign flips at P/2 exactly).
 fn has_half_symmetry(model: &Physical, plan: &Plan, sigma: &[usize]) -> bool {
     let r = model.ring::<f64>();
-    let alike = [&r.damping, &r.stiffness, &r.cubic, &r.force, &r.lambda]
-        .iter()
-        .all(|v| sigma.iter().enumerate().all(|(j, &k)| v[j] == v[k]));
-    r.coupling == Coupling::Bidirectional && alike && plan.steps_per_period.is_multiple_of(2)
+    r.coupling == Coupling::Bidirectional
+        && r.alike_under(sigma)
+        && plan.steps_per_period.is_multiple_of(2)
 }
 
 /// The reflection j → (r − j) mod N of the ring that turns the profile `c` into −c, if one

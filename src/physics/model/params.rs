@@ -210,3 +210,15 @@ pub struct RingParams<T> {
     /// θ = τ_c w0.
     pub noise_time: f64,
 }
+
+impl<T: PartialEq> RingParams<T> {
+    /// Whether the permutation `sigma` (gyroscope j to `sigma[j]`) maps the ring's
+    /// coefficients onto themselves: gyroscopes j and σ(j) have the same damping, stiffness,
+    /// cubic stiffness, drive and coupling for every j. Noise and the topology are the
+    /// caller's to check.
+    pub fn alike_under(&self, sigma: &[usize]) -> bool {
+        [&self.damping, &self.stiffness, &self.cubic, &self.force, &self.lambda]
+            .iter()
+            .all(|v| sigma.iter().enumerate().all(|(j, &k)| v[j] == v[k]))
+    }
+}
