@@ -56,7 +56,6 @@ if "MESA_VK_DEVICE_SELECT" not in os.environ and "NODEVICE_SELECT" not in os.env
     os.environ["NODEVICE_SELECT"] = "1"
 
 
-
 class GyroscanWarning(UserWarning):
     """What the command line says on stderr as `gyroscan: warning:`: a device problem (a retry,
     the switch to the CPU), points that had not settled by the end of their transient."""
