@@ -76,3 +76,10 @@ def test_the_rows_go_into_pandas_and_polars_without_losing_a_value(three):
     # Through the PyCapsule stream too (no pyarrow in between on polars' side).
     p2 = pl.DataFrame(three)
     assert p2.equals(p)
+
+
+def test_duckdb_queries_the_rows_through_the_arrow_stream(three):
+    duckdb = need("duckdb")
+    counts = dict(duckdb.from_arrow(three).aggregate("class, count(*)", "class").fetchall())
+    assert counts == three.to_pandas()["class"].value_counts().to_dict()
+    assert sum(counts.values()) == 36
