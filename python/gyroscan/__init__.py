@@ -203,16 +203,18 @@ def _call(args: list, progress: bool = False, what: str = "gyroscan") -> None:
             bar.close()
 
 
-def _table(command: str, grid: Optional[Grid], out: Optional[Path], args: list) -> "Table":
-    """Run a command that writes one table (``--out``, CSV or Parquet) and read it back."""
+def _table(command: str, grid: Optional[Grid], out: Optional[Path], args: list,
+           progress: bool = False, kind: Optional[type] = None) -> "Table":
+    """Run a command that writes one table (``--out``, CSV or Parquet) and read it back as a
+    ``kind`` (:class:`Table` by default), its JSON record beside it."""
     with tempfile.TemporaryDirectory(prefix="gyroscan-") as d:
         tmp = pathlib.Path(d)
         target = _target(out, tmp, f"{command}.parquet")
         words = [command]
         if grid is not None:
             words += ["--grid", _GridFile(grid, tmp)]
-        _call([*words, "--out", target, *_format(target), *args])
-        return Table(_read(target), _record(target), target if out is not None else None)
+        _call([*words, "--out", target, *_format(target), *args], progress, command)
+        return (kind or Table)(_read(target), _record(target), target if out is not None else None)
 
 
 class Table:
@@ -265,10 +267,13 @@ class Scan(Table):
     def manifest(self) -> dict:
         return self.record
 
+    def _grid(self) -> dict:
+        return json.loads(_grid_axes(self.manifest["grid_toml"]))
+
     def axes(self) -> list:
         """The grid's axes in grid order: dicts of ``key`` (the CSV column), ``unit``,
         ``scale`` ("linear", "log" or "list") and ``values``."""
-        return json.loads(_grid_axes(self.manifest["grid_toml"]))["axes"]
+        return self._grid()["axes"]
 
     def to_xarray(self):
         """The scan as an ``xarray.Dataset``.
@@ -285,7 +290,7 @@ class Scan(Table):
         import numpy as np
         import xarray as xr
 
-        info = json.loads(_grid_axes(self.manifest["grid_toml"]))
+        info = self._grid()
         axes = info["axes"]
         keys = [a["key"] for a in axes]
         columns = {name: self.table.column(name).to_numpy(zero_copy_only=False)
@@ -379,47 +384,37 @@ def scan(
     (when tqdm is installed). A bad grid raises :class:`GridError` with the command line's
     message.
     """
-    with tempfile.TemporaryDirectory(prefix="gyroscan-") as d:
-        tmp = pathlib.Path(d)
-        path = _GridFile(grid, tmp)
-        target = _target(out, tmp, "scan.parquet")
-        args = ["scan", "--grid", path, "--out", target, *_format(target), "--quiet"]
-        args += _device(backend, adapter, threads, precision)
-        if resume:
-            args.append("--resume")
-        if allow_mixed:
-            args.append("--allow-mixed")
-        if shard is not None:
-            args += ["--shard", shard]
-        if chunk_points is not None:
-            args += ["--chunk-points", chunk_points]
-        if force:
-            args.append("--force")
-        if (heatmap or png) and out is None:
-            raise GridError("heatmap and png write files beside the table: give out= as well")
-        for z in heatmap:
-            args += ["--heatmap", z]
-        args += _wheres(where)
-        if png:
-            args.append("--png")
-        _call(args, progress, "scan")
-        result = Scan(_read(target), _record(target), target if out is not None else None)
-        _warn(result.manifest)
-        return result
+    if (heatmap or png) and out is None:
+        raise GridError("heatmap and png write files beside the table: give out= as well")
+    args = ["--quiet", *_device(backend, adapter, threads, precision)]
+    if resume:
+        args.append("--resume")
+    if allow_mixed:
+        args.append("--allow-mixed")
+    if shard is not None:
+        args += ["--shard", shard]
+    if chunk_points is not None:
+        args += ["--chunk-points", chunk_points]
+    if force:
+        args.append("--force")
+    for z in heatmap:
+        args += ["--heatmap", z]
+    args += _wheres(where)
+    if png:
+        args.append("--png")
+    result = _table("scan", grid, out, args, progress, Scan)
+    _warn(result.manifest)
+    return result
 
 
 def _warn(manifest: dict) -> None:
     """A scan's warnings, which the command line prints on stderr, as Python warnings."""
     import warnings
 
-    for w in manifest.get("warnings", []):
-        warnings.warn(w, GyroscanWarning, stacklevel=3)
-    unsettled, points = manifest.get("unsettled", 0), manifest.get("points", 0)
-    if unsettled:
-        warnings.warn(
-            f"{unsettled} of {points} points had not settled by the end of their transient, "
-            "and their rows say settled = false (raise transient_periods, or use "
-            'transient = "auto"; docs/transients.md)', GyroscanWarning, stacklevel=3)
+    # The device problems, and the settle warning the command line's summary says.
+    for w in [*manifest.get("warnings", []), manifest.get("settle_warning")]:
+        if w:
+            warnings.warn(w, GyroscanWarning, stacklevel=3)
 
 
 def merge(shards: Iterable[Path], out: Path) -> Scan:
@@ -570,9 +565,9 @@ def validate(
         try:
             _call(args)
         except GyroscanError:
-            if report.is_file() and not json.loads(report.read_text())["passed"]:
-                return json.loads(report.read_text())
-            raise
+            # A FAIL writes its report (passed = false) before the error; other failures none.
+            if not report.is_file() or json.loads(report.read_text())["passed"]:
+                raise
         return json.loads(report.read_text())
 
 
